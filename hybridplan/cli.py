@@ -1,0 +1,132 @@
+"""The `hybridplan` command: one thin function per verb (CONTRACT section 4).
+
+Exit status: 0 done; 2 bad input, with one line on stderr naming what and where; 1 an internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from hybridplan import __version__
+from hybridplan.errors import InputError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error as one InputError line instead of usage text."""
+
+    def error(self, message: str):  # type: ignore[override]
+        raise InputError(f"{self.prog}: {message} (see '{self.prog} --help')")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
+    return value
+
+
+def _pipeline_defaults(name: str | None) -> dict:
+    """seed_with / refine named by pipelines/<name>.toml."""
+    if name is None:
+        return {}
+    folder = resources.files("hybridplan._pipelines")
+    known = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+    if name not in known:
+        raise InputError(f"--pipeline {name}: unknown pipeline (known: {', '.join(known)})")
+    data = tomllib.loads((folder / f"{name}.toml").read_text())
+    return {k: data[k] for k in ("seed_with", "refine") if k in data}
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from hybridplan.scenario import builtin_names
+
+    for name in builtin_names():
+        print(name)
+    return 0
+
+
+def cmd_pipeline(args: argparse.Namespace) -> int:
+    from hybridplan.front import write_front
+    from hybridplan.pipeline import PipelineOptions, run_pipeline
+    from hybridplan.report.figures import write_front_png
+    from hybridplan.scenario import load_scenario
+
+    defaults = _pipeline_defaults(args.pipeline)
+    seed_with = args.seed_with or defaults.get("seed_with", "random")
+    refine = args.refine if args.refine is not None else bool(defaults.get("refine", False))
+    scenario = load_scenario(args.scenario)
+    options = PipelineOptions(seed_with=seed_with, refine=refine, seed=args.seed, pop_size=args.pop_size,
+                              generations=args.generations, quiet=args.quiet)
+    out = Path(args.out) if args.out else Path("reports") / scenario.name
+    front = run_pipeline(scenario, options)
+    write_front(front, out)
+    write_front_png(front, out / "front.png")
+    if args.report:
+        raise InputError("--report: not available yet (the PDF report comes with the reports issue)")
+    if not args.quiet:
+        values = front.values
+        feasible = sum(s.feasible for s in front.solutions)
+        print(f"{scenario.name}: {len(front.solutions)} front solutions ({feasible} feasible), "
+              f"length {values[:, 0].min():.2f}..{values[:, 0].max():.2f}, "
+              f"{scenario.safety} {values[:, 1].min():.3f}..{values[:, 1].max():.3f}")
+        print(f"wrote {out / 'front.json'}, {out / 'front.csv'}, {out / 'front.png'}")
+    return 0
+
+
+def cmd_not_yet(args: argparse.Namespace) -> int:
+    raise InputError(f"'{args.command}': not available yet")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="hybridplan", description="Multi-objective path planning: length against safety.")
+    parser.add_argument("--version", action="version", version=f"hybridplan {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("list", help="built-in scenarios, one a line")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("pipeline", help="plan one front: seed -> NSGA-II -> refine -> front files")
+    p.add_argument("scenario", help="a built-in name (see 'hybridplan list') or a scenario .toml file")
+    p.add_argument("--pipeline", help="a named configuration from pipelines/ (paper, hybrid)")
+    p.add_argument("--seed-with", choices=["random", "rrt", "rrtconnect", "prm", "rrtstar"], default=None)
+    p.add_argument("--refine", dest="refine", action="store_true", default=None)
+    p.add_argument("--no-refine", dest="refine", action="store_false")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--pop-size", type=_positive_int)
+    p.add_argument("--generations", type=_positive_int)
+    p.add_argument("--out", help="output folder (default reports/<scenario>/)")
+    p.add_argument("--report", dest="report", action="store_true", default=False)
+    p.add_argument("--no-report", dest="report", action="store_false")
+    p.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    p.set_defaults(func=cmd_pipeline)
+
+    for verb in ("ablation", "report"):
+        p = sub.add_parser(verb, help="not available yet")
+        p.add_argument("rest", nargs=argparse.REMAINDER)
+        p.set_defaults(func=cmd_not_yet)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        if getattr(args, "pop_size", None) is not None and args.pop_size < 4:
+            raise InputError(f"--pop-size {args.pop_size}: must be at least 4")
+        return args.func(args)
+    except InputError as e:
+        print(f"hybridplan: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hybridplan: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,171 @@
+"""Spline paths: genes (B, 2n) -> control points (B, n+2, 2) -> dense paths (B, M, 2), and fit().
+
+Both representations are linear in their control points for a fixed parameter grid, so a path is
+`basis (M, N) @ control_points (N, 2)`, with one basis matrix per M computed once and cached.
+- `bspline`: clamped uniform B-spline of order 4 (cubic) over start, n free control points, goal.
+- `ppspline`: C2 natural cubic spline through start, n free waypoints, goal (uniform parameter).
+Genes are laid out [x1, y1, x2, y2, ...]; with monotone decoding the free points are sorted by x.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import BSpline, CubicSpline
+
+KINDS = ("bspline", "ppspline")
+SAMPLE_SPACING = 0.05  # CONTRACT section 2: paths are sampled at most this far apart
+_MIN_SAMPLES = 64
+_MAX_SAMPLES = 1 << 22
+
+
+def _uniform_clamped_knots(n_points: int, degree: int) -> np.ndarray:
+    inner = np.linspace(0.0, 1.0, n_points - degree + 1)
+    return np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+
+
+@dataclass(frozen=True, eq=False)
+class Representation:
+    """How genes become a curve from `start` to `goal` inside a `width` x `height` map."""
+
+    kind: str
+    n_free: int
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    width: float
+    height: float
+    monotone: bool = True
+    _bases: dict = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"unknown representation {self.kind!r}")
+        if self.n_free < 1:
+            raise ValueError("n_free must be at least 1")
+
+    @property
+    def n_points(self) -> int:
+        return self.n_free + 2
+
+    @property
+    def n_var(self) -> int:
+        return 2 * self.n_free
+
+    @property
+    def lower(self) -> np.ndarray:
+        return np.zeros(self.n_var)
+
+    @property
+    def upper(self) -> np.ndarray:
+        return np.tile([self.width, self.height], self.n_free)
+
+    def control_points(self, genes: np.ndarray) -> np.ndarray:
+        """genes (B, 2n) -> control points (B, n+2, 2), start and goal fixed, sorted by x if monotone."""
+        genes = np.atleast_2d(np.asarray(genes, dtype=np.float64))
+        free = genes.reshape(len(genes), self.n_free, 2)
+        if self.monotone:
+            order = np.argsort(free[:, :, 0], axis=1, kind="stable")
+            free = np.take_along_axis(free, order[:, :, None], axis=1)
+        b = len(genes)
+        start = np.broadcast_to(np.asarray(self.start, dtype=np.float64), (b, 1, 2))
+        goal = np.broadcast_to(np.asarray(self.goal, dtype=np.float64), (b, 1, 2))
+        return np.concatenate([start, free, goal], axis=1)
+
+    def basis_at(self, u: np.ndarray) -> np.ndarray:
+        """(len(u), N): curve(u) = basis @ control_points for parameters u in [0, 1]."""
+        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
+        n = self.n_points
+        if self.kind == "bspline":
+            degree = min(3, n - 1)
+            knots = _uniform_clamped_knots(n, degree)
+            return BSpline.design_matrix(u, knots, degree).toarray()
+        spline = CubicSpline(np.arange(n, dtype=np.float64), np.eye(n), bc_type="natural")
+        return spline(u * (n - 1))
+
+    def basis(self, m: int) -> np.ndarray:
+        """Cached (m, N) basis at m parameters spaced evenly over [0, 1]."""
+        if m not in self._bases:
+            matrix = self.basis_at(np.linspace(0.0, 1.0, m))
+            matrix.setflags(write=False)
+            self._bases[m] = matrix
+        return self._bases[m]
+
+    def curve(self, ctrl: np.ndarray, m: int) -> np.ndarray:
+        """control points (B, N, 2) -> points (B, m, 2) at evenly spaced parameters."""
+        return np.matmul(self.basis(m), ctrl)
+
+    def dense_groups(self, genes: np.ndarray, spacing: float = SAMPLE_SPACING
+                     ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Yield (indices, paths (b, M, 2)) covering every gene row, consecutive points <= spacing apart.
+
+        Each path gets the smallest power-of-two M that meets the spacing, so a long wild path
+        does not make the whole batch dense; paths of the same M are evaluated together.
+        """
+        ctrl = self.control_points(genes)
+        # A coarse sample tells how far apart points are; scale M from it, then check below.
+        coarse = self.curve(ctrl, _MIN_SAMPLES)
+        gap = np.sqrt((np.diff(coarse, axis=1) ** 2).sum(axis=2)).max(axis=1)
+        guess = np.maximum(_MIN_SAMPLES, 1.25 * _MIN_SAMPLES * gap / spacing)
+        level = np.ceil(np.log2(guess)).astype(np.int64)
+        pending = np.arange(len(ctrl))
+        while len(pending):
+            retry = []
+            groups = [(lv, pending[level[pending] == lv]) for lv in np.unique(level[pending])]
+            for lv, idx in groups:
+                m = 1 << int(lv)
+                paths = self.curve(ctrl[idx], m)
+                gap = np.sqrt((np.diff(paths, axis=1) ** 2).sum(axis=2)).max(axis=1)
+                ok = (gap <= spacing) | (m >= _MAX_SAMPLES)
+                if ok.any():
+                    yield idx[ok], paths[ok]
+                retry.append(idx[~ok])
+                level[idx[~ok]] += 1
+            pending = np.concatenate(retry)
+
+    def dense_path(self, genes: np.ndarray, spacing: float = SAMPLE_SPACING) -> np.ndarray:
+        """One path (M, 2) on the curve, consecutive points at most `spacing` apart, spaced by arc length.
+
+        Parameters are placed evenly in arc length (found on a 4x finer sample), so a path has about
+        length / spacing points rather than as many as its fastest stretch would need everywhere.
+        """
+        (_, fine), = self.dense_groups(np.atleast_2d(genes), spacing / 4.0)
+        fine = fine[0]
+        u_fine = np.linspace(0.0, 1.0, len(fine))
+        arc = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(fine, axis=0) ** 2).sum(axis=1)))])
+        count = int(np.ceil(arc[-1] / (0.9 * spacing))) + 1
+        u = np.interp(np.linspace(0.0, arc[-1], max(count, 2)), arc, u_fine)
+        ctrl = self.control_points(np.atleast_2d(genes))[0]
+        path = self.basis_at(u) @ ctrl
+        if np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).max(initial=0.0) > spacing:
+            return fine  # the even-parameter sample always meets the spacing
+        return path
+
+    def fit(self, polyline: np.ndarray, samples: int = 400) -> np.ndarray:
+        """Least-squares genes (2n,) whose curve follows `polyline (K, 2)` from start to goal.
+
+        The polyline is resampled evenly by arc length and matched at the same fractions of the
+        curve's parameter; start and goal stay fixed. With monotone decoding the result is returned
+        in x order, which is what decoding would do with it anyway.
+        """
+        pts = resample_polyline(np.asarray(polyline, dtype=np.float64), samples)
+        u = np.linspace(0.0, 1.0, samples)
+        a = self.basis_at(u)
+        rhs = pts - np.outer(a[:, 0], self.start) - np.outer(a[:, -1], self.goal)
+        free, *_ = np.linalg.lstsq(a[:, 1:-1], rhs, rcond=None)
+        free[:, 0] = np.clip(free[:, 0], 0.0, self.width)
+        free[:, 1] = np.clip(free[:, 1], 0.0, self.height)
+        if self.monotone:
+            free = free[np.argsort(free[:, 0], kind="stable")]
+        return free.reshape(-1)
+
+
+def resample_polyline(polyline: np.ndarray, count: int) -> np.ndarray:
+    """`count` points spaced evenly by arc length along `polyline (K, 2)`, both ends kept."""
+    seg = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] == 0.0:
+        return np.repeat(polyline[:1], count, axis=0)
+    target = np.linspace(0.0, s[-1], count)
+    return np.column_stack([np.interp(target, s, polyline[:, d]) for d in range(2)])

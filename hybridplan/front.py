@@ -1,0 +1,162 @@
+"""Front: the final non-dominated solutions of a run, and its files (front.json, front.csv).
+
+front.json follows CONTRACT section 5 and adds `reference_point` and `history` (per generation), so
+that a report can be rebuilt from the folder alone.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridplan import __version__
+from hybridplan.atomic import write_text_atomic
+from hybridplan.errors import InputError
+from hybridplan.maps import occupancy_to_rows
+from hybridplan.optimize import GenerationRecord
+from hybridplan.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Solution:
+    objectives: tuple[float, float]  # natural values: (length, safety)
+    feasible: bool
+    crossings: int
+    overshoot: float
+    source: str  # nsga2 | random | seed:<planner> | refined
+    control_points: np.ndarray  # (n + 2, 2), start and goal included, in decoded order
+    path: np.ndarray  # (M, 2), consecutive points at most 0.05 apart
+    homotopy: str | None = None
+
+
+@dataclass(frozen=True)
+class Front:
+    scenario: dict[str, Any]  # name, width, height, rows, start, goal, safety
+    objectives: dict[str, str]  # name -> "min" | "max"
+    solutions: tuple[Solution, ...]
+    run: dict[str, Any]
+    reference_point: tuple[float, float]
+    history: tuple[GenerationRecord, ...] = field(default=())
+
+    @property
+    def names(self) -> tuple[str, str]:
+        return tuple(self.objectives)  # type: ignore[return-value]
+
+    @property
+    def values(self) -> np.ndarray:
+        """(K, 2) natural objective values of the solutions."""
+        return np.array([s.objectives for s in self.solutions], dtype=np.float64).reshape(-1, 2)
+
+
+def scenario_summary(scenario: Scenario) -> dict[str, Any]:
+    return {
+        "name": scenario.name,
+        "width": scenario.width,
+        "height": scenario.height,
+        "rows": occupancy_to_rows(scenario.grid.occupancy),
+        "start": list(scenario.start),
+        "goal": list(scenario.goal),
+        "safety": scenario.safety,
+        "representation": {"kind": scenario.kind, "control_points": scenario.control_points,
+                           "monotone": scenario.monotone},
+        "constants": asdict(scenario.grid.constants),
+        "description": scenario.description,
+    }
+
+
+def _round_points(points: np.ndarray, digits: int = 6) -> list[list[float]]:
+    return np.round(np.asarray(points, dtype=np.float64), digits).tolist()
+
+
+def front_to_dict(front: Front) -> dict[str, Any]:
+    names = front.names
+    return {
+        "hybridplan_version": __version__,
+        "scenario": front.scenario,
+        "objectives": front.objectives,
+        "reference_point": dict(zip(names, front.reference_point)),
+        "solutions": [
+            {
+                "objectives": dict(zip(names, (float(v) for v in s.objectives))),
+                "feasible": bool(s.feasible),
+                "crossings": int(s.crossings),
+                "overshoot": float(s.overshoot),
+                "source": s.source,
+                "homotopy": s.homotopy,
+                "control_points": _round_points(s.control_points),
+                "path": _round_points(s.path),
+            }
+            for s in front.solutions
+        ],
+        "run": front.run,
+        "history": [
+            {"generation": r.generation, "evaluations": r.evaluations, "feasible": r.feasible,
+             "hypervolume": r.hypervolume}
+            for r in front.history
+        ],
+    }
+
+
+def front_to_csv(front: Front) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    names = front.names
+    writer.writerow(["index", *names, "feasible", "crossings", "overshoot", "source", "homotopy"])
+    for k, s in enumerate(front.solutions):
+        writer.writerow([k, *(f"{v:.6f}" for v in s.objectives), int(s.feasible), s.crossings,
+                         f"{s.overshoot:.6f}", s.source, s.homotopy or ""])
+    return out.getvalue()
+
+
+def front_json(front: Front) -> str:
+    """front.json text: the C JSON encoder (indent= would use the slow Python one on ~10^5 points),
+    with a line per top-level key and per solution so the file is still readable."""
+    data = front_to_dict(front)
+    parts = []
+    for key, value in data.items():
+        if key == "solutions":
+            inner = ",\n  ".join(json.dumps(sol) for sol in value)
+            parts.append(f' "solutions": [\n  {inner}\n ]')
+        else:
+            parts.append(f" {json.dumps(key)}: {json.dumps(value)}")
+    return "{\n" + ",\n".join(parts) + "\n}\n"
+
+
+def write_front(front: Front, folder: str | Path) -> None:
+    """Write front.json and front.csv into `folder`, each atomically."""
+    folder = Path(folder)
+    write_text_atomic(folder / "front.json", front_json(front))
+    write_text_atomic(folder / "front.csv", front_to_csv(front))
+
+
+def read_front(path: str | Path) -> Front:
+    """Read a front.json back (for reports); a missing or malformed file is an InputError."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+        names = tuple(data["objectives"])
+        solutions = tuple(
+            Solution(
+                objectives=tuple(float(s["objectives"][n]) for n in names),  # type: ignore[arg-type]
+                feasible=bool(s["feasible"]), crossings=int(s["crossings"]), overshoot=float(s["overshoot"]),
+                source=str(s["source"]), control_points=np.array(s["control_points"], dtype=np.float64),
+                path=np.array(s["path"], dtype=np.float64), homotopy=s.get("homotopy"),
+            )
+            for s in data["solutions"]
+        )
+        history = tuple(GenerationRecord(int(r["generation"]), int(r["evaluations"]), int(r["feasible"]),
+                                         float(r["hypervolume"])) for r in data.get("history", []))
+        ref = data.get("reference_point", {})
+        return Front(data["scenario"], dict(data["objectives"]), solutions, dict(data["run"]),
+                     tuple(float(ref[n]) for n in names) if ref else (float("nan"), float("nan")),  # type: ignore[arg-type]
+                     history)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no front.json here") from None
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise InputError(f"{path}: not a readable front.json ({type(e).__name__}: {e})") from None

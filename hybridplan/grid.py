@@ -1,0 +1,160 @@
+"""Grid: the occupancy of a map and the per-cell fields computed from it once, on first use.
+
+Fields follow CONTRACT section 2: the potential field, the per-cell visibility from isovist rays, and
+the connectivity of free cells. Every stage reads them from here, so each is computed once per map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+from scipy import ndimage
+
+
+@dataclass(frozen=True)
+class FieldConstants:
+    """The paper's constants; scenario options with these defaults."""
+
+    obstacle_potential: float = 1.0
+    neighbour_potential: float = 0.15
+    rays: int = 16
+    visibility_box: int = 5  # rays are capped at the (box x box) square centred on the cell
+    neighbourhood: int = 1  # hindrance counts obstacles within this many cells (1 = 8-neighbourhood)
+
+
+def ray_cells(angle: float, cap: float) -> list[tuple[int, int, float]]:
+    """Cells a ray from a cell's centre crosses before `cap`, as (di, dj, distance where it enters).
+
+    The same offsets hold for every cell, because every ray starts at a cell centre; so the
+    visibility of all cells is found by looking these few offsets up in the occupancy array.
+    Cells the ray only touches at a corner are not entered.
+    """
+    c, s = np.cos(angle), np.sin(angle)
+    c = 0.0 if abs(c) < 1e-12 else c
+    s = 0.0 if abs(s) < 1e-12 else s
+    ts = [0.0, cap]
+    for d, start in ((c, 0.5), (s, 0.5)):
+        if d == 0.0:
+            continue
+        k = np.arange(-int(cap) - 2, int(cap) + 3)
+        t = (k - start) / d
+        ts.extend(t[(t > 0) & (t < cap)].tolist())
+    ts = np.unique(np.round(ts, 12))
+    cells: list[tuple[int, int, float]] = []
+    for a, b in zip(ts[:-1], ts[1:]):
+        if b - a <= 1e-9:
+            continue
+        m = 0.5 * (a + b)
+        di, dj = int(np.floor(0.5 + m * c)), int(np.floor(0.5 + m * s))
+        if (di, dj) != (0, 0) and (not cells or cells[-1][:2] != (di, dj)):
+            cells.append((di, dj, float(a)))
+    return cells
+
+
+@dataclass(frozen=True, eq=False)
+class Grid:
+    """Occupancy `occ (H, W)` (occ[j, i], j from the bottom) and its cached fields."""
+
+    occupancy: np.ndarray
+    constants: FieldConstants = field(default_factory=FieldConstants)
+
+    def __post_init__(self) -> None:
+        occ = np.ascontiguousarray(self.occupancy, dtype=bool)
+        occ.setflags(write=False)
+        object.__setattr__(self, "occupancy", occ)
+
+    @property
+    def height(self) -> int:
+        return self.occupancy.shape[0]
+
+    @property
+    def width(self) -> int:
+        return self.occupancy.shape[1]
+
+    @property
+    def obstacle_count(self) -> int:
+        return int(self.occupancy.sum())
+
+    def cell_of(self, point: tuple[float, float]) -> tuple[int, int]:
+        return int(np.floor(point[0])), int(np.floor(point[1]))
+
+    def inside(self, point: tuple[float, float]) -> bool:
+        return 0.0 <= point[0] <= self.width and 0.0 <= point[1] <= self.height
+
+    def is_free_point(self, point: tuple[float, float]) -> bool:
+        """Inside the map and in a free cell (a point on the far edge belongs to the last cell)."""
+        if not self.inside(point):
+            return False
+        i = min(int(np.floor(point[0])), self.width - 1)
+        j = min(int(np.floor(point[1])), self.height - 1)
+        return not self.occupancy[j, i]
+
+    @cached_property
+    def obstacle_neighbours(self) -> np.ndarray:
+        """(H, W) int: obstacle cells among the 8 neighbours of each cell (cells off the map count as free)."""
+        occ = self.occupancy.astype(np.int64)
+        kernel = np.ones((3, 3), dtype=np.int64)
+        kernel[1, 1] = 0
+        return ndimage.convolve(occ, kernel, mode="constant", cval=0)
+
+    @cached_property
+    def potential(self) -> np.ndarray:
+        """(H, W) float: P = obstacle_potential on obstacles, neighbour_potential x obstacle neighbours elsewhere."""
+        k = self.constants
+        field_ = k.neighbour_potential * self.obstacle_neighbours.astype(np.float64)
+        field_[self.occupancy] = k.obstacle_potential
+        field_.setflags(write=False)
+        return field_
+
+    @cached_property
+    def visibility(self) -> np.ndarray:
+        """(H, W) float: mean length of the capped isovist rays cast from each cell's centre."""
+        k = self.constants
+        half = k.visibility_box / 2.0
+        h, w = self.occupancy.shape
+        jj, ii = np.mgrid[0:h, 0:w]
+        total = np.zeros((h, w))
+        for r in range(k.rays):
+            angle = 2.0 * np.pi * r / k.rays
+            cap = half / max(abs(np.cos(angle)), abs(np.sin(angle)))
+            length = np.full((h, w), cap)
+            # Walk the offsets from the far end back, so the nearest blocking cell is written last.
+            for di, dj, enter in reversed(ray_cells(angle, cap)):
+                ci, cj = ii + di, jj + dj
+                off_map = (ci < 0) | (ci >= w) | (cj < 0) | (cj >= h)
+                blocked = off_map.copy()
+                on = ~off_map
+                blocked[on] = self.occupancy[cj[on], ci[on]]
+                length[blocked] = enter
+            total += length
+        vis = total / k.rays
+        vis.setflags(write=False)
+        return vis
+
+    @cached_property
+    def free_components(self) -> np.ndarray:
+        """(H, W) int: label of the 4-connected free region of each free cell (0 on obstacles).
+
+        4-connected because a continuous path can pass between two diagonal obstacle cells only
+        through their shared corner, with zero clearance; Moving AI's rule (no corner cutting) agrees.
+        """
+        labels, _ = ndimage.label(~self.occupancy)
+        return labels
+
+    @cached_property
+    def obstacle_components(self) -> tuple[np.ndarray, int]:
+        """(labels (H, W), count): 8-connected groups of obstacle cells, labelled 1..count."""
+        labels, count = ndimage.label(self.occupancy, structure=np.ones((3, 3), dtype=int))
+        return labels, int(count)
+
+    def connected(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
+        """Whether free points a and b lie in the same free region."""
+        la = self.free_components[self.cell_of_clamped(a)[::-1]]
+        lb = self.free_components[self.cell_of_clamped(b)[::-1]]
+        return bool(la != 0 and la == lb)
+
+    def cell_of_clamped(self, point: tuple[float, float]) -> tuple[int, int]:
+        i, j = self.cell_of(point)
+        return min(max(i, 0), self.width - 1), min(max(j, 0), self.height - 1)

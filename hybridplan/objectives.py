@@ -1,0 +1,203 @@
+"""The objective module: every stage scores paths here (CONTRACT section 2).
+
+A path is a polyline through points sampled along the curve (at most 0.05 cell apart for the
+contract's exact values). Each segment is walked exactly cell by cell, cut where it crosses a grid
+line, and every piece is attributed to the cell that holds it. From the pieces, per path:
+- length: sum of piece lengths;
+- potential: sum of P(cell) x piece length;
+- crossings / overshoot: distinct obstacle cells with a piece of positive length / length off the map;
+- hindrance: distinct obstacle cells in the neighbourhoods of the distinct cells visited;
+- visibility: mean of the per-cell visibility over the distinct cells visited.
+Cells off the map have no potential, hindrance or visibility; leaving the map is paid for in overshoot.
+A piece that only touches a cell (through a corner) does not visit it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from hybridplan.curves import SAMPLE_SPACING, Representation
+from hybridplan.grid import Grid
+
+SAFETY_MEASURES = ("potential", "hindrance", "visibility")
+SENSE = {"length": "min", "potential": "min", "hindrance": "min", "visibility": "max"}
+PENALTY_MODES = ("penalty", "constraint")
+_POSITIVE = 1e-12  # a piece shorter than this only touches a cell (a corner or an edge)
+_SAFETY_CODE = {"potential": 0, "hindrance": 1, "visibility": 2}
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Per-path values for a batch, each (B,)."""
+
+    length: np.ndarray
+    safety: np.ndarray  # the chosen measure in its natural sense (visibility: the positive mean)
+    crossings: np.ndarray  # int
+    overshoot: np.ndarray
+
+    @property
+    def feasible(self) -> np.ndarray:
+        return (self.crossings == 0) & (self.overshoot <= 0.0)
+
+    @property
+    def violation(self) -> np.ndarray:
+        return self.crossings + self.overshoot
+
+    def take(self, idx: np.ndarray) -> Metrics:
+        return Metrics(self.length[idx], self.safety[idx], self.crossings[idx], self.overshoot[idx])
+
+
+@njit(cache=True, nogil=True)
+def _score_paths(paths, occ, potential, visibility, safety_code, radius, length, safety, crossings, overshoot):
+    """Fused exact scoring of polylines `paths (B, M, 2)`; writes the four (B,) output arrays.
+
+    Each segment is walked cell by cell (the merged crossings of the segment with the vertical and
+    the horizontal grid lines), and each piece's cell is the one holding its midpoint. A stamp
+    `stamp_*[cell] == b` marks a cell already counted for path b, so a distinct cell costs O(1) and
+    the work follows the paths' length, not the map's area.
+    """
+    h, w = occ.shape
+    stamp_visit = np.full(h * w, -1, np.int64)
+    stamp_near = np.full(h * w, -1, np.int64)
+    n_points = paths.shape[1]
+    for b in range(paths.shape[0]):
+        total = 0.0
+        outside = 0.0
+        pot = 0.0
+        crossed = 0
+        near = 0
+        vis_sum = 0.0
+        vis_count = 0
+        for k in range(n_points - 1):
+            x0 = paths[b, k, 0]
+            y0 = paths[b, k, 1]
+            dx = paths[b, k + 1, 0] - x0
+            dy = paths[b, k + 1, 1] - y0
+            seg = np.sqrt(dx * dx + dy * dy)
+            if seg == 0.0:
+                continue
+            if dx > 0.0:
+                tx, dtx = (np.floor(x0) + 1.0 - x0) / dx, 1.0 / dx
+            elif dx < 0.0:
+                tx, dtx = (np.ceil(x0) - 1.0 - x0) / dx, -1.0 / dx
+            else:
+                tx, dtx = np.inf, np.inf
+            if dy > 0.0:
+                ty, dty = (np.floor(y0) + 1.0 - y0) / dy, 1.0 / dy
+            elif dy < 0.0:
+                ty, dty = (np.ceil(y0) - 1.0 - y0) / dy, -1.0 / dy
+            else:
+                ty, dty = np.inf, np.inf
+            t = 0.0
+            while t < 1.0:
+                tn = min(tx, ty, 1.0)
+                if tn > t:
+                    piece = (tn - t) * seg
+                    tm = 0.5 * (t + tn)
+                    i = int(np.floor(x0 + tm * dx))
+                    j = int(np.floor(y0 + tm * dy))
+                    total += piece
+                    if i < 0 or i >= w or j < 0 or j >= h:
+                        outside += piece
+                    else:
+                        if safety_code == 0:
+                            pot += potential[j, i] * piece
+                        c = j * w + i
+                        if piece > _POSITIVE and stamp_visit[c] != b:
+                            stamp_visit[c] = b
+                            if occ[j, i]:
+                                crossed += 1
+                            if safety_code == 2:
+                                vis_sum += visibility[j, i]
+                                vis_count += 1
+                            elif safety_code == 1:
+                                for nj in range(max(j - radius, 0), min(j + radius + 1, h)):
+                                    for ni in range(max(i - radius, 0), min(i + radius + 1, w)):
+                                        nc = nj * w + ni
+                                        if occ[nj, ni] and stamp_near[nc] != b:
+                                            stamp_near[nc] = b
+                                            near += 1
+                if tn == tx:
+                    tx += dtx
+                if tn == ty:
+                    ty += dty
+                t = tn
+        length[b] = total
+        overshoot[b] = outside
+        crossings[b] = crossed
+        if safety_code == 0:
+            safety[b] = pot
+        elif safety_code == 1:
+            safety[b] = near
+        else:
+            safety[b] = vis_sum / vis_count if vis_count > 0 else 0.0
+
+
+class ObjectiveModel:
+    """Scores paths on one grid for one safety measure; penalties or constraints for infeasibility."""
+
+    def __init__(self, grid: Grid, safety: str, penalty_mode: str = "penalty", penalty_weight: float = 100.0):
+        if safety not in SAFETY_MEASURES:
+            raise ValueError(f"unknown safety measure {safety!r}")
+        if penalty_mode not in PENALTY_MODES:
+            raise ValueError(f"unknown penalty mode {penalty_mode!r}")
+        self.grid = grid
+        self.safety = safety
+        self.penalty_mode = penalty_mode
+        self.penalty_weight = float(penalty_weight)
+        self._occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
+        unused = np.zeros((1, 1))  # stands in for a field the chosen measure never reads
+        self._potential = grid.potential if safety == "potential" else unused
+        self._visibility = grid.visibility if safety == "visibility" else unused
+
+    @property
+    def names(self) -> tuple[str, str]:
+        return ("length", self.safety)
+
+    @property
+    def senses(self) -> tuple[str, str]:
+        return ("min", SENSE[self.safety])
+
+    def measure_paths(self, paths: np.ndarray) -> Metrics:
+        """Exact metrics of the polylines `paths (B, M, 2)`; dense paths give the contract's values."""
+        paths = np.ascontiguousarray(paths, dtype=np.float64)
+        b = len(paths)
+        length, safety, overshoot = np.empty(b), np.empty(b), np.empty(b)
+        crossings = np.empty(b, dtype=np.int64)
+        _score_paths(paths, self._occ, self._potential, self._visibility, _SAFETY_CODE[self.safety],
+                     self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
+        return Metrics(length, safety, crossings, overshoot)
+
+    def measure_genes(self, rep: Representation, genes: np.ndarray, spacing: float = SAMPLE_SPACING) -> Metrics:
+        """Metrics of the curves that `genes (B, 2n)` decode to, sampled at most `spacing` apart.
+
+        At the contract's 0.05 these are the exact values. The search may sample more coarsely:
+        segments are still cut exactly at cell boundaries, only the chord's distance from the curve grows.
+        """
+        genes = np.atleast_2d(genes)
+        b = len(genes)
+        length, safety, overshoot = np.empty(b), np.empty(b), np.empty(b)
+        crossings = np.empty(b, dtype=np.int64)
+        for idx, paths in rep.dense_groups(genes, spacing):
+            m = self.measure_paths(paths)
+            length[idx], safety[idx], crossings[idx], overshoot[idx] = m.length, m.safety, m.crossings, m.overshoot
+        return Metrics(length, safety, crossings, overshoot)
+
+    def minimised(self, metrics: Metrics) -> np.ndarray:
+        """(B, 2) objectives as the optimiser minimises them, without penalties."""
+        sign = -1.0 if SENSE[self.safety] == "max" else 1.0
+        return np.column_stack([metrics.length, sign * metrics.safety])
+
+    def natural(self, metrics: Metrics) -> np.ndarray:
+        """(B, 2) objectives in their natural values (visibility positive)."""
+        return np.column_stack([metrics.length, metrics.safety])
+
+    def penalised(self, metrics: Metrics) -> np.ndarray:
+        """(B, 2) what NSGA-II minimises in penalty mode: each objective plus weight x violation."""
+        f = self.minimised(metrics)
+        if self.penalty_mode == "penalty":
+            f = f + self.penalty_weight * metrics.violation[:, None]
+        return f

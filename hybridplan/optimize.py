@@ -1,0 +1,136 @@
+"""NSGA-II over spline genes: a vectorised pymoo Problem, the operators, and a per-generation record."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.callback import Callback
+from pymoo.core.mutation import Mutation
+from pymoo.core.problem import Problem
+from pymoo.operators.crossover.sbx import SBX
+from pymoo.operators.crossover.ux import UX
+from pymoo.operators.mutation.pm import PM
+
+from hybridplan.curves import Representation
+from hybridplan.metrics import hypervolume_2d, non_dominated, to_minimised
+from hybridplan.objectives import ObjectiveModel
+from hybridplan.progress import Progress
+from hybridplan.scenario import Operators
+
+# The search scores curves sampled this far apart (cut exactly at cell boundaries); the final front is
+# re-scored at the contract's 0.05. benchmarks/README.md gives the measured difference between the two.
+SEARCH_SPACING = 0.25
+
+
+class PathProblem(Problem):
+    """The whole population is scored in one call to the shared objective module."""
+
+    def __init__(self, rep: Representation, model: ObjectiveModel, spacing: float = SEARCH_SPACING):
+        self.rep = rep
+        self.model = model
+        self.spacing = spacing
+        n_ieq = 1 if model.penalty_mode == "constraint" else 0
+        super().__init__(n_var=rep.n_var, n_obj=2, n_ieq_constr=n_ieq, xl=rep.lower, xu=rep.upper)
+
+    def _evaluate(self, x, out, *args, **kwargs):
+        m = self.model.measure_genes(self.rep, x, self.spacing)
+        out["F"] = self.model.penalised(m)
+        if self.n_ieq_constr:
+            out["G"] = m.violation[:, None]
+        out["NATURAL"] = self.model.natural(m)
+        out["VIOLATION"] = m.violation
+
+
+class UniformMutation(Mutation):
+    """The paper's mutation: each gene, with probability `rate`, is redrawn uniformly within its bounds."""
+
+    def __init__(self, rate: float):
+        super().__init__()
+        self.rate = rate
+
+    def _do(self, problem, x, random_state=None, **kwargs):
+        x = np.array(x, dtype=np.float64, copy=True)
+        redraw = random_state.random(x.shape) < self.rate
+        fresh = problem.xl + random_state.random(x.shape) * (problem.xu - problem.xl)
+        x[redraw] = fresh[redraw]
+        return x
+
+
+def make_operators(ops: Operators, n_var: int) -> dict:
+    rate = ops.mutation_rate
+    crossover = SBX(prob=0.9, eta=15) if ops.crossover == "sbx" else UX(prob=0.9)
+    if ops.mutation == "pm":
+        mutation = PM(eta=20) if rate is None else PM(eta=20, prob_var=rate)
+    else:
+        mutation = UniformMutation(rate if rate is not None else 0.05)
+    return {"crossover": crossover, "mutation": mutation}
+
+
+@dataclass(frozen=True)
+class GenerationRecord:
+    generation: int
+    evaluations: int
+    feasible: int  # feasible individuals in the population
+    hypervolume: float  # of the population's feasible non-dominated set, at the scenario's reference point
+
+
+def feasible_hypervolume(natural: np.ndarray, violation: np.ndarray, senses: tuple[str, str],
+                         reference: tuple[float, float]) -> float:
+    ok = violation <= 0.0
+    if not ok.any():
+        return 0.0
+    f = to_minimised(natural[ok], senses)
+    ref = to_minimised(np.asarray(reference), senses)[0]
+    return hypervolume_2d(f, ref)
+
+
+class _Recorder(Callback):
+    def __init__(self, senses, reference, progress: Progress):
+        super().__init__()
+        self.senses = senses
+        self.reference = reference
+        self.progress = progress
+        self.records: list[GenerationRecord] = []
+
+    def notify(self, algorithm):
+        pop = algorithm.pop
+        violation = pop.get("VIOLATION").reshape(-1)
+        hv = feasible_hypervolume(pop.get("NATURAL"), violation, self.senses, self.reference)
+        rec = GenerationRecord(algorithm.n_gen, algorithm.evaluator.n_eval, int((violation <= 0).sum()), hv)
+        self.records.append(rec)
+        self.progress.update(rec.generation, f"feasible {rec.feasible} hv {rec.hypervolume:.4g}")
+
+
+@dataclass(frozen=True)
+class OptimizationResult:
+    genes: np.ndarray  # (pop_size, 2n) final population
+    history: tuple[GenerationRecord, ...]
+    evaluations: int
+    seconds: float
+
+
+def run_nsga2(rep: Representation, model: ObjectiveModel, operators: Operators, pop_size: int,
+              generations: int, seed: int, reference: tuple[float, float],
+              initial: np.ndarray | None = None, quiet: bool = True) -> OptimizationResult:
+    """Run NSGA-II for `generations`; `initial (pop_size, 2n)` replaces random sampling when given."""
+    t0 = time.perf_counter()
+    problem = PathProblem(rep, model)
+    kwargs = make_operators(operators, rep.n_var)
+    if initial is not None:
+        kwargs["sampling"] = np.asarray(initial, dtype=np.float64)
+    algorithm = NSGA2(pop_size=pop_size, eliminate_duplicates=operators.eliminate_duplicates, **kwargs)
+    progress = Progress("nsga2", generations, quiet=quiet)
+    recorder = _Recorder(model.senses, reference, progress)
+    algorithm.setup(problem, termination=("n_gen", generations), seed=seed, callback=recorder, verbose=False)
+    while algorithm.has_next():
+        algorithm.next()
+    genes = algorithm.pop.get("X")
+    return OptimizationResult(genes, tuple(recorder.records), int(algorithm.evaluator.n_eval),
+                              time.perf_counter() - t0)
+
+
+__all__ = ["PathProblem", "UniformMutation", "run_nsga2", "OptimizationResult", "GenerationRecord",
+           "feasible_hypervolume", "non_dominated"]

@@ -1,0 +1,132 @@
+"""Figures of a front. Each figure is two halves: `*_data` extracts plain arrays from a Front (unit
+tested), `draw_*` draws them on an Axes it is given and returns it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hybridplan.atomic import atomic_path
+from hybridplan.front import Front
+from hybridplan.grid import FieldConstants, Grid
+from hybridplan.maps import rows_to_occupancy
+
+# Okabe-Ito: distinguishable with the common colour-vision deficiencies.
+PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000"]
+SOURCE_MARKERS = {"random": "s", "nsga2": "o", "refined": "*", "seed": "^"}
+
+
+def grid_of(front: Front) -> Grid:
+    """The grid a front was computed on, rebuilt from the rows and constants in front.json."""
+    scen = front.scenario
+    constants = FieldConstants(**scen.get("constants", {}))
+    return Grid(rows_to_occupancy(scen["rows"], "front.json scenario.rows"), constants)
+
+
+@dataclass(frozen=True)
+class MapData:
+    occupancy: np.ndarray  # (H, W) bool
+    field: np.ndarray  # (H, W) float, the safety measure's per-cell field, NaN on obstacles
+    field_label: str
+    start: tuple[float, float]
+    goal: tuple[float, float]
+
+
+def map_data(front: Front) -> MapData:
+    grid = grid_of(front)
+    safety = front.scenario["safety"]
+    if safety == "potential":
+        values, label = grid.potential.copy(), "potential P per cell"
+    elif safety == "visibility":
+        values, label = grid.visibility.copy(), "local visibility (mean ray length)"
+    else:
+        values, label = grid.obstacle_neighbours.astype(np.float64), "obstacle neighbours per cell"
+    values[grid.occupancy] = np.nan
+    return MapData(grid.occupancy, values, label, tuple(front.scenario["start"]), tuple(front.scenario["goal"]))
+
+
+def draw_map(ax, data: MapData, colorbar: bool = True):
+    """Safety field as a heat map, obstacles black, start and goal marked; cell units, y up."""
+    h, w = data.occupancy.shape
+    im = ax.imshow(data.field, origin="lower", extent=(0, w, 0, h), cmap="viridis", interpolation="nearest")
+    obstacles = np.where(data.occupancy, 1.0, np.nan)
+    ax.imshow(obstacles, origin="lower", extent=(0, w, 0, h), cmap="gray_r", vmin=0, vmax=1,
+              interpolation="nearest")
+    ax.plot(*data.start, marker="o", color="white", markeredgecolor="black", markersize=8, linestyle="none")
+    ax.plot(*data.goal, marker="*", color="white", markeredgecolor="black", markersize=12, linestyle="none")
+    ax.set_xlim(0, w)
+    ax.set_ylim(0, h)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (cells)")
+    ax.set_ylabel("y (cells)")
+    if colorbar:
+        ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label=data.field_label)
+    return ax
+
+
+@dataclass(frozen=True)
+class FrontData:
+    values: np.ndarray  # (K, 2) natural objectives, sorted by length
+    order: np.ndarray  # (K,) 0 = shortest ... 1 = safest: the place on the front, for colours
+    paths: tuple[np.ndarray, ...]
+    sources: tuple[str, ...]
+    names: tuple[str, str]
+    senses: tuple[str, str]
+
+
+def front_data(front: Front) -> FrontData:
+    values = front.values
+    idx = np.argsort(values[:, 0], kind="stable")
+    k = len(idx)
+    order = np.linspace(0.0, 1.0, k) if k > 1 else np.zeros(k)
+    return FrontData(values[idx], order, tuple(front.solutions[i].path for i in idx),
+                     tuple(front.solutions[i].source for i in idx), front.names,
+                     tuple(front.objectives[n] for n in front.names))  # type: ignore[arg-type]
+
+
+def draw_paths(ax, data: FrontData, cmap: str = "plasma"):
+    import matplotlib
+
+    colours = matplotlib.colormaps[cmap](0.1 + 0.8 * data.order)
+    for path, colour in zip(data.paths, colours):
+        ax.plot(path[:, 0], path[:, 1], color=colour, linewidth=1.2, alpha=0.9)
+    return ax
+
+
+def draw_front(ax, data: FrontData, cmap: str = "plasma"):
+    import matplotlib
+
+    colours = matplotlib.colormaps[cmap](0.1 + 0.8 * data.order)
+    ax.plot(data.values[:, 0], data.values[:, 1], color="0.7", linewidth=0.8, zorder=1)
+    for source in sorted(set(s.split(":")[0] for s in data.sources)):
+        mask = np.array([s.split(":")[0] == source for s in data.sources])
+        ax.scatter(data.values[mask, 0], data.values[mask, 1], c=colours[mask], s=28, zorder=2,
+                   marker=SOURCE_MARKERS.get(source, "o"), edgecolors="black", linewidths=0.4, label=source)
+    ax.set_xlabel(f"{data.names[0]} ({data.senses[0]}imise)")
+    ax.set_ylabel(f"{data.names[1]} ({data.senses[1]}imise)")
+    ax.grid(True, linewidth=0.3)
+    ax.legend(fontsize=8, title="source", title_fontsize=8)
+    return ax
+
+
+def write_front_png(front: Front, path: str | Path) -> None:
+    """front.png: the map with its safety field and the front's paths, beside the front in objective space."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax_map, ax_front) = plt.subplots(1, 2, figsize=(12, 5.2))
+    data = front_data(front)
+    draw_map(ax_map, map_data(front))
+    draw_paths(ax_map, data)
+    ax_map.set_title(f"{front.scenario['name']}: {len(data.paths)} front paths (shortest purple, safest yellow)",
+                     fontsize=10)
+    draw_front(ax_front, data)
+    ax_front.set_title("front in objective space", fontsize=10)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

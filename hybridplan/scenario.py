@@ -1,0 +1,291 @@
+"""Scenario: a frozen description of one planning task, loaded from a built-in name or a TOML file.
+
+Validation lives here: every unknown key, wrong type, out-of-range value, bad start or goal and
+unreachable goal is an InputError naming the file, the key and what is allowed (CONTRACT section 3).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridplan.curves import KINDS, Representation
+from hybridplan.errors import InputError
+from hybridplan.grid import FieldConstants, Grid
+from hybridplan.maps import load_map, rows_to_occupancy
+from hybridplan.objectives import PENALTY_MODES, SAFETY_MEASURES, SENSE, ObjectiveModel
+
+CROSSOVERS = ("sbx", "uniform")
+MUTATIONS = ("pm", "uniform")
+_REQUIRED = object()
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in scenarios (files `scenarios/<name>.toml`)."""
+    folder = resources.files("hybridplan._scenarios")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+@dataclass(frozen=True)
+class Operators:
+    crossover: str = "sbx"
+    mutation: str = "pm"
+    mutation_rate: float | None = None  # per gene; None = 1 / number of genes
+    eliminate_duplicates: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    name: str
+    description: str
+    source: str  # the file it came from, for messages
+    grid: Grid
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    safety: str
+    kind: str
+    control_points: int
+    monotone: bool
+    pop_size: int
+    generations: int
+    operators: Operators = field(default_factory=Operators)
+    penalty_mode: str = "penalty"
+    penalty_weight: float = 100.0
+    reference_point: tuple[float, float] | None = None  # natural units; None = derived (see below)
+    unknown_is_free: bool = False
+
+    @property
+    def width(self) -> int:
+        return self.grid.width
+
+    @property
+    def height(self) -> int:
+        return self.grid.height
+
+    def representation(self, monotone: bool | None = None) -> Representation:
+        return Representation(self.kind, self.control_points, self.start, self.goal,
+                              float(self.width), float(self.height),
+                              self.monotone if monotone is None else monotone)
+
+    def objective_model(self) -> ObjectiveModel:
+        return ObjectiveModel(self.grid, self.safety, self.penalty_mode, self.penalty_weight)
+
+    def hv_reference(self) -> tuple[float, float]:
+        """The fixed hypervolume reference point in natural units (length, safety).
+
+        Built-in scenarios state theirs. Otherwise: length 2 x the straight-line distance plus the map's
+        half perimeter; potential 0.3 x that length; hindrance that length; visibility 0 (maximised).
+        """
+        if self.reference_point is not None:
+            return self.reference_point
+        straight = math.dist(self.start, self.goal)
+        length_ref = 2.0 * straight + 0.5 * (self.width + self.height)
+        safety_ref = {"potential": 0.3 * length_ref, "hindrance": length_ref, "visibility": 0.0}[self.safety]
+        return (length_ref, safety_ref)
+
+    def with_budget(self, pop_size: int | None = None, generations: int | None = None) -> Scenario:
+        from dataclasses import replace
+
+        return replace(self, pop_size=pop_size or self.pop_size, generations=generations or self.generations)
+
+
+class _Table:
+    """Reads one TOML table, checking each key; `finish()` rejects keys nobody asked for."""
+
+    def __init__(self, data: Any, where: str, table: str):
+        self.where = where
+        self.table = table
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise InputError(f"{where}: '{table}' must be a table ([{table}])")
+        self.data = data
+        self.seen: set[str] = set()
+
+    def _name(self, key: str) -> str:
+        return f"{self.table}.{key}" if self.table else key
+
+    def fail(self, key: str, value: Any, allowed: str) -> InputError:
+        return InputError(f"{self.where}: key '{self._name(key)}' = {value!r} is not allowed; allowed: {allowed}")
+
+    def get(self, key: str, default: Any, allowed: str, check: Callable[[Any], bool]) -> Any:
+        self.seen.add(key)
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise InputError(f"{self.where}: key '{self._name(key)}' is missing; expected {allowed}")
+            return default
+        value = self.data[key]
+        if not check(value):
+            raise self.fail(key, value, allowed)
+        return value
+
+    def finish(self) -> None:
+        extra = sorted(set(self.data) - self.seen)
+        if extra:
+            known = ", ".join(sorted(self.seen))
+            raise InputError(f"{self.where}: unknown key '{self._name(extra[0])}'; known keys here: {known}")
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _is_point(v: Any) -> bool:
+    return isinstance(v, list) and len(v) == 2 and all(_is_num(c) for c in v)
+
+
+def _int_at_least(lo: int) -> Callable[[Any], bool]:
+    return lambda v: _is_int(v) and v >= lo
+
+
+def _num_at_least(lo: float) -> Callable[[Any], bool]:
+    return lambda v: _is_num(v) and v >= lo
+
+
+def _one_of(options: tuple[str, ...]) -> Callable[[Any], bool]:
+    return lambda v: isinstance(v, str) and v in options
+
+
+def _is_str(v: Any) -> bool:
+    return isinstance(v, str)
+
+
+def _is_bool(v: Any) -> bool:
+    return isinstance(v, bool)
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A built-in scenario by name (`case_a` ... `case_e`) or a scenario TOML file by path."""
+    text = str(name_or_path)
+    if text in builtin_names():
+        folder = resources.files("hybridplan._scenarios")
+        with resources.as_file(folder / f"{text}.toml") as path:
+            return _load_file(Path(path))
+    path = Path(text)
+    if path.suffix.lower() != ".toml" and not path.exists():
+        raise InputError(f"{text}: no built-in scenario of that name (built-in: {', '.join(builtin_names())}) "
+                         "and no such file")
+    return _load_file(path)
+
+
+def _load_file(path: Path) -> Scenario:
+    where = str(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{where}: scenario file not found") from None
+    except OSError as e:
+        raise InputError(f"{where}: cannot read scenario file ({e.strerror})") from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(f"{where}: not a text file (not UTF-8)") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"{where}: not valid TOML ({e})") from None
+    if not data:
+        raise InputError(f"{where}: the scenario is empty; it needs at least [map] and [task]")
+    return scenario_from_dict(data, where, path.parent)
+
+
+def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
+    """Validate a parsed scenario; `base` is the folder map files are relative to."""
+    top = _Table(data, where, "")
+    name = top.get("name", Path(where).stem, "a string", _is_str)
+    description = top.get("description", "", "a string", _is_str)
+    tables = {key: _Table(top.get(key, {}, f"a table [{key}]", lambda v: isinstance(v, dict)), where, key)
+              for key in ("map", "task", "objectives", "representation", "nsga2")}
+    top.finish()
+
+    m = tables["map"]
+    unknown = m.get("unknown", "obstacle", "'obstacle' or 'free'", _one_of(("obstacle", "free")))
+    file = m.get("file", None, "a path to a .map, .yaml, .pgm, .png or .txt file", _is_str)
+    rows = m.get("rows", None, "a list of strings, top row first ('@' or '#' obstacle, '.' free)",
+                 lambda v: isinstance(v, list) and all(isinstance(r, str) for r in v))
+    m.finish()
+    if (file is None) == (rows is None):
+        raise InputError(f"{where}: [map] needs exactly one of 'file' or 'rows'")
+    if file is not None:
+        occupancy = load_map(base / file, unknown_is_free=(unknown == "free")).occupancy
+    else:
+        occupancy = rows_to_occupancy(rows, f"{where}: key 'map.rows'")
+
+    o = tables["objectives"]
+    safety = o.get("safety", "potential", " | ".join(SAFETY_MEASURES), _one_of(SAFETY_MEASURES))
+    constants = FieldConstants(
+        obstacle_potential=float(o.get("obstacle_potential", 1.0, "a number >= 0", _num_at_least(0.0))),
+        neighbour_potential=float(o.get("neighbour_potential", 0.15, "a number >= 0", _num_at_least(0.0))),
+        rays=o.get("rays", 16, "a whole number >= 1", _int_at_least(1)),
+        visibility_box=o.get("visibility_box", 5, "a whole number >= 1", _int_at_least(1)),
+        neighbourhood=o.get("neighbourhood", 1, "a whole number >= 0", _int_at_least(0)),
+    )
+    penalty_mode = o.get("penalty_mode", "penalty", " | ".join(PENALTY_MODES), _one_of(PENALTY_MODES))
+    penalty_weight = float(o.get("penalty_weight", 100.0, "a number >= 0", _num_at_least(0.0)))
+    reference = o.get("reference_point", None, "[length, safety], two numbers", _is_point)
+    o.finish()
+
+    r = tables["representation"]
+    kind = r.get("kind", "bspline", " | ".join(KINDS), _one_of(KINDS))
+    control_points = r.get("control_points", 8, "a whole number >= 1", _int_at_least(1))
+    monotone = r.get("monotone", True, "true or false", _is_bool)
+    r.finish()
+
+    n = tables["nsga2"]
+    pop_size = n.get("pop_size", 100, "a whole number >= 4", _int_at_least(4))
+    generations = n.get("generations", 500, "a whole number >= 1", _int_at_least(1))
+    operators = Operators(
+        crossover=n.get("crossover", "sbx", " | ".join(CROSSOVERS), _one_of(CROSSOVERS)),
+        mutation=n.get("mutation", "pm", " | ".join(MUTATIONS), _one_of(MUTATIONS)),
+        mutation_rate=n.get("mutation_rate", None, "a number in (0, 1]",
+                            lambda v: _is_num(v) and 0.0 < v <= 1.0),
+        eliminate_duplicates=n.get("eliminate_duplicates", True, "true or false", _is_bool),
+    )
+    n.finish()
+
+    t = tables["task"]
+    start = t.get("start", _REQUIRED, "[x, y], a world point in cell units", _is_point)
+    goal = t.get("goal", _REQUIRED, "[x, y], a world point in cell units", _is_point)
+    t.finish()
+
+    grid = Grid(occupancy, constants)
+    start_pt = (float(start[0]), float(start[1]))
+    goal_pt = (float(goal[0]), float(goal[1]))
+    check_task(grid, start_pt, goal_pt, where)
+    return Scenario(
+        name=name, description=description, source=where, grid=grid, start=start_pt, goal=goal_pt,
+        safety=safety, kind=kind, control_points=control_points, monotone=monotone,
+        pop_size=pop_size, generations=generations, operators=operators,
+        penalty_mode=penalty_mode, penalty_weight=penalty_weight,
+        reference_point=None if reference is None else (float(reference[0]), float(reference[1])),
+        unknown_is_free=(unknown == "free"),
+    )
+
+
+def check_task(grid: Grid, start: tuple[float, float], goal: tuple[float, float], where: str) -> None:
+    """Start and goal inside the map, in free cells, distinct, and connected through free cells."""
+    for key, point in (("task.start", start), ("task.goal", goal)):
+        if not grid.inside(point):
+            raise InputError(f"{where}: key '{key}' = {list(point)} is outside the map "
+                             f"[0, {grid.width}] x [0, {grid.height}]")
+        if not grid.is_free_point(point):
+            raise InputError(f"{where}: key '{key}' = {list(point)} lies in an obstacle cell "
+                             f"{grid.cell_of_clamped(point)}")
+    if np.allclose(start, goal):
+        raise InputError(f"{where}: key 'task.goal' = {list(goal)} equals the start; there is nothing to plan")
+    if not grid.connected(start, goal):
+        raise InputError(f"{where}: key 'task.goal' = {list(goal)} cannot be reached from the start "
+                         "through free cells")
+
+
+def natural_senses(safety: str) -> dict[str, str]:
+    return {"length": "min", safety: SENSE[safety]}

@@ -1,0 +1,1 @@
+"""Named pipeline configurations (package data: `hybridplan._pipelines`)."""

@@ -1,0 +1,1 @@
+"""Built-in scenarios (package data: `hybridplan._scenarios`)."""
