@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.interpolate import BSpline, CubicSpline
+from scipy.optimize import lsq_linear
 
 KINDS = ("bspline", "ppspline")
 SAMPLE_SPACING = 0.05  # CONTRACT section 2: paths are sampled at most this far apart
@@ -142,23 +143,48 @@ class Representation:
             return fine  # the even-parameter sample always meets the spacing
         return path
 
-    def fit(self, polyline: np.ndarray, samples: int = 400) -> np.ndarray:
+    def fit(self, polyline: np.ndarray, samples: int = 300, rounds: int = 8) -> np.ndarray:
         """Least-squares genes (2n,) whose curve follows `polyline (K, 2)` from start to goal.
 
-        The polyline is resampled evenly by arc length and matched at the same fractions of the
-        curve's parameter; start and goal stay fixed. With monotone decoding the result is returned
-        in x order, which is what decoding would do with it anyway.
+        The polyline is resampled evenly by arc length; start and goal stay fixed. The curve's
+        parameter is not its arc length, so each round moves every sample's parameter to where the
+        fitted curve passes closest (searching near its current parameter, so as not to jump to
+        another stretch of the curve) and fits again; the round with the smallest geometric error wins.
+        With monotone decoding the result is returned in x order, as decoding would use it.
         """
         pts = resample_polyline(np.asarray(polyline, dtype=np.float64), samples)
         u = np.linspace(0.0, 1.0, samples)
-        a = self.basis_at(u)
+        probe_u = np.linspace(0.0, 1.0, 1024)
+        probe_basis = self.basis_at(probe_u)
+        best, best_error = None, np.inf
+        for _ in range(rounds):
+            free = self._least_squares(self.basis_at(u), pts)
+            probe = probe_basis @ np.vstack([self.start, free, self.goal])
+            dist2 = ((pts[:, None, :] - probe[None, :, :]) ** 2).sum(axis=2)
+            error = np.sqrt(dist2.min(axis=1)).max()
+            if error < best_error:
+                best, best_error = free, error
+            dist2[np.abs(probe_u[None, :] - u[:, None]) > 0.1] = np.inf
+            u = np.maximum.accumulate(probe_u[np.argmin(dist2, axis=1)])
+            u[0], u[-1] = 0.0, 1.0
+        return best.reshape(-1)
+
+    def _least_squares(self, a: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        """Free points (n, 2) minimising |a @ [start; free; goal] - pts| within the map's bounds.
+
+        With monotone decoding, x is solved as a first value plus non-negative increments, so the
+        points come out in x order and decoding (which sorts by x) keeps exactly the fitted curve.
+        """
         rhs = pts - np.outer(a[:, 0], self.start) - np.outer(a[:, -1], self.goal)
-        free, *_ = np.linalg.lstsq(a[:, 1:-1], rhs, rcond=None)
-        free[:, 0] = np.clip(free[:, 0], 0.0, self.width)
-        free[:, 1] = np.clip(free[:, 1], 0.0, self.height)
-        if self.monotone:
-            free = free[np.argsort(free[:, 0], kind="stable")]
-        return free.reshape(-1)
+        inner = a[:, 1:-1]
+        y = lsq_linear(inner, rhs[:, 1], bounds=(0.0, self.height)).x
+        if not self.monotone:
+            x = lsq_linear(inner, rhs[:, 0], bounds=(0.0, self.width)).x
+            return np.column_stack([x, y])
+        cumulative = np.tril(np.ones((self.n_free, self.n_free)))
+        steps = lsq_linear(inner @ cumulative, rhs[:, 0], bounds=(0.0, self.width)).x
+        x = np.minimum(cumulative @ steps, self.width)
+        return np.column_stack([x, y])
 
 
 def resample_polyline(polyline: np.ndarray, count: int) -> np.ndarray:

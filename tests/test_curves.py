@@ -1,0 +1,68 @@
+"""Spline decoding and fitting."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hybridplan.curves import Representation, resample_polyline
+
+
+@pytest.mark.parametrize("kind", ["bspline", "ppspline"])
+@pytest.mark.parametrize("n", [1, 2, 5, 8])
+def test_paths_start_and_end_at_the_fixed_points_and_are_dense(kind, n):
+    rep = Representation(kind, n, (0.5, 0.5), (30.5, 20.5), 32, 32, monotone=False)
+    genes = np.random.default_rng(n).random((7, rep.n_var)) * 32
+    seen = []
+    for idx, paths in rep.dense_groups(genes):
+        seen.extend(idx.tolist())
+        assert np.allclose(paths[:, 0], (0.5, 0.5)) and np.allclose(paths[:, -1], (30.5, 20.5))
+        assert np.sqrt((np.diff(paths, axis=1) ** 2).sum(axis=2)).max() <= 0.05
+    assert sorted(seen) == list(range(7))
+    single = rep.dense_path(genes[0])
+    assert np.sqrt((np.diff(single, axis=0) ** 2).sum(axis=1)).max() <= 0.05
+    assert np.allclose(single[0], (0.5, 0.5)) and np.allclose(single[-1], (30.5, 20.5))
+
+
+def test_bspline_basis_is_a_partition_of_unity_and_ppspline_interpolates():
+    b = Representation("bspline", 6, (0, 0), (1, 1), 1, 1).basis(257)
+    assert np.allclose(b.sum(axis=1), 1.0) and (b >= -1e-12).all()
+    pp = Representation("ppspline", 3, (0.0, 0.0), (4.0, 0.0), 5, 5, monotone=False)
+    genes = np.array([[1.0, 2.0, 2.0, -1.0, 3.0, 1.0]])
+    ctrl = pp.control_points(genes)[0]
+    at_knots = pp.basis_at(np.arange(5) / 4.0) @ ctrl
+    assert np.allclose(at_knots, ctrl)  # a PP-spline passes through its waypoints
+
+
+def test_monotone_decoding_sorts_free_points_by_x():
+    rep = Representation("bspline", 3, (0, 0), (10, 10), 10, 10, monotone=True)
+    ctrl = rep.control_points(np.array([[7.0, 1.0, 2.0, 8.0, 5.0, 5.0]]))[0]
+    assert ctrl[1:-1, 0].tolist() == [2.0, 5.0, 7.0]
+    assert ctrl[1:-1, 1].tolist() == [8.0, 5.0, 1.0]
+    free = Representation("bspline", 3, (0, 0), (10, 10), 10, 10, monotone=False)
+    assert free.control_points(np.array([[7.0, 1.0, 2.0, 8.0, 5.0, 5.0]]))[0][1, 0] == 7.0
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 1000), kind=st.sampled_from(["bspline", "ppspline"]))
+def test_fit_recovers_a_curve_of_the_same_representation(seed, kind):
+    rep = Representation(kind, 5, (0.5, 0.5), (60.5, 40.5), 64, 64, monotone=True)
+    # Control points near the start-goal line with noise: curves like the ones planners hand over.
+    along = np.linspace(0.5, 60.5, 7)[1:-1]
+    noise = np.random.default_rng(seed).normal(0.0, 6.0, (5, 2))
+    genes = np.clip(np.column_stack([along, along * 40 / 60]) + noise, 0, 64).reshape(-1)
+    path = rep.dense_path(genes)
+    fitted = rep.fit(path)
+    again = rep.dense_path(fitted)
+    # Every point of the refitted curve lies near the original curve.
+    d = np.sqrt(((again[:, None, :] - path[None, ::4, :]) ** 2).sum(axis=2)).min(axis=1)
+    length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
+    assert d.max() < 0.04 * length
+    assert d.mean() < 0.01 * length
+
+
+def test_resample_polyline_is_even_in_arc_length():
+    pts = resample_polyline(np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]]), 5)
+    assert np.allclose(pts, [[0, 0], [1, 0], [2, 0], [3, 0], [3, 1]])

@@ -1,0 +1,85 @@
+"""Grid fields against values worked out by hand (CONTRACT section 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hybridplan.grid import FieldConstants, Grid, ray_cells
+from hybridplan.maps import rows_to_occupancy
+
+
+def grid_of(*rows: str, **constants) -> Grid:
+    return Grid(rows_to_occupancy(list(rows), "test"), FieldConstants(**constants))
+
+
+def test_potential_is_one_on_obstacles_and_point_15_per_obstacle_neighbour():
+    g = grid_of("....", ".@..", "....")  # obstacle at cell (1, 1)
+    p = g.potential
+    assert p[1, 1] == 1.0
+    for i, j in [(0, 0), (1, 0), (2, 0), (0, 1), (2, 1), (0, 2), (1, 2), (2, 2)]:
+        assert p[j, i] == pytest.approx(0.15)
+    assert p[0, 3] == p[1, 3] == p[2, 3] == 0.0
+    two = grid_of("@@", "..")
+    assert two.potential[0, 0] == pytest.approx(0.30)  # two obstacle neighbours
+    custom = grid_of("@@", "..", neighbour_potential=0.2, obstacle_potential=3.0).potential
+    assert np.allclose(custom, [[0.4, 0.4], [3.0, 3.0]])
+
+
+def _empty_map_visibility(i: int, j: int, w: int, h: int, rays: int = 16, box: int = 5) -> float:
+    """On an empty map a ray ends at the cap or at the map's edge: plain geometry, no grid walking."""
+    cx, cy = i + 0.5, j + 0.5
+    total = 0.0
+    for k in range(rays):
+        a = 2 * np.pi * k / rays
+        c, s = np.cos(a), np.sin(a)
+        cap = (box / 2) / max(abs(c), abs(s))
+        to_edge = min((w - cx) / c if c > 1e-12 else (-cx / c if c < -1e-12 else np.inf),
+                      (h - cy) / s if s > 1e-12 else (-cy / s if s < -1e-12 else np.inf))
+        total += min(cap, to_edge)
+    return total / rays
+
+
+def test_visibility_on_an_empty_map_matches_geometry():
+    g = grid_of(*["......."] * 7)
+    # The centre cell sees the whole 5 x 5 box: the mean cap, 2.8619...
+    assert g.visibility[3, 3] == pytest.approx(
+        np.mean([2.5 / max(abs(np.cos(a)), abs(np.sin(a))) for a in 2 * np.pi * np.arange(16) / 16]))
+    assert g.visibility[3, 3] == pytest.approx(2.861874, abs=1e-6)  # (2.5 + 2.70598 + 3.53553 + 2.70598) / 4
+    for i, j in [(0, 0), (1, 0), (6, 6), (0, 3), (2, 5)]:
+        assert g.visibility[j, i] == pytest.approx(_empty_map_visibility(i, j, 7, 7))
+    assert g.visibility[0, 0] == pytest.approx(1.36543, abs=1e-5)
+
+
+def test_a_ray_stops_where_it_enters_an_obstacle_even_through_a_corner():
+    g = grid_of("...", ".@.", "...", rays=8, visibility_box=5)
+    # From cell (0, 1), the east ray enters (1, 1) after 0.5.
+    # From cell (0, 0), the 45-degree ray passes exactly through the corner (1, 1) and enters (1, 1) at sqrt(0.5).
+    lengths_00 = []
+    for k in range(8):
+        a = 2 * np.pi * k / 8
+        cap = 2.5 / max(abs(np.cos(a)), abs(np.sin(a)))
+        cells = ray_cells(a, cap)
+        stop = cap
+        for di, dj, enter in cells:
+            ci, cj = di, dj
+            if not (0 <= ci < 3 and 0 <= cj < 3) or g.occupancy[cj, ci]:
+                stop = enter
+                break
+        lengths_00.append(stop)
+    assert lengths_00[1] == pytest.approx(np.sqrt(0.5))
+    assert lengths_00[0] == pytest.approx(2.5)  # east along the bottom row: free, then the map edge at 2.5
+    assert g.visibility[0, 0] == pytest.approx(np.mean(lengths_00))
+
+
+def test_ray_cells_skip_corner_touches():
+    # A 45-degree ray from a centre goes cell (1, 1), (2, 2), ... never (1, 0) or (0, 1).
+    cells = ray_cells(np.pi / 4, 2.5 * np.sqrt(2))
+    assert [(di, dj) for di, dj, _ in cells] == [(1, 1), (2, 2)]
+    assert cells[0][2] == pytest.approx(np.sqrt(0.5))
+
+
+def test_connectivity_is_through_edges_not_corners():
+    g = grid_of(".@", "@.")
+    assert not g.connected((0.5, 1.5), (1.5, 0.5))
+    assert grid_of("..", "@.").connected((0.5, 1.5), (1.5, 0.5))

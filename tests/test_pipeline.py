@@ -1,0 +1,107 @@
+"""The pipeline end to end on small budgets: the front is checked independently of the code that made it."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from helpers import independent_crossings
+
+from hybridplan.cli import main
+from hybridplan.metrics import hypervolume_2d, to_minimised
+from hybridplan.pipeline import PipelineOptions, run_pipeline
+from hybridplan.scenario import load_scenario
+
+
+@pytest.fixture(scope="module")
+def case_a_front(tmp_path_factory):
+    out = tmp_path_factory.mktemp("case_a")
+    code = main(["pipeline", "case_a", "--generations", "60", "--seed", "3", "--out", str(out), "--quiet"])
+    assert code == 0
+    return out, json.loads((out / "front.json").read_text())
+
+
+def test_front_json_has_the_contract_fields(case_a_front):
+    out, data = case_a_front
+    assert set(data) >= {"hybridplan_version", "scenario", "objectives", "solutions", "run"}
+    assert data["objectives"] == {"length": "min", "potential": "min"}
+    scen = data["scenario"]
+    assert (scen["name"], scen["width"], scen["height"], scen["safety"]) == ("case_a", 16, 16, "potential")
+    assert len(scen["rows"]) == 16 and sum(r.count("@") for r in scen["rows"]) == 88
+    run = data["run"]
+    assert run["seed"] == 3 and run["seed_with"] == "random" and run["refine"] is False
+    assert run["pop_size"] == 60 and run["generations"] == 60 and run["evaluations"] >= 60 * 60 * 0.9
+    assert set(run["seconds"]) >= {"seeding", "nsga2"}
+    assert (out / "front.csv").read_text().count("\n") == len(data["solutions"]) + 1
+    assert (out / "front.png").stat().st_size > 10_000
+
+
+def test_front_solutions_are_feasible_dense_and_non_dominated(case_a_front):
+    _, data = case_a_front
+    occ = np.flipud(np.array([[c == "@" for c in row] for row in data["scenario"]["rows"]]))
+    sols = data["solutions"]
+    assert sols and all(s["feasible"] for s in sols)
+    values = np.array([[s["objectives"]["length"], s["objectives"]["potential"]] for s in sols])
+    for s in sols:
+        path = np.array(s["path"])
+        assert np.allclose(path[0], [0.5, 0.5]) and np.allclose(path[-1], [15.5, 15.5])
+        assert np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).max() <= 0.05 + 1e-6
+        assert independent_crossings(path, occ) == 0
+        assert path.min() >= 0.0 and path.max() <= 16.0
+        length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
+        assert s["objectives"]["length"] == pytest.approx(length, rel=1e-4)
+        assert s["source"] in ("nsga2", "random")
+        assert np.allclose(s["control_points"][0], [0.5, 0.5])
+    for k, v in enumerate(values):
+        others = np.delete(values, k, axis=0)
+        assert not np.any(np.all(others <= v, axis=1) & np.any(others < v, axis=1))
+
+
+def test_history_records_feasible_count_and_a_non_decreasing_hypervolume(case_a_front):
+    _, data = case_a_front
+    hist = data["history"]
+    assert [h["generation"] for h in hist] == list(range(1, 61))
+    hv = np.array([h["hypervolume"] for h in hist])
+    assert hv[-1] > 0 and all(0 <= h["feasible"] <= 60 for h in hist)
+    # NSGA-II is elitist: the population's feasible front never loses hypervolume.
+    assert np.all(np.diff(hv) >= -1e-9 * hv.max())
+    ref = data["reference_point"]
+    values = np.array([[s["objectives"]["length"], s["objectives"]["potential"]] for s in data["solutions"]])
+    final = hypervolume_2d(to_minimised(values, ("min", "min")), (ref["length"], ref["potential"]))
+    assert final == pytest.approx(hv[-1], rel=0.02)  # rescored at 0.05 vs the search's sampling
+
+
+def test_same_seed_gives_the_same_front():
+    scen = load_scenario("case_c")
+    opts = PipelineOptions(seed=5, pop_size=20, generations=8)
+    a, b = run_pipeline(scen, opts), run_pipeline(scen, opts)
+    assert np.array_equal(a.values, b.values)
+    c = run_pipeline(scen, PipelineOptions(seed=6, pop_size=20, generations=8))
+    assert not np.array_equal(a.values, c.values)
+
+
+def test_visibility_front_reports_positive_visibility_and_maximises_it():
+    front = run_pipeline(load_scenario("case_d"), PipelineOptions(seed=1, pop_size=24, generations=15))
+    assert front.objectives == {"length": "min", "visibility": "max"}
+    vis = front.values[:, 1]
+    assert (vis > 0).all() and (vis <= 2.5 / np.cos(np.pi / 4) + 1e-9).all()
+    order = np.argsort(front.values[:, 0])
+    assert np.all(np.diff(vis[order]) >= -1e-9)  # longer paths on the front must see more
+
+
+def test_cli_list_and_bad_input(capsys, tmp_path):
+    assert main(["list"]) == 0
+    assert capsys.readouterr().out.split() == ["case_a", "case_b", "case_c", "case_d", "case_e"]
+    for argv, fragment in [
+        (["pipeline", "nope"], "nope"),
+        (["pipeline", "case_a", "--generations", "zero"], "--generations"),
+        (["pipeline", "case_a", "--pop-size", "2"], "--pop-size"),
+        (["pipeline", "case_a", "--bogus"], "--bogus"),
+        (["pipeline", "case_a", "--seed-with", "astar"], "astar"),
+        (["frobnicate"], "frobnicate"),
+        (["pipeline", str(tmp_path / "missing.toml")], "missing.toml"),
+    ]:
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err.strip()
+        assert fragment in err and len(err.splitlines()) == 1, (argv, err)
