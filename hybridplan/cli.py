@@ -32,6 +32,23 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not value > 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be above 0")
+    return value
+
+
+def _fraction(text: str) -> float:
+    value = _positive_float(text)
+    if value > 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be at most 1")
+    return value
+
+
 def _pipeline_defaults(name: str | None) -> dict:
     """seed_with / refine named by pipelines/<name>.toml."""
     if name is None:
@@ -57,13 +74,15 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     from hybridplan.pipeline import PipelineOptions, run_pipeline
     from hybridplan.report.figures import write_front_png
     from hybridplan.scenario import load_scenario
+    from hybridplan.seeding.stage import SeedOptions
 
     defaults = _pipeline_defaults(args.pipeline)
     seed_with = args.seed_with or defaults.get("seed_with", "random")
     refine = args.refine if args.refine is not None else bool(defaults.get("refine", False))
     scenario = load_scenario(args.scenario)
+    seeding = SeedOptions(classes=args.seed_classes, seconds=args.seed_time, fraction=args.seed_fraction)
     options = PipelineOptions(seed_with=seed_with, refine=refine, seed=args.seed, pop_size=args.pop_size,
-                              generations=args.generations, quiet=args.quiet)
+                              generations=args.generations, seeding=seeding, quiet=args.quiet)
     out = Path(args.out) if args.out else Path("reports") / scenario.name
     front = run_pipeline(scenario, options)
     write_front(front, out)
@@ -76,6 +95,7 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         print(f"{scenario.name}: {len(front.solutions)} front solutions ({feasible} feasible), "
               f"length {values[:, 0].min():.2f}..{values[:, 0].max():.2f}, "
               f"{scenario.safety} {values[:, 1].min():.3f}..{values[:, 1].max():.3f}")
+        print(f"homotopy classes on the front: {', '.join(front.run['homotopy_classes_on_front'])}")
         print(f"wrote {out / 'front.json'}, {out / 'front.csv'}, {out / 'front.png'}")
     return 0
 
@@ -99,6 +119,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine", dest="refine", action="store_true", default=None)
     p.add_argument("--no-refine", dest="refine", action="store_false")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed-classes", type=_positive_int, default=8, metavar="K",
+                   help="seeding stops after K distinct homotopy classes (default 8)")
+    p.add_argument("--seed-time", type=_positive_float, default=20.0, metavar="S",
+                   help="or after S seconds of planning (default 20)")
+    p.add_argument("--seed-fraction", type=_fraction, default=0.5, metavar="F",
+                   help="share of the initial population made from seeds and their perturbed copies (default 0.5)")
     p.add_argument("--pop-size", type=_positive_int)
     p.add_argument("--generations", type=_positive_int)
     p.add_argument("--out", help="output folder (default reports/<scenario>/)")

@@ -143,7 +143,7 @@ class Representation:
             return fine  # the even-parameter sample always meets the spacing
         return path
 
-    def fit(self, polyline: np.ndarray, samples: int = 300, rounds: int = 8) -> np.ndarray:
+    def fit(self, polyline: np.ndarray, samples: int = 150, rounds: int = 6) -> np.ndarray:
         """Least-squares genes (2n,) whose curve follows `polyline (K, 2)` from start to goal.
 
         The polyline is resampled evenly by arc length; start and goal stay fixed. The curve's
@@ -154,7 +154,7 @@ class Representation:
         """
         pts = resample_polyline(np.asarray(polyline, dtype=np.float64), samples)
         u = np.linspace(0.0, 1.0, samples)
-        probe_u = np.linspace(0.0, 1.0, 1024)
+        probe_u = np.linspace(0.0, 1.0, 512)
         probe_basis = self.basis_at(probe_u)
         best, best_error = None, np.inf
         for _ in range(rounds):

@@ -134,6 +134,32 @@ class Grid:
         return vis
 
     @cached_property
+    def signed_distance(self) -> np.ndarray:
+        """(H, W) float at cell centres: distance to the obstacle boundary, positive in free space.
+
+        From the Euclidean distance transforms between cell centres, shifted by half a cell so that
+        bilinear interpolation between a free and an adjacent obstacle centre is zero on their shared
+        edge. A smooth guide for fitting and refinement; the exact objectives never use it.
+        """
+        to_obstacle = ndimage.distance_transform_edt(~self.occupancy)
+        to_free = ndimage.distance_transform_edt(self.occupancy)
+        sdf = np.where(self.occupancy, -to_free + 0.5, to_obstacle - 0.5)
+        sdf.setflags(write=False)
+        return sdf
+
+    def clearance_at(self, points: np.ndarray) -> np.ndarray:
+        """Bilinear interpolation of `signed_distance` at points (..., 2); off the map it keeps falling."""
+        pts = np.asarray(points, dtype=np.float64)
+        x, y = pts[..., 0] - 0.5, pts[..., 1] - 0.5
+        inside = ndimage.map_coordinates(self.signed_distance, [np.ravel(y), np.ravel(x)], order=1, mode="nearest")
+        inside = inside.reshape(x.shape)
+        # Outside [0, W] x [0, H], subtract how far out the point is, so leaving the map is never clear.
+        out = np.maximum(0.0, -pts[..., 0]) + np.maximum(0.0, pts[..., 0] - self.width) \
+            + np.maximum(0.0, -pts[..., 1]) + np.maximum(0.0, pts[..., 1] - self.height)
+        edge = np.minimum.reduce([pts[..., 0], self.width - pts[..., 0], pts[..., 1], self.height - pts[..., 1]])
+        return np.minimum(inside, edge) - out
+
+    @cached_property
     def free_components(self) -> np.ndarray:
         """(H, W) int: label of the 4-connected free region of each free cell (0 on obstacles).
 

@@ -136,6 +136,50 @@ def _score_paths(paths, occ, potential, visibility, safety_code, radius, length,
             safety[b] = vis_sum / vis_count if vis_count > 0 else 0.0
 
 
+@njit(cache=True, nogil=True)
+def segment_is_free(occ, x0, y0, x1, y1):
+    """Exactly whether the segment stays on the map and passes through no obstacle cell.
+
+    The same walk as `_score_paths`, for one segment, stopping at the first piece of positive
+    length in an obstacle cell or off the map; touching a corner is allowed, as in the objectives.
+    OMPL's motion validator calls this, so seeds are feasible by the objectives' own definition.
+    """
+    h, w = occ.shape
+    dx = x1 - x0
+    dy = y1 - y0
+    seg = np.sqrt(dx * dx + dy * dy)
+    if seg == 0.0:
+        i, j = int(np.floor(x0)), int(np.floor(y0))
+        return 0 <= i < w and 0 <= j < h and not occ[j, i]
+    if dx > 0.0:
+        tx, dtx = (np.floor(x0) + 1.0 - x0) / dx, 1.0 / dx
+    elif dx < 0.0:
+        tx, dtx = (np.ceil(x0) - 1.0 - x0) / dx, -1.0 / dx
+    else:
+        tx, dtx = np.inf, np.inf
+    if dy > 0.0:
+        ty, dty = (np.floor(y0) + 1.0 - y0) / dy, 1.0 / dy
+    elif dy < 0.0:
+        ty, dty = (np.ceil(y0) - 1.0 - y0) / dy, -1.0 / dy
+    else:
+        ty, dty = np.inf, np.inf
+    t = 0.0
+    while t < 1.0:
+        tn = min(tx, ty, 1.0)
+        if (tn - t) * seg > _POSITIVE:
+            tm = 0.5 * (t + tn)
+            i = int(np.floor(x0 + tm * dx))
+            j = int(np.floor(y0 + tm * dy))
+            if i < 0 or i >= w or j < 0 or j >= h or occ[j, i]:
+                return False
+        if tn == tx:
+            tx += dtx
+        if tn == ty:
+            ty += dty
+        t = tn
+    return True
+
+
 class ObjectiveModel:
     """Scores paths on one grid for one safety measure; penalties or constraints for infeasibility."""
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -12,8 +12,11 @@ from hybridplan.front import Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
 from hybridplan.optimize import run_nsga2
 from hybridplan.scenario import Scenario
+from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
+from hybridplan.seeding.planners import PLANNERS
+from hybridplan.seeding.stage import SeedOptions, seeded_population
 
-SEEDERS = ("random", "rrt", "rrtconnect", "prm", "rrtstar")
+SEEDERS = ("random", *PLANNERS)
 
 
 @dataclass(frozen=True)
@@ -23,13 +26,16 @@ class PipelineOptions:
     seed: int = 1
     pop_size: int | None = None  # None = the scenario's
     generations: int | None = None
+    seeding: SeedOptions = field(default_factory=SeedOptions)
     quiet: bool = True
 
 
 @dataclass(frozen=True)
 class InitialPopulation:
     genes: np.ndarray  # (pop_size, 2n)
-    sources: tuple[str, ...]  # where each individual came from: "random" or "seed:<planner>"
+    sources: tuple[str, ...]  # where each individual came from: random, seed:<planner>, perturbed:<planner>
+    classes: ClassRegistry = field(default_factory=ClassRegistry)  # homotopy classes the seeds found
+    report: dict | None = None  # the seeding stage's summary, for front.json
 
 
 def random_population(scenario: Scenario, pop_size: int, rng: np.random.Generator) -> InitialPopulation:
@@ -42,7 +48,11 @@ def initial_population(scenario: Scenario, options: PipelineOptions, pop_size: i
                        rng: np.random.Generator) -> InitialPopulation:
     if options.seed_with == "random":
         return random_population(scenario, pop_size, rng)
-    raise InputError(f"--seed-with {options.seed_with}: not available yet (only 'random' is)")
+    if options.seed_with not in PLANNERS:
+        raise InputError(f"--seed-with {options.seed_with}: unknown (allowed: {', '.join(SEEDERS)})")
+    genes, sources, report, classes = seeded_population(scenario, options.seed_with, pop_size, rng,
+                                                        options.seed, options.seeding, quiet=options.quiet)
+    return InitialPopulation(genes, sources, classes, report.as_dict())
 
 
 def final_front(scenario: Scenario, genes: np.ndarray, initial: InitialPopulation) -> tuple[Solution, ...]:
@@ -56,15 +66,19 @@ def final_front(scenario: Scenario, genes: np.ndarray, initial: InitialPopulatio
         minimised = model.penalised(metrics)[candidates]
     chosen = candidates[non_dominated(minimised)]
     origin = {row.tobytes(): src for row, src in zip(np.asarray(initial.genes, dtype=np.float64), initial.sources)}
+    chosen = chosen[np.argsort(metrics.length[chosen], kind="stable")]
     ctrl = rep.control_points(genes[chosen])
+    centres = representative_points(scenario.grid)
     solutions = []
     for k, idx in enumerate(chosen):
+        path = rep.dense_path(genes[idx])
         solutions.append(Solution(
             objectives=(float(metrics.length[idx]), float(metrics.safety[idx])),
             feasible=bool(metrics.feasible[idx]), crossings=int(metrics.crossings[idx]),
             overshoot=float(metrics.overshoot[idx]),
             source=origin.get(np.asarray(genes[idx], dtype=np.float64).tobytes(), "nsga2"),
-            control_points=ctrl[k], path=rep.dense_path(genes[idx]),
+            control_points=ctrl[k], path=path,
+            homotopy=initial.classes.label(signature(path, centres)),
         ))
     return tuple(solutions)
 
@@ -90,8 +104,10 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     solutions = final_front(scenario, result.genes, initial)
     seconds["scoring"] = time.perf_counter() - t0
 
+    classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))
     run = {
         "seed": options.seed, "seed_with": options.seed_with, "refine": options.refine,
+        "seeding": initial.report, "homotopy_classes_on_front": classes_on_front,
         "pop_size": pop_size, "generations": generations, "evaluations": result.evaluations,
         "operators": {"crossover": scenario.operators.crossover, "mutation": scenario.operators.mutation,
                       "mutation_rate": scenario.operators.mutation_rate,

@@ -97,8 +97,6 @@ def case_e() -> np.ndarray:
     rect(occ, 31, 0, 34, 54)  # central wall, open above j = 54: the route must climb, then descend
     rect(occ, 0, 18, 25, 21)  # gap at the right
     rect(occ, 6, 36, 31, 39)  # gap at the left: the route must turn back in x
-    rect(occ, 40, 40, 64, 43)  # gap at the left
-    rect(occ, 34, 20, 58, 23)  # gap at the right
     rng = np.random.default_rng(2012)
     keep = [(i, j) for i in range(3) for j in range(3)] + [(63 - i, j) for i in range(3) for j in range(3)]
     scatter(occ, 887, rng, keep, (2, 4), ((1, 1), (62, 1)))

@@ -15,7 +15,7 @@ from hybridplan.maps import rows_to_occupancy
 
 # Okabe-Ito: distinguishable with the common colour-vision deficiencies.
 PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000"]
-SOURCE_MARKERS = {"random": "s", "nsga2": "o", "refined": "*", "seed": "^"}
+SOURCE_MARKERS = {"random": "s", "nsga2": "o", "refined": "*", "seed": "^", "perturbed": "v"}
 
 
 def grid_of(front: Front) -> Grid:
@@ -69,45 +69,54 @@ def draw_map(ax, data: MapData, colorbar: bool = True):
 @dataclass(frozen=True)
 class FrontData:
     values: np.ndarray  # (K, 2) natural objectives, sorted by length
-    order: np.ndarray  # (K,) 0 = shortest ... 1 = safest: the place on the front, for colours
     paths: tuple[np.ndarray, ...]
-    sources: tuple[str, ...]
+    sources: tuple[str, ...]  # the kind only: random, seed, perturbed, nsga2, refined
+    classes: tuple[str, ...]  # homotopy label of each solution ("?" where none was given)
+    class_colours: dict[str, str]  # one colour per class, the same on every page
     names: tuple[str, str]
     senses: tuple[str, str]
+
+
+def class_colours(labels) -> dict[str, str]:
+    ordered = sorted(set(labels), key=lambda h: (len(h), h))
+    return {h: PALETTE[k % len(PALETTE)] for k, h in enumerate(ordered)}
 
 
 def front_data(front: Front) -> FrontData:
     values = front.values
     idx = np.argsort(values[:, 0], kind="stable")
-    k = len(idx)
-    order = np.linspace(0.0, 1.0, k) if k > 1 else np.zeros(k)
-    return FrontData(values[idx], order, tuple(front.solutions[i].path for i in idx),
-                     tuple(front.solutions[i].source for i in idx), front.names,
-                     tuple(front.objectives[n] for n in front.names))  # type: ignore[arg-type]
+    classes = tuple(front.solutions[i].homotopy or "?" for i in idx)
+    return FrontData(values[idx], tuple(front.solutions[i].path for i in idx),
+                     tuple(front.solutions[i].source.split(":")[0] for i in idx), classes, class_colours(classes),
+                     front.names, tuple(front.objectives[n] for n in front.names))  # type: ignore[arg-type]
 
 
-def draw_paths(ax, data: FrontData, cmap: str = "plasma"):
-    import matplotlib
-
-    colours = matplotlib.colormaps[cmap](0.1 + 0.8 * data.order)
-    for path, colour in zip(data.paths, colours):
-        ax.plot(path[:, 0], path[:, 1], color=colour, linewidth=1.2, alpha=0.9)
+def draw_paths(ax, data: FrontData, legend: bool = True):
+    """The front's paths on a map, coloured by homotopy class."""
+    drawn = set()
+    for path, cls in zip(data.paths, data.classes):
+        label = None if cls in drawn else f"class {cls}"
+        drawn.add(cls)
+        ax.plot(path[:, 0], path[:, 1], color=data.class_colours[cls], linewidth=1.1, alpha=0.8, label=label)
+    if legend and drawn:
+        ax.legend(fontsize=8, loc="upper left", framealpha=0.85)
     return ax
 
 
-def draw_front(ax, data: FrontData, cmap: str = "plasma"):
-    import matplotlib
-
-    colours = matplotlib.colormaps[cmap](0.1 + 0.8 * data.order)
-    ax.plot(data.values[:, 0], data.values[:, 1], color="0.7", linewidth=0.8, zorder=1)
-    for source in sorted(set(s.split(":")[0] for s in data.sources)):
-        mask = np.array([s.split(":")[0] == source for s in data.sources])
-        ax.scatter(data.values[mask, 0], data.values[mask, 1], c=colours[mask], s=28, zorder=2,
-                   marker=SOURCE_MARKERS.get(source, "o"), edgecolors="black", linewidths=0.4, label=source)
+def draw_front(ax, data: FrontData):
+    """The front in objective space: colour = homotopy class, marker = where the solution came from."""
+    ax.plot(data.values[:, 0], data.values[:, 1], color="0.75", linewidth=0.8, zorder=1)
+    for cls, colour in data.class_colours.items():
+        for source in sorted(set(data.sources)):
+            mask = np.array([c == cls and s == source for c, s in zip(data.classes, data.sources)])
+            if mask.any():
+                ax.scatter(data.values[mask, 0], data.values[mask, 1], color=colour, s=26, zorder=2,
+                           marker=SOURCE_MARKERS.get(source, "o"), edgecolors="black", linewidths=0.4,
+                           label=f"{cls} / {source}")
     ax.set_xlabel(f"{data.names[0]} ({data.senses[0]}imise)")
     ax.set_ylabel(f"{data.names[1]} ({data.senses[1]}imise)")
     ax.grid(True, linewidth=0.3)
-    ax.legend(fontsize=8, title="source", title_fontsize=8)
+    ax.legend(fontsize=7, title="class / source", title_fontsize=7)
     return ax
 
 
@@ -122,8 +131,7 @@ def write_front_png(front: Front, path: str | Path) -> None:
     data = front_data(front)
     draw_map(ax_map, map_data(front))
     draw_paths(ax_map, data)
-    ax_map.set_title(f"{front.scenario['name']}: {len(data.paths)} front paths (shortest purple, safest yellow)",
-                     fontsize=10)
+    ax_map.set_title(f"{front.scenario['name']}: {len(data.paths)} front paths by homotopy class", fontsize=10)
     draw_front(ax_front, data)
     ax_front.set_title("front in objective space", fontsize=10)
     fig.tight_layout()

@@ -1,0 +1,60 @@
+"""Homotopy signatures of paths over obstacle components, and stable class labels.
+
+Obstacle cells are grouped into 8-connected components, and each component gets one representative
+point: the centre of its cell nearest the component's centroid, so it lies inside the obstacle. The
+signature of a path from start to goal is the vector of winding numbers, around every representative
+point, of the closed loop "path, then the straight line from goal back to start". Two paths that can
+be deformed into each other through free space never cross a representative point, so they share a
+signature; a path that passes an obstacle on the other side, or loops around it, changes the entry
+for that obstacle. Per component, not per cell, so the vector stays short and well defined.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hybridplan.grid import Grid
+
+
+def representative_points(grid: Grid) -> np.ndarray:
+    """(K, 2): one point inside each 8-connected obstacle component, in component order."""
+    labels, count = grid.obstacle_components
+    points = np.zeros((count, 2))
+    for k in range(1, count + 1):
+        jj, ii = np.nonzero(labels == k)
+        centre = np.array([ii.mean(), jj.mean()]) + 0.5
+        cells = np.column_stack([ii, jj]) + 0.5
+        points[k - 1] = cells[np.argmin(((cells - centre) ** 2).sum(axis=1))]
+    return points
+
+
+def _swept_angle(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """(K,) total signed angle that the polyline `points (M, 2)` sweeps around each centre."""
+    rel = points[:, None, :] - centres[None, :, :]
+    theta = np.arctan2(rel[..., 1], rel[..., 0])
+    step = np.diff(theta, axis=0)
+    step = (step + np.pi) % (2.0 * np.pi) - np.pi
+    return step.sum(axis=0)
+
+
+def signature(path: np.ndarray, centres: np.ndarray) -> tuple[int, ...]:
+    """Winding numbers of `path (M, 2)` closed by the straight line back to its start, around each centre."""
+    if len(centres) == 0:
+        return ()
+    loop = np.vstack([path, path[:1]])
+    turns = _swept_angle(loop, centres) / (2.0 * np.pi)
+    return tuple(int(v) for v in np.rint(turns))
+
+
+@dataclass
+class ClassRegistry:
+    """Names signatures H1, H2, ... in the order they are registered, so labels are stable in a run."""
+
+    labels: dict[tuple[int, ...], str] = field(default_factory=dict)
+
+    def label(self, sig: tuple[int, ...]) -> str:
+        if sig not in self.labels:
+            self.labels[sig] = f"H{len(self.labels) + 1}"
+        return self.labels[sig]

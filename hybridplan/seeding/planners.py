@@ -1,0 +1,178 @@
+"""Collision-free polylines from OMPL's RRT, RRT-Connect, PRM and RRT* on a Grid.
+
+A state is valid iff it lies inside the map and in a free cell. Motions are checked exactly, by the
+objective module's own grid walk (`segment_is_free`): a sampled check, even every 0.05 cell, can step
+over the corner of an obstacle cell that a segment clips. Every plan reseeds OMPL's generator first and stops on a
+deterministic condition (first exact solution, or a count of iterations), so the same seed gives the
+same paths; a wall-clock cap only guards against a planner that never finishes. All OMPL objects
+live inside `plan_once`, so they are freed before the interpreter exits (no nanobind leak warnings).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from hybridplan.grid import Grid
+from hybridplan.objectives import segment_is_free
+
+PLANNERS = ("rrt", "rrtconnect", "prm", "rrtstar")
+GOAL_TOLERANCE = 1.0  # cells; every plan then ends with a checked straight segment to the exact goal
+CHECK_STEP = 0.05  # cells; OMPL's own state-check resolution (motions are checked exactly, below)
+RRTSTAR_ITERATIONS = (1000, 3000, 12000)  # successive budgets on the same tree
+PRM_SAMPLES = 800  # per round
+PRM_ROUNDS = 4
+
+
+def _quiet_ompl() -> None:
+    from ompl import util as ou
+
+    ou.setLogLevel(ou.LOG_NONE)
+
+
+def _segment_free(grid: Grid, a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(segment_is_free(grid.occupancy, float(a[0]), float(a[1]), float(b[0]), float(b[1])))
+
+
+def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float], planner: str, seed: int,
+              max_seconds: float = 5.0) -> np.ndarray | None:
+    """One OMPL plan: a simplified polyline (K, 2) from start exactly to goal, or None if none was found."""
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    _quiet_ompl()
+    ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)  # OMPL refuses seed 0
+    w, h = grid.width, grid.height
+    occ = grid.occupancy
+    space = ob.RealVectorStateSpace(2)
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0, 0.0)
+    bounds.setHigh(0, float(w))
+    bounds.setLow(1, 0.0)
+    bounds.setHigh(1, float(h))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+
+    def is_valid(state) -> bool:
+        x, y = state[0], state[1]
+        if not (0.0 <= x < w and 0.0 <= y < h):
+            return False
+        return not occ[int(y), int(x)]
+
+    setup.setStateValidityChecker(is_valid)
+    info = setup.getSpaceInformation()
+    info.setStateValidityCheckingResolution(CHECK_STEP / space.getMaximumExtent())
+
+    class ExactMotion(ob.MotionValidator):
+        def checkMotion(self, a, b) -> bool:  # noqa: N802 (OMPL's name)
+            return segment_is_free(occ, a[0], a[1], b[0], b[1])
+
+    validator = ExactMotion(info)
+    info.setMotionValidator(validator)
+    s = space.allocState()
+    s[0], s[1] = start
+    g = space.allocState()
+    g[0], g[1] = goal
+    setup.setStartAndGoalStates(s, g, GOAL_TOLERANCE)
+    deadline = time.perf_counter() + max_seconds
+
+    if planner == "prm":
+        polyline = _prm_query(grid, setup, info, start, goal, deadline, ob, og)
+    else:
+        algorithm = {"rrt": og.RRT, "rrtconnect": og.RRTConnect, "rrtstar": og.RRTstar}[planner](info)
+        setup.setPlanner(algorithm)
+        setup.setup()
+        solved = setup.getProblemDefinition()
+        if planner == "rrtstar":
+            # RRT* hands its solution over only when solve() returns, so it runs a fixed number of
+            # iterations, and continues the same tree for more if that ended without an exact path.
+            for budget in RRTSTAR_ITERATIONS:
+                count = [0]
+
+                def stop(count=count, budget=budget) -> bool:
+                    count[0] += 1
+                    return count[0] > budget or time.perf_counter() > deadline
+
+                status = setup.solve(ob.PlannerTerminationCondition(stop))
+                if setup.haveExactSolutionPath() or time.perf_counter() > deadline:
+                    break
+        else:
+
+            def stop() -> bool:
+                return solved.hasExactSolution() or time.perf_counter() > deadline
+
+            status = setup.solve(ob.PlannerTerminationCondition(stop))
+        if not setup.haveExactSolutionPath() or "Exact" not in str(status):
+            return None
+        path = setup.getSolutionPath()
+        og.PathSimplifier(info).simplifyMax(path)
+        polyline = np.array([[path.getState(k)[0], path.getState(k)[1]] for k in range(path.getStateCount())])
+    if polyline is None:
+        return None
+    polyline[0] = start
+    if np.linalg.norm(polyline[-1] - np.asarray(goal)) > 1e-9:
+        if not _segment_free(grid, polyline[-1], np.asarray(goal, dtype=np.float64)):
+            return None
+        polyline = np.vstack([polyline, goal])
+    return polyline
+
+
+def _prm_query(grid, setup, info, start, goal, deadline, ob, og) -> np.ndarray | None:
+    """Grow PRM's roadmap by a fixed number of samples per round, and answer the query on it here.
+
+    PRM.solve() looks for a solution in a second thread while the roadmap grows, so how far it grows
+    depends on timing; growing by count and searching the roadmap (Dijkstra) ourselves repeats
+    exactly. Rounds continue until start and goal connect, up to PRM_ROUNDS.
+    """
+    prm = og.PRM(info)
+    setup.setPlanner(prm)
+    setup.setup()
+    for _ in range(PRM_ROUNDS):
+        count = [0]
+
+        def stop() -> bool:
+            count[0] += 1
+            return count[0] > PRM_SAMPLES or time.perf_counter() > deadline
+
+        prm.growRoadmapPtc(ob.PlannerTerminationCondition(stop))
+        polyline = _roadmap_path(grid, prm, info, start, goal, ob)
+        if polyline is not None or time.perf_counter() > deadline:
+            return polyline
+    return None
+
+
+def _roadmap_path(grid, prm, info, start, goal, ob) -> np.ndarray | None:
+    data = ob.PlannerData(info)
+    prm.getPlannerData(data)
+    n = data.numVertices()
+    if n == 0:
+        return None
+    pts = np.array([[data.getVertex(k).getState()[0], data.getVertex(k).getState()[1]] for k in range(n)])
+    rows, cols, weights = [], [], []
+    for k in range(n):
+        for m in data.getEdges(k):
+            rows.append(k)
+            cols.append(m)
+            weights.append(float(np.linalg.norm(pts[k] - pts[m])))
+    # Start (index n) and goal (n + 1) join the roadmap through free straight links to near milestones.
+    ends = np.array([start, goal], dtype=np.float64)
+    for e, end in enumerate(ends):
+        near = np.argsort(np.linalg.norm(pts - end, axis=1))[:30]
+        for k in near:
+            if _segment_free(grid, end, pts[k]):
+                d = float(np.linalg.norm(pts[k] - end))
+                rows += [n + e, k]
+                cols += [k, n + e]
+                weights += [d, d]
+    graph = coo_matrix((weights, (rows, cols)), shape=(n + 2, n + 2)).tocsr()
+    dist, pred = dijkstra(graph, indices=n, return_predecessors=True)
+    if not np.isfinite(dist[n + 1]):
+        return None
+    order = [n + 1]
+    while order[-1] != n:
+        order.append(int(pred[order[-1]]))
+    return np.vstack([pts, ends])[order[::-1]].copy()

@@ -1,0 +1,169 @@
+"""The seeding stage: OMPL paths from distinct homotopy classes -> fitted genes -> initial population."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from hybridplan.curves import Representation, resample_polyline
+from hybridplan.grid import Grid
+from hybridplan.objectives import ObjectiveModel
+from hybridplan.progress import Progress
+from hybridplan.scenario import Scenario
+from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
+from hybridplan.seeding.planners import plan_once
+
+FIT_RETRIES = 4
+
+
+@dataclass(frozen=True)
+class SeedOptions:
+    classes: int = 8  # stop after this many distinct classes
+    seconds: float = 20.0  # or after this long (a guard: stopping by classes or tries is what repeats)
+    tries: int = 24  # at most this many plans
+    fraction: float = 0.5  # of the population that comes from seeds (fitted seeds + perturbed copies)
+    noise: float = 1.0  # cells: standard deviation of the perturbation of copied seeds
+
+
+@dataclass(frozen=True)
+class ClassPath:
+    signature: tuple[int, ...]
+    polyline: np.ndarray  # (K, 2) the shortest simplified plan of this class
+    length: float
+
+
+@dataclass(frozen=True)
+class Seed:
+    genes: np.ndarray  # (2n,)
+    signature: tuple[int, ...]  # of the fitted curve
+    feasible: bool
+    same_class: bool  # the fitted curve kept its plan's class
+    retries: int
+
+
+@dataclass(frozen=True)
+class SeedingReport:
+    planner: str
+    tries: int
+    classes_found: int
+    seeds: int
+    seeds_feasible: int
+    seeds_kept_class: int
+    plans_not_monotone: int
+    seconds_planning: float
+    seconds_fitting: float
+
+    def as_dict(self) -> dict:
+        return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
+
+
+def polyline_length(p: np.ndarray) -> float:
+    return float(np.sqrt((np.diff(p, axis=0) ** 2).sum(axis=1)).sum())
+
+
+def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: int, centres: np.ndarray,
+                 progress: Progress) -> tuple[list[ClassPath], int]:
+    """Plan repeatedly (each try with its own derived seed); keep the shortest plan per homotopy class."""
+    best: dict[tuple[int, ...], ClassPath] = {}
+    started = time.perf_counter()
+    tries = 0
+    for attempt in range(options.tries):
+        if len(best) >= options.classes or time.perf_counter() - started > options.seconds:
+            break
+        tries += 1
+        polyline = plan_once(scenario.grid, scenario.start, scenario.goal, planner, seed * 1009 + attempt)
+        if polyline is not None:
+            sig = signature(polyline, centres)  # after simplifying: a shortcut may change the side
+            length = polyline_length(polyline)
+            if sig not in best or length < best[sig].length:
+                best[sig] = ClassPath(sig, polyline, length)
+        progress.update(attempt + 1, f"classes {len(best)}")
+    return sorted(best.values(), key=lambda c: c.length), tries
+
+
+def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray
+             ) -> Seed:
+    """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
+    obstacle or changes class, fit again with obstacles in the objective: deviation from the plan plus
+    a hinge on the curve's clearance (signed distance) below a margin, growing the margin each retry."""
+    genes = rep.fit(cls.polyline)
+    seed = _judge(rep, model, genes, cls, centres, 0)
+    if seed.feasible and seed.same_class:
+        return seed
+    tried = [seed]
+    pts = resample_polyline(cls.polyline, 80)
+    u = np.linspace(0.0, 1.0, len(pts))
+    a_fit = rep.basis_at(u)
+    a_check = rep.basis_at(np.linspace(0.0, 1.0, 250))
+    for retry in range(1, FIT_RETRIES + 1):
+        margin = 0.15 * retry
+
+        def residuals(g: np.ndarray) -> np.ndarray:
+            ctrl = rep.control_points(g[None])[0]
+            deviation = (a_fit @ ctrl - pts).ravel()
+            clearance = grid.clearance_at(a_check @ ctrl)
+            return np.concatenate([0.3 * deviation, 10.0 * np.maximum(0.0, margin - clearance)])
+
+        genes = least_squares(residuals, genes, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var).x
+        seed = _judge(rep, model, genes, cls, centres, retry)
+        if seed.feasible and seed.same_class:
+            return seed
+        tried.append(seed)
+    feasible = [s for s in tried if s.feasible]
+    return feasible[-1] if feasible else tried[-1]
+
+
+def _judge(rep, model, genes, cls, centres, retry) -> Seed:
+    metrics = model.measure_genes(rep, genes[None])
+    sig = signature(rep.dense_path(genes), centres)
+    return Seed(genes, sig, bool(metrics.feasible[0]), sig == cls.signature, retry)
+
+
+def is_x_monotone(polyline: np.ndarray) -> bool:
+    return bool(np.all(np.diff(polyline[:, 0]) >= -1e-9))
+
+
+def seeded_population(scenario: Scenario, planner: str, pop_size: int, rng: np.random.Generator, seed: int,
+                      options: SeedOptions, quiet: bool = True
+                      ) -> tuple[np.ndarray, tuple[str, ...], SeedingReport, ClassRegistry]:
+    """Initial genes (pop_size, 2n) and their sources: fitted seeds, perturbed copies, then random."""
+    rep = scenario.representation()
+    model = scenario.objective_model()
+    centres = representative_points(scenario.grid)
+    progress = Progress(f"seeding ({planner})", options.tries, quiet=quiet)
+    t0 = time.perf_counter()
+    classes, tries = find_classes(scenario, planner, options, seed, centres, progress)
+    t1 = time.perf_counter()
+    seeds = [fit_seed(rep, model, scenario.grid, c, centres) for c in classes]
+    t2 = time.perf_counter()
+    registry = ClassRegistry()
+    for c in classes:  # classes are sorted by length: H1 is the shortest plan's class
+        registry.label(c.signature)
+
+    n_seeded = min(pop_size, max(len(seeds), int(round(options.fraction * pop_size)))) if seeds else 0
+    genes, sources = [], []
+    ordered = sorted(seeds, key=lambda s: (not s.feasible, not s.same_class))
+    for s in ordered[:n_seeded]:
+        genes.append(s.genes)
+        sources.append(f"seed:{planner}")
+    k = 0
+    while len(genes) < n_seeded:
+        parent = ordered[k % len(ordered)]
+        noisy = parent.genes + rng.normal(0.0, options.noise, parent.genes.shape)
+        genes.append(np.clip(noisy, rep.lower, rep.upper))
+        sources.append(f"perturbed:{planner}")
+        k += 1
+    n_random = pop_size - len(genes)
+    if n_random:
+        genes.extend(rep.lower + rng.random((n_random, rep.n_var)) * (rep.upper - rep.lower))
+        sources.extend(["random"] * n_random)
+    report = SeedingReport(
+        planner=planner, tries=tries, classes_found=len(classes), seeds=len(seeds),
+        seeds_feasible=sum(s.feasible for s in seeds), seeds_kept_class=sum(s.same_class for s in seeds),
+        plans_not_monotone=sum(not is_x_monotone(c.polyline) for c in classes) if scenario.monotone else 0,
+        seconds_planning=t1 - t0, seconds_fitting=t2 - t1,
+    )
+    return np.array(genes), tuple(sources), report, registry

@@ -1,0 +1,113 @@
+"""The OMPL seeding stage: homotopy signatures, real planners on real maps, seeded populations."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from helpers import independent_crossings
+
+from hybridplan.grid import Grid
+from hybridplan.maps import load_map, load_scen, rows_to_occupancy
+from hybridplan.pipeline import PipelineOptions, random_population, run_pipeline
+from hybridplan.scenario import load_scenario
+from hybridplan.seeding.homotopy import representative_points, signature
+from hybridplan.seeding.planners import PLANNERS, plan_once
+from hybridplan.seeding.stage import SeedOptions, seeded_population
+
+# One 3 x 3 obstacle in the middle of a 9 x 9 map, a second one at the top right.
+BLOCK = Grid(rows_to_occupancy([
+    "......@@.", "......@@.", ".........", "...@@@...", "...@@@...", "...@@@...", ".........", ".........",
+    ".........",
+], "block"))
+
+
+def test_paths_past_an_obstacle_on_different_sides_differ_and_same_side_agree():
+    centres = representative_points(BLOCK)
+    assert len(centres) == 2
+    start, goal = (0.5, 4.5), (8.5, 4.5)
+    above = np.array([start, (4.5, 7.0), goal])
+    above_other = np.array([start, (2.0, 6.5), (6.0, 7.2), goal])
+    below = np.array([start, (4.5, 2.0), goal])
+    assert signature(above, centres) == signature(above_other, centres)
+    assert signature(above, centres) != signature(below, centres)
+    # A path that loops once around the middle obstacle differs from one that does not.
+    loop = np.array([start, (4.5, 7.0), (7.0, 4.5), (4.5, 2.0), (2.0, 4.5), (4.5, 7.0), goal])
+    assert signature(loop, centres) != signature(above, centres)
+    assert signature(loop, centres) != signature(below, centres)
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("case", ["case_a", "case_b", "case_c", "case_d", "case_e"])
+def test_each_planner_finds_a_collision_free_path_on_every_paper_case(planner, case):
+    s = load_scenario(case)
+    path = plan_once(s.grid, s.start, s.goal, planner, seed=3)
+    assert path is not None
+    assert np.allclose(path[0], s.start) and np.allclose(path[-1], s.goal)
+    assert independent_crossings(path, s.grid.occupancy) == 0
+    assert path.min() >= 0 and path[:, 0].max() <= s.width and path[:, 1].max() <= s.height
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("name", ["maze-32-32-2", "room-32-32-4", "random-64-64-20"])
+def test_each_planner_solves_moving_ai_queries(shared_benchmarks, planner, name):
+    grid = Grid(load_map(shared_benchmarks / "movingai" / f"{name}.map").occupancy)
+    queries = [q for q in load_scen(next((shared_benchmarks / "movingai").glob(f"{name}-*.scen")))
+               if grid.connected(q.start, q.goal)][:2]
+    assert queries
+    for q in queries:
+        path = plan_once(grid, q.start, q.goal, planner, seed=11)
+        assert path is not None, (name, q)
+        assert independent_crossings(path, grid.occupancy) == 0
+        length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
+        assert length >= np.hypot(q.goal[0] - q.start[0], q.goal[1] - q.start[1]) - 1e-9
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+def test_same_seed_same_plan(planner):
+    s = load_scenario("case_b")
+    a = plan_once(s.grid, s.start, s.goal, planner, seed=5)
+    b = plan_once(s.grid, s.start, s.goal, planner, seed=5)
+    assert np.array_equal(a, b)
+
+
+def test_seeded_case_e_population_is_more_feasible_than_random():
+    s = load_scenario("case_e")
+    rep, model = s.representation(), s.objective_model()
+    opts = SeedOptions(classes=6, tries=12)
+    genes, sources, report, classes = seeded_population(s, "rrt", 200, np.random.default_rng(2), 2, opts)
+    seeded = model.measure_genes(rep, genes).feasible.sum()
+    random = model.measure_genes(rep, random_population(s, 200, np.random.default_rng(2)).genes).feasible.sum()
+    assert random == 0  # the walls defeat random paths
+    assert seeded > random
+    assert report.classes_found >= 2 and report.seeds_feasible >= 1
+    assert sources.count("seed:rrt") == report.seeds
+    assert len(genes) == 200 and sources.count("random") == 100
+    # Classes are named by the length of their plans: H1 is the shortest.
+    assert list(classes.labels.values())[:2] == ["H1", "H2"]
+
+
+def test_seeded_pipeline_reports_classes_and_sources_and_repeats():
+    s = load_scenario("case_b")
+    opts = PipelineOptions(seed_with="rrtconnect", seed=4, pop_size=30, generations=5,
+                           seeding=SeedOptions(classes=4, tries=8))
+    a = run_pipeline(s, opts)
+    b = run_pipeline(s, opts)
+    assert np.array_equal(a.values, b.values)
+    assert a.run["seeding"]["planner"] == "rrtconnect" and a.run["seeding"]["classes_found"] >= 2
+    assert all(sol.homotopy and sol.homotopy.startswith("H") for sol in a.solutions)
+    assert set(a.run["homotopy_classes_on_front"]) == {sol.homotopy for sol in a.solutions}
+    assert {sol.source.split(":")[0] for sol in a.solutions} <= {"seed", "perturbed", "nsga2", "random"}
+
+
+def test_cli_seeded_run_prints_no_ompl_leak_warnings(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "hybridplan.cli", "pipeline", "case_a", "--seed-with", "prm", "--generations", "3",
+         "--seed-classes", "2", "--out", str(tmp_path), "--quiet"],
+        capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "leak" not in proc.stderr.lower() and proc.stderr.strip() == ""
+    assert (tmp_path / "front.json").exists()
