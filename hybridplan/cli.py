@@ -88,7 +88,9 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     write_front(front, out)
     write_front_png(front, out / "front.png")
     if args.report:
-        raise InputError("--report: not available yet (the PDF report comes with the reports issue)")
+        from hybridplan.report.pipeline_report import write_pipeline_report
+
+        write_pipeline_report(out)
     if not args.quiet:
         values = front.values
         feasible = sum(s.feasible for s in front.solutions)
@@ -96,7 +98,18 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
               f"length {values[:, 0].min():.2f}..{values[:, 0].max():.2f}, "
               f"{scenario.safety} {values[:, 1].min():.3f}..{values[:, 1].max():.3f}")
         print(f"homotopy classes on the front: {', '.join(front.run['homotopy_classes_on_front'])}")
-        print(f"wrote {out / 'front.json'}, {out / 'front.csv'}, {out / 'front.png'}")
+        written = ["front.json", "front.csv", "front.png"] + (["report.pdf"] if args.report else [])
+        print("wrote " + ", ".join(str(out / name) for name in written))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from hybridplan.report.pipeline_report import write_pipeline_report
+
+    folder = Path(args.folder)
+    if not (folder / "front.json").exists():
+        raise InputError(f"{folder}: nothing to report (no front.json here)")
+    print(f"wrote {write_pipeline_report(folder)}")
     return 0
 
 
@@ -128,15 +141,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pop-size", type=_positive_int)
     p.add_argument("--generations", type=_positive_int)
     p.add_argument("--out", help="output folder (default reports/<scenario>/)")
-    p.add_argument("--report", dest="report", action="store_true", default=False)
+    p.add_argument("--report", dest="report", action="store_true", default=True)
     p.add_argument("--no-report", dest="report", action="store_false")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
     p.set_defaults(func=cmd_pipeline)
 
-    for verb in ("ablation", "report"):
-        p = sub.add_parser(verb, help="not available yet")
-        p.add_argument("rest", nargs=argparse.REMAINDER)
-        p.set_defaults(func=cmd_not_yet)
+    p = sub.add_parser("report", help="(re)build DIR/report.pdf from the files in a pipeline folder")
+    p.add_argument("folder")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("ablation", help="not available yet")
+    p.add_argument("rest", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_not_yet)
     return parser
 
 

@@ -134,7 +134,7 @@ def _prm_query(grid, setup, info, start, goal, deadline, ob, og) -> np.ndarray |
     for _ in range(PRM_ROUNDS):
         count = [0]
 
-        def stop() -> bool:
+        def stop(count=count) -> bool:
             count[0] += 1
             return count[0] > PRM_SAMPLES or time.perf_counter() > deadline
 

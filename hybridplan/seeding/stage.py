@@ -101,7 +101,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     for retry in range(1, FIT_RETRIES + 1):
         margin = 0.15 * retry
 
-        def residuals(g: np.ndarray) -> np.ndarray:
+        def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
             deviation = (a_fit @ ctrl - pts).ravel()
             clearance = grid.clearance_at(a_check @ ctrl)

@@ -1,0 +1,188 @@
+"""The PDF report of a pipeline folder, built from its front.json alone (matplotlib PdfPages, vector)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import textwrap
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hybridplan import __version__
+from hybridplan.atomic import atomic_path
+from hybridplan.front import Front, read_front
+from hybridplan.report.figures import draw_front, draw_map, draw_paths, front_data, map_data
+
+ROWS_PER_TABLE_PAGE = 38
+
+
+@dataclass(frozen=True)
+class Representatives:
+    """Indices (into the length-sorted front) of the paper's three representative paths."""
+
+    shortest: int
+    knee: int
+    safest: int
+
+
+def representatives(values: np.ndarray, senses: tuple[str, str]) -> Representatives:
+    """Shortest, safest, and the knee: the point farthest from the line through the two extremes,
+    with both objectives scaled to [0, 1] (values (K, 2) sorted by length)."""
+    f = values * np.array([1.0 if s == "min" else -1.0 for s in senses])
+    shortest = int(np.argmin(f[:, 0]))
+    safest = int(np.argmin(f[:, 1]))
+    span = f.max(axis=0) - f.min(axis=0)
+    span[span == 0] = 1.0
+    g = (f - f.min(axis=0)) / span
+    a, b = g[shortest], g[safest]
+    d = b - a
+    if np.allclose(d, 0):
+        return Representatives(shortest, shortest, safest)
+    distance = np.abs(d[0] * (g[:, 1] - a[1]) - d[1] * (g[:, 0] - a[0])) / np.hypot(*d)
+    return Representatives(shortest, int(np.argmax(distance)), safest)
+
+
+@dataclass(frozen=True)
+class ConvergenceData:
+    generation: np.ndarray
+    evaluations: np.ndarray
+    hypervolume: np.ndarray
+    feasible_fraction: np.ndarray
+
+
+def convergence_data(front: Front) -> ConvergenceData:
+    pop = float(front.run.get("pop_size", 1)) or 1.0
+    h = front.history
+    return ConvergenceData(np.array([r.generation for r in h]), np.array([r.evaluations for r in h]),
+                           np.array([r.hypervolume for r in h]), np.array([r.feasible / pop for r in h]))
+
+
+def draw_convergence(ax, data: ConvergenceData):
+    ax.plot(data.evaluations, data.hypervolume, color="#0072B2", label="hypervolume")
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("hypervolume of the feasible front", color="#0072B2")
+    ax.grid(True, linewidth=0.3)
+    twin = ax.twinx()
+    twin.plot(data.evaluations, data.feasible_fraction, color="#D55E00", linestyle="--", label="feasible")
+    twin.set_ylabel("feasible fraction of the population", color="#D55E00")
+    twin.set_ylim(-0.02, 1.02)
+    return ax
+
+
+def summary_lines(front: Front) -> list[str]:
+    """The first page's text: scenario, options, seeding, timings."""
+    scen, run = front.scenario, front.run
+    rep = scen.get("representation", {})
+    obstacles = sum(row.count("@") for row in scen["rows"])
+    seconds = run.get("seconds", {})
+    lines = [
+        f"scenario: {scen['name']}   map {scen['width']} x {scen['height']} cells, {obstacles} obstacle cells",
+        f"start {tuple(scen['start'])}   goal {tuple(scen['goal'])}",
+        f"objectives: length (min) and {scen['safety']} ({front.objectives[scen['safety']]})",
+        f"representation: {rep.get('kind', '?')} with {rep.get('control_points', '?')} free points, "
+        f"{'x-monotone' if rep.get('monotone') else 'non-monotone'}",
+        f"NSGA-II: population {run.get('pop_size')} x {run.get('generations')} generations = "
+        f"{run.get('evaluations')} evaluations; operators {run.get('operators', {})}",
+        f"seed {run.get('seed')}   initial population: {run.get('seed_with')}   refinement: {run.get('refine')}",
+    ]
+    seeding = run.get("seeding")
+    if seeding:
+        lines.append(f"seeding: {seeding['classes_found']} homotopy classes in {seeding['tries']} plans; "
+                     f"{seeding['seeds_feasible']} of {seeding['seeds']} fitted seeds feasible, "
+                     f"{seeding['seeds_kept_class']} kept their class")
+    feasible = sum(s.feasible for s in front.solutions)
+    values = front.values
+    lines += [
+        f"front: {len(front.solutions)} solutions, {feasible} feasible; classes {run.get('homotopy_classes_on_front')}",
+        f"length {values[:, 0].min():.3f} .. {values[:, 0].max():.3f}   "
+        f"{scen['safety']} {values[:, 1].min():.4f} .. {values[:, 1].max():.4f}",
+        f"hypervolume reference point: {tuple(round(v, 3) for v in front.reference_point)}",
+        "seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in seconds.items()),
+        f"hybridplan {__version__}; report made {dt.datetime.now().isoformat(timespec='seconds')}",
+    ]
+    return lines
+
+
+def write_pipeline_report(folder: str | Path) -> Path:
+    """Build folder/report.pdf from folder/front.json; returns the report's path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_pdf import PdfPages
+
+    folder = Path(folder)
+    front = read_front(folder / "front.json")
+    data = front_data(front)
+    mdata = map_data(front)
+    reps = representatives(data.values, data.senses)
+    target = folder / "report.pdf"
+    plt.rcParams.update({"font.size": 9, "pdf.fonttype": 42})
+    with atomic_path(target) as tmp, PdfPages(tmp) as pdf:
+        fig = plt.figure(figsize=(8.27, 11.69))
+        fig.text(0.08, 0.94, f"hybridplan report: {front.scenario['name']}", fontsize=16, weight="bold")
+        lines = [part for line in summary_lines(front) for part in textwrap.wrap(line, 95)]
+        if front.scenario.get("description"):
+            lines += [""] + textwrap.wrap(front.scenario["description"], 95)
+        for k, line in enumerate(lines):
+            fig.text(0.08, 0.9 - 0.022 * k, line, fontsize=8.5, family="monospace")
+        pdf.savefig(fig)
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(8.27, 7.5))
+        draw_map(ax, mdata)
+        ax.set_title(f"map and {mdata.field_label}")
+        pdf.savefig(fig)
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(8.27, 6.5))
+        draw_front(ax, data)
+        for name, k in (("shortest", reps.shortest), ("knee", reps.knee), ("safest", reps.safest)):
+            ax.annotate(name, data.values[k], textcoords="offset points", xytext=(8, 8), fontsize=8,
+                        arrowprops={"arrowstyle": "-", "color": "0.3"})
+        ax.set_title("front in objective space (colour: homotopy class, marker: source)")
+        pdf.savefig(fig)
+        plt.close(fig)
+
+        fig, axes = plt.subplots(1, 2, figsize=(11.69, 6.0))
+        draw_map(axes[0], mdata, colorbar=False)
+        draw_paths(axes[0], data)
+        axes[0].set_title("the front's paths by homotopy class")
+        draw_map(axes[1], mdata, colorbar=False)
+        ctrl = {k: front.solutions[k].control_points for k in range(len(front.solutions))}
+        order = np.argsort(front.values[:, 0], kind="stable")
+        for name, k, colour in (("shortest", reps.shortest, "#E69F00"), ("knee", reps.knee, "#56B4E9"),
+                                ("safest", reps.safest, "#009E73")):
+            path = data.paths[k]
+            axes[1].plot(path[:, 0], path[:, 1], color=colour, linewidth=1.8, label=name)
+            c = ctrl[int(order[k])]
+            axes[1].plot(c[:, 0], c[:, 1], color=colour, linestyle=":", marker="o", markersize=3, linewidth=0.8)
+        axes[1].legend(fontsize=8, loc="upper left")
+        axes[1].set_title("shortest, knee and safest paths with their control polygons")
+        fig.tight_layout()
+        pdf.savefig(fig)
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(8.27, 5.5))
+        draw_convergence(ax, convergence_data(front))
+        ax.set_title("convergence")
+        fig.tight_layout()
+        pdf.savefig(fig)
+        plt.close(fig)
+
+        header = ["#", "length", front.names[1], "feasible", "source", "class"]
+        rows = [[str(k), f"{v[0]:.3f}", f"{v[1]:.4f}", "yes" if sol.feasible else "no", src, cls]
+                for k, (v, src, cls, sol) in enumerate(zip(
+                    data.values, data.sources, data.classes, [front.solutions[i] for i in order]))]
+        for start in range(0, max(len(rows), 1), ROWS_PER_TABLE_PAGE):
+            fig, ax = plt.subplots(figsize=(8.27, 11.69))
+            ax.axis("off")
+            chunk = rows[start:start + ROWS_PER_TABLE_PAGE] or [["", "", "", "", "", ""]]
+            table = ax.table(cellText=chunk, colLabels=header, loc="upper center", cellLoc="right")
+            table.auto_set_font_size(False)
+            table.set_fontsize(8)
+            ax.set_title(f"the front, rows {start} .. {start + len(chunk) - 1} of {len(rows)}")
+            pdf.savefig(fig)
+            plt.close(fig)
+    return target

@@ -1,0 +1,63 @@
+"""Report figures: the data halves, and a rendered PDF checked for its pages and text."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pypdf import PdfReader
+
+from hybridplan.cli import main
+from hybridplan.front import read_front
+from hybridplan.report.figures import front_data, map_data
+from hybridplan.report.pipeline_report import ROWS_PER_TABLE_PAGE, convergence_data, representatives
+
+
+def test_representatives_by_hand():
+    values = np.array([[1.0, 10.0], [2.0, 3.0], [3.0, 2.5], [6.0, 2.0]])  # sorted by length
+    reps = representatives(values, ("min", "min"))
+    assert (reps.shortest, reps.safest) == (0, 3)
+    assert reps.knee == 1  # farthest from the line through (0, 1) and (1, 0) after scaling
+    vis = representatives(np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 2.1]]), ("min", "max"))
+    assert (vis.shortest, vis.safest) == (0, 2)
+
+
+@pytest.fixture(scope="module")
+def seeded_folder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rep")
+    assert main(["pipeline", "case_c", "--seed-with", "rrt", "--pop-size", "40", "--generations", "12",
+                 "--seed-classes", "3", "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def test_figure_data_from_a_front(seeded_folder):
+    front = read_front(seeded_folder / "front.json")
+    data = front_data(front)
+    assert np.all(np.diff(data.values[:, 0]) >= 0)
+    assert set(data.classes) == set(front.run["homotopy_classes_on_front"])
+    assert set(data.class_colours) == set(data.classes)
+    m = map_data(front)
+    assert m.field.shape == (32, 32) and np.isnan(m.field[m.occupancy]).all()
+    assert m.field[15, 15] == 4  # the gap cell: obstacles (14, 15), (14, 16), (16, 14), (16, 15)
+    conv = convergence_data(front)
+    assert len(conv.generation) == 12 and (0 <= conv.feasible_fraction).all() and (conv.feasible_fraction <= 1).all()
+    assert conv.evaluations[-1] == front.run["evaluations"]
+
+
+def test_pipeline_report_pages_and_text(seeded_folder):
+    front = read_front(seeded_folder / "front.json")
+    reader = PdfReader(seeded_folder / "report.pdf")
+    table_pages = -(-len(front.solutions) // ROWS_PER_TABLE_PAGE)
+    assert len(reader.pages) == 5 + table_pages
+    first = reader.pages[0].extract_text()
+    assert "case_c" in first and "hindrance" in first and "rrt" in first and "homotopy classes" in first
+    assert "convergence" in reader.pages[4].extract_text()
+    table = reader.pages[5].extract_text()
+    assert f"{front.values[np.argsort(front.values[:, 0])][0, 0]:.3f}" in table
+
+
+def test_report_command_rebuilds_from_the_folder_alone(seeded_folder, tmp_path, capsys):
+    (seeded_folder / "report.pdf").unlink()
+    assert main(["report", str(seeded_folder)]) == 0
+    assert (seeded_folder / "report.pdf").stat().st_size > 10_000
+    assert main(["report", str(tmp_path)]) == 2
+    assert "nothing to report" in capsys.readouterr().err
