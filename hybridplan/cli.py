@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import sys
 import tomllib
-from importlib import resources
 from pathlib import Path
 
 from hybridplan import __version__
@@ -49,11 +48,19 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _refine_select(text: str) -> str:
+    if text in ("knee,extremes", "extremes,knee", "all") or (text.isdigit() and int(text) >= 1):
+        return "knee,extremes" if text == "extremes,knee" else text
+    raise argparse.ArgumentTypeError(f"{text!r}: allowed knee,extremes, all, or a whole number >= 1")
+
+
 def _pipeline_defaults(name: str | None) -> dict:
     """seed_with / refine named by pipelines/<name>.toml."""
     if name is None:
         return {}
-    folder = resources.files("hybridplan._pipelines")
+    from hybridplan.scenario import builtin_folder
+
+    folder = builtin_folder("pipelines")
     known = sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
     if name not in known:
         raise InputError(f"--pipeline {name}: unknown pipeline (known: {', '.join(known)})")
@@ -72,6 +79,7 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_pipeline(args: argparse.Namespace) -> int:
     from hybridplan.front import write_front
     from hybridplan.pipeline import PipelineOptions, run_pipeline
+    from hybridplan.refine import RefineOptions
     from hybridplan.report.figures import write_front_png
     from hybridplan.scenario import load_scenario
     from hybridplan.seeding.stage import SeedOptions
@@ -81,8 +89,10 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     refine = args.refine if args.refine is not None else bool(defaults.get("refine", False))
     scenario = load_scenario(args.scenario)
     seeding = SeedOptions(classes=args.seed_classes, seconds=args.seed_time, fraction=args.seed_fraction)
+    refinement = RefineOptions(select=args.refine_select, seconds=args.refine_time, verbose=args.verbose)
     options = PipelineOptions(seed_with=seed_with, refine=refine, seed=args.seed, pop_size=args.pop_size,
-                              generations=args.generations, seeding=seeding, quiet=args.quiet)
+                              generations=args.generations, seeding=seeding, refinement=refinement,
+                              quiet=args.quiet)
     out = Path(args.out) if args.out else Path("reports") / scenario.name
     front = run_pipeline(scenario, options)
     write_front(front, out)
@@ -131,6 +141,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed-with", choices=["random", "rrt", "rrtconnect", "prm", "rrtstar"], default=None)
     p.add_argument("--refine", dest="refine", action="store_true", default=None)
     p.add_argument("--no-refine", dest="refine", action="store_false")
+    p.add_argument("--refine-select", type=_refine_select, default="knee,extremes",
+                   help="members to refine: knee,extremes (default), all, or a number spread along the front")
+    p.add_argument("--refine-time", type=_positive_float, default=30.0, metavar="S",
+                   help="seconds for the whole refinement stage (default 30)")
+    p.add_argument("--verbose", action="store_true", help="show IPOPT's own output")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--seed-classes", type=_positive_int, default=8, metavar="K",
                    help="seeding stops after K distinct homotopy classes (default 8)")

@@ -33,6 +33,7 @@ class Solution:
     control_points: np.ndarray  # (n + 2, 2), start and goal included, in decoded order
     path: np.ndarray  # (M, 2), consecutive points at most 0.05 apart
     homotopy: str | None = None
+    refined_from: tuple[float, float] | None = None  # objectives of the member this was refined from
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,7 @@ def front_to_dict(front: Front) -> dict[str, Any]:
                 "overshoot": float(s.overshoot),
                 "source": s.source,
                 "homotopy": s.homotopy,
+                "refined_from": None if s.refined_from is None else dict(zip(names, s.refined_from)),
                 "control_points": _round_points(s.control_points),
                 "path": _round_points(s.path),
             }
@@ -147,6 +149,8 @@ def read_front(path: str | Path) -> Front:
                 feasible=bool(s["feasible"]), crossings=int(s["crossings"]), overshoot=float(s["overshoot"]),
                 source=str(s["source"]), control_points=np.array(s["control_points"], dtype=np.float64),
                 path=np.array(s["path"], dtype=np.float64), homotopy=s.get("homotopy"),
+                refined_from=None if s.get("refined_from") is None
+                else tuple(float(s["refined_from"][n]) for n in names),  # type: ignore[arg-type]
             )
             for s in data["solutions"]
         )

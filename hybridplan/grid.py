@@ -141,7 +141,10 @@ class Grid:
         bilinear interpolation between a free and an adjacent obstacle centre is zero on their shared
         edge. A smooth guide for fitting and refinement; the exact objectives never use it.
         """
-        to_obstacle = ndimage.distance_transform_edt(~self.occupancy)
+        if self.occupancy.any():
+            to_obstacle = ndimage.distance_transform_edt(~self.occupancy)
+        else:  # no obstacle at all: scipy would measure to a phantom point beyond a corner
+            to_obstacle = np.full(self.occupancy.shape, float(self.width + self.height))
         to_free = ndimage.distance_transform_edt(self.occupancy)
         sdf = np.where(self.occupancy, -to_free + 0.5, to_obstacle - 0.5)
         sdf.setflags(write=False)

@@ -245,3 +245,55 @@ class ObjectiveModel:
         if self.penalty_mode == "penalty":
             f = f + self.penalty_weight * metrics.violation[:, None]
         return f
+
+
+# --- Smooth surrogates for gradient-based refinement -------------------------------------------------
+# Built from the same grid fields as the exact objectives, smoothed so that a gradient exists. A
+# surrogate only guides a refinement step; every refined path is re-scored exactly above.
+
+SURROGATE_SIGMA = 0.7  # cells: Gaussian smoothing of the cell fields before interpolation
+
+
+def surrogate_field(grid: Grid, safety: str) -> np.ndarray:
+    """(H, W) smooth per-cell field whose line integral (potential, hindrance) or mean (visibility)
+    along a path follows the exact measure."""
+    from scipy import ndimage
+
+    if safety == "potential":
+        base = grid.potential
+    elif safety == "visibility":
+        base = grid.visibility
+    else:  # hindrance: obstacle cells within the neighbourhood, a smooth density of nearby obstacles
+        size = 2 * grid.constants.neighbourhood + 1
+        base = ndimage.uniform_filter(grid.occupancy.astype(np.float64), size=size, mode="constant") * size * size
+    return ndimage.gaussian_filter(np.asarray(base, dtype=np.float64), SURROGATE_SIGMA, mode="nearest")
+
+
+def casadi_cell_interpolant(name: str, values: np.ndarray):
+    """A cubic B-spline casadi interpolant of a (H, W) cell-centre field, called as f([x, y])."""
+    import casadi
+
+    h, w = values.shape
+    xs = (np.arange(w) + 0.5).tolist()
+    ys = (np.arange(h) + 0.5).tolist()
+    return casadi.interpolant(name, "bspline", [xs, ys], np.asarray(values, dtype=np.float64).T.ravel(order="F"))
+
+
+def casadi_safety(points, field_fn, safety: str):
+    """Smooth safety of the polyline `points` (casadi MX, M x 2) in the measure's minimised sense."""
+    import casadi
+
+    d = points[1:, :] - points[:-1, :]
+    seg = casadi.sqrt(casadi.sum2(d * d) + 1e-9)
+    mid = 0.5 * (points[1:, :] + points[:-1, :])
+    values = casadi.vertcat(*[field_fn(casadi.vertcat(mid[k, 0], mid[k, 1])) for k in range(mid.shape[0])])
+    if safety == "visibility":
+        return -casadi.sum1(values * seg) / casadi.sum1(seg)
+    return casadi.sum1(values * seg)
+
+
+def casadi_length(points):
+    import casadi
+
+    d = points[1:, :] - points[:-1, :]
+    return casadi.sum1(casadi.sqrt(casadi.sum2(d * d) + 1e-9))

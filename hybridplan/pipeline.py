@@ -11,6 +11,7 @@ from hybridplan.errors import InputError
 from hybridplan.front import Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
 from hybridplan.optimize import run_nsga2
+from hybridplan.refine import RefineOptions, choose_members, refine_members
 from hybridplan.scenario import Scenario
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.planners import PLANNERS
@@ -27,6 +28,7 @@ class PipelineOptions:
     pop_size: int | None = None  # None = the scenario's
     generations: int | None = None
     seeding: SeedOptions = field(default_factory=SeedOptions)
+    refinement: RefineOptions = field(default_factory=RefineOptions)
     quiet: bool = True
 
 
@@ -55,37 +57,62 @@ def initial_population(scenario: Scenario, options: PipelineOptions, pop_size: i
     return InitialPopulation(genes, sources, classes, report.as_dict())
 
 
-def final_front(scenario: Scenario, genes: np.ndarray, initial: InitialPopulation) -> tuple[Solution, ...]:
-    """Score `genes (B, 2n)` exactly; keep the non-dominated ones (feasible only, when any is feasible)."""
+def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], classes: ClassRegistry,
+                refined_from: dict[int, tuple[float, float]] | None = None) -> tuple[Solution, ...]:
+    """Score candidate `genes (B, 2n)` exactly; keep the non-dominated ones (feasible only, when any is),
+    sorted by length. `sources[k]` says where row k came from; `refined_from[k]`, the objectives of the
+    member that row k was refined from."""
     rep = scenario.representation()
     model = scenario.objective_model()
     metrics = model.measure_genes(rep, genes)
     candidates = np.flatnonzero(metrics.feasible) if metrics.feasible.any() else np.arange(len(genes))
-    minimised = to_minimised(model.natural(metrics)[candidates], model.senses)
-    if not metrics.feasible.any():  # rank infeasible fronts by violation first, as the search did
+    if metrics.feasible.any():
+        minimised = to_minimised(model.natural(metrics)[candidates], model.senses)
+    else:  # rank infeasible fronts by violation too, as the search did
         minimised = model.penalised(metrics)[candidates]
     chosen = candidates[non_dominated(minimised)]
-    origin = {row.tobytes(): src for row, src in zip(np.asarray(initial.genes, dtype=np.float64), initial.sources)}
     chosen = chosen[np.argsort(metrics.length[chosen], kind="stable")]
     ctrl = rep.control_points(genes[chosen])
     centres = representative_points(scenario.grid)
+    refined_from = refined_from or {}
     solutions = []
     for k, idx in enumerate(chosen):
         path = rep.dense_path(genes[idx])
         solutions.append(Solution(
             objectives=(float(metrics.length[idx]), float(metrics.safety[idx])),
             feasible=bool(metrics.feasible[idx]), crossings=int(metrics.crossings[idx]),
-            overshoot=float(metrics.overshoot[idx]),
-            source=origin.get(np.asarray(genes[idx], dtype=np.float64).tobytes(), "nsga2"),
-            control_points=ctrl[k], path=path,
-            homotopy=initial.classes.label(signature(path, centres)),
+            overshoot=float(metrics.overshoot[idx]), source=sources[idx], control_points=ctrl[k], path=path,
+            homotopy=classes.label(signature(path, centres)), refined_from=refined_from.get(int(idx)),
         ))
     return tuple(solutions)
 
 
+def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
+    """Where each final individual came from: its initial source if it survived unchanged, else nsga2."""
+    origin = {row.tobytes(): src for row, src in zip(np.asarray(initial.genes, dtype=np.float64), initial.sources)}
+    return [origin.get(np.asarray(row, dtype=np.float64).tobytes(), "nsga2") for row in genes]
+
+
+def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
+                 options: RefineOptions) -> tuple[tuple[Solution, ...], dict]:
+    """Polish chosen members with CasADi; the new front is the non-dominated set of old and refined."""
+    if not solutions:
+        return solutions, {"members": [], "accepted": 0}
+    genes = np.array([s.control_points[1:-1].reshape(-1) for s in solutions])
+    values = np.array([s.objectives for s in solutions])
+    senses = ("min", scenario.objective_model().senses[1])
+    members = choose_members(values, senses, options.select)
+    accepted, records = refine_members(scenario, genes, members, options)
+    rows = list(genes) + [accepted[m] for m in sorted(accepted)]
+    sources = [s.source for s in solutions] + ["refined"] * len(accepted)
+    refined_from = {len(solutions) + k: solutions[m].objectives for k, m in enumerate(sorted(accepted))}
+    new = final_front(scenario, np.array(rows), sources, classes, refined_from)
+    summary = {"select": options.select, "members": [r.as_dict() for r in records], "accepted": len(accepted),
+               "refined_on_front": sum(s.source == "refined" for s in new)}
+    return new, summary
+
+
 def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
-    if options.refine:
-        raise InputError("--refine: not available yet (use --no-refine)")
     pop_size = options.pop_size or scenario.pop_size
     generations = options.generations or scenario.generations
     rng = np.random.default_rng(options.seed)
@@ -101,13 +128,18 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     seconds["nsga2"] = result.seconds
 
     t0 = time.perf_counter()
-    solutions = final_front(scenario, result.genes, initial)
+    solutions = final_front(scenario, result.genes, _sources(result.genes, initial), initial.classes)
     seconds["scoring"] = time.perf_counter() - t0
+    refinement = None
+    if options.refine:
+        t0 = time.perf_counter()
+        solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement)
+        seconds["refine"] = time.perf_counter() - t0
 
     classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))
     run = {
         "seed": options.seed, "seed_with": options.seed_with, "refine": options.refine,
-        "seeding": initial.report, "homotopy_classes_on_front": classes_on_front,
+        "seeding": initial.report, "refinement": refinement, "homotopy_classes_on_front": classes_on_front,
         "pop_size": pop_size, "generations": generations, "evaluations": result.evaluations,
         "operators": {"crossover": scenario.operators.crossover, "mutation": scenario.operators.mutation,
                       "mutation_rate": scenario.operators.mutation_rate,

@@ -27,9 +27,18 @@ MUTATIONS = ("pm", "uniform")
 _REQUIRED = object()
 
 
+def builtin_folder(kind: str):
+    """The folder of built-in `scenarios` or `pipelines`: package data when installed, the checkout's
+    own folder when the package is imported from a source tree (e.g. `python -m hybridplan` there)."""
+    try:
+        return resources.files(f"hybridplan._{kind}")
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / kind
+
+
 def builtin_names() -> list[str]:
     """Names of the built-in scenarios (files `scenarios/<name>.toml`)."""
-    folder = resources.files("hybridplan._scenarios")
+    folder = builtin_folder("scenarios")
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -169,7 +178,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """A built-in scenario by name (`case_a` ... `case_e`) or a scenario TOML file by path."""
     text = str(name_or_path)
     if text in builtin_names():
-        folder = resources.files("hybridplan._scenarios")
+        folder = builtin_folder("scenarios")
         with resources.as_file(folder / f"{text}.toml") as path:
             return _load_file(Path(path))
     path = Path(text)

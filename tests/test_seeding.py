@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -104,10 +105,11 @@ def test_seeded_pipeline_reports_classes_and_sources_and_repeats():
 
 
 def test_cli_seeded_run_prints_no_ompl_leak_warnings(tmp_path):
+    command = Path(sys.executable).parent / "hybridplan"  # the installed console script
     proc = subprocess.run(
-        [sys.executable, "-m", "hybridplan.cli", "pipeline", "case_a", "--seed-with", "prm", "--generations", "3",
-         "--seed-classes", "2", "--out", str(tmp_path), "--quiet"],
-        capture_output=True, text=True, timeout=300)
+        [str(command), "pipeline", "case_a", "--seed-with", "prm", "--generations", "3",
+         "--seed-classes", "2", "--out", str(tmp_path / "out"), "--no-report", "--quiet"],
+        capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "leak" not in proc.stderr.lower() and proc.stderr.strip() == ""
-    assert (tmp_path / "front.json").exists()
+    assert (tmp_path / "out" / "front.json").exists()

@@ -1,0 +1,196 @@
+"""CasADi/IPOPT refinement of chosen front members (epsilon-constraint steps), re-scored exactly.
+
+For a member with free control points P0, two nonlinear programs over the free points P:
+- shorten: minimise the curve's length with the smooth safety at most its value at P0;
+- make safer: minimise the smooth safety with the length at most its value at P0;
+both with the clearance (signed distance, a B-spline interpolant) of points sampled along the curve at
+least a margin, the curve inside the map, start and goal fixed, and, for x-monotone decoding, the
+free points kept in x order. Each result is scored with the exact objectives and accepted only if it is
+feasible, not dominated by the member, and strictly better in one objective; the better of the two
+accepted steps (by how much it dominates) wins. A failed or slow solve keeps the member.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hybridplan.objectives import (
+    SENSE,
+    casadi_cell_interpolant,
+    casadi_length,
+    surrogate_field,
+)
+from hybridplan.scenario import Scenario
+
+SAMPLES = 120  # points along the curve in the NLP
+MARGIN = 0.12  # cells of clearance kept in the NLP (the signed distance is approximate near corners)
+
+
+@dataclass(frozen=True)
+class RefineOptions:
+    select: str = "knee,extremes"  # knee,extremes | all | a number spread evenly along the front
+    seconds: float = 30.0  # for the whole stage
+    max_iter: int = 80
+    verbose: bool = False
+
+
+@dataclass(frozen=True)
+class RefineRecord:
+    member: int  # index in the (length-sorted) front given to refine
+    accepted: bool
+    step: str  # "shorten" | "safer" | "-"
+    before: tuple[float, float]
+    after: tuple[float, float]
+    ipopt_status: str
+    iterations: int
+    seconds: float
+
+    def as_dict(self) -> dict:
+        return {"member": self.member, "accepted": self.accepted, "step": self.step,
+                "before": list(self.before), "after": list(self.after), "ipopt_status": self.ipopt_status,
+                "iterations": self.iterations, "seconds": round(self.seconds, 4)}
+
+
+def choose_members(values: np.ndarray, senses: tuple[str, str], select: str) -> list[int]:
+    """Indices into `values (K, 2)` (sorted by length): knee,extremes | all | N evenly spread."""
+    from hybridplan.report.pipeline_report import representatives
+
+    k = len(values)
+    if k == 0:
+        return []
+    if select == "all":
+        return list(range(k))
+    if select.isdigit():
+        n = max(1, min(int(select), k))
+        return sorted(set(np.linspace(0, k - 1, n).round().astype(int).tolist()))
+    reps = representatives(values, senses)
+    return sorted({reps.shortest, reps.knee, reps.safest})
+
+
+class Refiner:
+    """Builds the two NLPs once per scenario and solves them for any member."""
+
+    def __init__(self, scenario: Scenario, options: RefineOptions):
+        import casadi
+
+        self.casadi = casadi
+        self.scenario = scenario
+        self.options = options
+        self.rep = scenario.representation()
+        self.model = scenario.objective_model()
+        grid = scenario.grid
+        self.clearance = casadi_cell_interpolant("clearance", grid.signed_distance).map(SAMPLES)
+        self.field = casadi_cell_interpolant("safety", surrogate_field(grid, scenario.safety)).map(SAMPLES - 1)
+        self.basis = self.rep.basis(SAMPLES)
+        self.sign = -1.0 if SENSE[scenario.safety] == "max" else 1.0
+
+    def _curve(self, free):
+        casadi = self.casadi
+        start = casadi.DM(np.asarray(self.scenario.start)).T
+        goal = casadi.DM(np.asarray(self.scenario.goal)).T
+        ctrl = casadi.vertcat(start, free, goal)
+        return casadi.mtimes(casadi.DM(self.basis), ctrl)
+
+    def _safety(self, points):
+        casadi = self.casadi
+        d = points[1:, :] - points[:-1, :]
+        seg = casadi.sqrt(casadi.sum2(d * d) + 1e-9)
+        mid = 0.5 * (points[1:, :] + points[:-1, :])
+        values = self.field(mid.T).T
+        if self.scenario.safety == "visibility":
+            return -casadi.sum1(values * seg) / casadi.sum1(seg)
+        return casadi.sum1(values * seg)
+
+    def solve(self, free0: np.ndarray, step: str, deadline: float) -> tuple[np.ndarray | None, str, int]:
+        """One epsilon-constraint step from free points `free0 (n, 2)`; returns (free, status, iterations)."""
+        casadi = self.casadi
+        opti = casadi.Opti()
+        n = len(free0)
+        free = opti.variable(n, 2)
+        points = self._curve(free)
+        length = casadi_length(points)
+        safety = self._safety(points)
+        p0 = self._curve(casadi.DM(free0))
+        length0 = float(casadi.evalf(casadi_length(p0)))
+        safety0 = float(casadi.evalf(self._safety(p0)))
+        if step == "shorten":
+            opti.minimize(length)
+            opti.subject_to(safety <= safety0 + 1e-9)
+        else:
+            opti.minimize(safety)
+            opti.subject_to(length <= length0)
+        # The member itself may pass closer than the margin somewhere (the search samples coarsely):
+        # there, keep at least the clearance it already has, so the start point is feasible for IPOPT.
+        clearance0 = np.asarray(self.clearance(casadi.evalf(p0).T)).ravel()  # the NLP's own interpolant
+        margin = casadi.DM(np.minimum(MARGIN, clearance0 - 1e-3)).T
+        opti.subject_to(self.clearance(points.T) >= margin)
+        w, h = self.scenario.width, self.scenario.height
+        opti.subject_to(opti.bounded(0.0, free[:, 0], w))
+        opti.subject_to(opti.bounded(0.0, free[:, 1], h))
+        if self.rep.monotone and n > 1:
+            opti.subject_to(free[1:, 0] >= free[:-1, 0])
+        opti.set_initial(free, free0)
+        remaining = max(deadline - time.perf_counter(), 0.05)
+        quiet = not self.options.verbose
+        opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"} if quiet else {},
+                    {"print_level": 0 if quiet else 5, "max_iter": self.options.max_iter,
+                     "hessian_approximation": "limited-memory",
+                     "max_cpu_time": remaining, "tol": 1e-6, "acceptable_tol": 1e-4})
+        try:
+            sol = opti.solve()
+            stats = sol.stats()
+            value = np.array(sol.value(free)).reshape(n, 2)
+        except RuntimeError:
+            stats = opti.stats()
+            value = np.array(opti.debug.value(free)).reshape(n, 2)
+            if not stats.get("success", False) and stats.get("return_status") not in (
+                    "Solved_To_Acceptable_Level", "Maximum_Iterations_Exceeded", "Maximum_CpuTime_Exceeded"):
+                return None, str(stats.get("return_status", "failed")), int(stats.get("iter_count", 0))
+        if not np.all(np.isfinite(value)):
+            return None, "nan", int(stats.get("iter_count", 0))
+        return value, str(stats.get("return_status", "?")), int(stats.get("iter_count", 0))
+
+
+def _dominates(a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(np.all(a <= b) and np.any(a < b))
+
+
+def refine_members(scenario: Scenario, genes: np.ndarray, members: list[int], options: RefineOptions
+                   ) -> tuple[dict[int, np.ndarray], list[RefineRecord]]:
+    """Refine the chosen rows of `genes (K, 2n)`; returns {member: refined genes} for accepted ones."""
+    refiner = Refiner(scenario, options)
+    rep, model = refiner.rep, refiner.model
+    deadline = time.perf_counter() + options.seconds
+    accepted: dict[int, np.ndarray] = {}
+    records = []
+    for member in members:
+        t0 = time.perf_counter()
+        free0 = rep.control_points(genes[member][None])[0, 1:-1]
+        before_m = model.measure_genes(rep, genes[member][None])
+        before = model.minimised(before_m)[0]
+        best, best_step, status, iterations = None, "-", "skipped: time", 0
+        for step in ("shorten", "safer"):
+            if time.perf_counter() >= deadline:
+                break
+            free, status_k, iters_k = refiner.solve(free0, step, deadline)
+            iterations += iters_k
+            status = status_k if best is None else status
+            if free is None:
+                continue
+            candidate = free.reshape(-1)
+            m = model.measure_genes(rep, candidate[None])
+            after = model.minimised(m)[0]
+            ok = bool(m.feasible[0]) and not _dominates(before, after) and bool(np.any(after < before))
+            if ok and (best is None or np.sum((before - after) / np.maximum(np.abs(before), 1e-9))
+                       > np.sum((before - best[1]) / np.maximum(np.abs(before), 1e-9))):
+                best, best_step, status = (candidate, after), step, status_k
+        natural = lambda f: (float(f[0]), float(refiner.sign * f[1]))  # noqa: E731
+        if best is not None:
+            accepted[member] = best[0]
+        records.append(RefineRecord(member, best is not None, best_step, natural(before),
+                                    natural(best[1] if best is not None else before), status, iterations,
+                                    time.perf_counter() - t0))
+    return accepted, records

@@ -1,0 +1,92 @@
+"""CasADi refinement: real IPOPT solves, judged by the exact objectives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.stats import spearmanr
+
+from hybridplan.metrics import hypervolume_2d, to_minimised
+from hybridplan.objectives import surrogate_field
+from hybridplan.pipeline import PipelineOptions, run_pipeline
+from hybridplan.refine import RefineOptions, choose_members, refine_members
+from hybridplan.scenario import load_scenario, scenario_from_dict
+
+
+def empty_scenario():
+    data = {"map": {"rows": ["." * 32] * 32}, "task": {"start": [0.5, 0.5], "goal": [31.5, 20.5]},
+            "representation": {"kind": "bspline", "control_points": 5, "monotone": True}}
+    return scenario_from_dict(data, "empty", None)
+
+
+def test_a_wiggly_curve_on_an_empty_map_refines_to_the_straight_line():
+    s = empty_scenario()
+    rep, model = s.representation(), s.objective_model()
+    xs = np.linspace(5, 27, 5)
+    wiggly = np.column_stack([xs, [14, 3, 20, 5, 25]]).reshape(-1)
+    before = model.measure_genes(rep, wiggly[None]).length[0]
+    straight = np.hypot(31.0, 20.0)
+    assert before > 1.2 * straight
+    accepted, records = refine_members(s, wiggly[None], [0], RefineOptions())
+    assert records[0].accepted and 0 in accepted
+    after = model.measure_genes(rep, accepted[0][None])
+    assert after.feasible[0]
+    assert after.length[0] <= 1.01 * straight
+
+
+def test_choose_members():
+    values = np.array([[1.0, 9.0], [2.0, 3.0], [3.0, 2.0], [4.0, 1.9], [5.0, 1.0]])
+    assert choose_members(values, ("min", "min"), "knee,extremes") == [0, 1, 4]
+    assert choose_members(values, ("min", "min"), "all") == [0, 1, 2, 3, 4]
+    assert choose_members(values, ("min", "min"), "3") == [0, 2, 4]
+
+
+@pytest.fixture(scope="module")
+def case_b_pair():
+    s = load_scenario("case_b")
+    base = PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=25)
+    plain = run_pipeline(s, base)
+    refined = run_pipeline(s, PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=25, refine=True))
+    return s, plain, refined
+
+
+def test_refinement_keeps_feasibility_never_loses_hypervolume_and_accepts_only_improvements(case_b_pair):
+    s, plain, refined = case_b_pair
+    summary = refined.run["refinement"]
+    assert summary["members"] and summary["accepted"] >= 1
+    ref = plain.reference_point
+    hv = lambda f: hypervolume_2d(to_minimised(f.values, ("min", "min")), ref)  # noqa: E731
+    assert hv(refined) >= hv(plain) - 1e-12
+    assert all(sol.feasible for sol in refined.solutions)
+    for rec in summary["members"]:
+        if rec["accepted"]:
+            before, after = np.array(rec["before"]), np.array(rec["after"])
+            assert not (np.all(before <= after) and np.any(before < after))  # not dominated by the original
+            assert np.any(after < before)  # strictly better in one objective (both minimised here)
+    for sol in refined.solutions:
+        if sol.source == "refined":
+            assert sol.refined_from is not None
+
+
+@pytest.mark.parametrize("case", ["case_b", "case_c", "case_d"])
+def test_surrogate_and_exact_objective_agree_in_trend(case):
+    """Along a line of genes from a safe to an unsafe curve, surrogate and exact values rank alike."""
+    s = load_scenario(case)
+    rep, model = s.representation(), s.objective_model()
+    field = surrogate_field(s.grid, s.safety)
+    a = np.tile([s.width * 0.5, s.height * 0.5], s.control_points)
+    a += np.random.default_rng(1).normal(0, 3, a.shape)
+    b = a + np.random.default_rng(2).normal(0, 6, a.shape)
+    exact, smooth = [], []
+    for t in np.linspace(0, 1, 25):
+        genes = np.clip((1 - t) * a + t * b, rep.lower, rep.upper)
+        exact.append(model.measure_genes(rep, genes[None]).safety[0])
+        path = rep.dense_path(genes)
+        mid = 0.5 * (path[1:] + path[:-1])
+        seg = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1))
+        i = np.clip(mid[:, 0].astype(int), 0, s.width - 1)
+        j = np.clip(mid[:, 1].astype(int), 0, s.height - 1)
+        v = field[j, i]
+        smooth.append((v * seg).sum() / seg.sum() if s.safety == "visibility" else (v * seg).sum())
+    rho = spearmanr(exact, smooth).statistic
+    assert rho > 0.7, rho
