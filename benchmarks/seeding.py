@@ -33,9 +33,10 @@ def movingai_scenario(name: str):
     grid = Grid(occ)
     queries = [q for q in load_scen(next(SHARED.glob(f"{name}-*.scen")))[:10] if grid.connected(q.start, q.goal)]
     q = max(queries, key=lambda q: q.optimal_length)
-    data = {"name": name, "map": {"rows": occupancy_to_rows(occ)}, "task": {"start": list(q.start), "goal": list(q.goal)},
-            "objectives": {"safety": "potential"}, "representation": {"kind": "bspline", "control_points": 8,
-                                                                       "monotone": False},
+    data = {"name": name, "map": {"rows": occupancy_to_rows(occ)},
+            "task": {"start": list(q.start), "goal": list(q.goal)},
+            "objectives": {"safety": "potential"},
+            "representation": {"kind": "bspline", "control_points": 8, "monotone": False},
             "nsga2": {"pop_size": 100, "generations": 300}}
     return scenario_from_dict(data, name, SHARED)
 
@@ -76,12 +77,21 @@ def main() -> None:
     print("|---" * (4 + len(PLANNERS)) + "|")
     for scen in scenarios:
         group = [r for r in rows if r["scenario"] == scen.name]
-        med = lambda f: np.median([f(r) for r in group])  # noqa: E731
-        cells = [f"{med(lambda r: r[p]['classes_found']):.0f} / {med(lambda r: r[p]['seeds_feasible']):.0f} of "
-                 f"{med(lambda r: r[p]['seeds']):.0f} / {med(lambda r: r[p]['initial_feasible']):.0f} / "
-                 f"{med(lambda r: r[p]['seconds']):.1f}" for p in PLANNERS]
-        print(f"| {scen.name} | {med(lambda r: r['random_initial_feasible']):.0f} | " + " | ".join(cells) +
-              f" | {med(lambda r: r['final_random']['hv']):.4g} | {med(lambda r: r['final_rrt']['hv']):.4g} |")
+        cells = [f"{median(group, p, 'classes_found'):.0f} / {median(group, p, 'seeds_feasible'):.0f} of "
+                 f"{median(group, p, 'seeds'):.0f} / {median(group, p, 'initial_feasible'):.0f} / "
+                 f"{median(group, p, 'seconds'):.1f}" for p in PLANNERS]
+        print(f"| {scen.name} | {median(group, 'random_initial_feasible'):.0f} | " + " | ".join(cells) +
+              f" | {median(group, 'final_random', 'hv'):.4g} | {median(group, 'final_rrt', 'hv'):.4g} |")
+
+
+def median(rows: list[dict], *keys: str) -> float:
+    """Median over rows of row[keys[0]][keys[1]]..."""
+    values = []
+    for row in rows:
+        for key in keys:
+            row = row[key]
+        values.append(row)
+    return float(np.median(values))
 
 
 if __name__ == "__main__":

@@ -114,17 +114,54 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
 
 
 def cmd_report(args: argparse.Namespace) -> int:
-    from hybridplan.report.pipeline_report import write_pipeline_report
-
     folder = Path(args.folder)
-    if not (folder / "front.json").exists():
-        raise InputError(f"{folder}: nothing to report (no front.json here)")
-    print(f"wrote {write_pipeline_report(folder)}")
+    if (folder / "summary.json").exists():
+        from hybridplan.report.ablation_report import write_ablation_report
+
+        print(f"wrote {write_ablation_report(folder)}")
+    elif (folder / "front.json").exists():
+        from hybridplan.report.pipeline_report import write_pipeline_report
+
+        print(f"wrote {write_pipeline_report(folder)}")
+    else:
+        raise InputError(f"{folder}: nothing to report (no front.json or summary.json here)")
     return 0
 
 
-def cmd_not_yet(args: argparse.Namespace) -> int:
-    raise InputError(f"'{args.command}': not available yet")
+def cmd_ablation(args: argparse.Namespace) -> int:
+    import json
+    import os
+
+    from hybridplan.ablation import AblationOptions, parse_arms, run_ablation
+    from hybridplan.atomic import write_text_atomic
+    from hybridplan.scenario import load_scenario
+    from hybridplan.stats import summarise
+
+    scenario = load_scenario(args.scenario)  # bad input fails here, before any worker starts
+    arms = parse_arms(args.arms)
+    out = Path(args.out) if args.out else Path("reports") / f"{scenario.name}-ablation"
+    options = AblationOptions(arms=tuple(arms), runs=args.runs, seed=args.seed, pop_size=args.pop_size,
+                              generations=args.generations, jobs=args.jobs or os.cpu_count() or 1,
+                              executor=args.executor, scheduler=args.scheduler, force=args.force, quiet=args.quiet)
+    run_ablation(args.scenario, out, options).close()
+    summary = summarise(out, [a.name for a in arms], scenario)
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=1) + "\n")
+    written = ["runs.sqlite", "runs/", "summary.json"]
+    if args.report:
+        from hybridplan.report.ablation_report import write_ablation_report
+
+        write_ablation_report(out)
+        written.append("report.pdf")
+    if not args.quiet:
+        for arm in arms:
+            entry = summary["arms"][arm.name]
+            hv = entry["final_hypervolume"]
+            print(f"{arm.name}: median final hypervolume {hv['median']:.4g} (IQR {hv['iqr']:.3g}), "
+                  f"success {entry['success_rate']:.0%}"
+                  + (f", p = {entry['vs_first']['mann_whitney_p']:.3g}, A12 = {entry['vs_first']['a12']:.2f} "
+                     f"vs {arms[0].name}" if "vs_first" in entry else ""))
+        print("wrote " + ", ".join(str(out / name) for name in written))
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -165,9 +202,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("folder")
     p.set_defaults(func=cmd_report)
 
-    p = sub.add_parser("ablation", help="not available yet")
-    p.add_argument("rest", nargs=argparse.REMAINDER)
-    p.set_defaults(func=cmd_not_yet)
+    p = sub.add_parser("ablation", help="arms x runs of the pipeline, stored in SQLite, with statistics")
+    p.add_argument("scenario")
+    p.add_argument("--arms", required=True, help="comma-separated: random, rrt, rrtconnect, prm, rrtstar, "
+                                                 "each with optional +refine")
+    p.add_argument("--runs", type=_positive_int, required=True)
+    p.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: the cores)")
+    p.add_argument("--seed", type=int, default=1, help="run k of every arm uses seed + k")
+    p.add_argument("--pop-size", type=_positive_int)
+    p.add_argument("--generations", type=_positive_int)
+    p.add_argument("--out", help="output folder (default reports/<scenario>-ablation/)")
+    p.add_argument("--executor", choices=["local", "dask"], default="local")
+    p.add_argument("--scheduler", help="address of a dask.distributed scheduler (default: a LocalCluster)")
+    p.add_argument("--force", action="store_true", help="discard an existing ablation with other options")
+    p.add_argument("--report", dest="report", action="store_true", default=True)
+    p.add_argument("--no-report", dest="report", action="store_false")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_ablation)
     return parser
 
 

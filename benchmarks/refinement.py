@@ -1,0 +1,59 @@
+"""Refinement on every paper case at the paper's budget (rrt seeding): members refined and accepted,
+the front's hypervolume before and after, and seconds.
+
+    python benchmarks/refinement.py [--seeds 1 2] [--out benchmarks/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from hybridplan.metrics import hypervolume_2d, to_minimised
+from hybridplan.pipeline import PipelineOptions, refine_front, run_pipeline
+from hybridplan.refine import RefineOptions
+from hybridplan.scenario import load_scenario
+from hybridplan.seeding.homotopy import ClassRegistry
+
+
+def hv(front_values, senses, ref) -> float:
+    return hypervolume_2d(to_minimised(front_values, senses), to_minimised(np.asarray(ref), senses)[0])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--cases", nargs="+", default=["case_a", "case_b", "case_c", "case_d", "case_e"])
+    ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    args = ap.parse_args()
+    rows = []
+    for case in args.cases:
+        scen = load_scenario(case)
+        for seed in args.seeds:
+            front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=seed))
+            senses = ("min", front.objectives[scen.safety])
+            before = hv(front.values, senses, front.reference_point)
+            refined, summary = refine_front(scen, front.solutions, ClassRegistry(), RefineOptions())
+            after = hv(np.array([s.objectives for s in refined]), senses, front.reference_point)
+            row = {"case": case, "seed": seed, "members": len(summary["members"]), "accepted": summary["accepted"],
+                   "refined_on_front": summary["refined_on_front"], "hv_before": before, "hv_after": after,
+                   "seconds": sum(m["seconds"] for m in summary["members"]),
+                   "statuses": [m["ipopt_status"] for m in summary["members"]]}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "refinement.json").write_text(json.dumps(rows, indent=1))
+    print("\n| case | seed | members | accepted | refined on front | HV before | HV after | gain | seconds |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['case']} | {r['seed']} | {r['members']} | {r['accepted']} | {r['refined_on_front']} | "
+              f"{r['hv_before']:.4g} | {r['hv_after']:.4g} | {100 * (r['hv_after'] / r['hv_before'] - 1):+.2f}% | "
+              f"{r['seconds']:.1f} |")
+
+
+if __name__ == "__main__":
+    main()

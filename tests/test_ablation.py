@@ -1,0 +1,139 @@
+"""Ablation studies end to end: the store (checked with SQL), statistics recomputed from the fronts,
+resuming, refusing changed options, the Dask executor, and the report."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+
+import numpy as np
+import pytest
+from pypdf import PdfReader
+from scipy.stats import mannwhitneyu
+
+from hybridplan.ablation import AblationOptions, parse_arms, run_ablation
+from hybridplan.cli import main
+from hybridplan.errors import InputError
+from hybridplan.metrics import hypervolume_2d
+from hybridplan.report.ablation_report import median_attainment
+from hybridplan.stats import vargha_delaney_a12
+
+ARGS = ["ablation", "case_a", "--arms", "random,rrt", "--runs", "3", "--pop-size", "20", "--generations", "6",
+        "--jobs", "1", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    out = tmp_path_factory.mktemp("abl")
+    assert main([*ARGS, "--out", str(out)]) == 0
+    return out
+
+
+def test_store_holds_every_run_and_its_progress(small):
+    db = sqlite3.connect(small / "runs.sqlite")
+    assert db.execute("SELECT scenario FROM experiment").fetchone() == ("case_a",)
+    rows = db.execute("SELECT arm, k, seed, status, evaluations, front_path FROM runs ORDER BY arm, k").fetchall()
+    assert [(a, k, s, st) for a, k, s, st, _, _ in rows] == [
+        ("random", 0, 1, "done"), ("random", 1, 2, "done"), ("random", 2, 3, "done"),
+        ("rrt", 0, 1, "done"), ("rrt", 1, 2, "done"), ("rrt", 2, 3, "done")]  # run k of every arm: seed 1 + k
+    for *_, evaluations, front_path in rows:
+        assert (small / front_path).exists() and evaluations >= 20 * 6 * 0.9
+    counts = db.execute("SELECT arm, k, COUNT(*), MAX(generation) FROM progress GROUP BY arm, k").fetchall()
+    assert all(c == 6 and g == 6 for _, _, c, g in counts) and len(counts) == 6
+
+
+def test_summary_is_recomputed_from_the_stored_fronts(small):
+    summary = json.loads((small / "summary.json").read_text())
+    ref = summary["reference_point"]
+    finals = {}
+    for arm in ("random", "rrt"):
+        finals[arm] = []
+        for k in range(3):
+            front = json.loads((small / "runs" / arm / str(k) / "front.json").read_text())
+            pts = np.array([[s["objectives"]["length"], s["objectives"]["potential"]]
+                            for s in front["solutions"] if s["feasible"]]).reshape(-1, 2)
+            finals[arm].append(hypervolume_2d(pts, ref) if len(pts) else 0.0)
+        entry = summary["arms"][arm]
+        assert entry["final_hypervolumes"] == pytest.approx(finals[arm])
+        assert entry["final_hypervolume"]["median"] == pytest.approx(np.median(finals[arm]))
+        q1, q3 = np.percentile(finals[arm], [25, 75])
+        assert entry["final_hypervolume"]["iqr"] == pytest.approx(q3 - q1)
+    vs = summary["arms"]["rrt"]["vs_first"]
+    assert vs["mann_whitney_p"] == pytest.approx(mannwhitneyu(finals["rrt"], finals["random"]).pvalue)
+    wins = sum((a > b) + 0.5 * (a == b) for a in finals["rrt"] for b in finals["random"]) / 9
+    assert vs["a12"] == pytest.approx(wins)
+    best = max(np.median(finals["random"]), np.median(finals["rrt"]))
+    assert summary["target_hypervolume"] == pytest.approx(0.95 * best)
+    assert 0 < summary["arms"]["rrt"]["fraction_of_reference"]["median"] < 1.2
+    assert summary["exact_reference"]["hypervolume"] > 0
+
+
+def test_ablation_report_pages(small):
+    reader = PdfReader(small / "report.pdf")
+    assert len(reader.pages) == 4
+    assert "case_a" in reader.pages[0].extract_text() and "A12" in reader.pages[0].extract_text()
+    assert "attainment" in reader.pages[3].extract_text()
+
+
+def test_a12_and_attainment_by_hand():
+    assert vargha_delaney_a12([3, 4], [1, 2]) == 1.0 and vargha_delaney_a12([1], [1]) == 0.5
+    runs = [np.array([[1.0, 5.0], [3.0, 1.0]]), np.array([[2.0, 4.0]]), np.array([[1.0, 6.0], [4.0, 0.5]])]
+    surface = median_attainment(runs)  # what at least 2 of the 3 runs attain
+    assert surface.tolist() == [[1.0, 6.0], [2.0, 5.0], [3.0, 4.0], [4.0, 1.0]]
+
+
+class _Crash(Exception):
+    pass
+
+
+def test_resume_keeps_finished_runs_and_computes_only_the_rest(tmp_path):
+    opts = AblationOptions(arms=tuple(parse_arms("random")), runs=4, pop_size=12, generations=3, jobs=1)
+    computed = []
+
+    def crash_after_two(spec):
+        computed.append(spec.k)
+        if len(computed) == 2:
+            raise _Crash()
+
+    with pytest.raises(_Crash):
+        run_ablation("case_a", tmp_path, opts, on_run_done=crash_after_two)
+    db = sqlite3.connect(tmp_path / "runs.sqlite")
+    assert db.execute("SELECT k FROM runs WHERE status = 'done' ORDER BY k").fetchall() == [(0,), (1,)]
+    first_fronts = {k: (tmp_path / "runs" / "random" / str(k) / "front.json").read_bytes() for k in (0, 1)}
+    again = []
+    run_ablation("case_a", tmp_path, opts, on_run_done=lambda spec: again.append(spec.k)).close()
+    assert sorted(again) == [2, 3]  # nothing that had finished was recomputed
+    assert db.execute("SELECT COUNT(*) FROM runs WHERE status = 'done'").fetchone() == (4,)
+    for k in (0, 1):
+        assert (tmp_path / "runs" / "random" / str(k) / "front.json").read_bytes() == first_fronts[k]
+
+
+def test_other_options_on_an_existing_folder_are_refused_unless_forced(tmp_path):
+    opts = AblationOptions(arms=tuple(parse_arms("random")), runs=1, pop_size=12, generations=2, jobs=1)
+    run_ablation("case_a", tmp_path, opts).close()
+    changed = AblationOptions(arms=tuple(parse_arms("random")), runs=1, pop_size=12, generations=3, jobs=1)
+    with pytest.raises(InputError, match="--force"):
+        run_ablation("case_a", tmp_path, changed)
+    store = run_ablation("case_a", tmp_path, AblationOptions(**{**changed.__dict__, "force": True}))
+    assert [r["status"] for r in store.runs()] == ["done"]
+
+
+def test_bad_arms_are_input_errors(capsys):
+    assert main(["ablation", "case_a", "--arms", "random,astar", "--runs", "1"]) == 2
+    assert "astar" in capsys.readouterr().err
+    with pytest.raises(InputError):
+        parse_arms("rrt+polish")
+
+
+@pytest.mark.slow
+def test_dask_and_local_processes_give_the_same_fronts(tmp_path):
+    arms = tuple(parse_arms("random,rrtconnect"))
+    local = AblationOptions(arms=arms, runs=2, pop_size=12, generations=3, jobs=2)
+    dask = AblationOptions(arms=arms, runs=2, pop_size=12, generations=3, jobs=2, executor="dask")
+    run_ablation("case_c", tmp_path / "local", local).close()
+    run_ablation("case_c", tmp_path / "dask", dask).close()
+    for arm in ("random", "rrtconnect"):
+        for k in range(2):
+            a = json.loads((tmp_path / "local" / "runs" / arm / str(k) / "front.json").read_text())
+            b = json.loads((tmp_path / "dask" / "runs" / arm / str(k) / "front.json").read_text())
+            assert [s["objectives"] for s in a["solutions"]] == [s["objectives"] for s in b["solutions"]]
