@@ -25,8 +25,9 @@ from hybridplan.objectives import (
 )
 from hybridplan.scenario import Scenario
 
-SAMPLES = 120  # points along the curve in the NLP
-MARGIN = 0.12  # cells of clearance kept in the NLP (the signed distance is approximate near corners)
+SAMPLES = 240  # points along the curve in the NLP
+MARGIN = 0.2  # cells of clearance kept in the NLP (the signed distance is approximate near corners)
+BACKTRACK = (1.0, 0.5, 0.25, 0.125)  # fractions of IPOPT's step tried, in order, under the exact objectives
 
 
 @dataclass(frozen=True)
@@ -154,6 +155,11 @@ class Refiner:
         return value, str(stats.get("return_status", "?")), int(stats.get("iter_count", 0))
 
 
+def _gain(before: np.ndarray, after: np.ndarray) -> float:
+    """Summed relative improvement of `after` over `before` (both minimised)."""
+    return float(np.sum((before - after) / np.maximum(np.abs(before), 1e-9)))
+
+
 def _dominates(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.all(a <= b) and np.any(a < b))
 
@@ -180,13 +186,16 @@ def refine_members(scenario: Scenario, genes: np.ndarray, members: list[int], op
             status = status_k if best is None else status
             if free is None:
                 continue
-            candidate = free.reshape(-1)
-            m = model.measure_genes(rep, candidate[None])
-            after = model.minimised(m)[0]
-            ok = bool(m.feasible[0]) and not _dominates(before, after) and bool(np.any(after < before))
-            if ok and (best is None or np.sum((before - after) / np.maximum(np.abs(before), 1e-9))
-                       > np.sum((before - best[1]) / np.maximum(np.abs(before), 1e-9))):
-                best, best_step, status = (candidate, after), step, status_k
+            # The surrogates and the sampled clearance only guide: walk back from IPOPT's point towards
+            # the member until the exact objectives accept a point (feasible and improving).
+            for t in BACKTRACK:
+                candidate = (free0 + t * (free - free0)).reshape(-1)
+                m = model.measure_genes(rep, candidate[None])
+                after = model.minimised(m)[0]
+                if bool(m.feasible[0]) and not _dominates(before, after) and bool(np.any(after < before)):
+                    if best is None or _gain(before, after) > _gain(before, best[1]):
+                        best, best_step, status = (candidate, after), step, status_k
+                    break
         natural = lambda f: (float(f[0]), float(refiner.sign * f[1]))  # noqa: E731
         if best is not None:
             accepted[member] = best[0]

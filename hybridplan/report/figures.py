@@ -75,6 +75,7 @@ class FrontData:
     class_colours: dict[str, str]  # one colour per class, the same on every page
     names: tuple[str, str]
     senses: tuple[str, str]
+    refined_from: tuple[tuple[float, float] | None, ...] = ()  # each solution's original, if refined
 
 
 def class_colours(labels) -> dict[str, str]:
@@ -88,7 +89,8 @@ def front_data(front: Front) -> FrontData:
     classes = tuple(front.solutions[i].homotopy or "?" for i in idx)
     return FrontData(values[idx], tuple(front.solutions[i].path for i in idx),
                      tuple(front.solutions[i].source.split(":")[0] for i in idx), classes, class_colours(classes),
-                     front.names, tuple(front.objectives[n] for n in front.names))  # type: ignore[arg-type]
+                     front.names, tuple(front.objectives[n] for n in front.names),  # type: ignore[arg-type]
+                     tuple(front.solutions[i].refined_from for i in idx))
 
 
 def draw_paths(ax, data: FrontData, legend: bool = True):
@@ -113,6 +115,10 @@ def draw_front(ax, data: FrontData):
                 ax.scatter(data.values[mask, 0], data.values[mask, 1], color=colour, s=26, zorder=2,
                            marker=SOURCE_MARKERS.get(source, "o"), edgecolors="black", linewidths=0.4,
                            label=f"{cls} / {source}")
+    for value, original in zip(data.values, data.refined_from):
+        if original is not None:  # refinement moved this member: an arrow from where it was
+            ax.annotate("", xy=value, xytext=original, zorder=3,
+                        arrowprops={"arrowstyle": "->", "color": "#D55E00", "linewidth": 1.0})
     ax.set_xlabel(f"{data.names[0]} ({data.senses[0]}imise)")
     ax.set_ylabel(f"{data.names[1]} ({data.senses[1]}imise)")
     ax.grid(True, linewidth=0.3)
