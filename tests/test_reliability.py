@@ -1,0 +1,162 @@
+"""Reliability: fuzzed input gives only InputError (exit 2), same seed same result with every stage on,
+crash-safe outputs, and edge-case maps."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from hybridplan.cli import main
+from hybridplan.errors import InputError
+from hybridplan.maps import load_map, load_scen
+from hybridplan.pipeline import PipelineOptions, run_pipeline
+from hybridplan.scenario import load_scenario, scenario_from_dict
+
+FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+@FUZZ
+@given(data=st.binary(max_size=400), suffix=st.sampled_from([".map", ".txt", ".pgm", ".png", ".yaml", ".scen"]))
+def test_random_bytes_to_every_loader_give_only_input_errors(tmp_path, data, suffix):
+    path = tmp_path / f"fuzz{suffix}"
+    path.write_bytes(data)
+    try:
+        load_scen(path) if suffix == ".scen" else load_map(path)
+    except InputError as e:
+        assert str(path) in str(e) or "fuzz" in str(e)
+
+
+@FUZZ
+@given(data=st.binary(max_size=200))
+def test_random_bytes_behind_a_pgm_header(tmp_path, data):
+    path = tmp_path / "m.pgm"
+    path.write_bytes(b"P5\n4 4\n255\n" + data)
+    try:
+        occ = load_map(path).occupancy
+        assert occ.shape == (4, 4)
+    except InputError:
+        pass
+
+
+toml_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-10, 1000) | st.floats(-1e3, 1e3, allow_nan=False) | st.text(max_size=8),
+    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6), children, max_size=4),
+    max_leaves=12)
+keys = st.sampled_from(["name", "map", "task", "objectives", "representation", "nsga2", "rows", "start", "goal",
+                        "safety", "kind", "pop_size", "generations", "file", "control_points", "monotone"])
+
+
+@FUZZ
+@given(data=st.dictionaries(keys, toml_values, max_size=6))
+def test_random_scenario_structures_give_only_input_errors(tmp_path, data):
+    try:
+        scenario_from_dict(data, "fuzz.toml", tmp_path)
+    except InputError as e:
+        assert "fuzz.toml" in str(e) or str(tmp_path) in str(e)
+
+
+@FUZZ
+@given(rows=st.lists(st.text(alphabet=".@#", min_size=3, max_size=3), min_size=1, max_size=4),
+       start=st.tuples(st.floats(-1, 4), st.floats(-1, 4)), goal=st.tuples(st.floats(-1, 4), st.floats(-1, 4)))
+def test_random_tasks_load_or_fail_clearly(rows, start, goal):
+    data = {"map": {"rows": rows}, "task": {"start": list(start), "goal": list(goal)}}
+    try:
+        s = scenario_from_dict(data, "t.toml", Path("."))
+    except InputError:
+        return
+    assert s.grid.is_free_point(s.start) and s.grid.is_free_point(s.goal) and s.grid.connected(s.start, s.goal)
+
+
+def test_the_command_turns_fuzzed_files_into_exit_2(tmp_path, capsys):
+    (tmp_path / "bad.toml").write_bytes(bytes(range(256)))
+    assert main(["pipeline", str(tmp_path / "bad.toml")]) == 2
+    (tmp_path / "worse.toml").write_text("[map]\nfile = 'm.map'\n[task]\nstart=[0.5,0.5]\ngoal=[1.5,0.5]\n")
+    (tmp_path / "m.map").write_bytes(os.urandom(300))
+    assert main(["pipeline", str(tmp_path / "worse.toml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("hybridplan: error:") for line in err)
+
+
+def test_same_seed_same_result_with_ompl_seeding_and_casadi_refinement():
+    scen = load_scenario("case_c")
+    opts = PipelineOptions(seed_with="rrt", refine=True, seed=9, pop_size=24, generations=8)
+    a, b = run_pipeline(scen, opts), run_pipeline(scen, opts)
+    assert np.array_equal(a.values, b.values)
+    assert [s.source for s in a.solutions] == [s.source for s in b.solutions]
+    same = lambda f: [(m["accepted"], m["after"], m["ipopt_status"], m["iterations"])  # noqa: E731
+                      for m in f.run["refinement"]["members"]]
+    assert same(a) == same(b) and len(same(a)) >= 1
+
+
+def edge(rows, start, goal, **extra):
+    data = {"map": {"rows": rows}, "task": {"start": start, "goal": goal},
+            "representation": {"kind": "bspline", "control_points": 3, "monotone": False}, **extra}
+    return scenario_from_dict(data, "edge", Path("."))
+
+
+@pytest.mark.parametrize("name, scen", [
+    ("adjacent", lambda: edge(["....", "...."], [0.5, 0.5], [1.5, 0.5])),
+    ("free map", lambda: edge(["." * 12] * 12, [0.5, 0.5], [11.5, 11.5])),
+    ("1 x N corridor", lambda: edge(["." * 20], [0.5, 0.5], [19.5, 0.5])),
+    ("one-cell passage", lambda: edge(["....@....", "....@....", ".........", "....@....", "....@...."],
+                                      [0.5, 0.5], [8.5, 4.5])),
+])
+def test_edge_case_maps_plan_feasible_fronts(name, scen):
+    s = scen()
+    front = run_pipeline(s, PipelineOptions(seed_with="rrtconnect", seed=1, pop_size=16, generations=15))
+    assert any(sol.feasible for sol in front.solutions), name
+    for sol in front.solutions:
+        if sol.feasible:
+            assert sol.objectives[0] >= np.hypot(s.goal[0] - s.start[0], s.goal[1] - s.start[1]) - 1e-9
+
+
+def test_one_cell_wide_map_is_a_corridor_the_straight_line_solves():
+    s = edge(["." * 20], [0.5, 0.5], [19.5, 0.5])
+    front = run_pipeline(s, PipelineOptions(seed=1, pop_size=16, generations=10))
+    best = min(sol.objectives[0] for sol in front.solutions if sol.feasible)
+    assert best == pytest.approx(19.0, rel=0.02)
+
+
+def _count_done(db_path: Path) -> int:
+    try:
+        db = sqlite3.connect(db_path, timeout=5)
+        return db.execute("SELECT COUNT(*) FROM runs WHERE status = 'done'").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+@pytest.mark.slow
+def test_sigkill_mid_ablation_then_rerun_recomputes_nothing_finished(tmp_path):
+    out = tmp_path / "abl"
+    command = [str(Path(sys.executable).parent / "hybridplan"), "ablation", "case_a", "--arms", "random",
+               "--runs", "6", "--pop-size", "16", "--generations", "25", "--jobs", "1", "--out", str(out),
+               "--quiet", "--no-report"]
+    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 240
+    while _count_done(out / "runs.sqlite") < 2 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    db = sqlite3.connect(out / "runs.sqlite")
+    done = db.execute("SELECT k, finished FROM runs WHERE status = 'done' ORDER BY k").fetchall()
+    assert 2 <= len(done) < 6
+    for k, _ in done:  # every run marked done has its complete front
+        json.loads((out / "runs" / "random" / str(k) / "front.json").read_text())
+    for path in out.rglob("front.json"):  # no front file is ever partial, done or not
+        json.loads(path.read_text())
+    assert subprocess.run(command, cwd=tmp_path, capture_output=True, timeout=600).returncode == 0
+    after = dict(db.execute("SELECT k, finished FROM runs WHERE status = 'done'").fetchall())
+    assert len(after) == 6
+    for k, finished in done:
+        assert after[k] == finished  # finished runs were kept, not recomputed
