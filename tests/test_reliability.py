@@ -160,3 +160,25 @@ def test_sigkill_mid_ablation_then_rerun_recomputes_nothing_finished(tmp_path):
     assert len(after) == 6
     for k, finished in done:
         assert after[k] == finished  # finished runs were kept, not recomputed
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_an_ablation_cleanly_and_it_resumes(tmp_path):
+    out = tmp_path / "abl"
+    command = [str(Path(sys.executable).parent / "hybridplan"), "ablation", "case_a", "--arms", "random",
+               "--runs", "5", "--pop-size", "16", "--generations", "25", "--jobs", "1", "--out", str(out),
+               "--no-report", "--quiet"]
+    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while _count_done(out / "runs.sqlite") < 1 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert err.strip() == "hybridplan: interrupted"
+    db = sqlite3.connect(out / "runs.sqlite")
+    assert db.execute("PRAGMA integrity_check").fetchone() == ("ok",)
+    done_before = _count_done(out / "runs.sqlite")
+    assert 1 <= done_before < 5
+    assert subprocess.run(command, cwd=tmp_path, capture_output=True, timeout=600).returncode == 0
+    assert _count_done(out / "runs.sqlite") == 5
