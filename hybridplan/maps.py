@@ -58,13 +58,18 @@ def occupancy_to_rows(occ: np.ndarray) -> list[str]:
     return ["".join("@" if v else "." for v in row) for row in np.flipud(occ)]
 
 
-def _read_text(path: Path) -> str:
+def read_input_bytes(path: Path, what: str) -> bytes:
+    """A user's input file's bytes; a missing or unreadable file is an InputError naming it."""
     try:
-        data = path.read_bytes()
+        return path.read_bytes()
     except FileNotFoundError:
-        raise InputError(f"{path}: map file not found") from None
+        raise InputError(f"{path}: {what} not found") from None
     except OSError as e:
-        raise InputError(f"{path}: cannot read map file ({e.strerror})") from None
+        raise InputError(f"{path}: cannot read {what} ({e.strerror})") from None
+
+
+def _read_text(path: Path) -> str:
+    data = read_input_bytes(path, "map file")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError:

@@ -50,6 +50,16 @@ class Metrics:
         return Metrics(self.length[idx], self.safety[idx], self.crossings[idx], self.overshoot[idx])
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _first_crossing(x0, dx):
+    """Segment parameter where x0 + t dx first meets a grid line, and the step between such lines."""
+    if dx > 0.0:
+        return (np.floor(x0) + 1.0 - x0) / dx, 1.0 / dx
+    if dx < 0.0:
+        return (np.ceil(x0) - 1.0 - x0) / dx, -1.0 / dx
+    return np.inf, np.inf
+
+
 @njit(cache=True, nogil=True)
 def _score_paths(paths, occ, potential, visibility, safety_code, radius, length, safety, crossings, overshoot):
     """Fused exact scoring of polylines `paths (B, M, 2)`; writes the four (B,) output arrays.
@@ -79,18 +89,8 @@ def _score_paths(paths, occ, potential, visibility, safety_code, radius, length,
             seg = np.sqrt(dx * dx + dy * dy)
             if seg == 0.0:
                 continue
-            if dx > 0.0:
-                tx, dtx = (np.floor(x0) + 1.0 - x0) / dx, 1.0 / dx
-            elif dx < 0.0:
-                tx, dtx = (np.ceil(x0) - 1.0 - x0) / dx, -1.0 / dx
-            else:
-                tx, dtx = np.inf, np.inf
-            if dy > 0.0:
-                ty, dty = (np.floor(y0) + 1.0 - y0) / dy, 1.0 / dy
-            elif dy < 0.0:
-                ty, dty = (np.ceil(y0) - 1.0 - y0) / dy, -1.0 / dy
-            else:
-                ty, dty = np.inf, np.inf
+            tx, dtx = _first_crossing(x0, dx)
+            ty, dty = _first_crossing(y0, dy)
             t = 0.0
             while t < 1.0:
                 tn = min(tx, ty, 1.0)
@@ -151,18 +151,8 @@ def segment_is_free(occ, x0, y0, x1, y1):
     if seg == 0.0:
         i, j = int(np.floor(x0)), int(np.floor(y0))
         return 0 <= i < w and 0 <= j < h and not occ[j, i]
-    if dx > 0.0:
-        tx, dtx = (np.floor(x0) + 1.0 - x0) / dx, 1.0 / dx
-    elif dx < 0.0:
-        tx, dtx = (np.ceil(x0) - 1.0 - x0) / dx, -1.0 / dx
-    else:
-        tx, dtx = np.inf, np.inf
-    if dy > 0.0:
-        ty, dty = (np.floor(y0) + 1.0 - y0) / dy, 1.0 / dy
-    elif dy < 0.0:
-        ty, dty = (np.ceil(y0) - 1.0 - y0) / dy, -1.0 / dy
-    else:
-        ty, dty = np.inf, np.inf
+    tx, dtx = _first_crossing(x0, dx)
+    ty, dty = _first_crossing(y0, dy)
     t = 0.0
     while t < 1.0:
         tn = min(tx, ty, 1.0)

@@ -19,7 +19,7 @@ import numpy as np
 from hybridplan.curves import KINDS, Representation
 from hybridplan.errors import InputError
 from hybridplan.grid import FieldConstants, Grid
-from hybridplan.maps import load_map, rows_to_occupancy
+from hybridplan.maps import load_map, read_input_bytes, rows_to_occupancy
 from hybridplan.objectives import PENALTY_MODES, SAFETY_MEASURES, SENSE, ObjectiveModel
 
 CROSSOVERS = ("sbx", "uniform")
@@ -190,12 +190,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
 
 def _load_file(path: Path) -> Scenario:
     where = str(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{where}: scenario file not found") from None
-    except OSError as e:
-        raise InputError(f"{where}: cannot read scenario file ({e.strerror})") from None
+    raw = read_input_bytes(path, "scenario file")
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
