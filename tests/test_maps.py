@@ -143,3 +143,16 @@ def test_bare_image_dark_is_obstacle(tmp_path):
     Image.fromarray(np.array([[0, 255], [255, 255]], dtype=np.uint8)).save(tmp_path / "m.png")
     occ = load_map(tmp_path / "m.png").occupancy
     assert occ.tolist() == [[False, False], [True, False]]  # the dark pixel is top-left: j = 1
+
+
+def test_ros_negate_and_scale_modes_by_hand():
+    pixels = np.array([[0, 100, 200, 255]], dtype=np.uint8)
+    # negate 0: p = (255 - v) / 255 -> 1.0, 0.61, 0.22, 0.0
+    assert ros_occupancy_values(pixels, "trinary", False, 0.65, 0.196).tolist() == [[100, -1, -1, 0]]
+    # negate 1: p = v / 255 -> 0.0, 0.39, 0.78, 1.0
+    assert ros_occupancy_values(pixels, "trinary", True, 0.65, 0.196).tolist() == [[0, -1, 100, 100]]
+    # scale: in-between values become 1..99 in proportion: p = 0.608 -> 99 (0.608 - 0.196) / 0.454 = 89.8 -> 90,
+    # p = 0.2157 -> 99 (0.2157 - 0.196) / 0.454 = 4.3 -> 4
+    assert ros_occupancy_values(pixels, "scale", False, 0.65, 0.196).tolist() == [[100, 90, 4, 0]]
+    assert ros_occupancy_values(np.array([[0, 50, 100, 255]], dtype=np.uint8), "raw", False, 0.65, 0.196).tolist() == \
+        [[0, 50, 100, -1]]

@@ -105,3 +105,16 @@ def test_cli_list_and_bad_input(capsys, tmp_path):
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
         assert fragment in err and len(err.splitlines()) == 1, (argv, err)
+
+
+def test_constraint_mode_finds_a_feasible_front(tmp_path):
+    case_a_map = load_scenario("case_a").source.replace(".toml", ".map")
+    toml = tmp_path / "c.toml"
+    toml.write_text(f'[map]\nfile = "{case_a_map}"\n[task]\nstart = [0.5, 0.5]\ngoal = [15.5, 15.5]\n'
+                    '[objectives]\npenalty_mode = "constraint"\n[representation]\nkind = "ppspline"\n'
+                    'control_points = 4\n[nsga2]\npop_size = 40\ngenerations = 40\n')
+    scen = load_scenario(toml)
+    assert scen.penalty_mode == "constraint"
+    front = run_pipeline(scen, PipelineOptions(seed=2))
+    assert front.solutions and all(s.feasible for s in front.solutions)
+    assert front.run["penalty_mode"] == "constraint"

@@ -82,6 +82,15 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
 
     if planner == "prm":
         polyline = _prm_query(grid, setup, info, start, goal, deadline, ob, og)
+        if polyline is not None:
+            states = []
+            for x, y in polyline:
+                state = space.allocState()
+                state[0], state[1] = float(x), float(y)
+                states.append(state)
+            path = og.PathGeometric(info, states)
+            og.PathSimplifier(info).simplifyMax(path)  # the same simplification as the tree planners
+            polyline = np.array([[path.getState(k)[0], path.getState(k)[1]] for k in range(path.getStateCount())])
     else:
         algorithm = {"rrt": og.RRT, "rrtconnect": og.RRTConnect, "rrtstar": og.RRTstar}[planner](info)
         setup.setPlanner(algorithm)
