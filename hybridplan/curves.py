@@ -85,6 +85,27 @@ class Representation:
         spline = CubicSpline(np.arange(n, dtype=np.float64), np.eye(n), bc_type="natural")
         return spline(u * (n - 1))
 
+    @property
+    def spans(self) -> np.ndarray:
+        """(S, 4, N) power-basis matrices: on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points.
+
+        Both representations are piecewise cubic in their parameter (B-spline: between knots; PP-spline:
+        between waypoints), so four samples per span determine each matrix exactly.
+        """
+        if "spans" not in self._bases:
+            n = self.n_points
+            if self.kind == "bspline":
+                breaks = np.unique(_uniform_clamped_knots(n, min(3, n - 1)))
+            else:
+                breaks = np.linspace(0.0, 1.0, n)
+            t = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
+            power_inverse = np.linalg.inv(np.vander(t, 4, increasing=True))
+            mats = [power_inverse @ self.basis_at(lo + t * (hi - lo)) for lo, hi in zip(breaks[:-1], breaks[1:])]
+            spans = np.ascontiguousarray(np.array(mats))
+            spans.setflags(write=False)
+            self._bases["spans"] = spans
+        return self._bases["spans"]
+
     def basis(self, m: int) -> np.ndarray:
         """Cached (m, N) basis at m parameters spaced evenly over [0, 1]."""
         if m not in self._bases:
@@ -97,6 +118,15 @@ class Representation:
         """control points (B, N, 2) -> points (B, m, 2) at evenly spaced parameters."""
         return np.matmul(self.basis(m), ctrl)
 
+    def _speed_bound(self, ctrl: np.ndarray) -> np.ndarray:
+        """(B,) an upper bound of |dC/du| over u in [0, 1] for B-spline control points (B, N, 2)."""
+        n = self.n_points
+        degree = min(3, n - 1)
+        knots = _uniform_clamped_knots(n, degree)
+        span = knots[degree + 1:degree + n] - knots[1:n]  # t_{i+k+1} - t_{i+1}, i = 0 .. n-2
+        diff = np.sqrt((np.diff(ctrl, axis=1) ** 2).sum(axis=2))
+        return (degree * diff / span).max(axis=1)
+
     def dense_groups(self, genes: np.ndarray, spacing: float = SAMPLE_SPACING
                      ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """Yield (indices, paths (b, M, 2)) covering every gene row, consecutive points <= spacing apart.
@@ -105,10 +135,16 @@ class Representation:
         does not make the whole batch dense; paths of the same M are evaluated together.
         """
         ctrl = self.control_points(genes)
-        # A coarse sample tells how far apart points are; scale M from it, then check below.
-        coarse = self.curve(ctrl, _MIN_SAMPLES)
-        gap = np.sqrt((np.diff(coarse, axis=1) ** 2).sum(axis=2)).max(axis=1)
-        guess = np.maximum(_MIN_SAMPLES, 1.25 * _MIN_SAMPLES * gap / spacing)
+        if self.kind == "bspline":
+            # A B-spline's derivative is a B-spline whose control points bound its speed (convex hull),
+            # so this M meets the spacing without sampling first; the check below then always passes.
+            speed = self._speed_bound(ctrl)
+            guess = np.maximum(_MIN_SAMPLES, speed / spacing + 1.0)
+        else:
+            # A coarse sample tells how far apart points are; scale M from it, then check below.
+            coarse = self.curve(ctrl, _MIN_SAMPLES)
+            gap = np.sqrt((np.diff(coarse, axis=1) ** 2).sum(axis=2)).max(axis=1)
+            guess = np.maximum(_MIN_SAMPLES, 1.25 * _MIN_SAMPLES * gap / spacing)
         level = np.ceil(np.log2(guess)).astype(np.int64)
         pending = np.arange(len(ctrl))
         while len(pending):
@@ -117,8 +153,11 @@ class Representation:
             for lv, idx in groups:
                 m = 1 << int(lv)
                 paths = self.curve(ctrl[idx], m)
-                gap = np.sqrt((np.diff(paths, axis=1) ** 2).sum(axis=2)).max(axis=1)
-                ok = (gap <= spacing) | (m >= _MAX_SAMPLES)
+                if self.kind == "bspline":
+                    ok = np.ones(len(idx), dtype=bool)  # guaranteed by the speed bound
+                else:
+                    gap = np.sqrt((np.diff(paths, axis=1) ** 2).sum(axis=2)).max(axis=1)
+                    ok = (gap <= spacing) | (m >= _MAX_SAMPLES)
                 if ok.any():
                     yield idx[ok], paths[ok]
                 retry.append(idx[~ok])
@@ -161,7 +200,8 @@ class Representation:
             free = self._least_squares(self.basis_at(u), pts)
             probe = probe_basis @ np.vstack([self.start, free, self.goal])
             dist2 = ((pts[:, None, :] - probe[None, :, :]) ** 2).sum(axis=2)
-            error = np.sqrt(dist2.min(axis=1)).max()
+            # Both ways: every sample near the curve, and no stretch of the curve far from the samples.
+            error = np.sqrt(max(dist2.min(axis=1).max(), dist2.min(axis=0).max()))
             if error < best_error:
                 best, best_error = free, error
             dist2[np.abs(probe_u[None, :] - u[:, None]) > 0.1] = np.inf

@@ -60,80 +60,135 @@ def _first_crossing(x0, dx):
     return np.inf, np.inf
 
 
+# Per-path accumulators of the walk, in one small array so the helpers can share them.
+_TOTAL, _OUTSIDE, _POT, _CROSSED, _NEAR, _VIS_SUM, _VIS_COUNT = range(7)
+
+
+@njit(cache=True, nogil=True)
+def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, safety_code, radius, stamp_visit, stamp_near, acc):
+    """Walk one segment cell by cell (the merged crossings with the vertical and the horizontal grid
+    lines), giving each piece to the cell that holds its midpoint, and add it to path b's `acc`.
+
+    A stamp `stamp_*[cell] == b` marks a cell already counted for path b, so a distinct cell costs
+    O(1) and the work follows the path's length, not the map's area.
+    """
+    h, w = occ.shape
+    dx = x1 - x0
+    dy = y1 - y0
+    seg = np.sqrt(dx * dx + dy * dy)
+    if seg == 0.0:
+        return
+    tx, dtx = _first_crossing(x0, dx)
+    ty, dty = _first_crossing(y0, dy)
+    t = 0.0
+    while t < 1.0:
+        tn = min(tx, ty, 1.0)
+        if tn > t:
+            piece = (tn - t) * seg
+            tm = 0.5 * (t + tn)
+            i = int(np.floor(x0 + tm * dx))
+            j = int(np.floor(y0 + tm * dy))
+            acc[_TOTAL] += piece
+            if i < 0 or i >= w or j < 0 or j >= h:
+                acc[_OUTSIDE] += piece
+            else:
+                if safety_code == 0:
+                    acc[_POT] += potential[j, i] * piece
+                c = j * w + i
+                if piece > _POSITIVE and stamp_visit[c] != b:
+                    stamp_visit[c] = b
+                    if occ[j, i]:
+                        acc[_CROSSED] += 1.0
+                    if safety_code == 2:
+                        acc[_VIS_SUM] += visibility[j, i]
+                        acc[_VIS_COUNT] += 1.0
+                    elif safety_code == 1:
+                        for nj in range(max(j - radius, 0), min(j + radius + 1, h)):
+                            for ni in range(max(i - radius, 0), min(i + radius + 1, w)):
+                                nc = nj * w + ni
+                                if occ[nj, ni] and stamp_near[nc] != b:
+                                    stamp_near[nc] = b
+                                    acc[_NEAR] += 1.0
+        if tn == tx:
+            tx += dtx
+        if tn == ty:
+            ty += dty
+        t = tn
+
+
+@njit(cache=True, nogil=True)
+def _store(acc, b, safety_code, length, safety, crossings, overshoot):
+    length[b] = acc[_TOTAL]
+    overshoot[b] = acc[_OUTSIDE]
+    crossings[b] = int(acc[_CROSSED])
+    if safety_code == 0:
+        safety[b] = acc[_POT]
+    elif safety_code == 1:
+        safety[b] = acc[_NEAR]
+    else:
+        safety[b] = acc[_VIS_SUM] / acc[_VIS_COUNT] if acc[_VIS_COUNT] > 0 else 0.0
+
+
 @njit(cache=True, nogil=True)
 def _score_paths(paths, occ, potential, visibility, safety_code, radius, length, safety, crossings, overshoot):
-    """Fused exact scoring of polylines `paths (B, M, 2)`; writes the four (B,) output arrays.
+    """Exact scoring of polylines `paths (B, M, 2)`; writes the four (B,) output arrays."""
+    h, w = occ.shape
+    stamp_visit = np.full(h * w, -1, np.int64)
+    stamp_near = np.full(h * w, -1, np.int64)
+    acc = np.zeros(7)
+    for b in range(paths.shape[0]):
+        acc[:] = 0.0
+        for k in range(paths.shape[1] - 1):
+            _walk_segment(paths[b, k, 0], paths[b, k, 1], paths[b, k + 1, 0], paths[b, k + 1, 1], b, occ,
+                          potential, visibility, safety_code, radius, stamp_visit, stamp_near, acc)
+        _store(acc, b, safety_code, length, safety, crossings, overshoot)
 
-    Each segment is walked cell by cell (the merged crossings of the segment with the vertical and
-    the horizontal grid lines), and each piece's cell is the one holding its midpoint. A stamp
-    `stamp_*[cell] == b` marks a cell already counted for path b, so a distinct cell costs O(1) and
-    the work follows the paths' length, not the map's area.
+
+@njit(cache=True, nogil=True)
+def _score_spans(ctrl, spans, spacing, occ, potential, visibility, safety_code, radius,
+                 length, safety, crossings, overshoot):
+    """Exact scoring of piecewise-cubic curves, sampled span by span and never stored.
+
+    `ctrl (B, N, 2)` are control points and `spans (S, 4, N)` the power-basis matrices of the
+    representation: on span s, C(t) = [1, t, t^2, t^3] spans[s] ctrl, t in [0, 1]. Each span gets
+    only as many points as its own speed needs (a bound on |C'(t)| over the span), so every chord,
+    no longer than its arc, is at most `spacing`.
     """
     h, w = occ.shape
     stamp_visit = np.full(h * w, -1, np.int64)
     stamp_near = np.full(h * w, -1, np.int64)
-    n_points = paths.shape[1]
-    for b in range(paths.shape[0]):
-        total = 0.0
-        outside = 0.0
-        pot = 0.0
-        crossed = 0
-        near = 0
-        vis_sum = 0.0
-        vis_count = 0
-        for k in range(n_points - 1):
-            x0 = paths[b, k, 0]
-            y0 = paths[b, k, 1]
-            dx = paths[b, k + 1, 0] - x0
-            dy = paths[b, k + 1, 1] - y0
-            seg = np.sqrt(dx * dx + dy * dy)
-            if seg == 0.0:
-                continue
-            tx, dtx = _first_crossing(x0, dx)
-            ty, dty = _first_crossing(y0, dy)
-            t = 0.0
-            while t < 1.0:
-                tn = min(tx, ty, 1.0)
-                if tn > t:
-                    piece = (tn - t) * seg
-                    tm = 0.5 * (t + tn)
-                    i = int(np.floor(x0 + tm * dx))
-                    j = int(np.floor(y0 + tm * dy))
-                    total += piece
-                    if i < 0 or i >= w or j < 0 or j >= h:
-                        outside += piece
-                    else:
-                        if safety_code == 0:
-                            pot += potential[j, i] * piece
-                        c = j * w + i
-                        if piece > _POSITIVE and stamp_visit[c] != b:
-                            stamp_visit[c] = b
-                            if occ[j, i]:
-                                crossed += 1
-                            if safety_code == 2:
-                                vis_sum += visibility[j, i]
-                                vis_count += 1
-                            elif safety_code == 1:
-                                for nj in range(max(j - radius, 0), min(j + radius + 1, h)):
-                                    for ni in range(max(i - radius, 0), min(i + radius + 1, w)):
-                                        nc = nj * w + ni
-                                        if occ[nj, ni] and stamp_near[nc] != b:
-                                            stamp_near[nc] = b
-                                            near += 1
-                if tn == tx:
-                    tx += dtx
-                if tn == ty:
-                    ty += dty
-                t = tn
-        length[b] = total
-        overshoot[b] = outside
-        crossings[b] = crossed
-        if safety_code == 0:
-            safety[b] = pot
-        elif safety_code == 1:
-            safety[b] = near
-        else:
-            safety[b] = vis_sum / vis_count if vis_count > 0 else 0.0
+    acc = np.zeros(7)
+    coef = np.zeros((4, 2))
+    n_ctrl = ctrl.shape[1]
+    for b in range(ctrl.shape[0]):
+        acc[:] = 0.0
+        px = ctrl[b, 0, 0]
+        py = ctrl[b, 0, 1]
+        for s in range(spans.shape[0]):
+            for r in range(4):
+                cx = 0.0
+                cy = 0.0
+                for k in range(n_ctrl):
+                    cx += spans[s, r, k] * ctrl[b, k, 0]
+                    cy += spans[s, r, k] * ctrl[b, k, 1]
+                coef[r, 0] = cx
+                coef[r, 1] = cy
+            # C'(t) = a1 + 2 a2 t + 3 a3 t^2 is a quadratic with Bernstein control points a1, a1 + a2 and
+            # a1 + 2 a2 + 3 a3: by the convex hull property its length is at most theirs.
+            bound = max(np.hypot(coef[1, 0], coef[1, 1]),
+                        np.hypot(coef[1, 0] + coef[2, 0], coef[1, 1] + coef[2, 1]),
+                        np.hypot(coef[1, 0] + 2.0 * coef[2, 0] + 3.0 * coef[3, 0],
+                                 coef[1, 1] + 2.0 * coef[2, 1] + 3.0 * coef[3, 1]))
+            n = max(1, int(np.ceil(bound / spacing)))
+            for q in range(1, n + 1):
+                t = q / n
+                x = coef[0, 0] + t * (coef[1, 0] + t * (coef[2, 0] + t * coef[3, 0]))
+                y = coef[0, 1] + t * (coef[1, 1] + t * (coef[2, 1] + t * coef[3, 1]))
+                _walk_segment(px, py, x, y, b, occ, potential, visibility, safety_code, radius,
+                              stamp_visit, stamp_near, acc)
+                px = x
+                py = y
+        _store(acc, b, safety_code, length, safety, crossings, overshoot)
 
 
 @njit(cache=True, nogil=True)
@@ -211,13 +266,13 @@ class ObjectiveModel:
         At the contract's 0.05 these are the exact values. The search may sample more coarsely:
         segments are still cut exactly at cell boundaries, only the chord's distance from the curve grows.
         """
-        genes = np.atleast_2d(genes)
-        b = len(genes)
+        ctrl = np.ascontiguousarray(rep.control_points(genes))
+        b = len(ctrl)
         length, safety, overshoot = np.empty(b), np.empty(b), np.empty(b)
         crossings = np.empty(b, dtype=np.int64)
-        for idx, paths in rep.dense_groups(genes, spacing):
-            m = self.measure_paths(paths)
-            length[idx], safety[idx], crossings[idx], overshoot[idx] = m.length, m.safety, m.crossings, m.overshoot
+        _score_spans(ctrl, rep.spans, float(spacing), self._occ, self._potential, self._visibility,
+                     _SAFETY_CODE[self.safety], self.grid.constants.neighbourhood, length, safety, crossings,
+                     overshoot)
         return Metrics(length, safety, crossings, overshoot)
 
     def minimised(self, metrics: Metrics) -> np.ndarray:
