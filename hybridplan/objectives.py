@@ -324,14 +324,19 @@ def casadi_cell_interpolant(name: str, values: np.ndarray):
     return casadi.interpolant(name, "bspline", [xs, ys], np.asarray(values, dtype=np.float64).T.ravel(order="F"))
 
 
-def casadi_safety(points, field_fn, safety: str):
-    """Smooth safety of the polyline `points` (casadi MX, M x 2) in the measure's minimised sense."""
+def casadi_safety(points, field_map, safety: str):
+    """Smooth safety of the polyline `points` (casadi MX, M x 2) in the measure's minimised sense.
+
+    `field_map` is `casadi_cell_interpolant(...).map(M - 1)` of `surrogate_field`: it takes the segment
+    midpoints as a 2 x (M - 1) matrix. Potential and hindrance integrate the field along the path;
+    visibility is the length-weighted mean, negated (the optimiser minimises).
+    """
     import casadi
 
     d = points[1:, :] - points[:-1, :]
     seg = casadi.sqrt(casadi.sum2(d * d) + 1e-9)
     mid = 0.5 * (points[1:, :] + points[:-1, :])
-    values = casadi.vertcat(*[field_fn(casadi.vertcat(mid[k, 0], mid[k, 1])) for k in range(mid.shape[0])])
+    values = field_map(mid.T).T
     if safety == "visibility":
         return -casadi.sum1(values * seg) / casadi.sum1(seg)
     return casadi.sum1(values * seg)

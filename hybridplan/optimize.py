@@ -15,7 +15,7 @@ from pymoo.operators.crossover.ux import UX
 from pymoo.operators.mutation.pm import PM
 
 from hybridplan.curves import Representation
-from hybridplan.metrics import hypervolume_2d, non_dominated, to_minimised
+from hybridplan.metrics import hypervolume_2d, to_minimised
 from hybridplan.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.scenario import Operators
@@ -130,7 +130,3 @@ def run_nsga2(rep: Representation, model: ObjectiveModel, operators: Operators, 
     genes = algorithm.pop.get("X")
     return OptimizationResult(genes, tuple(recorder.records), int(algorithm.evaluator.n_eval),
                               time.perf_counter() - t0)
-
-
-__all__ = ["PathProblem", "UniformMutation", "run_nsga2", "OptimizationResult", "GenerationRecord",
-           "feasible_hypervolume", "non_dominated"]

@@ -21,6 +21,7 @@ from hybridplan.objectives import (
     SENSE,
     casadi_cell_interpolant,
     casadi_length,
+    casadi_safety,
     surrogate_field,
 )
 from hybridplan.scenario import Scenario
@@ -96,14 +97,7 @@ class Refiner:
         return casadi.mtimes(casadi.DM(self.basis), ctrl)
 
     def _safety(self, points):
-        casadi = self.casadi
-        d = points[1:, :] - points[:-1, :]
-        seg = casadi.sqrt(casadi.sum2(d * d) + 1e-9)
-        mid = 0.5 * (points[1:, :] + points[:-1, :])
-        values = self.field(mid.T).T
-        if self.scenario.safety == "visibility":
-            return -casadi.sum1(values * seg) / casadi.sum1(seg)
-        return casadi.sum1(values * seg)
+        return casadi_safety(points, self.field, self.scenario.safety)
 
     def solve(self, free0: np.ndarray, step: str, deadline: float) -> tuple[np.ndarray | None, str, int]:
         """One epsilon-constraint step from free points `free0 (n, 2)`; returns (free, status, iterations)."""

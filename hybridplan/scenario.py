@@ -20,7 +20,7 @@ from hybridplan.curves import KINDS, Representation
 from hybridplan.errors import InputError
 from hybridplan.grid import FieldConstants, Grid
 from hybridplan.maps import load_map, read_input_bytes, rows_to_occupancy
-from hybridplan.objectives import PENALTY_MODES, SAFETY_MEASURES, SENSE, ObjectiveModel
+from hybridplan.objectives import PENALTY_MODES, SAFETY_MEASURES, ObjectiveModel
 
 CROSSOVERS = ("sbx", "uniform")
 MUTATIONS = ("pm", "uniform")
@@ -98,11 +98,6 @@ class Scenario:
         length_ref = 2.0 * straight + 0.5 * (self.width + self.height)
         safety_ref = {"potential": 0.3 * length_ref, "hindrance": length_ref, "visibility": 0.0}[self.safety]
         return (length_ref, safety_ref)
-
-    def with_budget(self, pop_size: int | None = None, generations: int | None = None) -> Scenario:
-        from dataclasses import replace
-
-        return replace(self, pop_size=pop_size or self.pop_size, generations=generations or self.generations)
 
 
 class _Table:
@@ -289,7 +284,3 @@ def check_task(grid: Grid, start: tuple[float, float], goal: tuple[float, float]
     if not grid.connected(start, goal):
         raise InputError(f"{where}: key 'task.goal' = {list(goal)} cannot be reached from the start "
                          "through free cells")
-
-
-def natural_senses(safety: str) -> dict[str, str]:
-    return {"length": "min", safety: SENSE[safety]}
