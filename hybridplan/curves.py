@@ -167,10 +167,10 @@ class Representation:
     def dense_path(self, genes: np.ndarray, spacing: float = SAMPLE_SPACING) -> np.ndarray:
         """One path (M, 2) on the curve, consecutive points at most `spacing` apart, spaced by arc length.
 
-        Parameters are placed evenly in arc length (found on a 4x finer sample), so a path has about
+        Parameters are placed evenly in arc length (found on a 2x finer sample), so a path has about
         length / spacing points rather than as many as its fastest stretch would need everywhere.
         """
-        (_, fine), = self.dense_groups(np.atleast_2d(genes), spacing / 4.0)
+        (_, fine), = self.dense_groups(np.atleast_2d(genes), spacing / 2.0)
         fine = fine[0]
         u_fine = np.linspace(0.0, 1.0, len(fine))
         arc = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(fine, axis=0) ** 2).sum(axis=1)))])

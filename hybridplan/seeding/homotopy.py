@@ -39,11 +39,22 @@ def _swept_angle(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
     return step.sum(axis=0)
 
 
+SIGNATURE_STEP = 0.5  # cells between the points the winding is summed over
+
+
 def signature(path: np.ndarray, centres: np.ndarray) -> tuple[int, ...]:
-    """Winding numbers of `path (M, 2)` closed by the straight line back to its start, around each centre."""
+    """Winding numbers of `path (M, 2)` closed by the straight line back to its start, around each centre.
+
+    The path is thinned to points about 0.5 cell apart first: a centre is the middle of an obstacle
+    cell, so a feasible path stays at least 0.5 from it, and a step of 0.5 then turns at most 60 degrees
+    around it, well inside the half turn that summing wrapped angle steps needs.
+    """
     if len(centres) == 0:
         return ()
-    loop = np.vstack([path, path[:1]])
+    step = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1))
+    keep = np.unique(np.concatenate([[0], np.searchsorted(np.cumsum(step), np.arange(
+        SIGNATURE_STEP, step.sum(), SIGNATURE_STEP)), [len(path) - 1]]))
+    loop = np.vstack([path[keep], path[:1]])
     turns = _swept_angle(loop, centres) / (2.0 * np.pi)
     return tuple(int(v) for v in np.rint(turns))
 
