@@ -130,7 +130,8 @@ def main() -> None:
     for name, grid in [("16x16", load_scenario("case_a").grid), ("64x64", scen.grid),
                        ("384x384 ROS", Grid(load_map(SHARED / "ros" / "turtlebot3" / "map.yaml",
                                                      unknown_is_free=True).occupancy))]:
-        # The same straight 60-cell path on every map: the cost should not follow the map's area.
+        # A straight path along y = 8, 60 cells where the map is wide enough (15 on 16x16): the cost
+        # should follow the path, not the map's area.
         m = ObjectiveModel(grid, "potential")
         y = min(grid.height / 2.0, 8.0)
         r = Representation("bspline", 8, (0.5, y), (min(60.5, grid.width - 0.5), y), grid.width, grid.height, False)

@@ -100,6 +100,8 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     if args.report:
         from hybridplan.report.pipeline_report import write_pipeline_report
 
+        if not args.quiet:
+            print("writing the PDF report", file=sys.stderr)
         write_pipeline_report(out)
     if not args.quiet:
         values = front.values

@@ -11,6 +11,7 @@ from hybridplan.errors import InputError
 from hybridplan.front import Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
 from hybridplan.optimize import run_nsga2
+from hybridplan.progress import Progress
 from hybridplan.refine import RefineOptions, choose_members, refine_members
 from hybridplan.scenario import Scenario
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
@@ -128,11 +129,14 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     seconds["nsga2"] = result.seconds
 
     t0 = time.perf_counter()
+    Progress("scoring", 1, quiet=options.quiet).message("scoring the final front exactly (0.05-cell sampling)")
     solutions = final_front(scenario, result.genes, _sources(result.genes, initial), initial.classes)
     seconds["scoring"] = time.perf_counter() - t0
     refinement = None
     if options.refine:
         t0 = time.perf_counter()
+        Progress("refine", 1, quiet=options.quiet).message(
+            f"refining front members ({options.refinement.select}) with CasADi/IPOPT")
         solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement)
         seconds["refine"] = time.perf_counter() - t0
 

@@ -137,6 +137,8 @@ def seeded_population(scenario: Scenario, planner: str, pop_size: int, rng: np.r
     t0 = time.perf_counter()
     classes, tries = find_classes(scenario, planner, options, seed, centres, progress)
     t1 = time.perf_counter()
+    progress.message(f"seeding ({planner}): {len(classes)} classes in {tries} plans; fitting them to the "
+                     f"{scenario.kind}")
     seeds = [fit_seed(rep, model, scenario.grid, c, centres) for c in classes]
     t2 = time.perf_counter()
     registry = ClassRegistry()
