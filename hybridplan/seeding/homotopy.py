@@ -12,21 +12,27 @@ for that obstacle. Per component, not per cell, so the vector stays short and we
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
 from hybridplan.grid import Grid
 
 
+@lru_cache(maxsize=8)
 def representative_points(grid: Grid) -> np.ndarray:
-    """(K, 2): one point inside each 8-connected obstacle component, in component order."""
+    """(K, 2): one point inside each 8-connected obstacle component, in component order (cached per grid)."""
     labels, count = grid.obstacle_components
-    points = np.zeros((count, 2))
-    for k in range(1, count + 1):
-        jj, ii = np.nonzero(labels == k)
-        centre = np.array([ii.mean(), jj.mean()]) + 0.5
-        cells = np.column_stack([ii, jj]) + 0.5
-        points[k - 1] = cells[np.argmin(((cells - centre) ** 2).sum(axis=1))]
+    jj, ii = np.nonzero(labels)
+    lab = labels[jj, ii] - 1
+    size = np.bincount(lab, minlength=count)
+    centre_x = np.bincount(lab, weights=ii + 0.5, minlength=count) / size
+    centre_y = np.bincount(lab, weights=jj + 0.5, minlength=count) / size
+    dist = (ii + 0.5 - centre_x[lab]) ** 2 + (jj + 0.5 - centre_y[lab]) ** 2
+    order = np.lexsort((dist, lab))  # by component, nearest to its centroid first
+    first = order[np.searchsorted(lab[order], np.arange(count))]
+    points = np.column_stack([ii[first] + 0.5, jj[first] + 0.5])
+    points.setflags(write=False)
     return points
 
 
