@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.interpolate import BSpline, CubicSpline
@@ -85,26 +86,24 @@ class Representation:
         spline = CubicSpline(np.arange(n, dtype=np.float64), np.eye(n), bc_type="natural")
         return spline(u * (n - 1))
 
-    @property
+    @cached_property
     def spans(self) -> np.ndarray:
         """(S, 4, N) power-basis matrices: on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points.
 
         Both representations are piecewise cubic in their parameter (B-spline: between knots; PP-spline:
         between waypoints), so four samples per span determine each matrix exactly.
         """
-        if "spans" not in self._bases:
-            n = self.n_points
-            if self.kind == "bspline":
-                breaks = np.unique(_uniform_clamped_knots(n, min(3, n - 1)))
-            else:
-                breaks = np.linspace(0.0, 1.0, n)
-            t = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
-            power_inverse = np.linalg.inv(np.vander(t, 4, increasing=True))
-            mats = [power_inverse @ self.basis_at(lo + t * (hi - lo)) for lo, hi in zip(breaks[:-1], breaks[1:])]
-            spans = np.ascontiguousarray(np.array(mats))
-            spans.setflags(write=False)
-            self._bases["spans"] = spans
-        return self._bases["spans"]
+        n = self.n_points
+        if self.kind == "bspline":
+            breaks = np.unique(_uniform_clamped_knots(n, min(3, n - 1)))
+        else:
+            breaks = np.linspace(0.0, 1.0, n)
+        t = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
+        power_inverse = np.linalg.inv(np.vander(t, 4, increasing=True))
+        mats = [power_inverse @ self.basis_at(lo + t * (hi - lo)) for lo, hi in zip(breaks[:-1], breaks[1:])]
+        spans = np.ascontiguousarray(np.array(mats))
+        spans.setflags(write=False)
+        return spans
 
     def basis(self, m: int) -> np.ndarray:
         """Cached (m, N) basis at m parameters spaced evenly over [0, 1]."""
