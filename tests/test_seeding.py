@@ -107,12 +107,13 @@ def test_seeded_pipeline_reports_classes_and_sources_and_repeats():
     assert {sol.source.split(":")[0] for sol in a.solutions} <= {"seed", "perturbed", "nsga2", "random"}
 
 
-def test_cli_seeded_run_prints_no_ompl_leak_warnings(tmp_path):
+def test_cli_seeded_refined_run_prints_no_ompl_leaks_and_no_ipopt_logs(tmp_path):
     command = Path(sys.executable).parent / "hybridplan"  # the installed console script
     proc = subprocess.run(
-        [str(command), "pipeline", "case_a", "--seed-with", "prm", "--generations", "3",
+        [str(command), "pipeline", "case_a", "--seed-with", "prm", "--generations", "3", "--refine",
          "--seed-classes", "2", "--out", str(tmp_path / "out"), "--no-report", "--quiet"],
         capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert "leak" not in proc.stderr.lower() and proc.stderr.strip() == ""
+    assert "Ipopt" not in proc.stdout and "EXIT:" not in proc.stdout and proc.stdout.strip() == ""  # no solver logs
     assert (tmp_path / "out" / "front.json").exists()
