@@ -95,6 +95,11 @@ def summarise(folder: str | Path, arms: list[str], scenario, with_reference: boo
         base = out["arms"][first].get("median_evaluations_to_target")
         mine = entry["median_evaluations_to_target"]
         entry["evaluations_to_target_ratio_vs_first"] = (mine / base) if (mine and base) else None
+        if mine and not base and out["arms"][first]["runs"]:
+            # The first arm's median run never reached the target within its budget, so it needs more
+            # than the whole budget: the ratio is below this bound.
+            budget = max(e[-1] for e, _ in curves[first] if e)
+            entry["evaluations_to_target_ratio_vs_first_below"] = mine / budget
         if arm != first and finals[first] and finals[arm]:
             same = np.allclose(finals[arm], finals[arm][0]) and np.allclose(finals[first], finals[arm][0])
             entry["vs_first"] = {

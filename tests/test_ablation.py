@@ -137,3 +137,12 @@ def test_dask_and_local_processes_give_the_same_fronts(tmp_path):
             a = json.loads((tmp_path / "local" / "runs" / arm / str(k) / "front.json").read_text())
             b = json.loads((tmp_path / "dask" / "runs" / arm / str(k) / "front.json").read_text())
             assert [s["objectives"] for s in a["solutions"]] == [s["objectives"] for s in b["solutions"]]
+
+
+def test_ratio_text():
+    from hybridplan.report.ablation_report import ratio_text
+
+    assert ratio_text({"evaluations_to_target_ratio_vs_first": 0.5}) == "0.50"
+    assert ratio_text({"evaluations_to_target_ratio_vs_first": None,
+                       "evaluations_to_target_ratio_vs_first_below": 0.444}) == "< 0.44"
+    assert ratio_text({}) == "-"

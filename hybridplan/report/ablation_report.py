@@ -56,6 +56,15 @@ def ablation_data(folder: Path) -> dict:
     return summary
 
 
+def ratio_text(arm: dict) -> str:
+    """Evaluations-to-target ratio against the first arm: a number, a bound '< x', or '-'."""
+    if arm.get("evaluations_to_target_ratio_vs_first") is not None:
+        return f"{arm['evaluations_to_target_ratio_vs_first']:.2f}"
+    if arm.get("evaluations_to_target_ratio_vs_first_below") is not None:
+        return f"< {arm['evaluations_to_target_ratio_vs_first_below']:.2f}"
+    return "-"
+
+
 def stats_rows(summary: dict) -> list[list[str]]:
     def fmt(v, spec=".4g"):
         return "-" if v is None else format(v, spec)
@@ -67,7 +76,7 @@ def stats_rows(summary: dict) -> list[list[str]]:
         frac = s.get("fraction_of_reference", {})
         rows.append([arm, str(s["runs"]), fmt(hv.get("median")), fmt(hv.get("iqr")),
                      fmt(s.get("success_rate"), ".2f"), fmt(s.get("median_evaluations_to_target"), ".0f"),
-                     fmt(s.get("evaluations_to_target_ratio_vs_first"), ".2f"), fmt(vs.get("mann_whitney_p"), ".3g"),
+                     ratio_text(s), fmt(vs.get("mann_whitney_p"), ".3g"),
                      fmt(vs.get("a12"), ".2f"), fmt(frac.get("median"), ".3f")])
     return rows
 
