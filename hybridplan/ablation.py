@@ -152,7 +152,11 @@ def _run_dask(todo: list[RunSpec], options: AblationOptions, record) -> None:
                          "(pip install 'hybridplan[dask]')") from None
     cluster = None
     if options.scheduler:
-        client = Client(options.scheduler)
+        try:
+            client = Client(options.scheduler, timeout=10)
+        except (OSError, TimeoutError, ValueError) as e:
+            raise InputError(f"--scheduler {options.scheduler}: cannot reach a dask scheduler there "
+                             f"({type(e).__name__}: {e})") from None
     else:
         cluster = LocalCluster(n_workers=options.jobs, threads_per_worker=1, processes=True,
                                dashboard_address=None)

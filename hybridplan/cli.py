@@ -120,7 +120,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     if (folder / "summary.json").exists():
         from hybridplan.report.ablation_report import write_ablation_report
 
-        print(f"wrote {write_ablation_report(folder)}")
+        try:
+            print(f"wrote {write_ablation_report(folder)}")
+        except (ValueError, KeyError, TypeError, OSError) as e:
+            raise InputError(f"{folder}: summary.json or a run's front.json is not readable "
+                             f"({type(e).__name__}: {e})") from None
     elif (folder / "front.json").exists():
         from hybridplan.report.pipeline_report import write_pipeline_report
 

@@ -146,3 +146,15 @@ def test_ratio_text():
     assert ratio_text({"evaluations_to_target_ratio_vs_first": None,
                        "evaluations_to_target_ratio_vs_first_below": 0.444}) == "< 0.44"
     assert ratio_text({}) == "-"
+
+
+def test_unreachable_scheduler_and_corrupt_summary_are_input_errors(tmp_path, capsys):
+    assert main(["ablation", "case_a", "--arms", "random", "--runs", "1", "--generations", "2", "--pop-size", "8",
+                 "--executor", "dask", "--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path / "a"),
+                 "--quiet"]) == 2
+    assert "--scheduler tcp://127.0.0.1:1" in capsys.readouterr().err
+    (tmp_path / "b").mkdir()
+    (tmp_path / "b" / "summary.json").write_text("{not json")
+    assert main(["report", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "summary.json" in err and len(err.splitlines()) == 1
