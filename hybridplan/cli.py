@@ -110,6 +110,9 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
               f"length {values[:, 0].min():.2f}..{values[:, 0].max():.2f}, "
               f"{scenario.safety} {values[:, 1].min():.3f}..{values[:, 1].max():.3f}")
         print(f"homotopy classes on the front: {', '.join(front.run['homotopy_classes_on_front'])}")
+        if not feasible:
+            print("no feasible path was found: the front holds the least infeasible ones; try --seed-with rrt, "
+                  "more --generations, or more control points in the scenario")
         written = ["front.json", "front.csv", "front.png"] + (["report.pdf"] if args.report else [])
         print("wrote " + ", ".join(str(out / name) for name in written))
     return 0
