@@ -45,7 +45,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    ap.add_argument("--control-points", type=int, nargs="+", default=None,
+                    help="instead: fit seeds on the Moving AI maps with these numbers of free control points")
     args = ap.parse_args()
+    if args.control_points:
+        control_point_sweep(args.control_points)
+        return
     scenarios = [load_scenario("case_b"), load_scenario("case_e"), movingai_scenario("maze-32-32-2"),
                  movingai_scenario("room-64-64-8")]
     rows = []
@@ -82,6 +87,22 @@ def main() -> None:
                  f"{median(group, p, 'seconds'):.1f}" for p in PLANNERS]
         print(f"| {scen.name} | {median(group, 'random_initial_feasible'):.0f} | " + " | ".join(cells) +
               f" | {median(group, 'final_random', 'hv'):.4g} | {median(group, 'final_rrt', 'hv'):.4g} |")
+
+
+def control_point_sweep(counts: list[int]) -> None:
+    """How many free control points the Moving AI routes need before a fitted seed is feasible."""
+    from dataclasses import replace
+
+    print("| map | free control points | classes | seeds feasible | kept class | fitting s |")
+    print("|---|---|---|---|---|---|")
+    for name in ("maze-32-32-2", "room-64-64-8"):
+        base = movingai_scenario(name)
+        for n in counts:
+            scen = replace(base, control_points=n)
+            _, _, report, _ = seeded_population(scen, "rrt", 100, np.random.default_rng(1), 1,
+                                                SeedOptions(classes=4, tries=8))
+            print(f"| {name} | {n} | {report.classes_found} | {report.seeds_feasible} of {report.seeds} | "
+                  f"{report.seeds_kept_class} | {report.seconds_fitting:.1f} |")
 
 
 def median(rows: list[dict], *keys: str) -> float:
