@@ -105,6 +105,32 @@ class Representation:
         spans.setflags(write=False)
         return spans
 
+    def max_curvature(self, genes: np.ndarray, samples_per_span: int = 65) -> np.ndarray:
+        """(B,) the largest curvature |x'y'' - y'x''| / |C'|^3 (1/cell) of each curve, from the exact
+        span polynomials sampled `samples_per_span` times per span; a cusp (|C'| = 0) counts as infinite."""
+        ctrl = self.control_points(genes)
+        coef = np.einsum("srn,bnd->bsrd", self.spans, ctrl)  # (B, S, 4, 2): a0 .. a3 per span
+        t = np.linspace(0.0, 1.0, samples_per_span)[:, None]
+        a1, a2, a3 = coef[:, :, None, 1], coef[:, :, None, 2], coef[:, :, None, 3]
+        d1 = a1 + 2.0 * a2 * t + 3.0 * a3 * t**2  # (B, S, T, 2)
+        d2 = 2.0 * a2 + 6.0 * a3 * t
+        cross = np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
+        speed = np.sqrt((d1**2).sum(axis=-1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kappa = np.where(speed > 1e-9, cross / speed**3, np.inf)
+        return kappa.reshape(len(ctrl), -1).max(axis=1)
+
+    def derivative_basis(self, m: int, order: int) -> np.ndarray:
+        """(m, N): d^order C / du^order at m evenly spaced parameters = this matrix @ control points."""
+        u = np.linspace(0.0, 1.0, m)
+        n = self.n_points
+        if self.kind == "bspline":
+            degree = min(3, n - 1)
+            knots = _uniform_clamped_knots(n, degree)
+            return np.column_stack([BSpline(knots, np.eye(n)[k], degree).derivative(order)(u) for k in range(n)])
+        spline = CubicSpline(np.arange(n, dtype=np.float64), np.eye(n), bc_type="natural")
+        return spline(u * (n - 1), order) * (n - 1) ** order
+
     def basis(self, m: int) -> np.ndarray:
         """Cached (m, N) basis at m parameters spaced evenly over [0, 1]."""
         if m not in self._bases:

@@ -34,6 +34,7 @@ class Solution:
     path: np.ndarray  # (M, 2), consecutive points at most 0.05 apart
     homotopy: str | None = None
     refined_from: tuple[float, float] | None = None  # objectives of the member this was refined from
+    max_curvature: float | None = None  # 1/cell, of the spline itself
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,7 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
         "representation": {"kind": scenario.kind, "control_points": scenario.control_points,
                            "monotone": scenario.monotone},
         "constants": asdict(scenario.grid.constants),
+        "max_curvature": scenario.max_curvature,
         "description": scenario.description,
     }
 
@@ -91,6 +93,8 @@ def front_to_dict(front: Front) -> dict[str, Any]:
                 "source": s.source,
                 "homotopy": s.homotopy,
                 "refined_from": None if s.refined_from is None else dict(zip(names, s.refined_from)),
+                "max_curvature": None if s.max_curvature is None or not np.isfinite(s.max_curvature)
+                else float(s.max_curvature),
                 "control_points": _round_points(s.control_points),
                 "path": _round_points(s.path),
             }
@@ -151,6 +155,7 @@ def read_front(path: str | Path) -> Front:
                 path=np.array(s["path"], dtype=np.float64), homotopy=s.get("homotopy"),
                 refined_from=None if s.get("refined_from") is None
                 else tuple(float(s["refined_from"][n]) for n in names),  # type: ignore[arg-type]
+                max_curvature=s.get("max_curvature"),
             )
             for s in data["solutions"]
         )

@@ -37,17 +37,21 @@ class Metrics:
     safety: np.ndarray  # the chosen measure in its natural sense (visibility: the positive mean)
     crossings: np.ndarray  # int
     overshoot: np.ndarray
+    curvature_excess: np.ndarray | None = None  # max curvature / bound - 1 where above a vehicle's bound
 
     @property
     def feasible(self) -> np.ndarray:
-        return (self.crossings == 0) & (self.overshoot <= 0.0)
+        ok = (self.crossings == 0) & (self.overshoot <= 0.0)
+        return ok if self.curvature_excess is None else ok & (self.curvature_excess <= 0.0)
 
     @property
     def violation(self) -> np.ndarray:
-        return self.crossings + self.overshoot
+        v = self.crossings + self.overshoot
+        return v if self.curvature_excess is None else v + self.curvature_excess
 
     def take(self, idx: np.ndarray) -> Metrics:
-        return Metrics(self.length[idx], self.safety[idx], self.crossings[idx], self.overshoot[idx])
+        excess = None if self.curvature_excess is None else self.curvature_excess[idx]
+        return Metrics(self.length[idx], self.safety[idx], self.crossings[idx], self.overshoot[idx], excess)
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -228,7 +232,8 @@ def segment_is_free(occ, x0, y0, x1, y1):
 class ObjectiveModel:
     """Scores paths on one grid for one safety measure; penalties or constraints for infeasibility."""
 
-    def __init__(self, grid: Grid, safety: str, penalty_mode: str = "penalty", penalty_weight: float = 100.0):
+    def __init__(self, grid: Grid, safety: str, penalty_mode: str = "penalty", penalty_weight: float = 100.0,
+                 max_curvature: float | None = None):
         if safety not in SAFETY_MEASURES:
             raise ValueError(f"unknown safety measure {safety!r}")
         if penalty_mode not in PENALTY_MODES:
@@ -237,6 +242,7 @@ class ObjectiveModel:
         self.safety = safety
         self.penalty_mode = penalty_mode
         self.penalty_weight = float(penalty_weight)
+        self.max_curvature = max_curvature  # 1/cell; None: no turning limit
         self._occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
         unused = np.zeros((1, 1))  # stands in for a field the chosen measure never reads
         self._potential = grid.potential if safety == "potential" else unused
@@ -273,7 +279,12 @@ class ObjectiveModel:
         _score_spans(ctrl, rep.spans, float(spacing), self._occ, self._potential, self._visibility,
                      _SAFETY_CODE[self.safety], self.grid.constants.neighbourhood, length, safety, crossings,
                      overshoot)
-        return Metrics(length, safety, crossings, overshoot)
+        excess = None
+        if self.max_curvature is not None:
+            # Relative excess, so that it weighs like a fraction of a crossed cell; a cusp counts as 1000.
+            ratio = np.minimum(rep.max_curvature(genes) / self.max_curvature, 1001.0)
+            excess = np.maximum(ratio - 1.0, 0.0)
+        return Metrics(length, safety, crossings, overshoot, excess)
 
     def minimised(self, metrics: Metrics) -> np.ndarray:
         """(B, 2) objectives as the optimiser minimises them, without penalties."""

@@ -74,6 +74,7 @@ def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], class
     chosen = candidates[non_dominated(minimised)]
     chosen = chosen[np.argsort(metrics.length[chosen], kind="stable")]
     ctrl = rep.control_points(genes[chosen])
+    curvature = rep.max_curvature(genes[chosen])
     centres = representative_points(scenario.grid)
     refined_from = refined_from or {}
     solutions = []
@@ -84,6 +85,7 @@ def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], class
             feasible=bool(metrics.feasible[idx]), crossings=int(metrics.crossings[idx]),
             overshoot=float(metrics.overshoot[idx]), source=sources[idx], control_points=ctrl[k], path=path,
             homotopy=classes.label(signature(path, centres)), refined_from=refined_from.get(int(idx)),
+            max_curvature=float(curvature[k]),
         ))
     return tuple(solutions)
 

@@ -127,6 +127,15 @@ class Refiner:
         opti.subject_to(opti.bounded(0.0, free[:, 1], h))
         if self.rep.monotone and n > 1:
             opti.subject_to(free[1:, 0] >= free[:-1, 0])
+        bound = self.scenario.max_curvature
+        if bound is not None:
+            # curvature <= bound as the smooth |x'y'' - y'x''|^2 <= bound^2 |C'|^6 at the samples
+            ctrl = casadi.vertcat(casadi.DM(np.asarray(self.scenario.start)).T, free,
+                                  casadi.DM(np.asarray(self.scenario.goal)).T)
+            d1 = casadi.mtimes(casadi.DM(self.rep.derivative_basis(SAMPLES, 1)), ctrl)
+            d2 = casadi.mtimes(casadi.DM(self.rep.derivative_basis(SAMPLES, 2)), ctrl)
+            cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+            opti.subject_to(cross**2 <= bound**2 * casadi.sum2(d1 * d1) ** 3)
         opti.set_initial(free, free0)
         remaining = max(deadline - time.perf_counter(), 0.05)
         quiet = not self.options.verbose

@@ -69,6 +69,7 @@ class Scenario:
     penalty_weight: float = 100.0
     reference_point: tuple[float, float] | None = None  # natural units; None = derived (see below)
     unknown_is_free: bool = False
+    max_curvature: float | None = None  # [vehicle] 1 / turning radius, in 1/cell; None: no limit
 
     @property
     def width(self) -> int:
@@ -84,7 +85,7 @@ class Scenario:
                               self.monotone if monotone is None else monotone)
 
     def objective_model(self) -> ObjectiveModel:
-        return ObjectiveModel(self.grid, self.safety, self.penalty_mode, self.penalty_weight)
+        return ObjectiveModel(self.grid, self.safety, self.penalty_mode, self.penalty_weight, self.max_curvature)
 
     def hv_reference(self) -> tuple[float, float]:
         """The fixed hypervolume reference point in natural units (length, safety).
@@ -203,7 +204,7 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     name = top.get("name", Path(where).stem, "a string", _is_str)
     description = top.get("description", "", "a string", _is_str)
     tables = {key: _Table(top.get(key, {}, f"a table [{key}]", lambda v: isinstance(v, dict)), where, key)
-              for key in ("map", "task", "objectives", "representation", "nsga2")}
+              for key in ("map", "task", "objectives", "representation", "nsga2", "vehicle")}
     top.finish()
 
     m = tables["map"]
@@ -251,6 +252,11 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     )
     n.finish()
 
+    v = tables["vehicle"]
+    max_curvature = v.get("max_curvature", None, "a number > 0 (1 / turning radius, in 1/cell)",
+                          lambda x: _is_num(x) and x > 0)
+    v.finish()
+
     t = tables["task"]
     start = t.get("start", _REQUIRED, "[x, y], a world point in cell units", _is_point)
     goal = t.get("goal", _REQUIRED, "[x, y], a world point in cell units", _is_point)
@@ -267,6 +273,7 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         penalty_mode=penalty_mode, penalty_weight=penalty_weight,
         reference_point=None if reference is None else (float(reference[0]), float(reference[1])),
         unknown_is_free=(unknown == "free"),
+        max_curvature=None if max_curvature is None else float(max_curvature),
     )
 
 
