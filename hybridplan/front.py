@@ -35,6 +35,8 @@ class Solution:
     homotopy: str | None = None
     refined_from: tuple[float, float] | None = None  # objectives of the member this was refined from
     max_curvature: float | None = None  # 1/cell, of the spline itself
+    certified: bool | None = None  # with [[obstacles]]: the path as a LineString meets no shape
+    clearance: float | None = None  # with [[obstacles]]: exact distance to the nearest shape
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,8 @@ def front_to_dict(front: Front) -> dict[str, Any]:
                 "refined_from": None if s.refined_from is None else dict(zip(names, s.refined_from)),
                 "max_curvature": None if s.max_curvature is None or not np.isfinite(s.max_curvature)
                 else float(s.max_curvature),
+                "certified": s.certified,
+                "clearance": s.clearance,
                 "control_points": _round_points(s.control_points),
                 "path": _round_points(s.path),
             }
@@ -155,7 +159,7 @@ def read_front(path: str | Path) -> Front:
                 path=np.array(s["path"], dtype=np.float64), homotopy=s.get("homotopy"),
                 refined_from=None if s.get("refined_from") is None
                 else tuple(float(s["refined_from"][n]) for n in names),  # type: ignore[arg-type]
-                max_curvature=s.get("max_curvature"),
+                max_curvature=s.get("max_curvature"), certified=s.get("certified"), clearance=s.get("clearance"),
             )
             for s in data["solutions"]
         )

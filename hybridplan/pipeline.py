@@ -17,6 +17,7 @@ from hybridplan.scenario import Scenario
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.planners import PLANNERS
 from hybridplan.seeding.stage import SeedOptions, seeded_population
+from hybridplan.shapes import certify
 
 SEEDERS = ("random", *PLANNERS)
 
@@ -80,12 +81,14 @@ def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], class
     solutions = []
     for k, idx in enumerate(chosen):
         path = rep.dense_path(genes[idx])
+        cert = certify(path, scenario.shapes) if scenario.shapes is not None else None
         solutions.append(Solution(
             objectives=(float(metrics.length[idx]), float(metrics.safety[idx])),
             feasible=bool(metrics.feasible[idx]), crossings=int(metrics.crossings[idx]),
             overshoot=float(metrics.overshoot[idx]), source=sources[idx], control_points=ctrl[k], path=path,
             homotopy=classes.label(signature(path, centres)), refined_from=refined_from.get(int(idx)),
             max_curvature=float(curvature[k]),
+            certified=None if cert is None else cert.certified, clearance=None if cert is None else cert.clearance,
         ))
     return tuple(solutions)
 

@@ -70,6 +70,7 @@ class Scenario:
     reference_point: tuple[float, float] | None = None  # natural units; None = derived (see below)
     unknown_is_free: bool = False
     max_curvature: float | None = None  # [vehicle] 1 / turning radius, in 1/cell; None: no limit
+    shapes: Any = None  # shapely geometry of the [[obstacles]] (their union), rasterised into the grid
 
     @property
     def width(self) -> int:
@@ -205,6 +206,7 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     description = top.get("description", "", "a string", _is_str)
     tables = {key: _Table(top.get(key, {}, f"a table [{key}]", lambda v: isinstance(v, dict)), where, key)
               for key in ("map", "task", "objectives", "representation", "nsga2", "vehicle")}
+    obstacles = top.get("obstacles", None, "an array of tables [[obstacles]]", lambda v: isinstance(v, list))
     top.finish()
 
     m = tables["map"]
@@ -212,13 +214,23 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     file = m.get("file", None, "a path to a .map, .yaml, .pgm, .png or .txt file", _is_str)
     rows = m.get("rows", None, "a list of strings, top row first ('@' or '#' obstacle, '.' free)",
                  lambda v: isinstance(v, list) and all(isinstance(r, str) for r in v))
+    width = m.get("width", None, "a whole number >= 1 (cells; for a map of [[obstacles]] alone)", _int_at_least(1))
+    height = m.get("height", None, "a whole number >= 1 (cells; for a map of [[obstacles]] alone)", _int_at_least(1))
     m.finish()
-    if (file is None) == (rows is None):
-        raise InputError(f"{where}: [map] needs exactly one of 'file' or 'rows'")
+    given = [name for name, v in (("file", file), ("rows", rows), ("width/height", width or height)) if v]
+    if len(given) != 1 or (width is None) != (height is None):
+        raise InputError(f"{where}: [map] needs exactly one of 'file', 'rows', or 'width' with 'height'")
     if file is not None:
         occupancy = load_map(base / file, unknown_is_free=(unknown == "free")).occupancy
-    else:
+    elif rows is not None:
         occupancy = rows_to_occupancy(rows, f"{where}: key 'map.rows'")
+    else:
+        occupancy = np.zeros((height, width), dtype=bool)
+    from hybridplan.shapes import parse_obstacles, rasterise
+
+    shapes = parse_obstacles(obstacles, where)
+    if shapes is not None:
+        occupancy = occupancy | rasterise(shapes, occupancy.shape[1], occupancy.shape[0])
 
     o = tables["objectives"]
     safety = o.get("safety", "potential", " | ".join(SAFETY_MEASURES), _one_of(SAFETY_MEASURES))
@@ -274,6 +286,7 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         reference_point=None if reference is None else (float(reference[0]), float(reference[1])),
         unknown_is_free=(unknown == "free"),
         max_curvature=None if max_curvature is None else float(max_curvature),
+        shapes=shapes,
     )
 
 

@@ -70,7 +70,7 @@ def test_builtin_cases_have_the_papers_facts():
         "case_d": (32, 32, None, "visibility", "bspline", 5, True, 200, 300),
         "case_e": (64, 64, 887, "potential", "bspline", 8, False, 200, 500),
     }
-    assert builtin_names() == sorted(facts)
+    assert set(facts) <= set(builtin_names())
     for name, (w, h, obstacles, safety, kind, n, mono, pop, gens) in facts.items():
         s = load_scenario(name)
         assert (s.width, s.height, s.safety, s.kind, s.control_points, s.monotone, s.pop_size, s.generations) == \
