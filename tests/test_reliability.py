@@ -136,18 +136,24 @@ def _count_done(db_path: Path) -> int:
         return 0
 
 
+def _start_ablation(out: Path, runs: int, wait_for_done: int) -> tuple[list[str], subprocess.Popen]:
+    """Start the installed command on an ablation and return once `wait_for_done` runs are stored."""
+    command = [str(Path(sys.executable).parent / "hybridplan"), "ablation", "case_a", "--arms", "random",
+               "--runs", str(runs), "--pop-size", "16", "--generations", "25", "--jobs", "1", "--out", str(out),
+               "--quiet", "--no-report"]
+    proc = subprocess.Popen(command, cwd=out.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while _count_done(out / "runs.sqlite") < wait_for_done and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+    return command, proc
+
+
 @pytest.mark.slow
 def test_sigkill_mid_ablation_then_rerun_recomputes_nothing_finished(tmp_path):
     out = tmp_path / "abl"
-    command = [str(Path(sys.executable).parent / "hybridplan"), "ablation", "case_a", "--arms", "random",
-               "--runs", "6", "--pop-size", "16", "--generations", "25", "--jobs", "1", "--out", str(out),
-               "--quiet", "--no-report"]
-    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 240
-    while _count_done(out / "runs.sqlite") < 2 and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
+    command, proc = _start_ablation(out, runs=6, wait_for_done=2)
     proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    proc.communicate()
     db = sqlite3.connect(out / "runs.sqlite")
     done = db.execute("SELECT k, finished FROM runs WHERE status = 'done' ORDER BY k").fetchall()
     assert 2 <= len(done) < 6
@@ -165,13 +171,7 @@ def test_sigkill_mid_ablation_then_rerun_recomputes_nothing_finished(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_stops_an_ablation_cleanly_and_it_resumes(tmp_path):
     out = tmp_path / "abl"
-    command = [str(Path(sys.executable).parent / "hybridplan"), "ablation", "case_a", "--arms", "random",
-               "--runs", "5", "--pop-size", "16", "--generations", "25", "--jobs", "1", "--out", str(out),
-               "--no-report", "--quiet"]
-    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 240
-    while _count_done(out / "runs.sqlite") < 1 and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
+    command, proc = _start_ablation(out, runs=5, wait_for_done=1)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
