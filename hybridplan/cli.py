@@ -31,6 +31,28 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be 0 or more")
+    return value
+
+
+def _writable_folder(folder: Path, flag: str = "--out") -> Path:
+    """Create the output folder now and check it can be written, before any work is done."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".hybridplan-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise InputError(f"{flag} {folder}: cannot write there ({e.strerror or e})") from None
+    return folder
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -93,7 +115,7 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     options = PipelineOptions(seed_with=seed_with, refine=refine, seed=args.seed, pop_size=args.pop_size,
                               generations=args.generations, seeding=seeding, refinement=refinement,
                               quiet=args.quiet)
-    out = Path(args.out) if args.out else Path("reports") / scenario.name
+    out = _writable_folder(Path(args.out) if args.out else Path("reports") / scenario.name)
     front = run_pipeline(scenario, options)
     write_front(front, out)
     write_front_png(front, out / "front.png")
@@ -120,6 +142,7 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
 
 def cmd_report(args: argparse.Namespace) -> int:
     folder = Path(args.folder)
+    _check_report_folder(folder)
     if (folder / "summary.json").exists():
         from hybridplan.report.ablation_report import write_ablation_report
 
@@ -137,6 +160,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_report_folder(folder: Path) -> None:
+    if (folder / "summary.json").exists() or (folder / "front.json").exists():
+        _writable_folder(folder, "report")
+
+
 def cmd_ablation(args: argparse.Namespace) -> int:
     import json
     import os
@@ -148,7 +176,7 @@ def cmd_ablation(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)  # bad input fails here, before any worker starts
     arms = parse_arms(args.arms)
-    out = Path(args.out) if args.out else Path("reports") / f"{scenario.name}-ablation"
+    out = _writable_folder(Path(args.out) if args.out else Path("reports") / f"{scenario.name}-ablation")
     options = AblationOptions(arms=tuple(arms), runs=args.runs, seed=args.seed, pop_size=args.pop_size,
                               generations=args.generations, jobs=args.jobs or os.cpu_count() or 1,
                               executor=args.executor, scheduler=args.scheduler, force=args.force, quiet=args.quiet)
@@ -192,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--refine-time", type=_positive_float, default=30.0, metavar="S",
                    help="seconds for the whole refinement stage (default 30)")
     p.add_argument("--verbose", action="store_true", help="show IPOPT's own output")
-    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--seed", type=_seed, default=1)
     p.add_argument("--seed-classes", type=_positive_int, default=8, metavar="K",
                    help="seeding stops after K distinct homotopy classes (default 8)")
     p.add_argument("--seed-time", type=_positive_float, default=20.0, metavar="S",
@@ -217,7 +245,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                  "each with optional +refine")
     p.add_argument("--runs", type=_positive_int, required=True)
     p.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: the cores)")
-    p.add_argument("--seed", type=int, default=1, help="run k of every arm uses seed + k")
+    p.add_argument("--seed", type=_seed, default=1, help="run k of every arm uses seed + k")
     p.add_argument("--pop-size", type=_positive_int)
     p.add_argument("--generations", type=_positive_int)
     p.add_argument("--out", help="output folder (default reports/<scenario>-ablation/)")

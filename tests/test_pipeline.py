@@ -101,6 +101,10 @@ def test_cli_list_and_bad_input(capsys, tmp_path):
         (["pipeline", "case_a", "--seed-with", "astar"], "astar"),
         (["frobnicate"], "frobnicate"),
         (["pipeline", str(tmp_path / "missing.toml")], "missing.toml"),
+        (["pipeline", "case_a", "--seed", "-1"], "--seed"),
+        (["pipeline", "case_a", "--out", "/proc/hybridplan-cannot-write"], "cannot write"),
+        (["ablation", "case_a", "--arms", "random", "--runs", "1", "--seed", "-3"], "--seed"),
+        (["ablation", "case_a", "--arms", "random", "--runs", "1", "--out", "/proc/x"], "cannot write"),
     ]:
         assert main(argv) == 2, argv
         err = capsys.readouterr().err.strip()
