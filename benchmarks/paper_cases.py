@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hybridplan import __version__
-from hybridplan.metrics import hypervolume_2d, to_minimised
+from hybridplan.metrics import natural_hypervolume as front_hv
 from hybridplan.pipeline import PipelineOptions, run_pipeline
 from hybridplan.reference import reference_front
 from hybridplan.scenario import Operators, load_scenario
@@ -32,10 +32,6 @@ CONFIGS = {
     "paper ops / random": (Operators("uniform", "uniform", 0.05), "random"),
     "sbx+pm / rrt": (Operators("sbx", "pm"), "rrt"),
 }
-
-
-def front_hv(values: np.ndarray, senses, reference) -> float:
-    return hypervolume_2d(to_minimised(values, senses), to_minimised(np.asarray(reference), senses)[0])
 
 
 def main() -> None:

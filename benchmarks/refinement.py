@@ -12,15 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridplan.metrics import hypervolume_2d, to_minimised
+from hybridplan.metrics import natural_hypervolume as hv
 from hybridplan.pipeline import PipelineOptions, refine_front, run_pipeline
 from hybridplan.refine import RefineOptions
 from hybridplan.scenario import load_scenario
 from hybridplan.seeding.homotopy import ClassRegistry
-
-
-def hv(front_values, senses, ref) -> float:
-    return hypervolume_2d(to_minimised(front_values, senses), to_minimised(np.asarray(ref), senses)[0])
 
 
 def main() -> None:

@@ -53,7 +53,7 @@ class RunSpec:
 def execute_run(spec: RunSpec) -> tuple[RunSpec, str, dict]:
     """Compute one run (in a worker): returns (spec, front.json text, summary numbers)."""
     from hybridplan.front import front_json
-    from hybridplan.metrics import hypervolume_2d, to_minimised
+    from hybridplan.metrics import natural_hypervolume
     from hybridplan.pipeline import PipelineOptions, run_pipeline
     from hybridplan.scenario import load_scenario
 
@@ -63,8 +63,7 @@ def execute_run(spec: RunSpec) -> tuple[RunSpec, str, dict]:
                                                    generations=spec.generations, quiet=True))
     senses = ("min", front.objectives[scenario.safety])
     feasible = [s.objectives for s in front.solutions if s.feasible]
-    ref = to_minimised(list(front.reference_point), senses)[0]
-    final_hv = hypervolume_2d(to_minimised(feasible, senses), ref) if feasible else 0.0
+    final_hv = natural_hypervolume(feasible, senses, front.reference_point)
     history = [{"generation": r.generation, "evaluations": r.evaluations, "hypervolume": r.hypervolume,
                 "feasible": r.feasible} for r in front.history]
     return spec, front_json(front), {"seconds": front.run["seconds"], "evaluations": front.run["evaluations"],

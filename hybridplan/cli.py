@@ -21,24 +21,24 @@ class _Parser(argparse.ArgumentParser):
         raise InputError(f"{self.prog}: {message} (see '{self.prog} --help')")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
-    return value
+def _whole_number(minimum: int):
+    """An argparse type: a whole number of at least `minimum`."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{text!r} must be at least {minimum}")
+        return value
+
+    return parse
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be 0 or more")
-    return value
+_positive_int = _whole_number(1)
+_seed = _whole_number(0)
+_pop_size = _whole_number(4)  # NSGA-II needs a few individuals to select and mate
 
 
 def _writable_folder(folder: Path, flag: str = "--out") -> Path:
@@ -227,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="or after S seconds of planning (default 20)")
     p.add_argument("--seed-fraction", type=_fraction, default=0.5, metavar="F",
                    help="share of the initial population made from seeds and their perturbed copies (default 0.5)")
-    p.add_argument("--pop-size", type=_positive_int)
+    p.add_argument("--pop-size", type=_pop_size)
     p.add_argument("--generations", type=_positive_int)
     p.add_argument("--out", help="output folder (default reports/<scenario>/)")
     p.add_argument("--report", dest="report", action="store_true", default=True)
@@ -246,7 +246,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=_positive_int, required=True)
     p.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: the cores)")
     p.add_argument("--seed", type=_seed, default=1, help="run k of every arm uses seed + k")
-    p.add_argument("--pop-size", type=_positive_int)
+    p.add_argument("--pop-size", type=_pop_size)
     p.add_argument("--generations", type=_positive_int)
     p.add_argument("--out", help="output folder (default reports/<scenario>-ablation/)")
     p.add_argument("--executor", choices=["local", "dask"], default="local")
@@ -262,8 +262,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        if getattr(args, "pop_size", None) is not None and args.pop_size < 4:
-            raise InputError(f"--pop-size {args.pop_size}: must be at least 4")
         return args.func(args)
     except InputError as e:
         print(f"hybridplan: error: {e}", file=sys.stderr)

@@ -32,6 +32,14 @@ def hypervolume_2d(f: np.ndarray, reference: tuple[float, float] | np.ndarray) -
     return float((widths * (ref[1] - front[:, 1])).sum())
 
 
+def natural_hypervolume(values, senses: tuple[str, str], reference) -> float:
+    """Hypervolume of natural objective values (K, 2) at a natural reference point; 0 for no values."""
+    values = np.asarray(values, dtype=np.float64).reshape(-1, 2)
+    if len(values) == 0:
+        return 0.0
+    return hypervolume_2d(to_minimised(values, senses), to_minimised(np.asarray(reference), senses)[0])
+
+
 def to_minimised(natural: np.ndarray, senses: tuple[str, str]) -> np.ndarray:
     """Natural objective values (B, 2) -> minimised ones (maximised columns negated)."""
     natural = np.asarray(natural, dtype=np.float64).reshape(-1, 2)

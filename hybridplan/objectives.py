@@ -49,10 +49,6 @@ class Metrics:
         v = self.crossings + self.overshoot
         return v if self.curvature_excess is None else v + self.curvature_excess
 
-    def take(self, idx: np.ndarray) -> Metrics:
-        excess = None if self.curvature_excess is None else self.curvature_excess[idx]
-        return Metrics(self.length[idx], self.safety[idx], self.crossings[idx], self.overshoot[idx], excess)
-
 
 @njit(cache=True, nogil=True, inline="always")
 def _first_crossing(x0, dx):

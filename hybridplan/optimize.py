@@ -15,7 +15,7 @@ from pymoo.operators.crossover.ux import UX
 from pymoo.operators.mutation.pm import PM
 
 from hybridplan.curves import Representation
-from hybridplan.metrics import hypervolume_2d, to_minimised
+from hybridplan.metrics import natural_hypervolume
 from hybridplan.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.scenario import Operators
@@ -79,12 +79,7 @@ class GenerationRecord:
 
 def feasible_hypervolume(natural: np.ndarray, violation: np.ndarray, senses: tuple[str, str],
                          reference: tuple[float, float]) -> float:
-    ok = violation <= 0.0
-    if not ok.any():
-        return 0.0
-    f = to_minimised(natural[ok], senses)
-    ref = to_minimised(np.asarray(reference), senses)[0]
-    return hypervolume_2d(f, ref)
+    return natural_hypervolume(natural[violation <= 0.0], senses, reference)
 
 
 class _Recorder(Callback):

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import mannwhitneyu
 
-from hybridplan.metrics import hypervolume_2d, to_minimised
+from hybridplan.metrics import natural_hypervolume
 from hybridplan.store import Store
 
 TARGET_FRACTION = 0.95
@@ -39,14 +39,13 @@ def evaluations_to(target: float, evaluations: list[int], hypervolume: list[floa
     return None
 
 
-def summarise(folder: str | Path, arms: list[str], scenario, with_reference: bool = True) -> dict:
+def summarise(folder: str | Path, arms: list[str], scenario) -> dict:
     """Build the summary of an ablation folder (runs.sqlite + runs/<arm>/<k>/front.json)."""
     folder = Path(folder)
     store = Store(folder / "runs.sqlite")
     runs = [r for r in store.runs() if r["status"] == "done"]
     senses = ("min", scenario.objective_model().senses[1])
     reference = scenario.hv_reference()
-    ref_min = to_minimised(np.asarray(reference), senses)[0]
     out: dict = {"scenario": scenario.name, "reference_point": list(reference), "arms": {},
                  "target_fraction": TARGET_FRACTION}
     finals: dict[str, list[float]] = {}
@@ -58,7 +57,7 @@ def summarise(folder: str | Path, arms: list[str], scenario, with_reference: boo
         for r in mine:
             front = json.loads((folder / r["front_path"]).read_text())
             feasible = [[s["objectives"][n] for n in front["objectives"]] for s in front["solutions"] if s["feasible"]]
-            finals[arm].append(hypervolume_2d(to_minimised(feasible, senses), ref_min) if feasible else 0.0)
+            finals[arm].append(natural_hypervolume(feasible, senses, reference))
             prog = store.progress(arm, r["k"])
             curves[arm].append(([p[1] for p in prog], [p[2] for p in prog]))
         out["arms"][arm] = {
@@ -107,11 +106,11 @@ def summarise(folder: str | Path, arms: list[str], scenario, with_reference: boo
                                                                       alternative="two-sided").pvalue),
                 "a12": vargha_delaney_a12(finals[arm], finals[first]),
             }
-    if with_reference and scenario.safety == "potential":
+    if scenario.safety == "potential":
         from hybridplan.reference import reference_front
 
         ref_front = reference_front(scenario)
-        ref_hv = hypervolume_2d(to_minimised(ref_front.values, senses), ref_min)
+        ref_hv = natural_hypervolume(ref_front.values, senses, reference)
         out["exact_reference"] = {"values": ref_front.values.tolist(), "hypervolume": ref_hv}
         for arm in arms:
             if out["arms"][arm]["runs"]:

@@ -23,3 +23,12 @@ def test_hypervolume_by_hand():
 
 def test_maximised_objectives_are_negated():
     assert to_minimised(np.array([[1.0, 2.0]]), ("min", "max")).tolist() == [[1.0, -2.0]]
+
+
+def test_natural_hypervolume_converts_values_and_reference_alike():
+    from hybridplan.metrics import natural_hypervolume
+
+    # visibility is maximised: (length 1, vis 3) with reference (4, 0) covers 3 x 3.
+    assert natural_hypervolume([[1.0, 3.0]], ("min", "max"), (4.0, 0.0)) == pytest.approx(9.0)
+    assert natural_hypervolume([[1, 3], [2, 2], [3, 1]], ("min", "min"), (4, 4)) == pytest.approx(6.0)
+    assert natural_hypervolume([], ("min", "min"), (4, 4)) == 0.0
