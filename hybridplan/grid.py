@@ -87,8 +87,7 @@ class Grid:
         """Inside the map and in a free cell (a point on the far edge belongs to the last cell)."""
         if not self.inside(point):
             return False
-        i = min(int(np.floor(point[0])), self.width - 1)
-        j = min(int(np.floor(point[1])), self.height - 1)
+        i, j = self.cell_of_clamped(point)
         return not self.occupancy[j, i]
 
     @cached_property

@@ -55,6 +55,8 @@ def summarise(folder: str | Path, arms: list[str], scenario) -> dict:
         finals[arm] = []
         curves[arm] = []
         for r in mine:
+            # Recomputed from the front rather than taken from the store: every run is measured at this one
+            # reference point, even if the scenario file changed between a run and its resumption.
             front = json.loads((folder / r["front_path"]).read_text())
             feasible = [[s["objectives"][n] for n in front["objectives"]] for s in front["solutions"] if s["feasible"]]
             finals[arm].append(natural_hypervolume(feasible, senses, reference))
