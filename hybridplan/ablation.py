@@ -61,7 +61,7 @@ def execute_run(spec: RunSpec) -> tuple[RunSpec, str, dict]:
     front = run_pipeline(scenario, PipelineOptions(seed_with=spec.arm.seed_with, refine=spec.arm.refine,
                                                    seed=spec.seed, pop_size=spec.pop_size,
                                                    generations=spec.generations, quiet=True))
-    senses = ("min", front.objectives[scenario.safety])
+    senses = scenario.objective_model().senses
     feasible = [s.objectives for s in front.solutions if s.feasible]
     final_hv = natural_hypervolume(feasible, senses, front.reference_point)
     history = [{"generation": r.generation, "evaluations": r.evaluations, "hypervolume": r.hypervolume,

@@ -106,7 +106,7 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
         return solutions, {"members": [], "accepted": 0}
     genes = np.array([s.control_points[1:-1].reshape(-1) for s in solutions])
     values = np.array([s.objectives for s in solutions])
-    senses = ("min", scenario.objective_model().senses[1])
+    senses = scenario.objective_model().senses
     members = choose_members(values, senses, options.select)
     accepted, records = refine_members(scenario, genes, members, options)
     rows = list(genes) + [accepted[m] for m in sorted(accepted)]

@@ -44,7 +44,7 @@ def summarise(folder: str | Path, arms: list[str], scenario) -> dict:
     folder = Path(folder)
     store = Store(folder / "runs.sqlite")
     runs = [r for r in store.runs() if r["status"] == "done"]
-    senses = ("min", scenario.objective_model().senses[1])
+    senses = scenario.objective_model().senses
     reference = scenario.hv_reference()
     out: dict = {"scenario": scenario.name, "reference_point": list(reference), "arms": {},
                  "target_fraction": TARGET_FRACTION}
