@@ -18,7 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybridplan.objectives import (
-    SENSE,
     casadi_cell_interpolant,
     casadi_length,
     casadi_safety,
@@ -87,7 +86,6 @@ class Refiner:
         self.clearance = casadi_cell_interpolant("clearance", grid.signed_distance).map(SAMPLES)
         self.field = casadi_cell_interpolant("safety", surrogate_field(grid, scenario.safety)).map(SAMPLES - 1)
         self.basis = self.rep.basis(SAMPLES)
-        self.sign = -1.0 if SENSE[scenario.safety] == "max" else 1.0
 
     def _curve(self, free):
         casadi = self.casadi
@@ -180,7 +178,8 @@ def refine_members(scenario: Scenario, genes: np.ndarray, members: list[int], op
         free0 = rep.control_points(genes[member][None])[0, 1:-1]
         before_m = model.measure_genes(rep, genes[member][None])
         before = model.minimised(before_m)[0]
-        best, best_step, status, iterations = None, "-", "skipped: time", 0
+        before_natural = model.natural(before_m)[0]
+        best, best_step, status, iterations = None, "-", "skipped: time", 0  # best: (genes, minimised, natural)
         for step in ("shorten", "safer"):
             if time.perf_counter() >= deadline:
                 break
@@ -197,12 +196,11 @@ def refine_members(scenario: Scenario, genes: np.ndarray, members: list[int], op
                 after = model.minimised(m)[0]
                 if bool(m.feasible[0]) and not _dominates(before, after) and bool(np.any(after < before)):
                     if best is None or _gain(before, after) > _gain(before, best[1]):
-                        best, best_step, status = (candidate, after), step, status_k
+                        best, best_step, status = (candidate, after, model.natural(m)[0]), step, status_k
                     break
-        natural = lambda f: (float(f[0]), float(refiner.sign * f[1]))  # noqa: E731
         if best is not None:
             accepted[member] = best[0]
-        records.append(RefineRecord(member, best is not None, best_step, natural(before),
-                                    natural(best[1] if best is not None else before), status, iterations,
-                                    time.perf_counter() - t0))
+        after_natural = best[2] if best is not None else before_natural
+        records.append(RefineRecord(member, best is not None, best_step, tuple(map(float, before_natural)),
+                                    tuple(map(float, after_natural)), status, iterations, time.perf_counter() - t0))
     return accepted, records
