@@ -207,7 +207,7 @@ class Representation:
             return fine  # the even-parameter sample always meets the spacing
         return path
 
-    def fit(self, polyline: np.ndarray, samples: int = 150, rounds: int = 6) -> np.ndarray:
+    def fit(self, polyline: np.ndarray, samples: int = 150, rounds: int = 12) -> np.ndarray:
         """Least-squares genes (2n,) whose curve follows `polyline (K, 2)` from start to goal.
 
         The polyline is resampled evenly by arc length; start and goal stay fixed. The curve's
