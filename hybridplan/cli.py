@@ -128,9 +128,8 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     if not args.quiet:
         values = front.values
         feasible = sum(s.feasible for s in front.solutions)
-        print(f"{scenario.name}: {len(front.solutions)} front solutions ({feasible} feasible), "
-              f"length {values[:, 0].min():.2f}..{values[:, 0].max():.2f}, "
-              f"{scenario.safety} {values[:, 1].min():.3f}..{values[:, 1].max():.3f}")
+        ranges = ", ".join(f"{n} {values[:, k].min():.3f}..{values[:, k].max():.3f}" for k, n in enumerate(front.names))
+        print(f"{scenario.name}: {len(front.solutions)} front solutions ({feasible} feasible), {ranges}")
         print(f"homotopy classes on the front: {', '.join(front.run['homotopy_classes_on_front'])}")
         if not feasible:
             print("no feasible path was found: the front holds the least infeasible ones; try --seed-with rrt, "

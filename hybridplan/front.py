@@ -25,7 +25,7 @@ from hybridplan.scenario import Scenario
 
 @dataclass(frozen=True)
 class Solution:
-    objectives: tuple[float, float]  # natural values: (length, safety)
+    objectives: tuple[float, ...]  # natural values: (length, then each safety measure)
     feasible: bool
     crossings: int
     overshoot: float
@@ -33,7 +33,7 @@ class Solution:
     control_points: np.ndarray  # (n + 2, 2), start and goal included, in decoded order
     path: np.ndarray  # (M, 2), consecutive points at most 0.05 apart
     homotopy: str | None = None
-    refined_from: tuple[float, float] | None = None  # objectives of the member this was refined from
+    refined_from: tuple[float, ...] | None = None  # objectives of the member this was refined from
     max_curvature: float | None = None  # 1/cell, of the spline itself
     certified: bool | None = None  # with [[obstacles]]: the path as a LineString meets no shape
     clearance: float | None = None  # with [[obstacles]]: exact distance to the nearest shape
@@ -41,21 +41,25 @@ class Solution:
 
 @dataclass(frozen=True)
 class Front:
-    scenario: dict[str, Any]  # name, width, height, rows, start, goal, safety
+    scenario: dict[str, Any]  # name, width, height, rows, start, goal, safety (a name, or a list of names)
     objectives: dict[str, str]  # name -> "min" | "max"
     solutions: tuple[Solution, ...]
     run: dict[str, Any]
-    reference_point: tuple[float, float]
+    reference_point: tuple[float, ...]
     history: tuple[GenerationRecord, ...] = field(default=())
 
     @property
-    def names(self) -> tuple[str, str]:
-        return tuple(self.objectives)  # type: ignore[return-value]
+    def names(self) -> tuple[str, ...]:
+        return tuple(self.objectives)
+
+    @property
+    def senses(self) -> tuple[str, ...]:
+        return tuple(self.objectives.values())
 
     @property
     def values(self) -> np.ndarray:
-        """(K, 2) natural objective values of the solutions."""
-        return np.array([s.objectives for s in self.solutions], dtype=np.float64).reshape(-1, 2)
+        """(K, M) natural objective values of the solutions, M = len(names)."""
+        return np.array([s.objectives for s in self.solutions], dtype=np.float64).reshape(-1, len(self.objectives))
 
 
 def scenario_summary(scenario: Scenario) -> dict[str, Any]:
@@ -66,7 +70,8 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
         "rows": occupancy_to_rows(scenario.grid.occupancy),
         "start": list(scenario.start),
         "goal": list(scenario.goal),
-        "safety": scenario.safety,
+        # the contract's single name; a list when several safety measures are objectives
+        "safety": scenario.safety if len(scenario.measures) == 1 else list(scenario.measures),
         "representation": {"kind": scenario.kind, "control_points": scenario.control_points,
                            "monotone": scenario.monotone},
         "constants": asdict(scenario.grid.constants),
@@ -153,12 +158,12 @@ def read_front(path: str | Path) -> Front:
         names = tuple(data["objectives"])
         solutions = tuple(
             Solution(
-                objectives=tuple(float(s["objectives"][n]) for n in names),  # type: ignore[arg-type]
+                objectives=tuple(float(s["objectives"][n]) for n in names),
                 feasible=bool(s["feasible"]), crossings=int(s["crossings"]), overshoot=float(s["overshoot"]),
                 source=str(s["source"]), control_points=np.array(s["control_points"], dtype=np.float64),
                 path=np.array(s["path"], dtype=np.float64), homotopy=s.get("homotopy"),
                 refined_from=None if s.get("refined_from") is None
-                else tuple(float(s["refined_from"][n]) for n in names),  # type: ignore[arg-type]
+                else tuple(float(s["refined_from"][n]) for n in names),
                 max_curvature=s.get("max_curvature"), certified=s.get("certified"), clearance=s.get("clearance"),
             )
             for s in data["solutions"]
@@ -167,7 +172,7 @@ def read_front(path: str | Path) -> Front:
                                          float(r["hypervolume"])) for r in data.get("history", []))
         ref = data.get("reference_point", {})
         return Front(data["scenario"], dict(data["objectives"]), solutions, dict(data["run"]),
-                     tuple(float(ref[n]) for n in names) if ref else (float("nan"), float("nan")),  # type: ignore[arg-type]
+                     tuple(float(ref[n]) if ref else float("nan") for n in names),
                      history)
     except FileNotFoundError:
         raise InputError(f"{path}: no front.json here") from None

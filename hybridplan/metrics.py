@@ -1,47 +1,85 @@
-"""Front quality in two minimised objectives: non-dominated filtering and exact hypervolume."""
+"""Front quality in minimised objectives: non-dominated filtering and exact hypervolume (any number of
+objectives; two and three in practice)."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import numpy as np
 
 
 def non_dominated(f: np.ndarray) -> np.ndarray:
-    """Indices of the rows of `f (B, 2)` (minimised) that no other row dominates; duplicates kept once."""
+    """Indices of the rows of `f (B, M)` (minimised) that no other row dominates; duplicates kept once.
+    For two objectives the indices come sorted by the first objective."""
     f = np.asarray(f, dtype=np.float64)
     if len(f) == 0:
         return np.zeros(0, dtype=np.int64)
-    order = np.lexsort((f[:, 1], f[:, 0]))
-    keep = []
-    best_second = np.inf
+    if f.shape[1] == 2:
+        order = np.lexsort((f[:, 1], f[:, 0]))
+        keep = []
+        best_second = np.inf
+        for k in order:
+            if f[k, 1] < best_second:
+                keep.append(k)
+                best_second = f[k, 1]
+        return np.array(keep, dtype=np.int64)
+    # Any M: lexicographic order puts every dominator of a row before it, so one pass against the rows
+    # kept so far decides (an exact duplicate of a kept row is dominated-or-equal and dropped).
+    order = np.lexsort(f.T[::-1])
+    kept: list[int] = []
     for k in order:
-        if f[k, 1] < best_second:
-            keep.append(k)
-            best_second = f[k, 1]
-    return np.array(keep, dtype=np.int64)
+        if kept and np.any(np.all(f[kept] <= f[k], axis=1)):
+            continue
+        kept.append(int(k))
+    return np.array(sorted(kept), dtype=np.int64)
 
 
-def hypervolume_2d(f: np.ndarray, reference: tuple[float, float] | np.ndarray) -> float:
-    """Area dominated by the rows of `f (B, 2)` (minimised) and bounded by `reference`."""
-    f = np.asarray(f, dtype=np.float64).reshape(-1, 2)
-    ref = np.asarray(reference, dtype=np.float64)
-    f = f[(f[:, 0] < ref[0]) & (f[:, 1] < ref[1])]
-    if len(f) == 0:
-        return 0.0
-    front = f[non_dominated(f)]  # sorted by the first objective, second strictly falling
+def _hypervolume_2d_sorted(front: np.ndarray, ref: np.ndarray) -> float:
     widths = np.diff(np.append(front[:, 0], ref[0]))
     return float((widths * (ref[1] - front[:, 1])).sum())
 
 
-def natural_hypervolume(values, senses: tuple[str, str], reference) -> float:
-    """Hypervolume of natural objective values (K, 2) at a natural reference point; 0 for no values."""
-    values = np.asarray(values, dtype=np.float64).reshape(-1, 2)
+def hypervolume(f: np.ndarray, reference: Sequence[float] | np.ndarray) -> float:
+    """Volume dominated by the rows of `f (B, M)` (minimised) and bounded by `reference (M,)`.
+
+    Two objectives: the staircase area. More: slices along the last objective, each slice the
+    hypervolume of the rows at or below it in one objective fewer (exact; O(B^2 log B) for three).
+    """
+    ref = np.asarray(reference, dtype=np.float64).reshape(-1)
+    f = np.asarray(f, dtype=np.float64).reshape(-1, len(ref))
+    f = f[np.all(f < ref, axis=1)]
+    if len(f) == 0:
+        return 0.0
+    f = f[non_dominated(f)]
+    if len(ref) == 1:
+        return float(ref[0] - f[:, 0].min())
+    if len(ref) == 2:
+        return _hypervolume_2d_sorted(f, ref)
+    f = f[np.argsort(f[:, -1], kind="stable")]
+    levels = np.append(f[:, -1], ref[-1])
+    volume = 0.0
+    for k in range(len(f)):
+        depth = levels[k + 1] - levels[k]
+        if depth > 0:
+            volume += depth * hypervolume(f[:k + 1, :-1], ref[:-1])
+    return volume
+
+
+def hypervolume_2d(f: np.ndarray, reference: tuple[float, float] | np.ndarray) -> float:
+    """Area dominated by the rows of `f (B, 2)` (minimised) and bounded by `reference`."""
+    return hypervolume(np.asarray(f, dtype=np.float64).reshape(-1, 2), reference)
+
+
+def natural_hypervolume(values, senses: Sequence[str], reference) -> float:
+    """Hypervolume of natural objective values (B, M) at a natural reference point; 0 for no values."""
+    values = np.asarray(values, dtype=np.float64).reshape(-1, len(senses))
     if len(values) == 0:
         return 0.0
-    return hypervolume_2d(to_minimised(values, senses), to_minimised(np.asarray(reference), senses)[0])
+    return hypervolume(to_minimised(values, senses), to_minimised(np.asarray(reference), senses)[0])
 
 
-def to_minimised(natural: np.ndarray, senses: tuple[str, str]) -> np.ndarray:
-    """Natural objective values (B, 2) -> minimised ones (maximised columns negated)."""
-    natural = np.asarray(natural, dtype=np.float64).reshape(-1, 2)
+def to_minimised(natural: np.ndarray, senses: Sequence[str]) -> np.ndarray:
+    """Natural objective values (B, M) -> minimised ones (maximised columns negated)."""
+    natural = np.asarray(natural, dtype=np.float64).reshape(-1, len(senses))
     sign = np.array([-1.0 if s == "max" else 1.0 for s in senses])
     return natural * sign

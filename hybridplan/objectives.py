@@ -8,12 +8,14 @@ line, and every piece is attributed to the cell that holds it. From the pieces, 
 - crossings / overshoot: distinct obstacle cells with a piece of positive length / length off the map;
 - hindrance: distinct obstacle cells in the neighbourhoods of the distinct cells visited;
 - visibility: mean of the per-cell visibility over the distinct cells visited.
+A model scores length and one or more safety measures (all in the same walk).
 Cells off the map have no potential, hindrance or visibility; leaving the map is paid for in overshoot.
 A piece that only touches a cell (through a corner) does not visit it.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,18 +28,25 @@ SAFETY_MEASURES = ("potential", "hindrance", "visibility")
 SENSE = {"length": "min", "potential": "min", "hindrance": "min", "visibility": "max"}
 PENALTY_MODES = ("penalty", "constraint")
 _POSITIVE = 1e-12  # a piece shorter than this only touches a cell (a corner or an edge)
-_SAFETY_CODE = {"potential": 0, "hindrance": 1, "visibility": 2}
+# Each measure is one bit, so that one walk can accumulate several at once.
+_POTENTIAL_BIT, _HINDRANCE_BIT, _VISIBILITY_BIT = 1, 2, 4
+_MEASURE_CODE = {"potential": _POTENTIAL_BIT, "hindrance": _HINDRANCE_BIT, "visibility": _VISIBILITY_BIT}
 
 
 @dataclass(frozen=True)
 class Metrics:
-    """Per-path values for a batch, each (B,)."""
+    """Per-path values for a batch, each (B,) but `safeties`."""
 
     length: np.ndarray
-    safety: np.ndarray  # the chosen measure in its natural sense (visibility: the positive mean)
+    safeties: np.ndarray  # (B, K) the model's K safety measures in their natural sense (visibility: the positive mean)
     crossings: np.ndarray  # int
     overshoot: np.ndarray
     curvature_excess: np.ndarray | None = None  # max curvature / bound - 1 where above a vehicle's bound
+
+    @property
+    def safety(self) -> np.ndarray:
+        """(B,) the first safety measure."""
+        return self.safeties[:, 0]
 
     @property
     def feasible(self) -> np.ndarray:
@@ -65,12 +74,13 @@ _TOTAL, _OUTSIDE, _POT, _CROSSED, _NEAR, _VIS_SUM, _VIS_COUNT = range(7)
 
 
 @njit(cache=True, nogil=True)
-def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, safety_code, radius, stamp_visit, stamp_near, acc):
+def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, measures, radius, stamp_visit, stamp_near, acc):
     """Walk one segment cell by cell (the merged crossings with the vertical and the horizontal grid
     lines), giving each piece to the cell that holds its midpoint, and add it to path b's `acc`.
 
     A stamp `stamp_*[cell] == b` marks a cell already counted for path b, so a distinct cell costs
-    O(1) and the work follows the path's length, not the map's area.
+    O(1) and the work follows the path's length, not the map's area. `measures` holds one bit per
+    safety measure to accumulate.
     """
     h, w = occ.shape
     dx = x1 - x0
@@ -92,17 +102,17 @@ def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, safety_code, ra
             if i < 0 or i >= w or j < 0 or j >= h:
                 acc[_OUTSIDE] += piece
             else:
-                if safety_code == 0:
+                if measures & _POTENTIAL_BIT:
                     acc[_POT] += potential[j, i] * piece
                 c = j * w + i
                 if piece > _POSITIVE and stamp_visit[c] != b:
                     stamp_visit[c] = b
                     if occ[j, i]:
                         acc[_CROSSED] += 1.0
-                    if safety_code == 2:
+                    if measures & _VISIBILITY_BIT:
                         acc[_VIS_SUM] += visibility[j, i]
                         acc[_VIS_COUNT] += 1.0
-                    elif safety_code == 1:
+                    if measures & _HINDRANCE_BIT:
                         for nj in range(max(j - radius, 0), min(j + radius + 1, h)):
                             for ni in range(max(i - radius, 0), min(i + radius + 1, w)):
                                 nc = nj * w + ni
@@ -117,21 +127,32 @@ def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, safety_code, ra
 
 
 @njit(cache=True, nogil=True)
-def _store(acc, b, safety_code, length, safety, crossings, overshoot):
+def _store(acc, b, codes, length, safety, crossings, overshoot):
+    """Path b's values from its accumulators; `safety[b, k]` is the measure `codes[k]`."""
     length[b] = acc[_TOTAL]
     overshoot[b] = acc[_OUTSIDE]
     crossings[b] = int(acc[_CROSSED])
-    if safety_code == 0:
-        safety[b] = acc[_POT]
-    elif safety_code == 1:
-        safety[b] = acc[_NEAR]
-    else:
-        safety[b] = acc[_VIS_SUM] / acc[_VIS_COUNT] if acc[_VIS_COUNT] > 0 else 0.0
+    for k in range(codes.shape[0]):
+        if codes[k] == _POTENTIAL_BIT:
+            safety[b, k] = acc[_POT]
+        elif codes[k] == _HINDRANCE_BIT:
+            safety[b, k] = acc[_NEAR]
+        else:
+            safety[b, k] = acc[_VIS_SUM] / acc[_VIS_COUNT] if acc[_VIS_COUNT] > 0 else 0.0
 
 
 @njit(cache=True, nogil=True)
-def _score_paths(paths, occ, potential, visibility, safety_code, radius, length, safety, crossings, overshoot):
-    """Exact scoring of polylines `paths (B, M, 2)`; writes the four (B,) output arrays."""
+def _measure_bits(codes):
+    bits = 0
+    for code in codes:
+        bits |= code
+    return bits
+
+
+@njit(cache=True, nogil=True)
+def _score_paths(paths, occ, potential, visibility, codes, radius, length, safety, crossings, overshoot):
+    """Exact scoring of polylines `paths (B, M, 2)`; writes the output arrays (`safety` is (B, K))."""
+    measures = _measure_bits(codes)
     h, w = occ.shape
     stamp_visit = np.full(h * w, -1, np.int64)
     stamp_near = np.full(h * w, -1, np.int64)
@@ -140,12 +161,12 @@ def _score_paths(paths, occ, potential, visibility, safety_code, radius, length,
         acc[:] = 0.0
         for k in range(paths.shape[1] - 1):
             _walk_segment(paths[b, k, 0], paths[b, k, 1], paths[b, k + 1, 0], paths[b, k + 1, 1], b, occ,
-                          potential, visibility, safety_code, radius, stamp_visit, stamp_near, acc)
-        _store(acc, b, safety_code, length, safety, crossings, overshoot)
+                          potential, visibility, measures, radius, stamp_visit, stamp_near, acc)
+        _store(acc, b, codes, length, safety, crossings, overshoot)
 
 
 @njit(cache=True, nogil=True)
-def _score_spans(ctrl, spans, spacing, occ, potential, visibility, safety_code, radius,
+def _score_spans(ctrl, spans, spacing, occ, potential, visibility, codes, radius,
                  length, safety, crossings, overshoot):
     """Exact scoring of piecewise-cubic curves, sampled span by span and never stored.
 
@@ -154,6 +175,7 @@ def _score_spans(ctrl, spans, spacing, occ, potential, visibility, safety_code, 
     only as many points as its own speed needs (a bound on |C'(t)| over the span), so every chord,
     no longer than its arc, is at most `spacing`.
     """
+    measures = _measure_bits(codes)
     h, w = occ.shape
     stamp_visit = np.full(h * w, -1, np.int64)
     stamp_near = np.full(h * w, -1, np.int64)
@@ -184,11 +206,11 @@ def _score_spans(ctrl, spans, spacing, occ, potential, visibility, safety_code, 
                 t = q / n
                 x = coef[0, 0] + t * (coef[1, 0] + t * (coef[2, 0] + t * coef[3, 0]))
                 y = coef[0, 1] + t * (coef[1, 1] + t * (coef[2, 1] + t * coef[3, 1]))
-                _walk_segment(px, py, x, y, b, occ, potential, visibility, safety_code, radius,
+                _walk_segment(px, py, x, y, b, occ, potential, visibility, measures, radius,
                               stamp_visit, stamp_near, acc)
                 px = x
                 py = y
-        _store(acc, b, safety_code, length, safety, crossings, overshoot)
+        _store(acc, b, codes, length, safety, crossings, overshoot)
 
 
 @njit(cache=True, nogil=True)
@@ -226,39 +248,55 @@ def segment_is_free(occ, x0, y0, x1, y1):
 
 
 class ObjectiveModel:
-    """Scores paths on one grid for one safety measure; penalties or constraints for infeasibility."""
+    """Scores paths on one grid: length and one or more safety measures; penalties or constraints for
+    infeasibility. Objective k + 1 is safety measure k."""
 
-    def __init__(self, grid: Grid, safety: str, penalty_mode: str = "penalty", penalty_weight: float = 100.0,
-                 max_curvature: float | None = None):
-        if safety not in SAFETY_MEASURES:
-            raise ValueError(f"unknown safety measure {safety!r}")
+    def __init__(self, grid: Grid, safety: str | Sequence[str], penalty_mode: str = "penalty",
+                 penalty_weight: float = 100.0, max_curvature: float | None = None):
+        measures = (safety,) if isinstance(safety, str) else tuple(safety)
+        for m in measures:
+            if m not in SAFETY_MEASURES:
+                raise ValueError(f"unknown safety measure {m!r}")
+        if not measures or len(set(measures)) != len(measures):
+            raise ValueError(f"safety measures must be distinct and at least one: {measures!r}")
         if penalty_mode not in PENALTY_MODES:
             raise ValueError(f"unknown penalty mode {penalty_mode!r}")
         self.grid = grid
-        self.safety = safety
+        self.measures = measures
         self.penalty_mode = penalty_mode
         self.penalty_weight = float(penalty_weight)
         self.max_curvature = max_curvature  # 1/cell; None: no turning limit
         self._occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
-        unused = np.zeros((1, 1))  # stands in for a field the chosen measure never reads
-        self._potential = grid.potential if safety == "potential" else unused
-        self._visibility = grid.visibility if safety == "visibility" else unused
+        self._codes = np.array([_MEASURE_CODE[m] for m in measures], dtype=np.int64)
+        unused = np.zeros((1, 1))  # stands in for a field the chosen measures never read
+        self._potential = grid.potential if "potential" in measures else unused
+        self._visibility = grid.visibility if "visibility" in measures else unused
 
     @property
-    def names(self) -> tuple[str, str]:
-        return ("length", self.safety)
+    def safety(self) -> str:
+        """The first safety measure."""
+        return self.measures[0]
 
     @property
-    def senses(self) -> tuple[str, str]:
-        return ("min", SENSE[self.safety])
+    def n_obj(self) -> int:
+        return 1 + len(self.measures)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return ("length", *self.measures)
+
+    @property
+    def senses(self) -> tuple[str, ...]:
+        return ("min", *(SENSE[m] for m in self.measures))
+
+    def _outputs(self, b: int):
+        return np.empty(b), np.empty((b, len(self.measures))), np.empty(b, dtype=np.int64), np.empty(b)
 
     def measure_paths(self, paths: np.ndarray) -> Metrics:
         """Exact metrics of the polylines `paths (B, M, 2)`; dense paths give the contract's values."""
         paths = np.ascontiguousarray(paths, dtype=np.float64)
-        b = len(paths)
-        length, safety, overshoot = np.empty(b), np.empty(b), np.empty(b)
-        crossings = np.empty(b, dtype=np.int64)
-        _score_paths(paths, self._occ, self._potential, self._visibility, _SAFETY_CODE[self.safety],
+        length, safety, crossings, overshoot = self._outputs(len(paths))
+        _score_paths(paths, self._occ, self._potential, self._visibility, self._codes,
                      self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
         return Metrics(length, safety, crossings, overshoot)
 
@@ -269,12 +307,9 @@ class ObjectiveModel:
         segments are still cut exactly at cell boundaries, only the chord's distance from the curve grows.
         """
         ctrl = np.ascontiguousarray(rep.control_points(genes))
-        b = len(ctrl)
-        length, safety, overshoot = np.empty(b), np.empty(b), np.empty(b)
-        crossings = np.empty(b, dtype=np.int64)
+        length, safety, crossings, overshoot = self._outputs(len(ctrl))
         _score_spans(ctrl, rep.spans, float(spacing), self._occ, self._potential, self._visibility,
-                     _SAFETY_CODE[self.safety], self.grid.constants.neighbourhood, length, safety, crossings,
-                     overshoot)
+                     self._codes, self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
         excess = None
         if self.max_curvature is not None:
             # Relative excess, so that it weighs like a fraction of a crossed cell; a cusp counts as 1000.
@@ -283,16 +318,16 @@ class ObjectiveModel:
         return Metrics(length, safety, crossings, overshoot, excess)
 
     def minimised(self, metrics: Metrics) -> np.ndarray:
-        """(B, 2) objectives as the optimiser minimises them, without penalties."""
-        sign = -1.0 if SENSE[self.safety] == "max" else 1.0
-        return np.column_stack([metrics.length, sign * metrics.safety])
+        """(B, 1 + K) objectives as the optimiser minimises them, without penalties."""
+        sign = np.array([-1.0 if SENSE[m] == "max" else 1.0 for m in self.measures])
+        return np.column_stack([metrics.length, metrics.safeties * sign])
 
     def natural(self, metrics: Metrics) -> np.ndarray:
-        """(B, 2) objectives in their natural values (visibility positive)."""
-        return np.column_stack([metrics.length, metrics.safety])
+        """(B, 1 + K) objectives in their natural values (visibility positive)."""
+        return np.column_stack([metrics.length, metrics.safeties])
 
     def penalised(self, metrics: Metrics) -> np.ndarray:
-        """(B, 2) what NSGA-II minimises in penalty mode: each objective plus weight x violation."""
+        """(B, 1 + K) what NSGA-II minimises in penalty mode: each objective plus weight x violation."""
         f = self.minimised(metrics)
         if self.penalty_mode == "penalty":
             f = f + self.penalty_weight * metrics.violation[:, None]

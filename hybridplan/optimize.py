@@ -1,12 +1,15 @@
-"""NSGA-II over spline genes: a vectorised pymoo Problem, the operators, and a per-generation record."""
+"""NSGA-II (or NSGA-III) over spline genes: a vectorised pymoo Problem, the operators, and a
+per-generation record."""
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from math import comb
 
 import numpy as np
 from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.algorithms.moo.nsga3 import NSGA3
 from pymoo.core.callback import Callback
 from pymoo.core.mutation import Mutation
 from pymoo.core.problem import Problem
@@ -33,7 +36,7 @@ class PathProblem(Problem):
         self.model = model
         self.spacing = spacing
         n_ieq = 1 if model.penalty_mode == "constraint" else 0
-        super().__init__(n_var=rep.n_var, n_obj=2, n_ieq_constr=n_ieq, xl=rep.lower, xu=rep.upper)
+        super().__init__(n_var=rep.n_var, n_obj=model.n_obj, n_ieq_constr=n_ieq, xl=rep.lower, xu=rep.upper)
 
     def _evaluate(self, x, out, *args, **kwargs):
         m = self.model.measure_genes(self.rep, x, self.spacing)
@@ -77,8 +80,8 @@ class GenerationRecord:
     hypervolume: float  # of the population's feasible non-dominated set, at the scenario's reference point
 
 
-def feasible_hypervolume(natural: np.ndarray, violation: np.ndarray, senses: tuple[str, str],
-                         reference: tuple[float, float]) -> float:
+def feasible_hypervolume(natural: np.ndarray, violation: np.ndarray, senses: tuple[str, ...],
+                         reference: tuple[float, ...]) -> float:
     return natural_hypervolume(natural[violation <= 0.0], senses, reference)
 
 
@@ -107,17 +110,35 @@ class OptimizationResult:
     seconds: float
 
 
-def run_nsga2(rep: Representation, model: ObjectiveModel, operators: Operators, pop_size: int,
-              generations: int, seed: int, reference: tuple[float, float],
-              initial: np.ndarray | None = None, quiet: bool = True) -> OptimizationResult:
-    """Run NSGA-II for `generations`; `initial (pop_size, 2n)` replaces random sampling when given."""
-    t0 = time.perf_counter()
-    problem = PathProblem(rep, model)
-    kwargs = make_operators(operators, rep.n_var)
+def reference_directions(n_obj: int, pop_size: int) -> np.ndarray:
+    """NSGA-III's Das-Dennis directions: the finest simplex lattice with at most `pop_size` points."""
+    from pymoo.util.ref_dirs import get_reference_directions
+
+    partitions = 1
+    while comb(partitions + 1 + n_obj - 1, n_obj - 1) <= pop_size:
+        partitions += 1
+    return get_reference_directions("das-dennis", n_obj, n_partitions=partitions)
+
+
+def make_algorithm(operators: Operators, n_obj: int, pop_size: int, n_var: int, initial: np.ndarray | None):
+    kwargs = make_operators(operators, n_var)
     if initial is not None:
         kwargs["sampling"] = np.asarray(initial, dtype=np.float64)
-    algorithm = NSGA2(pop_size=pop_size, eliminate_duplicates=operators.eliminate_duplicates, **kwargs)
-    progress = Progress("nsga2", generations, quiet=quiet)
+    if operators.algorithm == "nsga3":
+        return NSGA3(reference_directions(n_obj, pop_size), pop_size=pop_size,
+                     eliminate_duplicates=operators.eliminate_duplicates, **kwargs)
+    return NSGA2(pop_size=pop_size, eliminate_duplicates=operators.eliminate_duplicates, **kwargs)
+
+
+def run_nsga2(rep: Representation, model: ObjectiveModel, operators: Operators, pop_size: int,
+              generations: int, seed: int, reference: tuple[float, ...],
+              initial: np.ndarray | None = None, quiet: bool = True) -> OptimizationResult:
+    """Run the evolutionary search (NSGA-II, or NSGA-III when `operators.algorithm` says so) for
+    `generations`; `initial (pop_size, 2n)` replaces random sampling when given."""
+    t0 = time.perf_counter()
+    problem = PathProblem(rep, model)
+    algorithm = make_algorithm(operators, model.n_obj, pop_size, rep.n_var, initial)
+    progress = Progress(operators.algorithm, generations, quiet=quiet)
     recorder = _Recorder(model.senses, reference, progress)
     algorithm.setup(problem, termination=("n_gen", generations), seed=seed, callback=recorder, verbose=False)
     while algorithm.has_next():

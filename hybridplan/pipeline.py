@@ -60,16 +60,17 @@ def initial_population(scenario: Scenario, options: PipelineOptions, pop_size: i
 
 
 def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], classes: ClassRegistry,
-                refined_from: dict[int, tuple[float, float]] | None = None) -> tuple[Solution, ...]:
+                refined_from: dict[int, tuple[float, ...]] | None = None) -> tuple[Solution, ...]:
     """Score candidate `genes (B, 2n)` exactly; keep the non-dominated ones (feasible only, when any is),
     sorted by length. `sources[k]` says where row k came from; `refined_from[k]`, the objectives of the
     member that row k was refined from."""
     rep = scenario.representation()
     model = scenario.objective_model()
     metrics = model.measure_genes(rep, genes)
+    natural = model.natural(metrics)
     candidates = np.flatnonzero(metrics.feasible) if metrics.feasible.any() else np.arange(len(genes))
     if metrics.feasible.any():
-        minimised = to_minimised(model.natural(metrics)[candidates], model.senses)
+        minimised = to_minimised(natural[candidates], model.senses)
     else:  # rank infeasible fronts by violation too, as the search did
         minimised = model.penalised(metrics)[candidates]
     chosen = candidates[non_dominated(minimised)]
@@ -83,7 +84,7 @@ def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], class
         path = rep.dense_path(genes[idx])
         cert = certify(path, scenario.shapes) if scenario.shapes is not None else None
         solutions.append(Solution(
-            objectives=(float(metrics.length[idx]), float(metrics.safety[idx])),
+            objectives=tuple(float(v) for v in natural[idx]),
             feasible=bool(metrics.feasible[idx]), crossings=int(metrics.crossings[idx]),
             overshoot=float(metrics.overshoot[idx]), source=sources[idx], control_points=ctrl[k], path=path,
             homotopy=classes.label(signature(path, centres)), refined_from=refined_from.get(int(idx)),
@@ -153,9 +154,10 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
         "operators": {"crossover": scenario.operators.crossover, "mutation": scenario.operators.mutation,
                       "mutation_rate": scenario.operators.mutation_rate,
                       "eliminate_duplicates": scenario.operators.eliminate_duplicates},
+        "algorithm": scenario.operators.algorithm,
         "penalty_mode": scenario.penalty_mode,
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
     }
     summary = scenario_summary(scenario)
-    return Front(summary, {"length": "min", scenario.safety: scenario.objective_model().senses[1]},
-                 solutions, run, reference, result.history)
+    model = scenario.objective_model()
+    return Front(summary, dict(zip(model.names, model.senses)), solutions, run, reference, result.history)

@@ -53,8 +53,8 @@ def _edges(scenario: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
 
 def reference_front(scenario: Scenario) -> ReferenceFront:
     """The exact bi-objective front of 16-connected cell-centre paths from start to goal (potential only)."""
-    if scenario.safety != "potential":
-        raise ValueError("exact reference fronts are defined for the potential measure")
+    if scenario.measures != ("potential",):
+        raise ValueError("exact reference fronts are defined for length against potential only")
     grid = scenario.grid
     w = grid.width
     model = ObjectiveModel(grid, "potential")

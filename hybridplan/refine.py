@@ -1,13 +1,14 @@
 """CasADi/IPOPT refinement of chosen front members (epsilon-constraint steps), re-scored exactly.
 
-For a member with free control points P0, two nonlinear programs over the free points P:
+For a member with free control points P0, one nonlinear program over the free points P per objective:
 - shorten: minimise the curve's length with the smooth safety at most its value at P0;
-- make safer: minimise the smooth safety with the length at most its value at P0;
-both with the clearance (signed distance, a B-spline interpolant) of points sampled along the curve at
-least a margin, the curve inside the map, start and goal fixed, and, for x-monotone decoding, the
-free points kept in x order. Each result is scored with the exact objectives and accepted only if it is
-feasible, not dominated by the member, and strictly better in one objective; the better of the two
-accepted steps (by how much it dominates) wins. A failed or slow solve keeps the member.
+- make safer: minimise the smooth safety with the length at most its value at P0
+(with several safety measures, one `safer:<measure>` step each, every other objective held at most
+at its value at P0); all with the clearance (signed distance, a B-spline interpolant) of points sampled
+along the curve at least a margin, the curve inside the map, start and goal fixed, and, for x-monotone
+decoding, the free points kept in x order. Each result is scored with the exact objectives and accepted only if it is
+feasible, not dominated by the member, and strictly better in one objective; the best accepted step
+(by how much it dominates) wins. A failed or slow solve keeps the member.
 """
 
 from __future__ import annotations
@@ -42,9 +43,9 @@ class RefineOptions:
 class RefineRecord:
     member: int  # index in the (length-sorted) front given to refine
     accepted: bool
-    step: str  # "shorten" | "safer" | "-"
-    before: tuple[float, float]
-    after: tuple[float, float]
+    step: str  # "shorten" | "safer" (or "safer:<measure>" with several) | "-"
+    before: tuple[float, ...]
+    after: tuple[float, ...]
     ipopt_status: str
     iterations: int
     seconds: float
@@ -55,8 +56,8 @@ class RefineRecord:
                 "iterations": self.iterations, "seconds": round(self.seconds, 4)}
 
 
-def choose_members(values: np.ndarray, senses: tuple[str, str], select: str) -> list[int]:
-    """Indices into `values (K, 2)` (sorted by length): knee,extremes | all | N evenly spread."""
+def choose_members(values: np.ndarray, senses: tuple[str, ...], select: str) -> list[int]:
+    """Indices into `values (K, M)` (sorted by length): knee,extremes | all | N evenly spread."""
     from hybridplan.report.pipeline_report import representatives
 
     k = len(values)
@@ -68,11 +69,18 @@ def choose_members(values: np.ndarray, senses: tuple[str, str], select: str) -> 
         n = max(1, min(int(select), k))
         return sorted(set(np.linspace(0, k - 1, n).round().astype(int).tolist()))
     reps = representatives(values, senses)
-    return sorted({reps.shortest, reps.knee, reps.safest})
+    return sorted({*reps.extremes, reps.knee})
+
+
+def step_names(measures: tuple[str, ...]) -> tuple[str, ...]:
+    """One epsilon-constraint step per objective: "shorten", then "safer" (one measure) or "safer:<m>"."""
+    if len(measures) == 1:
+        return ("shorten", "safer")
+    return ("shorten", *(f"safer:{m}" for m in measures))
 
 
 class Refiner:
-    """Builds the two NLPs once per scenario and solves them for any member."""
+    """Builds the smooth objectives once per scenario and solves the epsilon-constraint NLPs for any member."""
 
     def __init__(self, scenario: Scenario, options: RefineOptions):
         import casadi
@@ -84,7 +92,9 @@ class Refiner:
         self.model = scenario.objective_model()
         grid = scenario.grid
         self.clearance = casadi_cell_interpolant("clearance", grid.signed_distance).map(SAMPLES)
-        self.field = casadi_cell_interpolant("safety", surrogate_field(grid, scenario.safety)).map(SAMPLES - 1)
+        self.fields = [casadi_cell_interpolant(m, surrogate_field(grid, m)).map(SAMPLES - 1)
+                       for m in scenario.measures]
+        self.steps = step_names(scenario.measures)
         self.basis = self.rep.basis(SAMPLES)
 
     def _curve(self, free):
@@ -94,8 +104,10 @@ class Refiner:
         ctrl = casadi.vertcat(start, free, goal)
         return casadi.mtimes(casadi.DM(self.basis), ctrl)
 
-    def _safety(self, points):
-        return casadi_safety(points, self.field, self.scenario.safety)
+    def _objectives(self, points) -> list:
+        """The smooth objectives of a sampled curve, all minimised: length, then each safety measure."""
+        return [casadi_length(points), *(casadi_safety(points, f, m)
+                                          for f, m in zip(self.fields, self.scenario.measures))]
 
     def solve(self, free0: np.ndarray, step: str, deadline: float) -> tuple[np.ndarray | None, str, int]:
         """One epsilon-constraint step from free points `free0 (n, 2)`; returns (free, status, iterations)."""
@@ -104,17 +116,14 @@ class Refiner:
         n = len(free0)
         free = opti.variable(n, 2)
         points = self._curve(free)
-        length = casadi_length(points)
-        safety = self._safety(points)
+        objectives = self._objectives(points)
         p0 = self._curve(casadi.DM(free0))
-        length0 = float(casadi.evalf(casadi_length(p0)))
-        safety0 = float(casadi.evalf(self._safety(p0)))
-        if step == "shorten":
-            opti.minimize(length)
-            opti.subject_to(safety <= safety0 + 1e-9)
-        else:
-            opti.minimize(safety)
-            opti.subject_to(length <= length0)
+        at_p0 = [float(casadi.evalf(v)) for v in self._objectives(p0)]
+        chosen = self.steps.index(step)
+        opti.minimize(objectives[chosen])
+        for k, (value, value0) in enumerate(zip(objectives, at_p0)):
+            if k != chosen:
+                opti.subject_to(value <= value0 + (0.0 if k == 0 else 1e-9))
         # The member itself may pass closer than the margin somewhere (the search samples coarsely):
         # there, keep at least the clearance it already has, so the start point is feasible for IPOPT.
         clearance0 = np.asarray(self.clearance(casadi.evalf(p0).T)).ravel()  # the NLP's own interpolant
@@ -180,7 +189,7 @@ def refine_members(scenario: Scenario, genes: np.ndarray, members: list[int], op
         before = model.minimised(before_m)[0]
         before_natural = model.natural(before_m)[0]
         best, best_step, status, iterations = None, "-", "skipped: time", 0  # best: (genes, minimised, natural)
-        for step in ("shorten", "safer"):
+        for step in refiner.steps:
             if time.perf_counter() >= deadline:
                 break
             free, status_k, iters_k = refiner.solve(free0, step, deadline)

@@ -22,6 +22,7 @@ from hybridplan.grid import FieldConstants, Grid
 from hybridplan.maps import load_map, read_input_bytes, rows_to_occupancy
 from hybridplan.objectives import PENALTY_MODES, SAFETY_MEASURES, ObjectiveModel
 
+ALGORITHMS = ("nsga2", "nsga3")
 CROSSOVERS = ("sbx", "uniform")
 MUTATIONS = ("pm", "uniform")
 _REQUIRED = object()
@@ -44,10 +45,13 @@ def builtin_names() -> list[str]:
 
 @dataclass(frozen=True)
 class Operators:
+    """The evolutionary search's settings ([nsga2] table); `algorithm` nsga3 is NSGA-III for 3+ objectives."""
+
     crossover: str = "sbx"
     mutation: str = "pm"
     mutation_rate: float | None = None  # per gene; None = 1 / number of genes
     eliminate_duplicates: bool = True
+    algorithm: str = "nsga2"
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,7 +62,7 @@ class Scenario:
     grid: Grid
     start: tuple[float, float]
     goal: tuple[float, float]
-    safety: str
+    measures: tuple[str, ...]  # the safety measures, one objective each after length
     kind: str
     control_points: int
     monotone: bool
@@ -67,10 +71,15 @@ class Scenario:
     operators: Operators = field(default_factory=Operators)
     penalty_mode: str = "penalty"
     penalty_weight: float = 100.0
-    reference_point: tuple[float, float] | None = None  # natural units; None = derived (see below)
+    reference_point: tuple[float, ...] | None = None  # natural units, one per objective; None = derived (see below)
     unknown_is_free: bool = False
     max_curvature: float | None = None  # [vehicle] 1 / turning radius, in 1/cell; None: no limit
     shapes: Any = None  # shapely geometry of the [[obstacles]] (their union), rasterised into the grid
+
+    @property
+    def safety(self) -> str:
+        """The first safety measure (the only one in the paper's bi-objective setting)."""
+        return self.measures[0]
 
     @property
     def width(self) -> int:
@@ -86,10 +95,10 @@ class Scenario:
                               self.monotone if monotone is None else monotone)
 
     def objective_model(self) -> ObjectiveModel:
-        return ObjectiveModel(self.grid, self.safety, self.penalty_mode, self.penalty_weight, self.max_curvature)
+        return ObjectiveModel(self.grid, self.measures, self.penalty_mode, self.penalty_weight, self.max_curvature)
 
-    def hv_reference(self) -> tuple[float, float]:
-        """The fixed hypervolume reference point in natural units (length, safety).
+    def hv_reference(self) -> tuple[float, ...]:
+        """The fixed hypervolume reference point in natural units (length, then each safety measure).
 
         Built-in scenarios state theirs. Otherwise: length 2 x the straight-line distance plus the map's
         half perimeter; potential 0.3 x that length; hindrance that length; visibility 0 (maximised).
@@ -98,8 +107,8 @@ class Scenario:
             return self.reference_point
         straight = math.dist(self.start, self.goal)
         length_ref = 2.0 * straight + 0.5 * (self.width + self.height)
-        safety_ref = {"potential": 0.3 * length_ref, "hindrance": length_ref, "visibility": 0.0}[self.safety]
-        return (length_ref, safety_ref)
+        safety_ref = {"potential": 0.3 * length_ref, "hindrance": length_ref, "visibility": 0.0}
+        return (length_ref, *(safety_ref[m] for m in self.measures))
 
 
 class _Table:
@@ -149,6 +158,14 @@ def _is_num(v: Any) -> bool:
 
 def _is_point(v: Any) -> bool:
     return isinstance(v, list) and len(v) == 2 and all(_is_num(c) for c in v)
+
+
+def _is_measures(v: Any) -> bool:
+    """One safety measure, or a list of distinct ones."""
+    if isinstance(v, str):
+        return v in SAFETY_MEASURES
+    return (isinstance(v, list) and 1 <= len(v) <= len(SAFETY_MEASURES) and len(set(map(str, v))) == len(v)
+            and all(isinstance(m, str) and m in SAFETY_MEASURES for m in v))
 
 
 def _int_at_least(lo: int) -> Callable[[Any], bool]:
@@ -233,7 +250,9 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         occupancy = occupancy | rasterise(shapes, occupancy.shape[1], occupancy.shape[0])
 
     o = tables["objectives"]
-    safety = o.get("safety", "potential", " | ".join(SAFETY_MEASURES), _one_of(SAFETY_MEASURES))
+    safety = o.get("safety", "potential", f"{' | '.join(SAFETY_MEASURES)}, or a list of distinct ones "
+                   "(e.g. [\"potential\", \"visibility\"])", _is_measures)
+    measures = (safety,) if isinstance(safety, str) else tuple(safety)
     constants = FieldConstants(
         obstacle_potential=float(o.get("obstacle_potential", 1.0, "a number >= 0", _num_at_least(0.0))),
         neighbour_potential=float(o.get("neighbour_potential", 0.15, "a number >= 0", _num_at_least(0.0))),
@@ -243,7 +262,9 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     )
     penalty_mode = o.get("penalty_mode", "penalty", " | ".join(PENALTY_MODES), _one_of(PENALTY_MODES))
     penalty_weight = float(o.get("penalty_weight", 100.0, "a number >= 0", _num_at_least(0.0)))
-    reference = o.get("reference_point", None, "[length, safety], two numbers", _is_point)
+    n_obj = 1 + len(measures)
+    reference = o.get("reference_point", None, f"[length, {', '.join(measures)}], {n_obj} numbers",
+                      lambda v: isinstance(v, list) and len(v) == n_obj and all(_is_num(c) for c in v))
     o.finish()
 
     r = tables["representation"]
@@ -261,6 +282,7 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         mutation_rate=n.get("mutation_rate", None, "a number in (0, 1]",
                             lambda v: _is_num(v) and 0.0 < v <= 1.0),
         eliminate_duplicates=n.get("eliminate_duplicates", True, "true or false", _is_bool),
+        algorithm=n.get("algorithm", "nsga2", " | ".join(ALGORITHMS), _one_of(ALGORITHMS)),
     )
     n.finish()
 
@@ -280,10 +302,10 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     check_task(grid, start_pt, goal_pt, where)
     return Scenario(
         name=name, description=description, source=where, grid=grid, start=start_pt, goal=goal_pt,
-        safety=safety, kind=kind, control_points=control_points, monotone=monotone,
+        measures=measures, kind=kind, control_points=control_points, monotone=monotone,
         pop_size=pop_size, generations=generations, operators=operators,
         penalty_mode=penalty_mode, penalty_weight=penalty_weight,
-        reference_point=None if reference is None else (float(reference[0]), float(reference[1])),
+        reference_point=None if reference is None else tuple(float(v) for v in reference),
         unknown_is_free=(unknown == "free"),
         max_curvature=None if max_curvature is None else float(max_curvature),
         shapes=shapes,

@@ -108,7 +108,7 @@ def summarise(folder: str | Path, arms: list[str], scenario) -> dict:
                                                                       alternative="two-sided").pvalue),
                 "a12": vargha_delaney_a12(finals[arm], finals[first]),
             }
-    if scenario.safety == "potential":
+    if scenario.measures == ("potential",):  # the exact front is known for length against potential only
         from hybridplan.reference import reference_front
 
         ref_front = reference_front(scenario)

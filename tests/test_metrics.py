@@ -32,3 +32,44 @@ def test_natural_hypervolume_converts_values_and_reference_alike():
     assert natural_hypervolume([[1.0, 3.0]], ("min", "max"), (4.0, 0.0)) == pytest.approx(9.0)
     assert natural_hypervolume([[1, 3], [2, 2], [3, 1]], ("min", "min"), (4, 4)) == pytest.approx(6.0)
     assert natural_hypervolume([], ("min", "min"), (4, 4)) == 0.0
+
+
+def test_three_objective_hypervolume_by_hand():
+    from hybridplan.metrics import hypervolume
+
+    # One point: a box. Two points: the union of two boxes, by inclusion-exclusion.
+    assert hypervolume(np.array([[1.0, 2.0, 3.0]]), (4, 4, 4)) == pytest.approx(3 * 2 * 1)
+    a, b = np.array([1.0, 3.0, 2.0]), np.array([3.0, 1.0, 1.0])
+    both = np.prod(4 - a) + np.prod(4 - b) - np.prod(4 - np.maximum(a, b))
+    assert hypervolume(np.array([a, b]), (4, 4, 4)) == pytest.approx(both)
+    # A dominated point and a point beyond the reference add nothing.
+    assert hypervolume(np.array([a, b, [3.5, 3.5, 3.5], [0.0, 0.0, 5.0]]), (4, 4, 4)) == pytest.approx(both)
+
+
+def test_three_objective_hypervolume_agrees_with_pymoo():
+    from pymoo.indicators.hv import HV
+
+    from hybridplan.metrics import hypervolume
+
+    rng = np.random.default_rng(3)
+    for trial in range(20):
+        n = int(rng.integers(1, 40))
+        f = rng.random((n, 3))
+        if trial % 2:  # a front-like set on a sphere, where few points are dominated
+            f = np.abs(rng.normal(size=(n, 3)))
+            f = 1.0 - f / np.linalg.norm(f, axis=1, keepdims=True)
+        ref = np.array([1.1, 1.2, 1.05])
+        assert hypervolume(f, ref) == pytest.approx(HV(ref_point=ref)(f), rel=1e-9, abs=1e-12)
+
+
+def test_non_dominated_in_three_objectives_matches_brute_force():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        f = rng.integers(0, 6, size=(int(rng.integers(1, 50)), 3)).astype(float)  # many ties and duplicates
+        kept = non_dominated(f)
+        dominated = [any(np.all(g <= row) and np.any(g < row) for g in f) for row in f]
+        # every kept row is non-dominated, and every non-dominated row is kept or has an identical kept row
+        assert not any(dominated[k] for k in kept)
+        kept_rows = {tuple(f[k]) for k in kept}
+        assert len(kept_rows) == len(kept)  # duplicates once
+        assert kept_rows == {tuple(row) for row, d in zip(f, dominated) if not d}

@@ -49,7 +49,7 @@ def ablation_data(folder: Path) -> dict:
             data = json.loads(path.read_text())
             names = list(data["objectives"])
             fronts[arm].append(np.array([[s["objectives"][n] for n in names] for s in data["solutions"]
-                                         if s["feasible"]]).reshape(-1, 2))
+                                         if s["feasible"]]).reshape(-1, len(names)))
             summary.setdefault("names", names)
             summary.setdefault("senses", [data["objectives"][n] for n in names])
     summary["fronts"] = fronts
@@ -154,9 +154,10 @@ def write_ablation_report(folder: str | Path) -> Path:
         plt.close(fig)
 
         fig, ax = plt.subplots(figsize=(8.27, 6.2))
-        sign = np.array([1.0 if s == "min" else -1.0 for s in data.get("senses", ["min", "min"])])
+        # Drawn in length and the first safety measure; with more objectives, a projection.
+        sign = np.array([1.0 if s == "min" else -1.0 for s in data.get("senses", ["min", "min"])])[:2]
         for arm in arms:
-            surface = median_attainment([f * sign for f in data["fronts"][arm]]) * sign
+            surface = median_attainment([f[:, :2] * sign for f in data["fronts"][arm]]) * sign
             if len(surface):
                 ax.step(surface[:, 0], surface[:, 1], where="post", color=colours[arm], label=f"{arm} (median)")
         if "exact_reference" in data:
@@ -165,7 +166,8 @@ def write_ablation_report(folder: str | Path) -> Path:
         names = data.get("names", ["length", "safety"])
         ax.set_xlabel(names[0])
         ax.set_ylabel(names[1])
-        ax.set_title("median attainment surfaces")
+        ax.set_title("median attainment surfaces" if len(names) == 2 else
+                     f"median attainment surfaces in {names[0]} and {names[1]}")
         ax.grid(True, linewidth=0.3)
         ax.legend()
         pdf.savefig(fig)

@@ -35,8 +35,9 @@ class MapData:
 
 
 def map_data(front: Front) -> MapData:
+    """The map under the field of the (first) safety measure."""
     grid = grid_of(front)
-    safety = front.scenario["safety"]
+    safety = front.names[1] if len(front.names) > 1 else "potential"
     if safety == "potential":
         values, label = grid.potential.copy(), "potential P per cell"
     elif safety == "visibility":
@@ -68,14 +69,14 @@ def draw_map(ax, data: MapData, colorbar: bool = True):
 
 @dataclass(frozen=True)
 class FrontData:
-    values: np.ndarray  # (K, 2) natural objectives, sorted by length
+    values: np.ndarray  # (K, M) natural objectives, sorted by length
     paths: tuple[np.ndarray, ...]
     sources: tuple[str, ...]  # the kind only: random, seed, perturbed, nsga2, refined
     classes: tuple[str, ...]  # homotopy label of each solution ("?" where none was given)
     class_colours: dict[str, str]  # one colour per class, the same on every page
-    names: tuple[str, str]
-    senses: tuple[str, str]
-    refined_from: tuple[tuple[float, float] | None, ...] = ()  # each solution's original, if refined
+    names: tuple[str, ...]
+    senses: tuple[str, ...]
+    refined_from: tuple[tuple[float, ...] | None, ...] = ()  # each solution's original, if refined
 
 
 def class_colours(labels) -> dict[str, str]:
@@ -89,8 +90,12 @@ def front_data(front: Front) -> FrontData:
     classes = tuple(front.solutions[i].homotopy or "?" for i in idx)
     return FrontData(values[idx], tuple(front.solutions[i].path for i in idx),
                      tuple(front.solutions[i].source.split(":")[0] for i in idx), classes, class_colours(classes),
-                     front.names, tuple(front.objectives[n] for n in front.names),  # type: ignore[arg-type]
-                     tuple(front.solutions[i].refined_from for i in idx))
+                     front.names, front.senses, tuple(front.solutions[i].refined_from for i in idx))
+
+
+def objective_pairs(n_obj: int) -> list[tuple[int, int]]:
+    """The pairwise projections a front of `n_obj` objectives is drawn in: (0, 1) alone for two."""
+    return [(i, j) for i in range(n_obj) for j in range(i + 1, n_obj)]
 
 
 def draw_paths(ax, data: FrontData, legend: bool = True):
@@ -105,24 +110,29 @@ def draw_paths(ax, data: FrontData, legend: bool = True):
     return ax
 
 
-def draw_front(ax, data: FrontData):
-    """The front in objective space: colour = homotopy class, marker = where the solution came from."""
-    ax.plot(data.values[:, 0], data.values[:, 1], color="0.75", linewidth=0.8, zorder=1)
+def draw_front(ax, data: FrontData, pair: tuple[int, int] = (0, 1), legend: bool = True):
+    """The front in objective space, objectives `pair` (a projection when there are more than two):
+    colour = homotopy class, marker = where the solution came from."""
+    i, j = pair
+    v = data.values[:, [i, j]]
+    if data.values.shape[1] == 2:  # the staircase line only means something in two objectives
+        ax.plot(v[:, 0], v[:, 1], color="0.75", linewidth=0.8, zorder=1)
     for cls, colour in data.class_colours.items():
         for source in sorted(set(data.sources)):
             mask = np.array([c == cls and s == source for c, s in zip(data.classes, data.sources)])
             if mask.any():
-                ax.scatter(data.values[mask, 0], data.values[mask, 1], color=colour, s=26, zorder=2,
+                ax.scatter(v[mask, 0], v[mask, 1], color=colour, s=26, zorder=2,
                            marker=SOURCE_MARKERS.get(source, "o"), edgecolors="black", linewidths=0.4,
                            label=f"{cls} / {source}")
-    for value, original in zip(data.values, data.refined_from):
+    for value, original in zip(v, data.refined_from):
         if original is not None:  # refinement moved this member: an arrow from where it was
-            ax.annotate("", xy=value, xytext=original, zorder=3,
+            ax.annotate("", xy=value, xytext=(original[i], original[j]), zorder=3,
                         arrowprops={"arrowstyle": "->", "color": "#D55E00", "linewidth": 1.0})
-    ax.set_xlabel(f"{data.names[0]} ({data.senses[0]}imise)")
-    ax.set_ylabel(f"{data.names[1]} ({data.senses[1]}imise)")
+    ax.set_xlabel(f"{data.names[i]} ({data.senses[i]}imise)")
+    ax.set_ylabel(f"{data.names[j]} ({data.senses[j]}imise)")
     ax.grid(True, linewidth=0.3)
-    ax.legend(fontsize=7, title="class / source", title_fontsize=7)
+    if legend:
+        ax.legend(fontsize=7, title="class / source", title_fontsize=7)
     return ax
 
 
@@ -133,13 +143,15 @@ def write_front_png(front: Front, path: str | Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax_map, ax_front) = plt.subplots(1, 2, figsize=(12, 5.2))
     data = front_data(front)
-    draw_map(ax_map, map_data(front))
-    draw_paths(ax_map, data)
-    ax_map.set_title(f"{front.scenario['name']}: {len(data.paths)} front paths by homotopy class", fontsize=10)
-    draw_front(ax_front, data)
-    ax_front.set_title("front in objective space", fontsize=10)
+    pairs = objective_pairs(data.values.shape[1])
+    fig, axes = plt.subplots(1, 1 + len(pairs), figsize=(6 * (1 + len(pairs)), 5.2))
+    draw_map(axes[0], map_data(front))
+    draw_paths(axes[0], data)
+    axes[0].set_title(f"{front.scenario['name']}: {len(data.paths)} front paths by homotopy class", fontsize=10)
+    for k, (ax, pair) in enumerate(zip(axes[1:], pairs)):
+        draw_front(ax, data, pair, legend=k == 0)
+        ax.set_title("front in objective space" if len(pairs) == 1 else "front, projected", fontsize=10)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)

@@ -12,35 +12,54 @@ import numpy as np
 from hybridplan import __version__
 from hybridplan.atomic import atomic_path
 from hybridplan.front import Front, read_front
-from hybridplan.report.figures import draw_front, draw_map, draw_paths, front_data, map_data
+from hybridplan.report.figures import draw_front, draw_map, draw_paths, front_data, map_data, objective_pairs
 
 ROWS_PER_TABLE_PAGE = 38
 
 
 @dataclass(frozen=True)
 class Representatives:
-    """Indices (into the length-sorted front) of the paper's three representative paths."""
+    """Indices (into the length-sorted front) of the paper's representative paths: the best in each
+    objective (`extremes`: shortest, then safest in each safety measure) and the knee."""
 
-    shortest: int
+    extremes: tuple[int, ...]
     knee: int
-    safest: int
+
+    @property
+    def shortest(self) -> int:
+        return self.extremes[0]
+
+    @property
+    def safest(self) -> int:
+        """Safest in the first safety measure."""
+        return self.extremes[1]
 
 
-def representatives(values: np.ndarray, senses: tuple[str, str]) -> Representatives:
-    """Shortest, safest, and the knee: the point farthest from the line through the two extremes,
-    with both objectives scaled to [0, 1] (values (K, 2) sorted by length)."""
+def representatives(values: np.ndarray, senses: tuple[str, ...]) -> Representatives:
+    """Best in each objective, and the knee, with every objective scaled to [0, 1] (values (K, M)
+    sorted by length). Two objectives: the knee is the point farthest from the line through the two
+    extremes. More: the point nearest the ideal point (each objective at its best)."""
     f = values * np.array([1.0 if s == "min" else -1.0 for s in senses])
-    shortest = int(np.argmin(f[:, 0]))
-    safest = int(np.argmin(f[:, 1]))
+    extremes = tuple(int(k) for k in np.argmin(f, axis=0))
     span = f.max(axis=0) - f.min(axis=0)
     span[span == 0] = 1.0
     g = (f - f.min(axis=0)) / span
-    a, b = g[shortest], g[safest]
+    if f.shape[1] > 2:
+        return Representatives(extremes, int(np.argmin(np.linalg.norm(g, axis=1))))
+    a, b = g[extremes[0]], g[extremes[1]]
     d = b - a
     if np.allclose(d, 0):
-        return Representatives(shortest, shortest, safest)
+        return Representatives(extremes, extremes[0])
     distance = np.abs(d[0] * (g[:, 1] - a[1]) - d[1] * (g[:, 0] - a[0])) / np.hypot(*d)
-    return Representatives(shortest, int(np.argmax(distance)), safest)
+    return Representatives(extremes, int(np.argmax(distance)))
+
+
+def representative_names(reps: Representatives, names: tuple[str, ...]) -> list[tuple[str, int]]:
+    """(label, index) of each representative path: shortest, knee, safest (one per safety measure)."""
+    if len(names) == 2:
+        return [("shortest", reps.shortest), ("knee", reps.knee), ("safest", reps.safest)]
+    return [("shortest", reps.shortest), ("knee", reps.knee),
+            *((f"best {n}", k) for n, k in zip(names[1:], reps.extremes[1:]))]
 
 
 @dataclass(frozen=True)
@@ -79,11 +98,12 @@ def summary_lines(front: Front) -> list[str]:
     lines = [
         f"scenario: {scen['name']}   map {scen['width']} x {scen['height']} cells, {obstacles} obstacle cells",
         f"start {tuple(scen['start'])}   goal {tuple(scen['goal'])}",
-        f"objectives: length (min) and {scen['safety']} ({front.objectives[scen['safety']]})",
+        "objectives: " + ", ".join(f"{n} ({sense})" for n, sense in front.objectives.items()),
         f"representation: {rep.get('kind', '?')} with {rep.get('control_points', '?')} free points, "
         f"{'x-monotone' if rep.get('monotone') else 'non-monotone'}",
-        f"NSGA-II: population {run.get('pop_size')} x {run.get('generations')} generations = "
-        f"{run.get('evaluations')} evaluations; operators {run.get('operators', {})}",
+        f"{run.get('algorithm', 'nsga2').upper()}: population {run.get('pop_size')} x "
+        f"{run.get('generations')} generations = {run.get('evaluations')} evaluations; "
+        f"operators {run.get('operators', {})}",
         f"seed {run.get('seed')}   initial population: {run.get('seed_with')}   refinement: {run.get('refine')}",
     ]
     seeding = run.get("seeding")
@@ -95,8 +115,7 @@ def summary_lines(front: Front) -> list[str]:
     values = front.values
     lines += [
         f"front: {len(front.solutions)} solutions, {feasible} feasible; classes {run.get('homotopy_classes_on_front')}",
-        f"length {values[:, 0].min():.3f} .. {values[:, 0].max():.3f}   "
-        f"{scen['safety']} {values[:, 1].min():.4f} .. {values[:, 1].max():.4f}",
+        "   ".join(f"{n} {values[:, k].min():.4f} .. {values[:, k].max():.4f}" for k, n in enumerate(front.names)),
         f"hypervolume reference point: {tuple(round(v, 3) for v in front.reference_point)}",
         "seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in seconds.items()),
         f"hybridplan {__version__}; report made {dt.datetime.now().isoformat(timespec='seconds')}",
@@ -136,14 +155,18 @@ def write_pipeline_report(folder: str | Path) -> Path:
         pdf.savefig(fig)
         plt.close(fig)
 
-        fig, ax = plt.subplots(figsize=(8.27, 6.5))
-        draw_front(ax, data)
-        for name, k in (("shortest", reps.shortest), ("knee", reps.knee), ("safest", reps.safest)):
-            ax.annotate(name, data.values[k], textcoords="offset points", xytext=(8, 8), fontsize=8,
-                        arrowprops={"arrowstyle": "-", "color": "0.3"})
-        ax.set_title("front in objective space (colour: homotopy class, marker: source)")
-        pdf.savefig(fig)
-        plt.close(fig)
+        named = representative_names(reps, front.names)
+        for i, j in objective_pairs(len(front.names)):
+            fig, ax = plt.subplots(figsize=(8.27, 6.5))
+            draw_front(ax, data, (i, j))
+            for name, k in named:
+                ax.annotate(name, data.values[k, [i, j]], textcoords="offset points", xytext=(8, 8), fontsize=8,
+                            arrowprops={"arrowstyle": "-", "color": "0.3"})
+            what = "front in objective space" if len(front.names) == 2 else \
+                f"front projected on {front.names[i]} and {front.names[j]}"
+            ax.set_title(f"{what} (colour: homotopy class, marker: source)")
+            pdf.savefig(fig)
+            plt.close(fig)
 
         fig, axes = plt.subplots(1, 2, figsize=(11.69, 6.0))
         draw_map(axes[0], mdata, colorbar=False)
@@ -152,14 +175,13 @@ def write_pipeline_report(folder: str | Path) -> Path:
         draw_map(axes[1], mdata, colorbar=False)
         ctrl = {k: front.solutions[k].control_points for k in range(len(front.solutions))}
         order = np.argsort(front.values[:, 0], kind="stable")
-        for name, k, colour in (("shortest", reps.shortest, "#E69F00"), ("knee", reps.knee, "#56B4E9"),
-                                ("safest", reps.safest, "#009E73")):
+        for (name, k), colour in zip(named, ("#E69F00", "#56B4E9", "#009E73", "#CC79A7", "#D55E00")):
             path = data.paths[k]
             axes[1].plot(path[:, 0], path[:, 1], color=colour, linewidth=1.8, label=name)
             c = ctrl[int(order[k])]
             axes[1].plot(c[:, 0], c[:, 1], color=colour, linestyle=":", marker="o", markersize=3, linewidth=0.8)
         axes[1].legend(fontsize=8, loc="upper left")
-        axes[1].set_title("shortest, knee and safest paths with their control polygons")
+        axes[1].set_title(f"{', '.join(n for n, _ in named)} paths with their control polygons")
         fig.tight_layout()
         pdf.savefig(fig)
         plt.close(fig)
@@ -171,14 +193,14 @@ def write_pipeline_report(folder: str | Path) -> Path:
         pdf.savefig(fig)
         plt.close(fig)
 
-        header = ["#", "length", front.names[1], "feasible", "source", "class"]
-        rows = [[str(k), f"{v[0]:.3f}", f"{v[1]:.4f}", "yes" if sol.feasible else "no", src, cls]
+        header = ["#", *front.names, "feasible", "source", "class"]
+        rows = [[str(k), f"{v[0]:.3f}", *(f"{x:.4f}" for x in v[1:]), "yes" if sol.feasible else "no", src, cls]
                 for k, (v, src, cls, sol) in enumerate(zip(
                     data.values, data.sources, data.classes, [front.solutions[i] for i in order]))]
         for start in range(0, max(len(rows), 1), ROWS_PER_TABLE_PAGE):
             fig, ax = plt.subplots(figsize=(8.27, 11.69))
             ax.axis("off")
-            chunk = rows[start:start + ROWS_PER_TABLE_PAGE] or [["", "", "", "", "", ""]]
+            chunk = rows[start:start + ROWS_PER_TABLE_PAGE] or [[""] * len(header)]
             table = ax.table(cellText=chunk, colLabels=header, loc="upper center", cellLoc="right")
             table.auto_set_font_size(False)
             table.set_fontsize(8)
