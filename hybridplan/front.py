@@ -76,6 +76,7 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
                            "monotone": scenario.monotone},
         "constants": asdict(scenario.grid.constants),
         "max_curvature": scenario.max_curvature,
+        "resolution": scenario.resolution,  # world units per cell: every point here is in cells
         "description": scenario.description,
     }
 

@@ -74,6 +74,7 @@ class Scenario:
     reference_point: tuple[float, ...] | None = None  # natural units, one per objective; None = derived (see below)
     unknown_is_free: bool = False
     max_curvature: float | None = None  # [vehicle] 1 / turning radius, in 1/cell; None: no limit
+    resolution: float = 1.0  # world units per cell ([map] resolution); everything here is in cells
     shapes: Any = None  # shapely geometry of the [[obstacles]] (their union), rasterised into the grid
 
     @property
@@ -231,12 +232,24 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     file = m.get("file", None, "a path to a .map, .yaml, .pgm, .png or .txt file", _is_str)
     rows = m.get("rows", None, "a list of strings, top row first ('@' or '#' obstacle, '.' free)",
                  lambda v: isinstance(v, list) and all(isinstance(r, str) for r in v))
-    width = m.get("width", None, "a whole number >= 1 (cells; for a map of [[obstacles]] alone)", _int_at_least(1))
-    height = m.get("height", None, "a whole number >= 1 (cells; for a map of [[obstacles]] alone)", _int_at_least(1))
+    resolution = m.get("resolution", None, "a number > 0 (world units per cell, for a map of [[obstacles]] alone)",
+                       lambda v: _is_num(v) and v > 0)
+    size = ("a number > 0 (world units)" if resolution is not None else "a whole number >= 1 (cells)") + \
+        "; for a map of [[obstacles]] alone"
+    size_ok = (lambda v: _is_num(v) and v > 0) if resolution is not None else _int_at_least(1)
+    width = m.get("width", None, size, size_ok)
+    height = m.get("height", None, size, size_ok)
     m.finish()
     given = [name for name, v in (("file", file), ("rows", rows), ("width/height", width or height)) if v]
     if len(given) != 1 or (width is None) != (height is None):
         raise InputError(f"{where}: [map] needs exactly one of 'file', 'rows', or 'width' with 'height'")
+    if resolution is not None and width is None:
+        raise InputError(f"{where}: key 'map.resolution' is for a map of [[obstacles]] alone ('width' and "
+                         "'height' in world units); a map file or rows already fixes its cells")
+    # With a resolution, the scenario's geometry is in world units: scale it to cells (CONTRACT section 1).
+    to_cells = 1.0 / resolution if resolution is not None else 1.0
+    if width is not None:
+        width, height = math.ceil(width * to_cells - 1e-9), math.ceil(height * to_cells - 1e-9)
     if file is not None:
         occupancy = load_map(base / file, unknown_is_free=(unknown == "free")).occupancy
     elif rows is not None:
@@ -246,6 +259,10 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     from hybridplan.shapes import parse_obstacles, rasterise
 
     shapes = parse_obstacles(obstacles, where)
+    if shapes is not None and to_cells != 1.0:
+        import shapely.affinity
+
+        shapes = shapely.affinity.scale(shapes, to_cells, to_cells, origin=(0.0, 0.0))
     if shapes is not None:
         occupancy = occupancy | rasterise(shapes, occupancy.shape[1], occupancy.shape[0])
 
@@ -287,7 +304,8 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     n.finish()
 
     v = tables["vehicle"]
-    max_curvature = v.get("max_curvature", None, "a number > 0 (1 / turning radius, in 1/cell)",
+    max_curvature = v.get("max_curvature", None, "a number > 0 (1 / turning radius; in 1/cell, or 1/world unit "
+                          "with map.resolution)",
                           lambda x: _is_num(x) and x > 0)
     v.finish()
 
@@ -297,9 +315,9 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     t.finish()
 
     grid = Grid(occupancy, constants)
-    start_pt = (float(start[0]), float(start[1]))
-    goal_pt = (float(goal[0]), float(goal[1]))
-    check_task(grid, start_pt, goal_pt, where)
+    start_pt = (float(start[0]) * to_cells, float(start[1]) * to_cells)
+    goal_pt = (float(goal[0]) * to_cells, float(goal[1]) * to_cells)
+    check_task(grid, start_pt, goal_pt, where, f" ({to_cells:g} cells per world unit)" if to_cells != 1.0 else "")
     return Scenario(
         name=name, description=description, source=where, grid=grid, start=start_pt, goal=goal_pt,
         measures=measures, kind=kind, control_points=control_points, monotone=monotone,
@@ -307,20 +325,23 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         penalty_mode=penalty_mode, penalty_weight=penalty_weight,
         reference_point=None if reference is None else tuple(float(v) for v in reference),
         unknown_is_free=(unknown == "free"),
-        max_curvature=None if max_curvature is None else float(max_curvature),
+        max_curvature=None if max_curvature is None else float(max_curvature) / to_cells,
+        resolution=1.0 / to_cells,
         shapes=shapes,
     )
 
 
-def check_task(grid: Grid, start: tuple[float, float], goal: tuple[float, float], where: str) -> None:
-    """Start and goal inside the map, in free cells, distinct, and connected through free cells."""
+def check_task(grid: Grid, start: tuple[float, float], goal: tuple[float, float], where: str,
+               units: str = "") -> None:
+    """Start and goal inside the map, in free cells, distinct, and connected through free cells.
+    Points are in cells; `units` says how the file's values were scaled to them, for the messages."""
     for key, point in (("task.start", start), ("task.goal", goal)):
         if not grid.inside(point):
-            raise InputError(f"{where}: key '{key}' = {list(point)} is outside the map "
-                             f"[0, {grid.width}] x [0, {grid.height}]")
+            raise InputError(f"{where}: key '{key}' = {list(point)} cells is outside the map "
+                             f"[0, {grid.width}] x [0, {grid.height}]{units}")
         if not grid.is_free_point(point):
-            raise InputError(f"{where}: key '{key}' = {list(point)} lies in an obstacle cell "
-                             f"{grid.cell_of_clamped(point)}")
+            raise InputError(f"{where}: key '{key}' = {list(point)} cells lies in an obstacle cell "
+                             f"{grid.cell_of_clamped(point)}{units}")
     if np.allclose(start, goal):
         raise InputError(f"{where}: key 'task.goal' = {list(goal)} equals the start; there is nothing to plan")
     if not grid.connected(start, goal):

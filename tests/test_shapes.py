@@ -68,3 +68,56 @@ def test_the_warehouse_front_is_certified_against_the_true_shapes(tmp_path):
     plain = run_pipeline(load_scenario("case_a"), PipelineOptions(seed=1, pop_size=12, generations=3))
     assert all(s.certified is None and s.clearance is None for s in plain.solutions)
     assert np.isfinite([s["max_curvature"] for s in feasible]).all()
+
+
+def _warehouse_data() -> dict:
+    import tomllib
+
+    from hybridplan.scenario import builtin_folder
+
+    return tomllib.loads((builtin_folder("scenarios") / "warehouse.toml").read_text())
+
+
+def test_a_finer_resolution_hugs_the_shapes_more_closely():
+    coarse = load_scenario("warehouse")
+    data = _warehouse_data()
+    data["map"]["resolution"] = 0.5  # the file's units are now world units, two cells each
+    data["vehicle"] = {"max_curvature": 0.25}
+    fine = scenario_from_dict(data, "fine.toml", None)
+    assert (fine.width, fine.height) == (96, 64) and fine.resolution == 0.5
+    assert fine.start == (3.0, 3.0) and fine.goal == (93.0, 61.0)
+    assert fine.max_curvature == pytest.approx(0.125)  # 1/world unit -> 1/cell: half as curved per cell
+    assert fine.shapes.area == pytest.approx(4 * coarse.shapes.area)  # the shapes, scaled to cells
+    assert np.array_equal(fine.grid.occupancy, rasterise(fine.shapes, 96, 64))
+    # Every cell grid covers the shapes; the finer one, measured in world units, covers less beyond them.
+    shapes_area = coarse.shapes.area
+    coarse_area, fine_area = coarse.grid.obstacle_count * 1.0, fine.grid.obstacle_count * 0.25
+    assert shapes_area < fine_area < coarse_area
+    # Each coarse cell is four fine cells: a fine obstacle cell lies inside a coarse obstacle cell.
+    jj, ii = np.nonzero(fine.grid.occupancy)
+    assert coarse.grid.occupancy[jj // 2, ii // 2].all()
+
+
+def test_resolution_errors_name_the_key():
+    for data, fragment in (
+        ({"map": {"rows": ["...."], "resolution": 0.5}, "task": {"start": [0.5, 0.5], "goal": [1.5, 0.5]}},
+         "map.resolution"),
+        ({"map": {"width": 4, "height": 4, "resolution": -1}, "task": {"start": [0.5, 0.5], "goal": [1.5, 0.5]}},
+         "map.resolution"),
+        ({"map": {"width": 4, "height": 4, "resolution": 0.5}, "task": {"start": [0.5, 0.5], "goal": [4.5, 0.5]}},
+         "task.goal"),  # 4.5 world units is outside a 4-unit map, though 4.5 cells would not be
+    ):
+        with pytest.raises(InputError, match=fragment):
+            scenario_from_dict(data, "r.toml", None)
+
+
+def test_a_fine_grid_front_is_certified_too():
+    data = _warehouse_data()
+    data["map"]["resolution"] = 0.5
+    data["nsga2"] = {"pop_size": 40, "generations": 20}
+    scen = scenario_from_dict(data, "fine.toml", None)
+    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=3))
+    feasible = [s for s in front.solutions if s.feasible]
+    assert feasible and all(s.certified for s in feasible)
+    for s in feasible:
+        assert s.clearance == pytest.approx(shapely.LineString(s.path).distance(scen.shapes), abs=1e-9)
