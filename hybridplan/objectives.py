@@ -73,7 +73,7 @@ def _first_crossing(x0, dx):
 _TOTAL, _OUTSIDE, _POT, _CROSSED, _NEAR, _VIS_SUM, _VIS_COUNT = range(7)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, inline="always")
 def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, measures, radius, stamp_visit, stamp_near, acc):
     """Walk one segment cell by cell (the merged crossings with the vertical and the horizontal grid
     lines), giving each piece to the cell that holds its midpoint, and add it to path b's `acc`.
