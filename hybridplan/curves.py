@@ -242,12 +242,12 @@ class Representation:
         """
         rhs = pts - np.outer(a[:, 0], self.start) - np.outer(a[:, -1], self.goal)
         inner = a[:, 1:-1]
-        y = lsq_linear(inner, rhs[:, 1], bounds=(0.0, self.height)).x
+        y = lsq_linear(inner, rhs[:, 1], bounds=(0.0, self.height), method="bvls").x
         if not self.monotone:
-            x = lsq_linear(inner, rhs[:, 0], bounds=(0.0, self.width)).x
+            x = lsq_linear(inner, rhs[:, 0], bounds=(0.0, self.width), method="bvls").x
             return np.column_stack([x, y])
         cumulative = np.tril(np.ones((self.n_free, self.n_free)))
-        steps = lsq_linear(inner @ cumulative, rhs[:, 0], bounds=(0.0, self.width)).x
+        steps = lsq_linear(inner @ cumulative, rhs[:, 0], bounds=(0.0, self.width), method="bvls").x
         x = np.minimum(cumulative @ steps, self.width)
         return np.column_stack([x, y])
 

@@ -17,6 +17,7 @@ from hybridplan.seeding.homotopy import ClassRegistry, representative_points, si
 from hybridplan.seeding.planners import plan_once
 
 FIT_RETRIES = 4
+DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
 
 
 @dataclass(frozen=True)
@@ -105,15 +106,45 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
             ctrl = rep.control_points(g[None])[0]
             deviation = (a_fit @ ctrl - pts).ravel()
             clearance = grid.clearance_at(a_check @ ctrl)
-            return np.concatenate([0.3 * deviation, 10.0 * np.maximum(0.0, margin - clearance)])
+            return np.concatenate([DEVIATION_WEIGHT * deviation, HINGE_WEIGHT * np.maximum(0.0, margin - clearance)])
 
-        genes = least_squares(residuals, genes, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var).x
+        def jacobian(g: np.ndarray, margin: float = margin) -> np.ndarray:
+            return _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
+
+        genes = least_squares(residuals, genes, jac=jacobian, bounds=(rep.lower, rep.upper),
+                              max_nfev=30 * rep.n_var, ftol=1e-5, xtol=1e-5).x
         seed = _judge(rep, model, genes, cls, centres, retry)
         if seed.feasible and seed.same_class:
             return seed
         tried.append(seed)
     feasible = [s for s in tried if s.feasible]
     return feasible[-1] if feasible else tried[-1]
+
+
+def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndarray, a_check: np.ndarray,
+                  margin: float) -> np.ndarray:
+    """The Jacobian of fit_seed's residuals: the deviation rows are linear in the control points; the
+    hinge rows take the clearance's gradient by central differences. Analytic columns instead of
+    least_squares' finite differences in the genes: one clearance lookup per side, not one per gene."""
+    free = g.reshape(rep.n_free, 2)
+    order = np.argsort(free[:, 0], kind="stable") if rep.monotone else np.arange(rep.n_free)
+    position = np.empty(rep.n_free, dtype=np.int64)
+    position[order] = np.arange(rep.n_free)
+    columns = 1 + position  # the basis column of each gene's control point (after start)
+    ctrl = rep.control_points(g[None])[0]
+    n_dev = 2 * len(a_fit)
+    jac = np.zeros((n_dev + len(a_check), rep.n_var))
+    for c in (0, 1):  # deviation row 2i + c is coordinate c of fit point i
+        jac[c:n_dev:2, c::2] = DEVIATION_WEIGHT * a_fit[:, columns]
+    q = a_check @ ctrl
+    active = margin - grid.clearance_at(q) > 0.0
+    step = 1e-4
+    for c in (0, 1):
+        shift = np.zeros(2)
+        shift[c] = step
+        slope = (grid.clearance_at(q + shift) - grid.clearance_at(q - shift)) / (2.0 * step)
+        jac[n_dev:, c::2] = -HINGE_WEIGHT * (active * slope)[:, None] * a_check[:, columns]
+    return jac
 
 
 def _judge(rep, model, genes, cls, centres, retry) -> Seed:
