@@ -1,7 +1,8 @@
 """Refinement on every paper case at the paper's budget (rrt seeding): members refined and accepted,
-the front's hypervolume before and after, and seconds.
+the front's hypervolume before and after, and seconds. With several --configs (NLP samples x IPOPT
+iteration cap), each refines the same fronts, side by side.
 
-    python benchmarks/refinement.py [--seeds 1 2] [--out benchmarks/results]
+    python benchmarks/refinement.py [--seeds 1 2] [--configs 240x80 120x30] [--out benchmarks/results]
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybridplan import refine
 from hybridplan.metrics import natural_hypervolume as hv
 from hybridplan.pipeline import PipelineOptions, refine_front, run_pipeline
 from hybridplan.refine import RefineOptions
@@ -23,30 +25,35 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--cases", nargs="+", default=["case_a", "case_b", "case_c", "case_d", "case_e"])
+    ap.add_argument("--configs", nargs="+", default=[f"{refine.SAMPLES}x{RefineOptions().max_iter}"],
+                    help="SAMPLESxMAX_ITER, e.g. 240x80")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = ap.parse_args()
+    configs = [tuple(int(v) for v in c.split("x")) for c in args.configs]
     rows = []
     for case in args.cases:
         scen = load_scenario(case)
         for seed in args.seeds:
             front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=seed))
-            senses = ("min", front.objectives[scen.safety])
+            senses = front.senses
             before = hv(front.values, senses, front.reference_point)
-            refined, summary = refine_front(scen, front.solutions, ClassRegistry(), RefineOptions())
-            after = hv(np.array([s.objectives for s in refined]), senses, front.reference_point)
-            row = {"case": case, "seed": seed, "members": len(summary["members"]), "accepted": summary["accepted"],
-                   "refined_on_front": summary["refined_on_front"], "hv_before": before, "hv_after": after,
-                   "seconds": sum(m["seconds"] for m in summary["members"]),
-                   "statuses": [m["ipopt_status"] for m in summary["members"]]}
-            rows.append(row)
-            print(json.dumps(row), flush=True)
+            for samples, max_iter in configs:
+                refine.SAMPLES = samples
+                refined, summary = refine_front(scen, front.solutions, ClassRegistry(), RefineOptions(max_iter=max_iter))
+                after = hv(np.array([s.objectives for s in refined]), senses, front.reference_point)
+                row = {"case": case, "seed": seed, "config": f"{samples}x{max_iter}", "members": len(summary["members"]),
+                       "accepted": summary["accepted"], "refined_on_front": summary["refined_on_front"],
+                       "hv_before": before, "hv_after": after, "seconds": sum(m["seconds"] for m in summary["members"]),
+                       "statuses": [m["ipopt_status"] for m in summary["members"]]}
+                rows.append(row)
+                print(json.dumps(row), flush=True)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "refinement.json").write_text(json.dumps(rows, indent=1))
-    print("\n| case | seed | members | accepted | refined on front | HV before | HV after | gain | seconds |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n| case | seed | config | members | accepted | refined on front | HV before | HV after | gain | seconds |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['case']} | {r['seed']} | {r['members']} | {r['accepted']} | {r['refined_on_front']} | "
+        print(f"| {r['case']} | {r['seed']} | {r['config']} | {r['members']} | {r['accepted']} | {r['refined_on_front']} | "
               f"{r['hv_before']:.4g} | {r['hv_after']:.4g} | {100 * (r['hv_after'] / r['hv_before'] - 1):+.2f}% | "
               f"{r['seconds']:.1f} |")
 

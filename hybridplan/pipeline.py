@@ -75,19 +75,28 @@ def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], class
         minimised = model.penalised(metrics)[candidates]
     chosen = candidates[non_dominated(minimised)]
     chosen = chosen[np.argsort(metrics.length[chosen], kind="stable")]
-    ctrl = rep.control_points(genes[chosen])
-    curvature = rep.max_curvature(genes[chosen])
+    return _solutions(scenario, genes[chosen], metrics, chosen, [sources[k] for k in chosen], classes,
+                      [(refined_from or {}).get(int(k)) for k in chosen])
+
+
+def _solutions(scenario: Scenario, genes: np.ndarray, metrics, rows: np.ndarray, sources: list[str],
+               classes: ClassRegistry, refined_from: list) -> tuple[Solution, ...]:
+    """Solutions of `genes (K, 2n)`, whose exact values are row `rows[k]` of `metrics`: the dense path,
+    homotopy class, curvature and (with shapes) the certificate of each."""
+    rep = scenario.representation()
+    natural = scenario.objective_model().natural(metrics)
+    ctrl = rep.control_points(genes)
+    curvature = rep.max_curvature(genes)
     centres = representative_points(scenario.grid)
-    refined_from = refined_from or {}
     solutions = []
-    for k, idx in enumerate(chosen):
-        path = rep.dense_path(genes[idx])
+    for k, idx in enumerate(rows):
+        path = rep.dense_path(genes[k])
         cert = certify(path, scenario.shapes) if scenario.shapes is not None else None
         solutions.append(Solution(
             objectives=tuple(float(v) for v in natural[idx]),
             feasible=bool(metrics.feasible[idx]), crossings=int(metrics.crossings[idx]),
-            overshoot=float(metrics.overshoot[idx]), source=sources[idx], control_points=ctrl[k], path=path,
-            homotopy=classes.label(signature(path, centres)), refined_from=refined_from.get(int(idx)),
+            overshoot=float(metrics.overshoot[idx]), source=sources[k], control_points=ctrl[k], path=path,
+            homotopy=classes.label(signature(path, centres)), refined_from=refined_from[k],
             max_curvature=float(curvature[k]),
             certified=None if cert is None else cert.certified, clearance=None if cert is None else cert.clearance,
         ))
@@ -110,10 +119,16 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
     senses = scenario.objective_model().senses
     members = choose_members(values, senses, options.select)
     accepted, records = refine_members(scenario, genes, members, options)
-    rows = list(genes) + [accepted[m] for m in sorted(accepted)]
-    sources = [s.source for s in solutions] + ["refined"] * len(accepted)
-    refined_from = {len(solutions) + k: solutions[m].objectives for k, m in enumerate(sorted(accepted))}
-    new = final_front(scenario, np.array(rows), sources, classes, refined_from)
+    new = solutions
+    if accepted:  # only the refined rows are new: score them, then keep the non-dominated of old and new
+        order = sorted(accepted)
+        rows = np.array([accepted[m] for m in order])
+        metrics = scenario.objective_model().measure_genes(scenario.representation(), rows)
+        refined = _solutions(scenario, rows, metrics, np.arange(len(rows)), ["refined"] * len(rows), classes,
+                             [solutions[m].objectives for m in order])
+        pool = [s for s in solutions + refined if s.feasible]  # every accepted step is feasible
+        keep = non_dominated(to_minimised(np.array([s.objectives for s in pool]), senses))
+        new = tuple(sorted((pool[k] for k in keep), key=lambda s: s.objectives[0]))
     summary = {"select": options.select, "members": [r.as_dict() for r in records], "accepted": len(accepted),
                "refined_on_front": sum(s.source == "refined" for s in new)}
     return new, summary

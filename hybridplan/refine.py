@@ -26,7 +26,7 @@ from hybridplan.objectives import (
 )
 from hybridplan.scenario import Scenario
 
-SAMPLES = 240  # points along the curve in the NLP
+SAMPLES = 120  # points along the curve in the NLP (benchmarks/README.md: 240 cost 3x the time for a similar gain)
 MARGIN = 0.2  # cells of clearance kept in the NLP (the signed distance is approximate near corners)
 BACKTRACK = (1.0, 0.5, 0.25, 0.125)  # fractions of IPOPT's step tried, in order, under the exact objectives
 
@@ -35,7 +35,7 @@ BACKTRACK = (1.0, 0.5, 0.25, 0.125)  # fractions of IPOPT's step tried, in order
 class RefineOptions:
     select: str = "knee,extremes"  # knee,extremes | all | a number spread evenly along the front
     seconds: float = 30.0  # for the whole stage
-    max_iter: int = 80
+    max_iter: int = 30
     verbose: bool = False
 
 
