@@ -39,11 +39,13 @@ def main() -> None:
             before = hv(front.values, senses, front.reference_point)
             for samples, max_iter in configs:
                 refine.SAMPLES = samples
-                refined, summary = refine_front(scen, front.solutions, ClassRegistry(), RefineOptions(max_iter=max_iter))
+                options = RefineOptions(max_iter=max_iter)
+                refined, summary = refine_front(scen, front.solutions, ClassRegistry(), options)
                 after = hv(np.array([s.objectives for s in refined]), senses, front.reference_point)
-                row = {"case": case, "seed": seed, "config": f"{samples}x{max_iter}", "members": len(summary["members"]),
-                       "accepted": summary["accepted"], "refined_on_front": summary["refined_on_front"],
-                       "hv_before": before, "hv_after": after, "seconds": sum(m["seconds"] for m in summary["members"]),
+                row = {"case": case, "seed": seed, "config": f"{samples}x{max_iter}",
+                       "members": len(summary["members"]), "accepted": summary["accepted"],
+                       "refined_on_front": summary["refined_on_front"], "hv_before": before, "hv_after": after,
+                       "seconds": sum(m["seconds"] for m in summary["members"]),
                        "statuses": [m["ipopt_status"] for m in summary["members"]]}
                 rows.append(row)
                 print(json.dumps(row), flush=True)
@@ -53,7 +55,8 @@ def main() -> None:
     print("\n| case | seed | config | members | accepted | refined on front | HV before | HV after | gain | seconds |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['case']} | {r['seed']} | {r['config']} | {r['members']} | {r['accepted']} | {r['refined_on_front']} | "
+        print(f"| {r['case']} | {r['seed']} | {r['config']} | {r['members']} | {r['accepted']} | "
+              f"{r['refined_on_front']} | "
               f"{r['hv_before']:.4g} | {r['hv_after']:.4g} | {100 * (r['hv_after'] / r['hv_before'] - 1):+.2f}% | "
               f"{r['seconds']:.1f} |")
 

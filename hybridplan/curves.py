@@ -87,17 +87,32 @@ class Representation:
         return spline(u * (n - 1))
 
     @cached_property
+    def breaks(self) -> np.ndarray:
+        """The parameters where one cubic span ends and the next begins, 0 and 1 included."""
+        n = self.n_points
+        if self.kind == "bspline":
+            return np.unique(_uniform_clamped_knots(n, min(3, n - 1)))
+        return np.linspace(0.0, 1.0, n)
+
+    def evaluate(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Points (M, 2) of the curve with control points `ctrl (N, 2)` at parameters `u (M,)`, from the
+        span polynomials (the same curve as `basis_at(u) @ ctrl`, without building the basis)."""
+        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
+        breaks = self.breaks
+        s = np.clip(np.searchsorted(breaks, u, side="right") - 1, 0, len(breaks) - 2)
+        t = (u - breaks[s]) / (breaks[s + 1] - breaks[s])
+        coef = self.spans @ ctrl  # (S, 4, 2): power-basis coefficients of each span
+        c = coef[s]
+        return c[:, 0] + t[:, None] * (c[:, 1] + t[:, None] * (c[:, 2] + t[:, None] * c[:, 3]))
+
+    @cached_property
     def spans(self) -> np.ndarray:
         """(S, 4, N) power-basis matrices: on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points.
 
         Both representations are piecewise cubic in their parameter (B-spline: between knots; PP-spline:
         between waypoints), so four samples per span determine each matrix exactly.
         """
-        n = self.n_points
-        if self.kind == "bspline":
-            breaks = np.unique(_uniform_clamped_knots(n, min(3, n - 1)))
-        else:
-            breaks = np.linspace(0.0, 1.0, n)
+        breaks = self.breaks
         t = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
         power_inverse = np.linalg.inv(np.vander(t, 4, increasing=True))
         mats = [power_inverse @ self.basis_at(lo + t * (hi - lo)) for lo, hi in zip(breaks[:-1], breaks[1:])]
@@ -201,8 +216,7 @@ class Representation:
         arc = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(fine, axis=0) ** 2).sum(axis=1)))])
         count = int(np.ceil(arc[-1] / (0.9 * spacing))) + 1
         u = np.interp(np.linspace(0.0, arc[-1], max(count, 2)), arc, u_fine)
-        ctrl = self.control_points(np.atleast_2d(genes))[0]
-        path = self.basis_at(u) @ ctrl
+        path = self.evaluate(self.control_points(np.atleast_2d(genes))[0], u)
         if np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).max(initial=0.0) > spacing:
             return fine  # the even-parameter sample always meets the spacing
         return path

@@ -18,6 +18,7 @@ import numpy as np
 from hybridplan import __version__
 from hybridplan.atomic import write_text_atomic
 from hybridplan.errors import InputError
+from hybridplan.jsonpoints import points_json
 from hybridplan.maps import occupancy_to_rows
 from hybridplan.optimize import GenerationRecord
 from hybridplan.scenario import Scenario
@@ -85,7 +86,8 @@ def _round_points(points: np.ndarray, digits: int = 6) -> list[list[float]]:
     return np.round(np.asarray(points, dtype=np.float64), digits).tolist()
 
 
-def front_to_dict(front: Front) -> dict[str, Any]:
+def front_to_dict(front: Front, paths: bool = True) -> dict[str, Any]:
+    """front.json as a dict; `paths=False` leaves each solution's "path" out (front_json writes it)."""
     names = front.names
     return {
         "hybridplan_version": __version__,
@@ -106,7 +108,7 @@ def front_to_dict(front: Front) -> dict[str, Any]:
                 "certified": s.certified,
                 "clearance": s.clearance,
                 "control_points": _round_points(s.control_points),
-                "path": _round_points(s.path),
+                **({"path": _round_points(s.path)} if paths else {}),
             }
             for s in front.solutions
         ],
@@ -131,13 +133,15 @@ def front_to_csv(front: Front) -> str:
 
 
 def front_json(front: Front) -> str:
-    """front.json text: the C JSON encoder (indent= would use the slow Python one on ~10^5 points),
-    with a line per top-level key and per solution so the file is still readable."""
-    data = front_to_dict(front)
+    """front.json text: the C JSON encoder (indent= would use the slow Python one on ~10^5 points) and
+    `points_json` for the dense paths, with a line per top-level key and per solution so the file is
+    still readable."""
+    data = front_to_dict(front, paths=False)
     parts = []
     for key, value in data.items():
         if key == "solutions":
-            inner = ",\n  ".join(json.dumps(sol) for sol in value)
+            inner = ",\n  ".join(f'{json.dumps(sol)[:-1]}, "path": {points_json(s.path)}}}'
+                                  for sol, s in zip(value, front.solutions))
             parts.append(f' "solutions": [\n  {inner}\n ]')
         else:
             parts.append(f" {json.dumps(key)}: {json.dumps(value)}")

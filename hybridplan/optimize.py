@@ -16,6 +16,7 @@ from pymoo.core.problem import Problem
 from pymoo.operators.crossover.sbx import SBX
 from pymoo.operators.crossover.ux import UX
 from pymoo.operators.mutation.pm import PM
+from pymoo.operators.selection.tournament import TournamentSelection
 
 from hybridplan.curves import Representation
 from hybridplan.metrics import natural_hypervolume
@@ -60,6 +61,27 @@ class UniformMutation(Mutation):
         fresh = problem.xl + random_state.random(x.shape) * (problem.xu - problem.xl)
         x[redraw] = fresh[redraw]
         return x
+
+
+def binary_tournament(pop, P, algorithm=None, random_state=None, **kwargs) -> np.ndarray:
+    """pymoo's NSGA-II binary tournament (comp_by_dom_and_crowding), vectorised over the tournaments.
+
+    pymoo decides each of a generation's tournaments in a Python loop of per-individual lookups, a
+    large part of its own bookkeeping (benchmarks/README.md); the rule is the same: the smaller
+    constraint violation wins if either is infeasible, else the dominating one, else the larger
+    crowding distance; ties are broken at random.
+    """
+    a, b = P[:, 0], P[:, 1]
+    cv = pop.get("CV")[:, 0]
+    f = pop.get("F")
+    crowding = pop.get("crowding").astype(np.float64)
+    coin = random_state.random(len(P)) < 0.5
+    a_better, b_better = (f[a] < f[b]).any(axis=1), (f[b] < f[a]).any(axis=1)
+    by_crowding = np.where(crowding[a] == crowding[b], coin, crowding[a] > crowding[b])
+    a_wins_feasible = np.where(a_better & ~b_better, True, np.where(b_better & ~a_better, False, by_crowding))
+    a_wins_cv = np.where(cv[a] == cv[b], coin, cv[a] < cv[b])
+    a_wins = np.where((cv[a] > 0.0) | (cv[b] > 0.0), a_wins_cv, a_wins_feasible)
+    return np.where(a_wins, a, b)[:, None]
 
 
 def make_operators(ops: Operators, n_var: int) -> dict:
@@ -127,7 +149,8 @@ def make_algorithm(operators: Operators, n_obj: int, pop_size: int, n_var: int, 
     if operators.algorithm == "nsga3":
         return NSGA3(reference_directions(n_obj, pop_size), pop_size=pop_size,
                      eliminate_duplicates=operators.eliminate_duplicates, **kwargs)
-    return NSGA2(pop_size=pop_size, eliminate_duplicates=operators.eliminate_duplicates, **kwargs)
+    return NSGA2(pop_size=pop_size, eliminate_duplicates=operators.eliminate_duplicates,
+                 selection=TournamentSelection(func_comp=binary_tournament), **kwargs)
 
 
 def run_nsga2(rep: Representation, model: ObjectiveModel, operators: Operators, pop_size: int,

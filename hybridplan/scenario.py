@@ -50,7 +50,7 @@ class Operators:
     crossover: str = "sbx"
     mutation: str = "pm"
     mutation_rate: float | None = None  # per gene; None = 1 / number of genes
-    eliminate_duplicates: bool = True
+    eliminate_duplicates: bool = False  # pymoo's: costs 20-30% of the search, fronts no better (benchmarks/README.md)
     algorithm: str = "nsga2"
 
 
@@ -298,7 +298,7 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         mutation=n.get("mutation", "pm", " | ".join(MUTATIONS), _one_of(MUTATIONS)),
         mutation_rate=n.get("mutation_rate", None, "a number in (0, 1]",
                             lambda v: _is_num(v) and 0.0 < v <= 1.0),
-        eliminate_duplicates=n.get("eliminate_duplicates", True, "true or false", _is_bool),
+        eliminate_duplicates=n.get("eliminate_duplicates", False, "true or false", _is_bool),
         algorithm=n.get("algorithm", "nsga2", " | ".join(ALGORITHMS), _one_of(ALGORITHMS)),
     )
     n.finish()

@@ -109,7 +109,7 @@ def test_the_front_is_non_dominated_and_rescores_exactly_in_three_objectives(thr
         assert not dominates(a, b) and not dominates(b, a)
     for sol, v in zip(data["solutions"], values):
         path = np.array(sol["path"])
-        assert v[0] == pytest.approx(np.linalg.norm(np.diff(path, axis=0), axis=1).sum(), rel=1e-6)
+        assert v[0] == pytest.approx(np.linalg.norm(np.diff(path, axis=0), axis=1).sum(), rel=1e-4)  # chords
         for k, measure in enumerate(MEASURES):  # each measure alone, from the written (differently sampled) path
             alone = ObjectiveModel(scen.grid, measure).measure_paths(path[None]).safety[0]
             assert v[1 + k] == pytest.approx(alone, rel=1e-3)

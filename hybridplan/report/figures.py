@@ -98,12 +98,23 @@ def objective_pairs(n_obj: int) -> list[tuple[int, int]]:
     return [(i, j) for i in range(n_obj) for j in range(i + 1, n_obj)]
 
 
+def thinned(path: np.ndarray, spacing: float = 0.25) -> np.ndarray:
+    """Every k-th point of a dense path (both ends kept), about `spacing` cells apart: what a figure
+    can show of a curve, at a fraction of the drawing time of its 0.05-cell points."""
+    if len(path) < 3:
+        return path
+    step = max(1, int(spacing / max(float(np.median(np.linalg.norm(np.diff(path, axis=0), axis=1))), 1e-9)))
+    keep = np.append(np.arange(0, len(path) - 1, step), len(path) - 1)
+    return path[keep]
+
+
 def draw_paths(ax, data: FrontData, legend: bool = True):
     """The front's paths on a map, coloured by homotopy class."""
     drawn = set()
     for path, cls in zip(data.paths, data.classes):
         label = None if cls in drawn else f"class {cls}"
         drawn.add(cls)
+        path = thinned(path)
         ax.plot(path[:, 0], path[:, 1], color=data.class_colours[cls], linewidth=1.1, alpha=0.8, label=label)
     if legend and drawn:
         ax.legend(fontsize=8, loc="upper left", framealpha=0.85)

@@ -1,0 +1,63 @@
+"""The fast paths of issue 7 against the plain ones they replace: the vectorised binary tournament
+against pymoo's own, JSON of dense paths against the json module, span evaluation against the basis."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+from pymoo.algorithms.moo.nsga2 import binary_tournament as pymoo_binary_tournament
+from pymoo.core.population import Population
+
+from hybridplan.curves import Representation
+from hybridplan.jsonpoints import points_json
+from hybridplan.optimize import binary_tournament
+
+
+class _Algorithm:
+    tournament_type = "comp_by_dom_and_crowding"
+    random_state = np.random.default_rng(0)
+
+
+def test_binary_tournament_decides_as_pymoo_does():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        n = 60
+        # Few distinct values, so that domination, equal violations and equal crowding all occur.
+        pop = Population.new(F=rng.integers(0, 5, (n, 2)).astype(float),
+                             CV=np.where(rng.random(n) < 0.3, rng.integers(1, 4, n), 0).astype(float)[:, None])
+        pop.set("crowding", rng.integers(0, 4, n).astype(float))
+        pop.set("rank", np.zeros(n, dtype=int))
+        pairs = rng.integers(0, n, (100, 2))
+        theirs = pymoo_binary_tournament(pop, pairs, _Algorithm()).ravel()
+        ours = binary_tournament(pop, pairs, random_state=np.random.default_rng(2)).ravel()
+        a, b = pairs[:, 0], pairs[:, 1]
+        cv, f, crowding = pop.get("CV")[:, 0], pop.get("F"), pop.get("crowding")
+        infeasible = (cv[a] > 0) | (cv[b] > 0)
+        mutual = ~(np.all(f[a] <= f[b], axis=1) & np.any(f[a] < f[b], axis=1)) & \
+            ~(np.all(f[b] <= f[a], axis=1) & np.any(f[b] < f[a], axis=1))
+        # Where the rule leaves it to chance, either may win; everywhere else the winner is the same.
+        chance = (a == b) | (infeasible & (cv[a] == cv[b])) | (~infeasible & mutual & (crowding[a] == crowding[b]))
+        assert np.array_equal(theirs[~chance], ours[~chance])
+        assert np.isin(ours, pairs).all() and ((ours == a) | (ours == b)).all()
+        assert 0 < (~chance).sum() < len(pairs)  # both kinds occur
+
+
+@settings(max_examples=200, deadline=None)
+@given(arrays(np.float64, st.tuples(st.integers(0, 30), st.just(2)),
+              elements=st.floats(-1e9, 1e9, allow_nan=False, allow_infinity=False)))
+def test_points_json_is_the_json_of_the_rounded_points(points):
+    assert json.loads(points_json(points)) == json.loads(json.dumps(np.round(points, 6).tolist()))
+
+
+def test_span_evaluation_is_the_basis_evaluation():
+    rng = np.random.default_rng(4)
+    for kind in ("bspline", "ppspline"):
+        for n in (1, 2, 5, 12):
+            rep = Representation(kind, n, (0.5, 0.5), (30.5, 20.5), 32, 32, monotone=bool(n % 2))
+            ctrl = rep.control_points(rep.lower + rng.random((1, rep.n_var)) * (rep.upper - rep.lower))[0]
+            u = np.concatenate([rng.random(300), rep.breaks, [0.0, 1.0]])
+            assert np.allclose(rep.evaluate(ctrl, u), rep.basis_at(u) @ ctrl, atol=1e-10)
