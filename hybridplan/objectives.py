@@ -88,8 +88,13 @@ def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, measures, radiu
     seg = np.sqrt(dx * dx + dy * dy)
     if seg == 0.0:
         return
-    tx, dtx = _first_crossing(x0, dx)
-    ty, dty = _first_crossing(y0, dy)
+    if np.floor(x0) == np.floor(x1) and np.floor(y0) == np.floor(y1):
+        # Both ends in one cell, which is convex: the whole segment is one piece, no crossings to find.
+        # Most of a finely sampled curve's segments are like this.
+        tx, dtx, ty, dty = np.inf, np.inf, np.inf, np.inf
+    else:
+        tx, dtx = _first_crossing(x0, dx)
+        ty, dty = _first_crossing(y0, dy)
     t = 0.0
     while t < 1.0:
         tn = min(tx, ty, 1.0)
