@@ -19,7 +19,7 @@ from pymoo.operators.mutation.pm import PM
 from pymoo.operators.selection.tournament import TournamentSelection
 
 from hybridplan.curves import Representation
-from hybridplan.metrics import natural_hypervolume
+from hybridplan.metrics import hypervolume, to_minimised
 from hybridplan.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.scenario import Operators
@@ -44,8 +44,7 @@ class PathProblem(Problem):
         out["F"] = self.model.penalised(m)
         if self.n_ieq_constr:
             out["G"] = m.violation[:, None]
-        out["NATURAL"] = self.model.natural(m)
-        out["VIOLATION"] = m.violation
+        out["VIOLATION"] = m.violation  # for the recorder: where it is 0, F is the unpenalised objectives
 
 
 class UniformMutation(Mutation):
@@ -102,11 +101,6 @@ class GenerationRecord:
     hypervolume: float  # of the population's feasible non-dominated set, at the scenario's reference point
 
 
-def feasible_hypervolume(natural: np.ndarray, violation: np.ndarray, senses: tuple[str, ...],
-                         reference: tuple[float, ...]) -> float:
-    return natural_hypervolume(natural[violation <= 0.0], senses, reference)
-
-
 class _Recorder(Callback):
     def __init__(self, senses, reference, progress: Progress):
         super().__init__()
@@ -117,9 +111,11 @@ class _Recorder(Callback):
 
     def notify(self, algorithm):
         pop = algorithm.pop
-        violation = pop.get("VIOLATION").reshape(-1)
-        hv = feasible_hypervolume(pop.get("NATURAL"), violation, self.senses, self.reference)
-        rec = GenerationRecord(algorithm.n_gen, algorithm.evaluator.n_eval, int((violation <= 0).sum()), hv)
+        f, violation = pop.get("F", "VIOLATION")
+        feasible = violation.reshape(-1) <= 0.0
+        # A feasible individual pays no penalty, so its F is its objectives in the minimised sense.
+        hv = hypervolume(f[feasible], to_minimised(np.asarray(self.reference), self.senses)[0])
+        rec = GenerationRecord(algorithm.n_gen, algorithm.evaluator.n_eval, int(feasible.sum()), hv)
         self.records.append(rec)
         self.progress.update(rec.generation, f"feasible {rec.feasible} hv {rec.hypervolume:.4g}")
 
