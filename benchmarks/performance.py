@@ -122,6 +122,17 @@ def main() -> None:
         "paths_per_second_search": paths_per_second(model, rep, pop, SEARCH_SPACING),
         "paths_per_second_exact": paths_per_second(model, rep, pop, 0.05),
     }
+    # The search's own populations: the seeded initial one and the final one of a case_e run (longer and
+    # more curved than the front-like ones above: this is what the 100,000 evaluations really score).
+    from hybridplan.optimize import run_nsga2
+    from hybridplan.pipeline import PipelineOptions, initial_population
+
+    initial = initial_population(scen, PipelineOptions(seed_with="rrt", seed=1), 200, np.random.default_rng(1))
+    final = run_nsga2(rep, model, scen.operators, 200, 500, 1, scen.hv_reference(), initial=initial.genes).genes
+    results["throughput"]["search_populations"] = {
+        name: {"median_path_length": float(np.median(model.measure_genes(rep, genes).length)),
+               "paths_per_second": paths_per_second(model, rep, genes, SEARCH_SPACING)}
+        for name, genes in (("initial", initial.genes), ("final", final))}
     pops = {}
     for n in (50, 200, 800):
         pops[n] = paths_per_second(model, rep, front_like_genes(rep, n, rng, 6.0), SEARCH_SPACING)

@@ -165,8 +165,8 @@ def _is_measures(v: Any) -> bool:
     """One safety measure, or a list of distinct ones."""
     if isinstance(v, str):
         return v in SAFETY_MEASURES
-    return (isinstance(v, list) and 1 <= len(v) <= len(SAFETY_MEASURES) and len(set(map(str, v))) == len(v)
-            and all(isinstance(m, str) and m in SAFETY_MEASURES for m in v))
+    return (isinstance(v, list) and 1 <= len(v) <= len(SAFETY_MEASURES)
+            and all(isinstance(m, str) and m in SAFETY_MEASURES for m in v) and len(set(v)) == len(v))
 
 
 def _int_at_least(lo: int) -> Callable[[Any], bool]:
