@@ -137,33 +137,34 @@ def _count_done(db_path: Path) -> int:
 
 
 def _start_ablation(out: Path, runs: int, wait_for_done: int) -> tuple[list[str], subprocess.Popen]:
-    """Start the installed command on an ablation and return once `wait_for_done` runs are stored."""
+    """Start the installed command on an ablation and return once `wait_for_done` runs are stored.
+    Each run is long enough (a few tenths of a second) that the poll sees the count before all finish."""
     command = [str(Path(sys.executable).parent / "hybridplan"), "ablation", "case_a", "--arms", "random",
-               "--runs", str(runs), "--pop-size", "16", "--generations", "25", "--jobs", "1", "--out", str(out),
+               "--runs", str(runs), "--pop-size", "24", "--generations", "150", "--jobs", "1", "--out", str(out),
                "--quiet", "--no-report"]
     proc = subprocess.Popen(command, cwd=out.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 240
     while _count_done(out / "runs.sqlite") < wait_for_done and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.2)
+        time.sleep(0.02)
     return command, proc
 
 
 @pytest.mark.slow
 def test_sigkill_mid_ablation_then_rerun_recomputes_nothing_finished(tmp_path):
     out = tmp_path / "abl"
-    command, proc = _start_ablation(out, runs=6, wait_for_done=2)
+    command, proc = _start_ablation(out, runs=10, wait_for_done=2)
     proc.send_signal(signal.SIGKILL)
     proc.communicate()
     db = sqlite3.connect(out / "runs.sqlite")
     done = db.execute("SELECT k, finished FROM runs WHERE status = 'done' ORDER BY k").fetchall()
-    assert 2 <= len(done) < 6
+    assert 2 <= len(done) < 10
     for k, _ in done:  # every run marked done has its complete front
         json.loads((out / "runs" / "random" / str(k) / "front.json").read_text())
     for path in out.rglob("front.json"):  # no front file is ever partial, done or not
         json.loads(path.read_text())
     assert subprocess.run(command, cwd=tmp_path, capture_output=True, timeout=600).returncode == 0
     after = dict(db.execute("SELECT k, finished FROM runs WHERE status = 'done'").fetchall())
-    assert len(after) == 6
+    assert len(after) == 10
     for k, finished in done:
         assert after[k] == finished  # finished runs were kept, not recomputed
 
@@ -171,7 +172,7 @@ def test_sigkill_mid_ablation_then_rerun_recomputes_nothing_finished(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_stops_an_ablation_cleanly_and_it_resumes(tmp_path):
     out = tmp_path / "abl"
-    command, proc = _start_ablation(out, runs=5, wait_for_done=1)
+    command, proc = _start_ablation(out, runs=8, wait_for_done=1)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130
@@ -179,6 +180,6 @@ def test_ctrl_c_stops_an_ablation_cleanly_and_it_resumes(tmp_path):
     db = sqlite3.connect(out / "runs.sqlite")
     assert db.execute("PRAGMA integrity_check").fetchone() == ("ok",)
     done_before = _count_done(out / "runs.sqlite")
-    assert 1 <= done_before < 5
+    assert 1 <= done_before < 8
     assert subprocess.run(command, cwd=tmp_path, capture_output=True, timeout=600).returncode == 0
-    assert _count_done(out / "runs.sqlite") == 5
+    assert _count_done(out / "runs.sqlite") == 8
