@@ -137,12 +137,12 @@ def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndar
     for c in (0, 1):  # deviation row 2i + c is coordinate c of fit point i
         jac[c:n_dev:2, c::2] = DEVIATION_WEIGHT * a_fit[:, columns]
     q = a_check @ ctrl
-    active = margin - grid.clearance_at(q) > 0.0
     step = 1e-4
+    shifts = np.array([[0.0, 0.0], [step, 0.0], [-step, 0.0], [0.0, step], [0.0, -step]])
+    clearance = grid.clearance_at(q[None, :, :] + shifts[:, None, :])  # one lookup for all five
+    active = margin - clearance[0] > 0.0
     for c in (0, 1):
-        shift = np.zeros(2)
-        shift[c] = step
-        slope = (grid.clearance_at(q + shift) - grid.clearance_at(q - shift)) / (2.0 * step)
+        slope = (clearance[1 + 2 * c] - clearance[2 + 2 * c]) / (2.0 * step)
         jac[n_dev:, c::2] = -HINGE_WEIGHT * (active * slope)[:, None] * a_check[:, columns]
     return jac
 
