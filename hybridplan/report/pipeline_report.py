@@ -14,7 +14,7 @@ from hybridplan.atomic import atomic_path
 from hybridplan.front import Front, read_front
 from hybridplan.report.figures import draw_front, draw_map, draw_paths, front_data, map_data, objective_pairs
 
-ROWS_PER_TABLE_PAGE = 38
+ROWS_PER_TABLE_PAGE = 56
 
 
 @dataclass(frozen=True)
@@ -197,14 +197,16 @@ def write_pipeline_report(folder: str | Path) -> Path:
         rows = [[str(k), f"{v[0]:.3f}", *(f"{x:.4f}" for x in v[1:]), "yes" if sol.feasible else "no", src, cls]
                 for k, (v, src, cls, sol) in enumerate(zip(
                     data.values, data.sources, data.classes, [front.solutions[i] for i in order]))]
+        # Aligned monospace text rather than matplotlib's table, which takes seconds for a 200-row front.
+        widths = [max(len(r[c]) for r in [header, *rows]) for c in range(len(header))]
+        lines = ["  ".join(cell.rjust(w) for cell, w in zip(r, widths)) for r in [header, *rows]]
         for start in range(0, max(len(rows), 1), ROWS_PER_TABLE_PAGE):
-            fig, ax = plt.subplots(figsize=(8.27, 11.69))
-            ax.axis("off")
-            chunk = rows[start:start + ROWS_PER_TABLE_PAGE] or [[""] * len(header)]
-            table = ax.table(cellText=chunk, colLabels=header, loc="upper center", cellLoc="right")
-            table.auto_set_font_size(False)
-            table.set_fontsize(8)
-            ax.set_title(f"the front, rows {start} .. {start + len(chunk) - 1} of {len(rows)}")
+            fig = plt.figure(figsize=(8.27, 11.69))
+            chunk = lines[1 + start:1 + start + ROWS_PER_TABLE_PAGE]
+            fig.text(0.5, 0.95, f"the front, rows {start} .. {start + max(len(chunk), 1) - 1} of {len(rows)}",
+                     ha="center", fontsize=11)
+            fig.text(0.08, 0.92, "\n".join([lines[0], "-" * len(lines[0]), *chunk]), family="monospace",
+                     fontsize=8, va="top", linespacing=1.5)
             pdf.savefig(fig)
             plt.close(fig)
     return target
