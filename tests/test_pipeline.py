@@ -92,7 +92,8 @@ def test_visibility_front_reports_positive_visibility_and_maximises_it():
 
 def test_cli_list_and_bad_input(capsys, tmp_path):
     assert main(["list"]) == 0
-    assert capsys.readouterr().out.split() == ["case_a", "case_b", "case_b_three", "case_c", "case_d", "case_e", "warehouse"]
+    assert capsys.readouterr().out.split() == ["case_a", "case_b", "case_b_three", "case_c", "case_d", "case_e",
+                                               "warehouse"]
     for argv, fragment in [
         (["pipeline", "nope"], "nope"),
         (["pipeline", "case_a", "--generations", "zero"], "--generations"),

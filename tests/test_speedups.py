@@ -61,3 +61,26 @@ def test_span_evaluation_is_the_basis_evaluation():
             ctrl = rep.control_points(rep.lower + rng.random((1, rep.n_var)) * (rep.upper - rep.lower))[0]
             u = np.concatenate([rng.random(300), rep.breaks, [0.0, 1.0]])
             assert np.allclose(rep.evaluate(ctrl, u), rep.basis_at(u) @ ctrl, atol=1e-10)
+
+
+def test_seed_fit_jacobian_matches_finite_differences_of_the_residuals():
+    from hybridplan.scenario import load_scenario
+    from hybridplan.seeding.stage import DEVIATION_WEIGHT, HINGE_WEIGHT, _fit_jacobian
+
+    scen = load_scenario("case_e")
+    rep, grid = scen.representation(), scen.grid
+    rng = np.random.default_rng(0)
+    pts = np.cumsum(rng.random((80, 2)), axis=0) * 0.8  # any target polyline
+    a_fit, a_check = rep.basis_at(np.linspace(0, 1, 80)), rep.basis_at(np.linspace(0, 1, 250))
+    margin = 0.6
+
+    def residuals(g):
+        ctrl = rep.control_points(g[None])[0]
+        return np.concatenate([DEVIATION_WEIGHT * (a_fit @ ctrl - pts).ravel(),
+                               HINGE_WEIGHT * np.maximum(0.0, margin - grid.clearance_at(a_check @ ctrl))])
+
+    for _ in range(5):
+        g = rep.lower + rng.random(rep.n_var) * (rep.upper - rep.lower)  # x out of order: decoding sorts it
+        h = 1e-6  # central differences in each gene
+        numeric = np.column_stack([(residuals(g + h * e) - residuals(g - h * e)) / (2 * h) for e in np.eye(len(g))])
+        assert np.abs(_fit_jacobian(rep, grid, g, a_fit, a_check, margin) - numeric).max() < 1e-5

@@ -124,8 +124,9 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
 def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndarray, a_check: np.ndarray,
                   margin: float) -> np.ndarray:
     """The Jacobian of fit_seed's residuals: the deviation rows are linear in the control points; the
-    hinge rows take the clearance's gradient by central differences. Analytic columns instead of
-    least_squares' finite differences in the genes: one clearance lookup per side, not one per gene."""
+    hinge rows take the clearance's gradient by central differences in the plane. Cheaper than
+    least_squares' own finite differences in the genes (a residual evaluation per gene): one clearance
+    lookup in all."""
     free = g.reshape(rep.n_free, 2)
     order = np.argsort(free[:, 0], kind="stable") if rep.monotone else np.arange(rep.n_free)
     position = np.empty(rep.n_free, dtype=np.int64)
