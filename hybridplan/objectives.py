@@ -23,6 +23,7 @@ from numba import njit
 
 from hybridplan.curves import SAMPLE_SPACING, Representation
 from hybridplan.grid import Grid
+from hybridplan.metrics import to_minimised
 
 SAFETY_MEASURES = ("potential", "hindrance", "visibility")
 SENSE = {"length": "min", "potential": "min", "hindrance": "min", "visibility": "max"}
@@ -47,6 +48,11 @@ class Metrics:
     def safety(self) -> np.ndarray:
         """(B,) the first safety measure."""
         return self.safeties[:, 0]
+
+    def rows(self, index) -> Metrics:
+        """The metrics of the paths `index` picks, in that order."""
+        excess = None if self.curvature_excess is None else self.curvature_excess[index]
+        return Metrics(self.length[index], self.safeties[index], self.crossings[index], self.overshoot[index], excess)
 
     @property
     def feasible(self) -> np.ndarray:
@@ -324,8 +330,7 @@ class ObjectiveModel:
 
     def minimised(self, metrics: Metrics) -> np.ndarray:
         """(B, 1 + K) objectives as the optimiser minimises them, without penalties."""
-        sign = np.array([-1.0 if SENSE[m] == "max" else 1.0 for m in self.measures])
-        return np.column_stack([metrics.length, metrics.safeties * sign])
+        return to_minimised(self.natural(metrics), self.senses)
 
     def natural(self, metrics: Metrics) -> np.ndarray:
         """(B, 1 + K) objectives in their natural values (visibility positive)."""

@@ -10,6 +10,7 @@ import numpy as np
 from hybridplan.errors import InputError
 from hybridplan.front import Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
+from hybridplan.objectives import Metrics
 from hybridplan.optimize import run_nsga2
 from hybridplan.progress import Progress
 from hybridplan.refine import RefineOptions, choose_members, refine_members
@@ -75,13 +76,13 @@ def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], class
         minimised = model.penalised(metrics)[candidates]
     chosen = candidates[non_dominated(minimised)]
     chosen = chosen[np.argsort(metrics.length[chosen], kind="stable")]
-    return _solutions(scenario, genes[chosen], metrics, chosen, [sources[k] for k in chosen], classes,
+    return _solutions(scenario, genes[chosen], metrics.rows(chosen), [sources[k] for k in chosen], classes,
                       [(refined_from or {}).get(int(k)) for k in chosen])
 
 
-def _solutions(scenario: Scenario, genes: np.ndarray, metrics, rows: np.ndarray, sources: list[str],
+def _solutions(scenario: Scenario, genes: np.ndarray, metrics: Metrics, sources: list[str],
                classes: ClassRegistry, refined_from: list) -> tuple[Solution, ...]:
-    """Solutions of `genes (K, 2n)`, whose exact values are row `rows[k]` of `metrics`: the dense path,
+    """Solutions of `genes (K, 2n)` with their exact `metrics` (row k for row k): the dense path,
     homotopy class, curvature and (with shapes) the certificate of each."""
     rep = scenario.representation()
     natural = scenario.objective_model().natural(metrics)
@@ -89,13 +90,13 @@ def _solutions(scenario: Scenario, genes: np.ndarray, metrics, rows: np.ndarray,
     curvature = rep.max_curvature(genes)
     centres = representative_points(scenario.grid)
     solutions = []
-    for k, idx in enumerate(rows):
+    for k in range(len(genes)):
         path = rep.dense_path(genes[k])
         cert = certify(path, scenario.shapes) if scenario.shapes is not None else None
         solutions.append(Solution(
-            objectives=tuple(float(v) for v in natural[idx]),
-            feasible=bool(metrics.feasible[idx]), crossings=int(metrics.crossings[idx]),
-            overshoot=float(metrics.overshoot[idx]), source=sources[k], control_points=ctrl[k], path=path,
+            objectives=tuple(float(v) for v in natural[k]),
+            feasible=bool(metrics.feasible[k]), crossings=int(metrics.crossings[k]),
+            overshoot=float(metrics.overshoot[k]), source=sources[k], control_points=ctrl[k], path=path,
             homotopy=classes.label(signature(path, centres)), refined_from=refined_from[k],
             max_curvature=float(curvature[k]),
             certified=None if cert is None else cert.certified, clearance=None if cert is None else cert.clearance,
@@ -124,7 +125,7 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
         order = sorted(accepted)
         rows = np.array([accepted[m] for m in order])
         metrics = scenario.objective_model().measure_genes(scenario.representation(), rows)
-        refined = _solutions(scenario, rows, metrics, np.arange(len(rows)), ["refined"] * len(rows), classes,
+        refined = _solutions(scenario, rows, metrics, ["refined"] * len(rows), classes,
                              [solutions[m].objectives for m in order])
         pool = [s for s in solutions + refined if s.feasible]  # every accepted step is feasible
         keep = non_dominated(to_minimised(np.array([s.objectives for s in pool]), senses))

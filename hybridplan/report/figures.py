@@ -37,7 +37,7 @@ class MapData:
 def map_data(front: Front) -> MapData:
     """The map under the field of the (first) safety measure."""
     grid = grid_of(front)
-    safety = front.names[1] if len(front.names) > 1 else "potential"
+    safety = front.names[1]
     if safety == "potential":
         values, label = grid.potential.copy(), "potential P per cell"
     elif safety == "visibility":
