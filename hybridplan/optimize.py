@@ -18,8 +18,10 @@ from pymoo.operators.crossover.ux import UX
 from pymoo.operators.mutation.pm import PM
 from pymoo.operators.selection.tournament import TournamentSelection
 
+from hybridplan import nsga2_arrays
 from hybridplan.curves import Representation
 from hybridplan.metrics import hypervolume, to_minimised
+from hybridplan.nsga2_arrays import tournament_winners
 from hybridplan.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.scenario import Operators
@@ -63,24 +65,14 @@ class UniformMutation(Mutation):
 
 
 def binary_tournament(pop, P, algorithm=None, random_state=None, **kwargs) -> np.ndarray:
-    """pymoo's NSGA-II binary tournament (comp_by_dom_and_crowding), vectorised over the tournaments.
+    """pymoo's NSGA-II tournament rule as a `func_comp` for pymoo's TournamentSelection.
 
-    pymoo decides each of a generation's tournaments in a Python loop of per-individual lookups, a
-    large part of its own bookkeeping (benchmarks/README.md); the rule is the same: the smaller
-    constraint violation wins if either is infeasible, else the dominating one, else the larger
-    crowding distance; ties are broken at random.
+    pymoo decides each tournament in a Python loop of per-individual lookups; this decides them all
+    at once with the same rule (`nsga2_arrays.tournament_winners`).
     """
-    a, b = P[:, 0], P[:, 1]
     cv = pop.get("CV")[:, 0]
-    f = pop.get("F")
     crowding = pop.get("crowding").astype(np.float64)
-    coin = random_state.random(len(P)) < 0.5
-    a_better, b_better = (f[a] < f[b]).any(axis=1), (f[b] < f[a]).any(axis=1)
-    by_crowding = np.where(crowding[a] == crowding[b], coin, crowding[a] > crowding[b])
-    a_wins_feasible = np.where(a_better & ~b_better, True, np.where(b_better & ~a_better, False, by_crowding))
-    a_wins_cv = np.where(cv[a] == cv[b], coin, cv[a] < cv[b])
-    a_wins = np.where((cv[a] > 0.0) | (cv[b] > 0.0), a_wins_cv, a_wins_feasible)
-    return np.where(a_wins, a, b)[:, None]
+    return tournament_winners(P, pop.get("F"), cv, crowding, random_state)[:, None]
 
 
 def make_operators(ops: Operators, n_var: int) -> dict:
@@ -101,23 +93,30 @@ class GenerationRecord:
     hypervolume: float  # of the population's feasible non-dominated set, at the scenario's reference point
 
 
-class _Recorder(Callback):
+class _Recorder:
+    """Per generation: the feasible count and the hypervolume of the feasible individuals; progress."""
+
     def __init__(self, senses, reference, progress: Progress):
-        super().__init__()
-        self.senses = senses
-        self.reference = reference
+        self.reference = to_minimised(np.asarray(reference), senses)[0]
         self.progress = progress
         self.records: list[GenerationRecord] = []
 
-    def notify(self, algorithm):
-        pop = algorithm.pop
-        f, violation = pop.get("F", "VIOLATION")
+    def record(self, generation: int, evaluations: int, f: np.ndarray, violation: np.ndarray) -> None:
         feasible = violation.reshape(-1) <= 0.0
         # A feasible individual pays no penalty, so its F is its objectives in the minimised sense.
-        hv = hypervolume(f[feasible], to_minimised(np.asarray(self.reference), self.senses)[0])
-        rec = GenerationRecord(algorithm.n_gen, algorithm.evaluator.n_eval, int(feasible.sum()), hv)
+        rec = GenerationRecord(generation, evaluations, int(feasible.sum()), hypervolume(f[feasible], self.reference))
         self.records.append(rec)
         self.progress.update(rec.generation, f"feasible {rec.feasible} hv {rec.hypervolume:.4g}")
+
+
+class _PymooRecorder(Callback):
+    def __init__(self, recorder: _Recorder):
+        super().__init__()
+        self.recorder = recorder
+
+    def notify(self, algorithm):
+        f, violation = algorithm.pop.get("F", "VIOLATION")
+        self.recorder.record(algorithm.n_gen, algorithm.evaluator.n_eval, f, violation)
 
 
 @dataclass(frozen=True)
@@ -139,6 +138,7 @@ def reference_directions(n_obj: int, pop_size: int) -> np.ndarray:
 
 
 def make_algorithm(operators: Operators, n_obj: int, pop_size: int, n_var: int, initial: np.ndarray | None):
+    """pymoo's own algorithm object: NSGA-III, or NSGA-II with duplicate elimination."""
     kwargs = make_operators(operators, n_var)
     if initial is not None:
         kwargs["sampling"] = np.asarray(initial, dtype=np.float64)
@@ -151,17 +151,30 @@ def make_algorithm(operators: Operators, n_obj: int, pop_size: int, n_var: int, 
 
 def run_nsga2(rep: Representation, model: ObjectiveModel, operators: Operators, pop_size: int,
               generations: int, seed: int, reference: tuple[float, ...],
-              initial: np.ndarray | None = None, quiet: bool = True) -> OptimizationResult:
+              initial: np.ndarray | None = None, quiet: bool = True,
+              pymoo_objects: bool = False) -> OptimizationResult:
     """Run the evolutionary search (NSGA-II, or NSGA-III when `operators.algorithm` says so) for
-    `generations`; `initial (pop_size, 2n)` replaces random sampling when given."""
+    `generations`; `initial (pop_size, 2n)` replaces random sampling when given.
+
+    NSGA-II without duplicate elimination (the default) runs on arrays (`nsga2_arrays`: the same
+    population as pymoo's NSGA2 for the same seed, without its per-individual bookkeeping) unless
+    `pymoo_objects` asks for pymoo's own algorithm object (to compare the two).
+    """
     t0 = time.perf_counter()
     problem = PathProblem(rep, model)
-    algorithm = make_algorithm(operators, model.n_obj, pop_size, rep.n_var, initial)
     progress = Progress(operators.algorithm, generations, quiet=quiet)
     recorder = _Recorder(model.senses, reference, progress)
-    algorithm.setup(problem, termination=("n_gen", generations), seed=seed, callback=recorder, verbose=False)
-    while algorithm.has_next():
-        algorithm.next()
-    genes = algorithm.pop.get("X")
-    return OptimizationResult(genes, tuple(recorder.records), int(algorithm.evaluator.n_eval),
-                              time.perf_counter() - t0)
+    if operators.algorithm == "nsga2" and not operators.eliminate_duplicates and not pymoo_objects:
+        ops = make_operators(operators, rep.n_var)
+        last = nsga2_arrays.run(
+            problem, pop_size, generations, ops["crossover"], ops["mutation"], seed, initial,
+            on_generation=lambda gen, evals, pop: recorder.record(gen, evals, pop.F, pop.out["VIOLATION"]))
+        genes, evaluations = last.X, recorder.records[-1].evaluations
+    else:
+        algorithm = make_algorithm(operators, model.n_obj, pop_size, rep.n_var, initial)
+        algorithm.setup(problem, termination=("n_gen", generations), seed=seed,
+                        callback=_PymooRecorder(recorder), verbose=False)
+        while algorithm.has_next():
+            algorithm.next()
+        genes, evaluations = algorithm.pop.get("X"), int(algorithm.evaluator.n_eval)
+    return OptimizationResult(genes, tuple(recorder.records), evaluations, time.perf_counter() - t0)
