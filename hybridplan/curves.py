@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 from scipy.interpolate import BSpline, CubicSpline
 from scipy.optimize import lsq_linear
 
@@ -238,13 +239,10 @@ class Representation:
         for _ in range(rounds):
             free = self._least_squares(self.basis_at(u), pts)
             probe = probe_basis @ np.vstack([self.start, free, self.goal])
-            dist2 = ((pts[:, None, :] - probe[None, :, :]) ** 2).sum(axis=2)
-            # Both ways: every sample near the curve, and no stretch of the curve far from the samples.
-            error = np.sqrt(max(dist2.min(axis=1).max(), dist2.min(axis=0).max()))
+            error, nearest = _fit_distances(pts, probe, u, probe_u, 0.1)
             if error < best_error:
                 best, best_error = free, error
-            dist2[np.abs(probe_u[None, :] - u[:, None]) > 0.1] = np.inf
-            u = np.maximum.accumulate(probe_u[np.argmin(dist2, axis=1)])
+            u = np.maximum.accumulate(probe_u[nearest])
             u[0], u[-1] = 0.0, 1.0
         return best.reshape(-1)
 
@@ -264,6 +262,30 @@ class Representation:
         steps = lsq_linear(inner @ cumulative, rhs[:, 0], bounds=(0.0, self.width), method="bvls").x
         x = np.minimum(cumulative @ steps, self.width)
         return np.column_stack([x, y])
+
+
+@njit(cache=True, nogil=True)
+def _fit_distances(pts, probe, u, probe_u, window):
+    """fit's distances between samples `pts (S, 2)` and curve points `probe (P, 2)`: the two-way error
+    (the largest distance of a sample from the curve or of the curve from the samples) and, per
+    sample, the nearest probe among those with parameter within `window` of the sample's `u`.
+    One pass over the pairs, without the (S, P) matrix."""
+    n_s, n_p = pts.shape[0], probe.shape[0]
+    row_min = np.full(n_s, np.inf)
+    col_min = np.full(n_p, np.inf)
+    nearest = np.zeros(n_s, np.int64)
+    for i in range(n_s):
+        best = np.inf
+        for j in range(n_p):
+            dx = pts[i, 0] - probe[j, 0]
+            dy = pts[i, 1] - probe[j, 1]
+            d2 = dx * dx + dy * dy
+            row_min[i] = min(row_min[i], d2)
+            col_min[j] = min(col_min[j], d2)
+            if abs(probe_u[j] - u[i]) <= window and d2 < best:
+                best = d2
+                nearest[i] = j
+    return np.sqrt(max(row_min.max(), col_min.max())), nearest
 
 
 def resample_polyline(polyline: np.ndarray, count: int) -> np.ndarray:

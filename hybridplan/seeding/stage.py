@@ -100,7 +100,9 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     a_fit = rep.basis_at(u)
     a_check = rep.basis_at(np.linspace(0.0, 1.0, 250))
     for retry in range(1, FIT_RETRIES + 1):
-        margin = 0.15 * retry
+        # Margins 0.45 .. 0.9 cell: with 0.15 and 0.3 the refit was hardly ever feasible (the hinge acts
+        # only at sample points); benchmarks/README.md, seeding.
+        margin = 0.15 * (retry + 2)
 
         def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
