@@ -80,9 +80,13 @@ _TOTAL, _OUTSIDE, _POT, _CROSSED, _NEAR, _VIS_SUM, _VIS_COUNT = range(7)
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, measures, radius, stamp_visit, stamp_near, acc):
-    """Walk one segment cell by cell (the merged crossings with the vertical and the horizontal grid
-    lines), giving each piece to the cell that holds its midpoint, and add it to path b's `acc`.
+def _walk_segment(x0, y0, x1, y1, run, b, occ, potential, visibility, measures, radius,
+                  stamp_visit, stamp_near, acc):
+    """Walk the segment from (x0, y0) to (x1, y1) of path b, which leaves the cell of (x0, y0), and add
+    it to b's accumulators `acc`: first `run`, the length walked in the cell of (x0, y0) so far, as one
+    piece; then the segment cut at the vertical and horizontal grid lines it crosses, each piece given
+    to the cell that holds its midpoint. Callers lengthen `run` instead while a segment stays in one
+    cell (`_same_cell`).
 
     A stamp `stamp_*[cell] == b` marks a cell already counted for path b, so a distinct cell costs
     O(1) and the work follows the path's length, not the map's area. `measures` holds one bit per
@@ -92,49 +96,51 @@ def _walk_segment(x0, y0, x1, y1, b, occ, potential, visibility, measures, radiu
     dx = x1 - x0
     dy = y1 - y0
     seg = np.sqrt(dx * dx + dy * dy)
-    if seg == 0.0:
-        return
-    if np.floor(x0) == np.floor(x1) and np.floor(y0) == np.floor(y1):
-        # Both ends in one cell, which is convex: the whole segment is one piece, no crossings to find.
-        # Most of a finely sampled curve's segments are like this.
-        tx, dtx, ty, dty = np.inf, np.inf, np.inf, np.inf
-    else:
-        tx, dtx = _first_crossing(x0, dx)
-        ty, dty = _first_crossing(y0, dy)
+    tx, dtx = _first_crossing(x0, dx)
+    ty, dty = _first_crossing(y0, dy)
+    # The first piece is the open run, in the cell of (x0, y0); the segment's own pieces follow.
+    i, j, piece = int(np.floor(x0)), int(np.floor(y0)), run
     t = 0.0
-    while t < 1.0:
+    while True:
+        acc[_TOTAL] += piece
+        if i < 0 or i >= w or j < 0 or j >= h:
+            acc[_OUTSIDE] += piece
+        else:
+            if measures & _POTENTIAL_BIT:
+                acc[_POT] += potential[j, i] * piece
+            c = j * w + i
+            if piece > _POSITIVE and stamp_visit[c] != b:
+                stamp_visit[c] = b
+                if occ[j, i]:
+                    acc[_CROSSED] += 1.0
+                if measures & _VISIBILITY_BIT:
+                    acc[_VIS_SUM] += visibility[j, i]
+                    acc[_VIS_COUNT] += 1.0
+                if measures & _HINDRANCE_BIT:
+                    for nj in range(max(j - radius, 0), min(j + radius + 1, h)):
+                        for ni in range(max(i - radius, 0), min(i + radius + 1, w)):
+                            nc = nj * w + ni
+                            if occ[nj, ni] and stamp_near[nc] != b:
+                                stamp_near[nc] = b
+                                acc[_NEAR] += 1.0
+        if t >= 1.0:
+            return
         tn = min(tx, ty, 1.0)
-        if tn > t:
-            piece = (tn - t) * seg
-            tm = 0.5 * (t + tn)
-            i = int(np.floor(x0 + tm * dx))
-            j = int(np.floor(y0 + tm * dy))
-            acc[_TOTAL] += piece
-            if i < 0 or i >= w or j < 0 or j >= h:
-                acc[_OUTSIDE] += piece
-            else:
-                if measures & _POTENTIAL_BIT:
-                    acc[_POT] += potential[j, i] * piece
-                c = j * w + i
-                if piece > _POSITIVE and stamp_visit[c] != b:
-                    stamp_visit[c] = b
-                    if occ[j, i]:
-                        acc[_CROSSED] += 1.0
-                    if measures & _VISIBILITY_BIT:
-                        acc[_VIS_SUM] += visibility[j, i]
-                        acc[_VIS_COUNT] += 1.0
-                    if measures & _HINDRANCE_BIT:
-                        for nj in range(max(j - radius, 0), min(j + radius + 1, h)):
-                            for ni in range(max(i - radius, 0), min(i + radius + 1, w)):
-                                nc = nj * w + ni
-                                if occ[nj, ni] and stamp_near[nc] != b:
-                                    stamp_near[nc] = b
-                                    acc[_NEAR] += 1.0
+        piece = (tn - t) * seg
+        tm = 0.5 * (t + tn)
+        i = int(np.floor(x0 + tm * dx))
+        j = int(np.floor(y0 + tm * dy))
         if tn == tx:
             tx += dtx
         if tn == ty:
             ty += dty
         t = tn
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _same_cell(x0, y0, x1, y1):
+    """Whether both points lie in one (half-open) cell, so the segment between them does too (convex)."""
+    return np.floor(x0) == np.floor(x1) and np.floor(y0) == np.floor(y1)
 
 
 @njit(cache=True, nogil=True)
@@ -168,11 +174,21 @@ def _score_paths(paths, occ, potential, visibility, codes, radius, length, safet
     stamp_visit = np.full(h * w, -1, np.int64)
     stamp_near = np.full(h * w, -1, np.int64)
     acc = np.zeros(7)
+    last = paths.shape[1] - 1
     for b in range(paths.shape[0]):
         acc[:] = 0.0
-        for k in range(paths.shape[1] - 1):
-            _walk_segment(paths[b, k, 0], paths[b, k, 1], paths[b, k + 1, 0], paths[b, k + 1, 1], b, occ,
-                          potential, visibility, measures, radius, stamp_visit, stamp_near, acc)
+        run = 0.0
+        for k in range(last):
+            x0, y0, x1, y1 = paths[b, k, 0], paths[b, k, 1], paths[b, k + 1, 0], paths[b, k + 1, 1]
+            if _same_cell(x0, y0, x1, y1):
+                run += np.sqrt((x1 - x0) * (x1 - x0) + (y1 - y0) * (y1 - y0))
+            else:
+                _walk_segment(x0, y0, x1, y1, run, b, occ, potential, visibility, measures, radius,
+                              stamp_visit, stamp_near, acc)
+                run = 0.0
+        end_x, end_y = paths[b, last, 0], paths[b, last, 1]
+        _walk_segment(end_x, end_y, end_x, end_y, run, b, occ, potential, visibility, measures, radius,
+                      stamp_visit, stamp_near, acc)  # the last run
         _store(acc, b, codes, length, safety, crossings, overshoot)
 
 
@@ -195,6 +211,7 @@ def _score_spans(ctrl, spans, spacing, occ, potential, visibility, codes, radius
     n_ctrl = ctrl.shape[1]
     for b in range(ctrl.shape[0]):
         acc[:] = 0.0
+        run = 0.0
         px = ctrl[b, 0, 0]
         py = ctrl[b, 0, 1]
         for s in range(spans.shape[0]):
@@ -217,10 +234,16 @@ def _score_spans(ctrl, spans, spacing, occ, potential, visibility, codes, radius
                 t = q / n
                 x = coef[0, 0] + t * (coef[1, 0] + t * (coef[2, 0] + t * coef[3, 0]))
                 y = coef[0, 1] + t * (coef[1, 1] + t * (coef[2, 1] + t * coef[3, 1]))
-                _walk_segment(px, py, x, y, b, occ, potential, visibility, measures, radius,
-                              stamp_visit, stamp_near, acc)
+                if _same_cell(px, py, x, y):
+                    run += np.sqrt((x - px) * (x - px) + (y - py) * (y - py))
+                else:
+                    _walk_segment(px, py, x, y, run, b, occ, potential, visibility, measures, radius,
+                                  stamp_visit, stamp_near, acc)
+                    run = 0.0
                 px = x
                 py = y
+        _walk_segment(px, py, px, py, run, b, occ, potential, visibility, measures, radius,
+                      stamp_visit, stamp_near, acc)  # the last run
         _store(acc, b, codes, length, safety, crossings, overshoot)
 
 
