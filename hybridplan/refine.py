@@ -35,7 +35,7 @@ BACKTRACK = (1.0, 0.5, 0.25, 0.125)  # fractions of IPOPT's step tried, in order
 class RefineOptions:
     select: str = "knee,extremes"  # knee,extremes | all | a number spread evenly along the front
     seconds: float = 30.0  # for the whole stage
-    max_iter: int = 30
+    max_iter: int = 20
     verbose: bool = False
 
 
