@@ -6,7 +6,9 @@ A. `hybridplan pipeline case_e --seed-with rrt --refine --no-report` at the pape
 B. Batch evaluation of the case_e objectives (potential + crossings + overshoot): paths per second on
    one core, at the search's spacing (0.25) and at the contract's (0.05), and how the cost grows with
    path length, population and map size (16x16 .. the 384x384 ROS map).
-C. The pipeline's cProfile top entries.
+C. NSGA-II alone on case_e from the same seeded population: on arrays (`nsga2_arrays`, the default)
+   against pymoo's own NSGA2 object (the same population bit for bit), alternated.
+D. The pipeline's cProfile top entries.
 
     python benchmarks/performance.py [--repeats 3] [--out benchmarks/results]
 """
@@ -103,9 +105,12 @@ def main() -> None:
         seconds, per_stage = hybrid_pipeline(seed=k + 1)
         pipe.append(seconds)
         stages.append(per_stage)
+    shares = {stage: float(np.median([st[stage] / total for st, total in zip(stages, pipe)]))
+              for stage in stages[0]}
     results["pipeline_vs_floor"] = {"floor_seconds": floor, "pipeline_seconds": pipe, "stages": stages,
                                     "floor_median": float(np.median(floor)), "pipeline_median": float(np.median(pipe)),
-                                    "ratio": float(np.median(pipe) / np.median(floor))}
+                                    "ratio": float(np.median(pipe) / np.median(floor)),
+                                    "median_share_of_pipeline": shares}
     print(json.dumps(results["pipeline_vs_floor"]), flush=True)
 
     # B: evaluation throughput and scaling.
@@ -158,7 +163,17 @@ def main() -> None:
     results["throughput"]["by_path_length"] = by_length
     print(json.dumps(results["throughput"]), flush=True)
 
-    # C: where the pipeline's time goes.
+    # C: the search alone, on arrays and on pymoo's objects, from the same seeded population.
+    search = {"arrays": [], "pymoo_objects": []}
+    for k in range(args.repeats):
+        for name in search:
+            result = run_nsga2(rep, model, scen.operators, 200, 500, k + 1, scen.hv_reference(),
+                               initial=initial.genes, pymoo_objects=name == "pymoo_objects")
+            search[name].append(result.seconds)
+    results["nsga2_alone"] = {**search, **{f"{name}_median": float(np.median(v)) for name, v in search.items()}}
+    print(json.dumps(results["nsga2_alone"]), flush=True)
+
+    # D: where the pipeline's time goes.
     profiler = cProfile.Profile()
     profiler.enable()
     hybrid_pipeline(seed=1)
