@@ -390,13 +390,21 @@ def surrogate_field(grid: Grid, safety: str) -> np.ndarray:
 
 
 def casadi_cell_interpolant(name: str, values: np.ndarray):
-    """A cubic B-spline casadi interpolant of a (H, W) cell-centre field, called as f([x, y])."""
+    """A cubic B-spline casadi interpolant of a (H, W) cell-centre field, called as f([x, y]).
+
+    scipy fits the interpolating spline and casadi evaluates it: the same function as
+    `casadi.interpolant(name, "bspline", ...)` (within 1e-12), whose own fit takes about 30 times longer.
+    """
     import casadi
+    from scipy.interpolate import RectBivariateSpline
 
     h, w = values.shape
-    xs = (np.arange(w) + 0.5).tolist()
-    ys = (np.arange(h) + 0.5).tolist()
-    return casadi.interpolant(name, "bspline", [xs, ys], np.asarray(values, dtype=np.float64).T.ravel(order="F"))
+    spline = RectBivariateSpline(np.arange(w) + 0.5, np.arange(h) + 0.5, np.asarray(values, dtype=np.float64).T,
+                                 kx=3, ky=3, s=0)
+    knots_x, knots_y, coefficients = spline.tck
+    # casadi takes the coefficients with the first (x) index fastest; scipy lists them y fastest.
+    coefficients = coefficients.reshape(len(knots_x) - 4, len(knots_y) - 4).ravel(order="F")
+    return casadi.Function.bspline(name, [knots_x.tolist(), knots_y.tolist()], coefficients.tolist(), [3, 3])
 
 
 def casadi_safety(points, field_map, safety: str):

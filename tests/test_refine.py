@@ -90,3 +90,21 @@ def test_surrogate_and_exact_objective_agree_in_trend(case):
         smooth.append((v * seg).sum() / seg.sum() if s.safety == "visibility" else (v * seg).sum())
     rho = spearmanr(exact, smooth).statistic
     assert rho > 0.7, rho
+
+
+def test_cell_interpolant_is_casadis_own_bspline_interpolant():
+    """The refinement's fields: scipy's fitted spline evaluated by casadi is casadi's own cubic B-spline
+    interpolant of the cell-centre values (through them, and equal everywhere on and just off the map)."""
+    import casadi
+
+    from hybridplan.objectives import casadi_cell_interpolant
+
+    values = load_scenario("case_b").grid.signed_distance
+    h, w = values.shape
+    ours = casadi_cell_interpolant("ours", values)
+    theirs = casadi.interpolant("theirs", "bspline", [(np.arange(w) + 0.5).tolist(), (np.arange(h) + 0.5).tolist()],
+                                values.T.ravel(order="F"))
+    points = np.random.default_rng(5).uniform(-0.5, max(w, h) + 0.5, (2, 400))
+    assert np.allclose(np.asarray(ours.map(400)(points)), np.asarray(theirs.map(400)(points)), rtol=0, atol=1e-9)
+    centres = np.array([[3.5, 7.5, 20.5], [2.5, 11.5, 5.5]])
+    assert np.allclose(np.asarray(ours.map(3)(centres)).ravel(), values[[2, 11, 5], [3, 7, 20]], atol=1e-12)
