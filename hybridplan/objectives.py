@@ -143,6 +143,14 @@ def _same_cell(x0, y0, x1, y1):
     return np.floor(x0) == np.floor(x1) and np.floor(y0) == np.floor(y1)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _forward_differences(a1, a2, a3, h):
+    """First, second and third forward differences at t = 0, step h, of a1 t + a2 t^2 + a3 t^3."""
+    h2 = h * h
+    h3 = h2 * h
+    return a1 * h + a2 * h2 + a3 * h3, 2.0 * a2 * h2 + 6.0 * a3 * h3, 6.0 * a3 * h3
+
+
 @njit(cache=True, nogil=True)
 def _store(acc, b, codes, length, safety, crossings, overshoot):
     """Path b's values from its accumulators; `safety[b, k]` is the measure `codes[k]`."""
@@ -230,10 +238,22 @@ def _score_spans(ctrl, spans, spacing, occ, potential, visibility, codes, radius
                         np.hypot(coef[1, 0] + 2.0 * coef[2, 0] + 3.0 * coef[3, 0],
                                  coef[1, 1] + 2.0 * coef[2, 1] + 3.0 * coef[3, 1]))
             n = max(1, int(np.ceil(bound / spacing)))
+            # The points at t = q / n by forward differences (a cubic's third difference is constant):
+            # three additions per coordinate and point, where Horner's rule and t = q / n cost about
+            # 1.5 times the whole walk. The span's end is taken exactly, so spans join exactly.
+            x, dx1, dx2, dx3 = coef[0, 0], *_forward_differences(coef[1, 0], coef[2, 0], coef[3, 0], 1.0 / n)
+            y, dy1, dy2, dy3 = coef[0, 1], *_forward_differences(coef[1, 1], coef[2, 1], coef[3, 1], 1.0 / n)
             for q in range(1, n + 1):
-                t = q / n
-                x = coef[0, 0] + t * (coef[1, 0] + t * (coef[2, 0] + t * coef[3, 0]))
-                y = coef[0, 1] + t * (coef[1, 1] + t * (coef[2, 1] + t * coef[3, 1]))
+                if q < n:
+                    x += dx1
+                    y += dy1
+                    dx1 += dx2
+                    dy1 += dy2
+                    dx2 += dx3
+                    dy2 += dy3
+                else:
+                    x = coef[0, 0] + coef[1, 0] + coef[2, 0] + coef[3, 0]
+                    y = coef[0, 1] + coef[1, 1] + coef[2, 1] + coef[3, 1]
                 if _same_cell(px, py, x, y):
                     run += np.sqrt((x - px) * (x - px) + (y - py) * (y - py))
                 else:
