@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from numba import njit
 from scipy import ndimage
 
 
@@ -153,8 +154,7 @@ class Grid:
         """Bilinear interpolation of `signed_distance` at points (..., 2); off the map it keeps falling."""
         pts = np.asarray(points, dtype=np.float64)
         x, y = pts[..., 0] - 0.5, pts[..., 1] - 0.5
-        inside = ndimage.map_coordinates(self.signed_distance, [np.ravel(y), np.ravel(x)], order=1, mode="nearest")
-        inside = inside.reshape(x.shape)
+        inside = _bilinear(self.signed_distance, np.ravel(x), np.ravel(y)).reshape(x.shape)
         # Outside [0, W] x [0, H], subtract how far out the point is, so leaving the map is never clear.
         out = np.maximum(0.0, -pts[..., 0]) + np.maximum(0.0, pts[..., 0] - self.width) \
             + np.maximum(0.0, -pts[..., 1]) + np.maximum(0.0, pts[..., 1] - self.height)
@@ -186,3 +186,24 @@ class Grid:
     def cell_of_clamped(self, point: tuple[float, float]) -> tuple[int, int]:
         i, j = self.cell_of(point)
         return min(max(i, 0), self.width - 1), min(max(j, 0), self.height - 1)
+
+
+@njit(cache=True, nogil=True)
+def _bilinear(values, x, y):
+    """Bilinear interpolation of `values (H, W)` at index coordinates (x along W, y along H), edge values
+    continued outside: scipy's map_coordinates(order=1, mode="nearest"), without its per-call cost
+    (the seeding fit calls this hundreds of times)."""
+    h, w = values.shape
+    out = np.empty(len(x))
+    for k in range(len(x)):
+        cx = min(max(x[k], 0.0), w - 1.0)
+        cy = min(max(y[k], 0.0), h - 1.0)
+        i0 = min(int(cx), w - 2) if w > 1 else 0
+        j0 = min(int(cy), h - 2) if h > 1 else 0
+        i1 = min(i0 + 1, w - 1)
+        j1 = min(j0 + 1, h - 1)
+        fx = cx - i0
+        fy = cy - j0
+        out[k] = ((1.0 - fy) * ((1.0 - fx) * values[j0, i0] + fx * values[j0, i1])
+                  + fy * ((1.0 - fx) * values[j1, i0] + fx * values[j1, i1]))
+    return out

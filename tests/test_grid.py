@@ -83,3 +83,16 @@ def test_connectivity_is_through_edges_not_corners():
     g = grid_of(".@", "@.")
     assert not g.connected((0.5, 1.5), (1.5, 0.5))
     assert grid_of("..", "@.").connected((0.5, 1.5), (1.5, 0.5))
+
+
+def test_clearance_interpolation_is_scipys_bilinear_with_edges_continued():
+    from scipy import ndimage
+
+    from hybridplan.grid import _bilinear
+
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(7, 11))
+    x, y = rng.uniform(-3, 14, 3000), rng.uniform(-3, 10, 3000)
+    x[:4], y[:4] = [0, 10, 3, 10], [0, 6, 2, 0]  # nodes and corners
+    expected = ndimage.map_coordinates(values, [y, x], order=1, mode="nearest")
+    assert np.allclose(_bilinear(values, x, y), expected, rtol=0, atol=1e-12)
