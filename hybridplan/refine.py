@@ -26,7 +26,7 @@ from hybridplan.objectives import (
 )
 from hybridplan.scenario import Scenario
 
-SAMPLES = 120  # points along the curve in the NLP (240, with 80 iterations, took 3-4x the time: benchmarks/README.md)
+SAMPLES = 100  # points along the curve in the NLP (benchmarks/README.md compares 80-240 samples and 20-80 iterations)
 MARGIN = 0.2  # cells of clearance kept in the NLP (the signed distance is approximate near corners)
 BACKTRACK = (1.0, 0.5, 0.25, 0.125)  # fractions of IPOPT's step tried, in order, under the exact objectives
 
