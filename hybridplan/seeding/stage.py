@@ -113,8 +113,10 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         def jacobian(g: np.ndarray, margin: float = margin) -> np.ndarray:
             return _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
 
+        # Loose tolerances: over case_b-e x 5 seeds, 1e-3 gives as many feasible seeds as 1e-5 (98) with
+        # 44% fewer evaluations; 1e-2 loses some (94).
         genes = least_squares(residuals, genes, jac=jacobian, bounds=(rep.lower, rep.upper),
-                              max_nfev=30 * rep.n_var, ftol=1e-5, xtol=1e-5).x
+                              max_nfev=30 * rep.n_var, ftol=1e-3, xtol=1e-3).x
         seed = _judge(rep, model, genes, cls, centres, retry)
         if seed.feasible and seed.same_class:
             return seed
