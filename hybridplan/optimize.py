@@ -21,7 +21,6 @@ from pymoo.operators.selection.tournament import TournamentSelection
 from hybridplan import nsga2_arrays
 from hybridplan.curves import Representation
 from hybridplan.metrics import hypervolume, to_minimised
-from hybridplan.nsga2_arrays import tournament_winners
 from hybridplan.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.scenario import Operators
@@ -72,7 +71,7 @@ def binary_tournament(pop, P, algorithm=None, random_state=None, **kwargs) -> np
     """
     cv = pop.get("CV")[:, 0]
     crowding = pop.get("crowding").astype(np.float64)
-    return tournament_winners(P, pop.get("F"), cv, crowding, random_state)[:, None]
+    return nsga2_arrays.tournament_winners(P, pop.get("F"), cv, crowding, random_state)[:, None]
 
 
 def make_operators(ops: Operators, n_var: int) -> dict:
