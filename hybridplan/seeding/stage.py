@@ -16,7 +16,10 @@ from hybridplan.scenario import Scenario
 from hybridplan.seeding.homotopy import SIGNATURE_STEP, ClassRegistry, representative_points, signature
 from hybridplan.seeding.planners import plan_once
 
-FIT_RETRIES = 4
+# Clearance margins (cells) of the hinge refits, one retry each. With 0.15-0.6, a fit was hardly ever
+# feasible before the last two; these give more feasible seeds and better fronts (benchmarks/README.md,
+# seeding: `benchmarks/seed_margins.py`).
+FIT_MARGINS = (0.45, 0.6, 0.75, 0.9)
 DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
 
 
@@ -99,11 +102,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     u = np.linspace(0.0, 1.0, len(pts))
     a_fit = rep.basis_at(u)
     a_check = rep.basis_at(np.linspace(0.0, 1.0, 250))
-    for retry in range(1, FIT_RETRIES + 1):
-        # Margins 0.45 .. 0.9 cell: with 0.15 and 0.3 the refit was hardly ever feasible (the hinge acts
-        # only at sample points); benchmarks/README.md, seeding.
-        margin = 0.15 * (retry + 2)
-
+    for retry, margin in enumerate(FIT_MARGINS, start=1):
         def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
             deviation = (a_fit @ ctrl - pts).ravel()
