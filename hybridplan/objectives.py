@@ -239,8 +239,8 @@ def _score_spans(ctrl, spans, spacing, occ, potential, visibility, codes, radius
                                  coef[1, 1] + 2.0 * coef[2, 1] + 3.0 * coef[3, 1]))
             n = max(1, int(np.ceil(bound / spacing)))
             # The points at t = q / n by forward differences (a cubic's third difference is constant):
-            # three additions per coordinate and point, where Horner's rule and t = q / n cost about
-            # 1.5 times the whole walk. The span's end is taken exactly, so spans join exactly.
+            # three additions per coordinate and point. Horner's rule with a division for t made the
+            # whole kernel 1.5 times slower. The span's end is taken exactly, so spans join exactly.
             x, dx1, dx2, dx3 = coef[0, 0], *_forward_differences(coef[1, 0], coef[2, 0], coef[3, 0], 1.0 / n)
             y, dy1, dy2, dy3 = coef[0, 1], *_forward_differences(coef[1, 1], coef[2, 1], coef[3, 1], 1.0 / n)
             for q in range(1, n + 1):
