@@ -41,7 +41,8 @@ def tournament_winners(pairs: np.ndarray, f: np.ndarray, cv: np.ndarray, crowdin
     """pymoo's NSGA-II binary tournament (comp_by_dom_and_crowding), vectorised over the tournaments.
 
     The smaller constraint violation wins if either is infeasible, else the dominating one, else the
-    larger crowding distance; ties are broken at random. One random draw per tournament, as pymoo.
+    larger crowding distance; ties are broken at random, by one draw per tournament (pymoo's own
+    function draws only where it meets a tie, so where chance decides, the winners differ from its).
     """
     a, b = pairs[:, 0], pairs[:, 1]
     coin = random_state.random(len(pairs)) < 0.5

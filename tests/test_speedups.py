@@ -1,11 +1,12 @@
 """The fast paths of issue 7 against the plain ones they replace: the vectorised binary tournament
-against pymoo's own, JSON of dense paths against the json module, span evaluation against the basis."""
+against pymoo's own, JSON of dense paths against the json module, span evaluation against the basis, the span kernel against the polyline walk of its chords."""
 
 from __future__ import annotations
 
 import json
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -84,3 +85,30 @@ def test_seed_fit_jacobian_matches_finite_differences_of_the_residuals():
         h = 1e-6  # central differences in each gene
         numeric = np.column_stack([(residuals(g + h * e) - residuals(g - h * e)) / (2 * h) for e in np.eye(len(g))])
         assert np.abs(_fit_jacobian(rep, grid, g, a_fit, a_check, margin) - numeric).max() < 1e-5
+
+
+@pytest.mark.parametrize("case", ["case_a", "case_e", "case_b_three"])
+def test_span_kernel_scores_exactly_the_chords_it_samples(case):
+    """The span kernel (open runs per cell, points by forward differences) against the plain polyline
+    walk of the same chords: each span sampled at t = q / n with n from the kernel's own speed bound,
+    the points by Horner's rule. Same values to rounding, every measure the case scores."""
+    from hybridplan.scenario import load_scenario
+
+    scen = load_scenario(case)
+    rep, model = scen.representation(), scen.objective_model()
+    rng = np.random.default_rng(8)
+    genes = rep.lower + rng.random((12, rep.n_var)) * (rep.upper - rep.lower)
+    spacing = 0.25
+    fast = model.measure_genes(rep, genes, spacing)
+    for k, g in enumerate(genes):
+        coef = np.einsum("srn,nd->srd", rep.spans, rep.control_points(g[None])[0])  # (S, 4, 2)
+        points = [coef[0, 0]]
+        for a0, a1, a2, a3 in coef:
+            speed = max(np.hypot(*a1), np.hypot(*(a1 + a2)), np.hypot(*(a1 + 2 * a2 + 3 * a3)))
+            t = np.arange(1, max(1, int(np.ceil(speed / spacing))) + 1)[:, None] / max(1, int(np.ceil(speed / spacing)))
+            points.extend(a0 + t * (a1 + t * (a2 + t * a3)))
+        plain = model.measure_paths(np.array(points)[None])
+        assert fast.length[k] == pytest.approx(plain.length[0], rel=1e-9)
+        assert np.allclose(fast.safeties[k], plain.safeties[0], rtol=1e-9, atol=1e-9)
+        assert fast.crossings[k] == plain.crossings[0]
+        assert fast.overshoot[k] == pytest.approx(plain.overshoot[0], rel=1e-9, abs=1e-9)
