@@ -1,5 +1,6 @@
 """The fast paths of issue 7 against the plain ones they replace: the vectorised binary tournament
-against pymoo's own, JSON of dense paths against the json module, span evaluation against the basis, the span kernel against the polyline walk of its chords."""
+against pymoo's own, JSON of dense paths against the json module, span evaluation against the basis,
+the span kernel against the polyline walk of its own chords."""
 
 from __future__ import annotations
 
