@@ -1,8 +1,8 @@
 """Refinement on every paper case at the paper's budget (rrt seeding): members refined and accepted,
 the front's hypervolume before and after, and seconds. With several --configs (NLP samples x IPOPT
-iteration cap), each refines the same fronts, side by side.
+iteration cap, optionally x IPOPT's limited-memory history), each refines the same fronts, side by side.
 
-    python benchmarks/refinement.py [--seeds 1 2] [--configs 240x80 120x30] [--out benchmarks/results]
+    python benchmarks/refinement.py [--seeds 1 2] [--configs 240x80 120x30 100x20x3] [--out benchmarks/results]
 """
 
 from __future__ import annotations
@@ -25,11 +25,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--cases", nargs="+", default=["case_a", "case_b", "case_c", "case_d", "case_e"])
-    ap.add_argument("--configs", nargs="+", default=[f"{refine.SAMPLES}x{RefineOptions().max_iter}"],
-                    help="SAMPLESxMAX_ITER, e.g. 240x80")
+    ap.add_argument("--configs", nargs="+",
+                    default=[f"{refine.SAMPLES}x{RefineOptions().max_iter}x{refine.LBFGS_HISTORY}"],
+                    help="SAMPLESxMAX_ITER[xHISTORY], e.g. 240x80")
     ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = ap.parse_args()
-    configs = [tuple(int(v) for v in c.split("x")) for c in args.configs]
+    # SAMPLESxMAX_ITER[xHISTORY]: the history defaults to the module's
+    configs = [(*(int(v) for v in c.split("x")), refine.LBFGS_HISTORY)[:3] for c in args.configs]
     rows = []
     for case in args.cases:
         scen = load_scenario(case)
@@ -37,12 +39,12 @@ def main() -> None:
             front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=seed))
             senses = front.senses
             before = hv(front.values, senses, front.reference_point)
-            for samples, max_iter in configs:
-                refine.SAMPLES = samples
+            for samples, max_iter, history in configs:
+                refine.SAMPLES, refine.LBFGS_HISTORY = samples, history
                 options = RefineOptions(max_iter=max_iter)
                 refined, summary = refine_front(scen, front.solutions, ClassRegistry(), options)
                 after = hv(np.array([s.objectives for s in refined]), senses, front.reference_point)
-                row = {"case": case, "seed": seed, "config": f"{samples}x{max_iter}",
+                row = {"case": case, "seed": seed, "config": f"{samples}x{max_iter}x{history}",
                        "members": len(summary["members"]), "accepted": summary["accepted"],
                        "refined_on_front": summary["refined_on_front"], "hv_before": before, "hv_after": after,
                        "seconds": sum(m["seconds"] for m in summary["members"]),

@@ -28,6 +28,7 @@ from hybridplan.scenario import Scenario
 
 SAMPLES = 100  # points along the curve in the NLP (benchmarks/README.md compares 80-240 samples and 20-80 iterations)
 MARGIN = 0.2  # cells of clearance kept in the NLP (the signed distance is approximate near corners)
+LBFGS_HISTORY = 3  # IPOPT's quasi-Newton pairs (its default 6): each costs more linear solves per iteration
 BACKTRACK = (1.0, 0.5, 0.25, 0.125)  # fractions of IPOPT's step tried, in order, under the exact objectives
 
 
@@ -148,7 +149,7 @@ class Refiner:
         quiet = not self.options.verbose
         opti.solver("ipopt", {"print_time": False, "ipopt.sb": "yes"} if quiet else {},
                     {"print_level": 0 if quiet else 5, "max_iter": self.options.max_iter,
-                     "hessian_approximation": "limited-memory",
+                     "hessian_approximation": "limited-memory", "limited_memory_max_history": LBFGS_HISTORY,
                      "max_cpu_time": remaining, "tol": 1e-6, "acceptable_tol": 1e-4})
         try:
             sol = opti.solve()
