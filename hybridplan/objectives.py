@@ -418,8 +418,12 @@ def casadi_cell_interpolant(name: str, values: np.ndarray):
     import casadi
     from scipy.interpolate import RectBivariateSpline
 
+    # A cubic needs four samples along each axis: a map narrower than that gets its edge cells repeated
+    # outside it (the spline still passes through every cell centre of the map).
     h, w = values.shape
-    spline = RectBivariateSpline(np.arange(w) + 0.5, np.arange(h) + 0.5, np.asarray(values, dtype=np.float64).T,
+    (y0, y1), (x0, x1) = [(max(0, 4 - n) // 2, max(0, 4 - n) - max(0, 4 - n) // 2) for n in (h, w)]
+    padded = np.pad(np.asarray(values, dtype=np.float64), ((y0, y1), (x0, x1)), mode="edge")
+    spline = RectBivariateSpline(np.arange(-x0, w + x1) + 0.5, np.arange(-y0, h + y1) + 0.5, padded.T,
                                  kx=3, ky=3, s=0)
     knots_x, knots_y, coefficients = spline.tck
     # casadi takes the coefficients with the first (x) index fastest; scipy lists them y fastest.

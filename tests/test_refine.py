@@ -108,3 +108,26 @@ def test_cell_interpolant_is_casadis_own_bspline_interpolant():
     assert np.allclose(np.asarray(ours.map(400)(points)), np.asarray(theirs.map(400)(points)), rtol=0, atol=1e-9)
     centres = np.array([[3.5, 7.5, 20.5], [2.5, 11.5, 5.5]])
     assert np.allclose(np.asarray(ours.map(3)(centres)).ravel(), values[[2, 11, 5], [3, 7, 20]], atol=1e-12)
+
+
+def test_maps_under_four_cells_across_get_interpolants_and_refine():
+    """A cubic needs four samples per axis: narrower maps repeat their edge cells outside the map, and
+    the interpolant still passes through every cell centre; refinement on a three-row map runs."""
+    from hybridplan.objectives import casadi_cell_interpolant
+
+    values = np.arange(6.0).reshape(3, 2)  # 3 rows, 2 columns
+    f = casadi_cell_interpolant("tiny", values)
+    jj, ii = np.mgrid[0:3, 0:2]
+    at_centres = np.asarray(f.map(6)(np.vstack([ii.ravel() + 0.5, jj.ravel() + 0.5]))).ravel()
+    assert np.allclose(at_centres, values.ravel(), atol=1e-12)
+
+    data = {"map": {"rows": ["........", "...@@...", "........"]}, "task": {"start": [0.5, 0.5], "goal": [7.5, 2.5]},
+            "representation": {"kind": "bspline", "control_points": 3, "monotone": True}}
+    s = scenario_from_dict(data, "three rows", None)
+    rep, model = s.representation(), s.objective_model()
+    genes = np.array([[2.5, 0.5, 5.5, 0.5, 6.5, 2.5]])  # under the obstacle, then up to the goal
+    assert model.measure_genes(rep, genes).feasible[0]
+    accepted, records = refine_members(s, genes, [0], RefineOptions())
+    for refined in accepted.values():
+        assert model.measure_genes(rep, refined[None]).feasible[0]
+    assert len(records) == 1
