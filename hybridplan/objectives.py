@@ -188,6 +188,8 @@ def _score_paths(paths, occ, potential, visibility, codes, radius, length, safet
         run = 0.0
         for k in range(last):
             x0, y0, x1, y1 = paths[b, k, 0], paths[b, k, 1], paths[b, k + 1, 0], paths[b, k + 1, 1]
+            # This step is written out here and in _score_spans: as a helper that returns the run, even
+            # inlined, it made numba's code about ten times slower.
             if _same_cell(x0, y0, x1, y1):
                 run += np.sqrt((x1 - x0) * (x1 - x0) + (y1 - y0) * (y1 - y0))
             else:
