@@ -96,14 +96,18 @@ class Refiner:
         self.fields = [casadi_cell_interpolant(m, surrogate_field(grid, m)).map(SAMPLES - 1)
                        for m in scenario.measures]
         self.steps = step_names(scenario.measures)
-        self.basis = self.rep.basis(SAMPLES)
+        self.basis = casadi.DM(self.rep.basis(SAMPLES))
+        if scenario.max_curvature is not None:  # C' and C'' at the samples, for the curvature constraint
+            self.derivative_bases = tuple(casadi.DM(self.rep.derivative_basis(SAMPLES, order)) for order in (1, 2))
+
+    def _control_points(self, free):
+        """Start, the free points, goal: the curve's (n + 2, 2) control points."""
+        casadi = self.casadi
+        return casadi.vertcat(casadi.DM(np.asarray(self.scenario.start)).T, free,
+                              casadi.DM(np.asarray(self.scenario.goal)).T)
 
     def _curve(self, free):
-        casadi = self.casadi
-        start = casadi.DM(np.asarray(self.scenario.start)).T
-        goal = casadi.DM(np.asarray(self.scenario.goal)).T
-        ctrl = casadi.vertcat(start, free, goal)
-        return casadi.mtimes(casadi.DM(self.basis), ctrl)
+        return self.casadi.mtimes(self.basis, self._control_points(free))
 
     def _objectives(self, points) -> list:
         """The smooth objectives of a sampled curve, all minimised: length, then each safety measure."""
@@ -138,10 +142,8 @@ class Refiner:
         bound = self.scenario.max_curvature
         if bound is not None:
             # curvature <= bound as the smooth |x'y'' - y'x''|^2 <= bound^2 |C'|^6 at the samples
-            ctrl = casadi.vertcat(casadi.DM(np.asarray(self.scenario.start)).T, free,
-                                  casadi.DM(np.asarray(self.scenario.goal)).T)
-            d1 = casadi.mtimes(casadi.DM(self.rep.derivative_basis(SAMPLES, 1)), ctrl)
-            d2 = casadi.mtimes(casadi.DM(self.rep.derivative_basis(SAMPLES, 2)), ctrl)
+            ctrl = self._control_points(free)
+            d1, d2 = (casadi.mtimes(basis, ctrl) for basis in self.derivative_bases)
             cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
             opti.subject_to(cross**2 <= bound**2 * casadi.sum2(d1 * d1) ** 3)
         opti.set_initial(free, free0)

@@ -50,7 +50,9 @@ class Operators:
     crossover: str = "sbx"
     mutation: str = "pm"
     mutation_rate: float | None = None  # per gene; None = 1 / number of genes
-    eliminate_duplicates: bool = False  # pymoo's: costs 20-30% of the search, fronts no better (benchmarks/README.md)
+    # pymoo's duplicate elimination: on, the search runs on pymoo's own objects and takes about three times
+    # as long, for fronts no better (benchmarks/README.md)
+    eliminate_duplicates: bool = False
     algorithm: str = "nsga2"
 
 
