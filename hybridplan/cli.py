@@ -14,6 +14,11 @@ from hybridplan import __version__
 from hybridplan.errors import InputError
 
 
+_PLANNERS = ("rrt", "rrtconnect", "prm", "rrtstar")
+# pipeline.SEEDERS, spelled out so that parsing the command line loads no numerical code (tested equal)
+SEED_WITH = ("random", "lattice", *_PLANNERS, *(f"{p}-only" for p in _PLANNERS))
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage error as one InputError line instead of usage text."""
 
@@ -110,7 +115,8 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     seed_with = args.seed_with or defaults.get("seed_with", "random")
     refine = args.refine if args.refine is not None else bool(defaults.get("refine", False))
     scenario = load_scenario(args.scenario)
-    seeding = SeedOptions(classes=args.seed_classes, seconds=args.seed_time, fraction=args.seed_fraction)
+    seeding = SeedOptions(classes=args.seed_classes, seconds=args.seed_time, fraction=args.seed_fraction,
+                          lattice_members=args.lattice_members)
     refinement = RefineOptions(select=args.refine_select, seconds=args.refine_time, verbose=args.verbose)
     options = PipelineOptions(seed_with=seed_with, refine=refine, seed=args.seed, pop_size=args.pop_size,
                               generations=args.generations, seeding=seeding, refinement=refinement,
@@ -211,7 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("pipeline", help="plan one front: seed -> NSGA-II -> refine -> front files")
     p.add_argument("scenario", help="a built-in name (see 'hybridplan list') or a scenario .toml file")
     p.add_argument("--pipeline", help="a named configuration from pipelines/ (paper, hybrid)")
-    p.add_argument("--seed-with", choices=["random", "rrt", "rrtconnect", "prm", "rrtstar"], default=None)
+    p.add_argument("--seed-with", choices=SEED_WITH, default=None,
+                   help="random; lattice (Pareto grid paths alone); an OMPL planner with the lattice (rrt, ...); "
+                        "an OMPL planner alone (rrt-only, ...)")
     p.add_argument("--refine", dest="refine", action="store_true", default=None)
     p.add_argument("--no-refine", dest="refine", action="store_false")
     p.add_argument("--refine-select", type=_refine_select, default="knee,extremes",
@@ -224,6 +232,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seeding stops after K distinct homotopy classes (default 8)")
     p.add_argument("--seed-time", type=_positive_float, default=20.0, metavar="S",
                    help="or after S seconds of planning (default 20)")
+    p.add_argument("--lattice-members", type=_positive_int, default=24, metavar="K",
+                   help="lattice front members fitted as seeds, spread by length (default 24)")
     p.add_argument("--seed-fraction", type=_fraction, default=0.5, metavar="F",
                    help="share of the initial population made from seeds and their perturbed copies (default 0.5)")
     p.add_argument("--pop-size", type=_pop_size)

@@ -74,7 +74,8 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
         # the contract's single name; a list when several safety measures are objectives
         "safety": scenario.safety if len(scenario.measures) == 1 else list(scenario.measures),
         "representation": {"kind": scenario.kind, "control_points": scenario.control_points,
-                           "monotone": scenario.monotone},
+                           "monotone": scenario.monotone,
+                           **({"auto": scenario.representation_choice} if scenario.representation_choice else {})},
         "constants": asdict(scenario.grid.constants),
         "max_curvature": scenario.max_curvature,
         "resolution": scenario.resolution,  # world units per cell: every point here is in cells

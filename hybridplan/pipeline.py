@@ -14,13 +14,26 @@ from hybridplan.objectives import Metrics
 from hybridplan.optimize import run_nsga2
 from hybridplan.progress import Progress
 from hybridplan.refine import RefineOptions, choose_members, refine_members
-from hybridplan.scenario import Scenario
+from hybridplan.scenario import AUTO, Scenario
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.planners import PLANNERS
+from hybridplan.seeding.lattice import LatticePlans, lattice_plans
+from hybridplan.seeding.sizing import size_representation
 from hybridplan.seeding.stage import SeedOptions, seeded_population
 from hybridplan.shapes import certify
 
-SEEDERS = ("random", *PLANNERS)
+# random; lattice alone; an OMPL planner with the lattice (the default hybrid); an OMPL planner alone
+SEEDERS = ("random", "lattice", *PLANNERS, *(f"{p}-only" for p in PLANNERS))
+
+
+def seed_sources(seed_with: str) -> tuple[str | None, bool]:
+    """(the OMPL planner or None, whether the lattice source is used) of a --seed-with name."""
+    if seed_with not in SEEDERS:
+        raise InputError(f"--seed-with {seed_with}: unknown (allowed: {', '.join(SEEDERS)})")
+    if seed_with in ("random", "lattice"):
+        return None, seed_with == "lattice"
+    planner, _, only = seed_with.partition("-")
+    return planner, not only
 
 
 @dataclass(frozen=True)
@@ -50,13 +63,13 @@ def random_population(scenario: Scenario, pop_size: int, rng: np.random.Generato
 
 
 def initial_population(scenario: Scenario, options: PipelineOptions, pop_size: int,
-                       rng: np.random.Generator) -> InitialPopulation:
-    if options.seed_with == "random":
+                       rng: np.random.Generator, lattice: LatticePlans | None = None) -> InitialPopulation:
+    planner, use_lattice = seed_sources(options.seed_with)
+    if planner is None and not use_lattice:
         return random_population(scenario, pop_size, rng)
-    if options.seed_with not in PLANNERS:
-        raise InputError(f"--seed-with {options.seed_with}: unknown (allowed: {', '.join(SEEDERS)})")
-    genes, sources, report, classes = seeded_population(scenario, options.seed_with, pop_size, rng,
-                                                        options.seed, options.seeding, quiet=options.quiet)
+    genes, sources, report, classes = seeded_population(scenario, planner, pop_size, rng, options.seed,
+                                                        options.seeding, quiet=options.quiet,
+                                                        lattice=lattice if use_lattice else None)
     return InitialPopulation(genes, sources, classes, report.as_dict())
 
 
@@ -142,7 +155,16 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     seconds: dict[str, float] = {}
 
     t0 = time.perf_counter()
-    initial = initial_population(scenario, options, pop_size, rng)
+    _, use_lattice = seed_sources(options.seed_with)
+    lattice = None
+    if use_lattice or scenario.control_points == AUTO:
+        Progress("lattice", 1, quiet=options.quiet).message("lattice: the Pareto front of 16-connected grid paths")
+        lattice = lattice_plans(scenario)
+    if scenario.control_points == AUTO:  # the same choice for every seeding arm: it rests on the lattice alone
+        scenario = size_representation(scenario, lattice)
+        Progress("sizing", 1, quiet=options.quiet).message(
+            f"representation: {scenario.control_points} free control points ({scenario.representation_choice['reason']})")
+    initial = initial_population(scenario, options, pop_size, rng, lattice)
     seconds["seeding"] = time.perf_counter() - t0
 
     reference = scenario.hv_reference()

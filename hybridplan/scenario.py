@@ -26,6 +26,7 @@ ALGORITHMS = ("nsga2", "nsga3")
 CROSSOVERS = ("sbx", "uniform")
 MUTATIONS = ("pm", "uniform")
 _REQUIRED = object()
+AUTO = "auto"  # control_points chosen by the planner
 
 
 def builtin_folder(kind: str):
@@ -66,7 +67,7 @@ class Scenario:
     goal: tuple[float, float]
     measures: tuple[str, ...]  # the safety measures, one objective each after length
     kind: str
-    control_points: int
+    control_points: int | str  # free control points, or "auto" until the pipeline sizes it (seeding/sizing.py)
     monotone: bool
     pop_size: int
     generations: int
@@ -78,6 +79,7 @@ class Scenario:
     max_curvature: float | None = None  # [vehicle] 1 / turning radius, in 1/cell; None: no limit
     resolution: float = 1.0  # world units per cell ([map] resolution); everything here is in cells
     shapes: Any = None  # shapely geometry of the [[obstacles]] (their union), rasterised into the grid
+    representation_choice: dict | None = None  # how "auto" control points were chosen (seeding/sizing.py)
 
     @property
     def safety(self) -> str:
@@ -93,6 +95,8 @@ class Scenario:
         return self.grid.height
 
     def representation(self, monotone: bool | None = None) -> Representation:
+        if self.control_points == AUTO:
+            raise ValueError("control_points is 'auto': size the representation first (seeding/sizing.py)")
         return Representation(self.kind, self.control_points, self.start, self.goal,
                               float(self.width), float(self.height),
                               self.monotone if monotone is None else monotone)
@@ -288,7 +292,8 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
 
     r = tables["representation"]
     kind = r.get("kind", "bspline", " | ".join(KINDS), _one_of(KINDS))
-    control_points = r.get("control_points", 8, "a whole number >= 1", _int_at_least(1))
+    control_points = r.get("control_points", AUTO, "a whole number >= 1, or \"auto\" (sized to the map)",
+                           lambda v: v == AUTO or _int_at_least(1)(v))
     monotone = r.get("monotone", True, "true or false", _is_bool)
     r.finish()
 

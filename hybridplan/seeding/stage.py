@@ -1,4 +1,5 @@
-"""The seeding stage: OMPL paths from distinct homotopy classes -> fitted genes -> initial population."""
+"""The seeding stage: OMPL paths from distinct homotopy classes and lattice front members -> fitted genes
+-> initial population."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from hybridplan.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.scenario import Scenario
 from hybridplan.seeding.homotopy import SIGNATURE_STEP, ClassRegistry, representative_points, signature
+from hybridplan.seeding.lattice import LatticePlans
 from hybridplan.seeding.planners import plan_once
 
 # Clearance margins (cells) of the hinge refits, one retry each. With 0.15-0.6, a fit was hardly ever
@@ -30,6 +32,7 @@ class SeedOptions:
     tries: int = 24  # at most this many plans
     fraction: float = 0.5  # of the population that comes from seeds (fitted seeds + perturbed copies)
     noise: float = 1.0  # cells: standard deviation of the perturbation of copied seeds
+    lattice_members: int = 24  # lattice front members fitted as seeds, spread by length
 
 
 @dataclass(frozen=True)
@@ -59,6 +62,7 @@ class SeedingReport:
     plans_not_monotone: int
     seconds_planning: float
     seconds_fitting: float
+    lattice: dict | None = None  # the lattice source: front, proxy, front_size, members_fitted, feasible, ...
 
     def as_dict(self) -> dict:
         return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
@@ -164,46 +168,75 @@ def is_x_monotone(polyline: np.ndarray) -> bool:
     return bool(np.all(np.diff(polyline[:, 0]) >= -1e-9))
 
 
-def seeded_population(scenario: Scenario, planner: str, pop_size: int, rng: np.random.Generator, seed: int,
-                      options: SeedOptions, quiet: bool = True
-                      ) -> tuple[np.ndarray, tuple[str, ...], SeedingReport, ClassRegistry]:
-    """Initial genes (pop_size, 2n) and their sources: fitted seeds, perturbed copies, then random."""
+def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int) -> tuple[list[ClassPath], list[Seed]]:
+    """Fit up to `members` lattice plans spread along the front: (the plans, their fits)."""
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
-    progress = Progress(f"seeding ({planner})", options.tries, quiet=quiet)
+    chosen = [ClassPath(plans.signatures[k], plans.polylines[k], float(plans.values[k, 0]))
+              for k in plans.spread(members)]
+    fits = [fit_seed(rep, model, scenario.grid, c, centres) for c in chosen]
+    return chosen, fits
+
+
+def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rng: np.random.Generator, seed: int,
+                      options: SeedOptions, quiet: bool = True, lattice: LatticePlans | None = None
+                      ) -> tuple[np.ndarray, tuple[str, ...], SeedingReport, ClassRegistry]:
+    """Initial genes (pop_size, 2n) and their sources: fitted seeds (OMPL `planner`'s classes, then the
+    `lattice` front's members, either may be absent), perturbed copies, then random."""
+    rep = scenario.representation()
+    model = scenario.objective_model()
+    centres = representative_points(scenario.grid)
+    classes, seeds, tries = [], [], 0
     t0 = time.perf_counter()
-    classes, tries = find_classes(scenario, planner, options, seed, centres, progress)
+    if planner is not None:
+        progress = Progress(f"seeding ({planner})", options.tries, quiet=quiet)
+        classes, tries = find_classes(scenario, planner, options, seed, centres, progress)
+        progress.message(f"seeding ({planner}): {len(classes)} classes in {tries} plans; fitting them to the "
+                         f"{scenario.kind}")
     t1 = time.perf_counter()
-    progress.message(f"seeding ({planner}): {len(classes)} classes in {tries} plans; fitting them to the "
-                     f"{scenario.kind}")
-    seeds = [fit_seed(rep, model, scenario.grid, c, centres) for c in classes]
+    seeds = [(fit_seed(rep, model, scenario.grid, c, centres), planner) for c in classes]
     t2 = time.perf_counter()
+    lattice_report = None
+    plans_fitted: list[ClassPath] = []
+    if lattice is not None:
+        Progress("seeding (lattice)", 1, quiet=quiet).message(
+            f"seeding (lattice): {len(lattice.polylines)} paths on the {lattice.method} lattice front; fitting "
+            f"{min(options.lattice_members, len(lattice.polylines))} of them")
+        plans_fitted, fits = fit_lattice(scenario, lattice, options.lattice_members)
+        kept = [s for s in fits if s.feasible and s.same_class]  # every lattice seed: feasible, in its class
+        seeds += [(s, "lattice") for s in kept]
+        lattice_report = {
+            "front": lattice.method, "proxy": lattice.proxy, "front_size": len(lattice.polylines),
+            "members_fitted": len(fits), "feasible": sum(s.feasible for s in fits), "kept": len(kept),
+            "seconds_front": round(lattice.seconds, 4), "seconds_fitting": round(time.perf_counter() - t2, 4),
+        }
     registry = ClassRegistry()
-    for c in classes:  # classes are sorted by length: H1 is the shortest plan's class
+    for c in sorted(classes + plans_fitted, key=lambda c: c.length):  # H1 is the shortest plan's class
         registry.label(c.signature)
 
     n_seeded = min(pop_size, max(len(seeds), int(round(options.fraction * pop_size)))) if seeds else 0
     genes, sources = [], []
-    ordered = sorted(seeds, key=lambda s: (not s.feasible, not s.same_class))
-    for s in ordered[:n_seeded]:
+    ordered = sorted(seeds, key=lambda s: (not s[0].feasible, not s[0].same_class))
+    for s, source in ordered[:n_seeded]:
         genes.append(s.genes)
-        sources.append(f"seed:{planner}")
+        sources.append(f"seed:{source}")
     k = 0
     while len(genes) < n_seeded:
-        parent = ordered[k % len(ordered)]
+        parent, source = ordered[k % len(ordered)]
         noisy = parent.genes + rng.normal(0.0, options.noise, parent.genes.shape)
         genes.append(np.clip(noisy, rep.lower, rep.upper))
-        sources.append(f"perturbed:{planner}")
+        sources.append(f"perturbed:{source}")
         k += 1
     n_random = pop_size - len(genes)
     if n_random:
         genes.extend(rep.lower + rng.random((n_random, rep.n_var)) * (rep.upper - rep.lower))
         sources.extend(["random"] * n_random)
+    ompl_seeds = [s for s, source in seeds if source == planner]
     report = SeedingReport(
-        planner=planner, tries=tries, classes_found=len(classes), seeds=len(seeds),
-        seeds_feasible=sum(s.feasible for s in seeds), seeds_kept_class=sum(s.same_class for s in seeds),
+        planner=planner or "none", tries=tries, classes_found=len(classes), seeds=len(ompl_seeds),
+        seeds_feasible=sum(s.feasible for s in ompl_seeds), seeds_kept_class=sum(s.same_class for s in ompl_seeds),
         plans_not_monotone=sum(not is_x_monotone(c.polyline) for c in classes) if scenario.monotone else 0,
-        seconds_planning=t1 - t0, seconds_fitting=t2 - t1,
+        seconds_planning=t1 - t0, seconds_fitting=t2 - t1, lattice=lattice_report,
     )
     return np.array(genes), tuple(sources), report, registry

@@ -1,0 +1,100 @@
+"""The lattice seeding source: Pareto-optimal grid paths spread along the front, as plans to fit.
+
+For the potential the front is exact (BOA* over the 16-connected lattice, `hybridplan/lattice.py`).
+Hindrance and visibility are not sums along a path, so their front is searched over an additive
+per-cell proxy, as its supported points (dichotomic weighted sums): hindrance by the obstacle cells
+in each cell's neighbourhood, visibility by how far each cell's visibility falls short of the best
+cell's. The same supported search stands in for the exact one when that would need more than
+MAX_LABELS labels (large maps). Either way every path found is then scored exactly in the
+scenario's own objectives, and only the non-dominated ones are kept.
+
+With monotone decoding the lattice has only the moves that do not go left, so every plan is a path
+the representation can follow.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from hybridplan.lattice import build_lattice, exact_front, supported_front
+from hybridplan.metrics import non_dominated, to_minimised
+from hybridplan.scenario import Scenario
+from hybridplan.seeding.homotopy import representative_points, signature
+
+
+# Past this many labels, BOA* gives way to the supported front (about 100 MB of labels).
+MAX_LABELS = 2_000_000
+
+
+@dataclass(frozen=True)
+class LatticePlans:
+    """The lattice front in the scenario's exact objectives, sorted by length."""
+
+    values: np.ndarray  # (K, 1 + M) natural objective values
+    polylines: tuple[np.ndarray, ...]  # K paths (P, 2) from start to goal
+    signatures: tuple[tuple[int, ...], ...]  # their homotopy classes
+    method: str  # "exact" or "supported" (how the front was searched)
+    proxy: str  # the per-cell cost it was searched with
+    seconds: float
+
+    def spread(self, count: int) -> list[int]:
+        """Indices of up to `count` members spread evenly by length (the shortest and the longest
+        included): for each of `count` evenly spaced target lengths, the nearest member not yet chosen."""
+        n = len(self.polylines)
+        if n <= count:
+            return list(range(n))
+        lengths = self.values[:, 0]
+        chosen: list[int] = []
+        for target in np.linspace(lengths[0], lengths[-1], count):
+            for k in np.argsort(np.abs(lengths - target), kind="stable"):
+                if int(k) not in chosen:
+                    chosen.append(int(k))
+                    break
+        return sorted(chosen)
+
+
+def proxy_field(scenario: Scenario) -> tuple[np.ndarray, str]:
+    """(H, W) the additive per-cell cost of the first safety measure, and its name."""
+    grid = scenario.grid
+    measure = scenario.measures[0]
+    if measure == "potential":
+        return grid.potential, "potential"
+    if measure == "hindrance":
+        size = 2 * grid.constants.neighbourhood + 1
+        near = ndimage.convolve(grid.occupancy.astype(np.float64), np.ones((size, size)), mode="constant")
+        return near, "obstacle cells in the neighbourhood"
+    shortfall = grid.visibility.max() - grid.visibility
+    return shortfall, "visibility below the best cell's"
+
+
+def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS) -> LatticePlans:
+    """The scenario's lattice front, scored exactly (`LatticePlans`); empty when no lattice path exists."""
+    started = time.perf_counter()
+    grid = scenario.grid
+    field, proxy = proxy_field(scenario)
+    lattice = build_lattice(grid, field, monotone=scenario.monotone)
+    front = None
+    if scenario.measures[0] == "potential":
+        front = exact_front(grid, lattice, field, scenario.start, scenario.goal, max_labels)
+    if front is None:
+        front = supported_front(grid, lattice, field, scenario.start, scenario.goal)
+    paths = list(front.paths)
+    if paths:
+        model = scenario.objective_model()
+        longest = max(len(p) for p in paths)
+        padded = np.array([np.vstack([p, np.repeat(p[-1:], longest - len(p), axis=0)]) for p in paths])
+        metrics = model.measure_paths(padded)
+        values = model.natural(metrics)
+        keep = np.flatnonzero(metrics.feasible)
+        keep = keep[non_dominated(to_minimised(values[keep], model.senses))]
+        keep = keep[np.argsort(values[keep, 0], kind="stable")]
+        paths, values = [paths[k] for k in keep], values[keep]
+    else:
+        values = np.zeros((0, scenario.objective_model().n_obj))
+    centres = representative_points(grid)
+    signatures = tuple(signature(p, centres) for p in paths)
+    return LatticePlans(values, tuple(paths), signatures, front.method, proxy, time.perf_counter() - started)

@@ -1,0 +1,69 @@
+"""`control_points = "auto"`: the representation sized to the map, from the lattice front's plans.
+
+The planner tries the counts of AUTO_LADDER in turn and takes the first at which the curve can follow
+the front: the least-squares fits of SIZING_PLANS lattice paths spread along it (the shortest and the
+safest among them) each stay within DEVIATION of their path, and the path within DEVIATION of the fit
+(two-way, on samples 0.05 cell apart). A curve within half a cell of a path through free cell centres
+keeps to the cells that path uses, so the seeding stage's obstacle-aware fit has the room to make it
+feasible. Fewer genes make a smaller search space, so the smallest such count is the one wanted; a
+count too small to follow the routes the front needs cannot reach them however long the search runs
+(benchmarks/README.md, lattice seeding). When no count on the ladder passes, the last one is used and
+the reason says so.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+from scipy.spatial import cKDTree
+
+from hybridplan.curves import Representation, resample_polyline
+from hybridplan.scenario import Scenario
+from hybridplan.seeding.lattice import LatticePlans
+
+AUTO_LADDER = (4, 6, 8, 12, 16, 20, 24, 32, 48, 64, 96)
+SIZING_PLANS = 5
+DEVIATION = 0.5  # cells
+FALLBACK = 8  # with no lattice path to size from (no x-monotone route, say)
+_STEP = 0.05
+
+
+def deviation(rep: Representation, polyline, genes) -> float:
+    """The two-way largest distance between the curve of `genes` and `polyline (K, 2)`, both sampled
+    about 0.05 cell apart."""
+    curve = rep.dense_path(genes, _STEP)
+    seg = ((polyline[1:] - polyline[:-1]) ** 2).sum(axis=1) ** 0.5
+    path = resample_polyline(polyline, max(int(seg.sum() / _STEP) + 1, 2))
+    return float(max(cKDTree(path).query(curve)[0].max(), cKDTree(curve).query(path)[0].max()))
+
+
+def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
+    """The scenario with `control_points` chosen on AUTO_LADDER and the choice recorded in
+    `representation_choice` (chosen, reason, the largest deviation at each count tried, seconds)."""
+    started = time.perf_counter()
+    if not plans.polylines:
+        return replace(scenario, control_points=FALLBACK, representation_choice={
+            "control_points": "auto", "chosen": FALLBACK, "tried": [],
+            "reason": f"no lattice path to size from; the fallback {FALLBACK}", "seconds": 0.0})
+    tests = [plans.polylines[k] for k in plans.spread(SIZING_PLANS)]
+    tried = []
+    for count in AUTO_LADDER:
+        rep = Representation(scenario.kind, count, scenario.start, scenario.goal, float(scenario.width),
+                             float(scenario.height), scenario.monotone)
+        worst = 0.0
+        for plan in tests:  # the first plan it cannot follow settles this count
+            worst = max(worst, deviation(rep, plan, rep.fit(plan)))
+            if worst > DEVIATION:
+                break
+        tried.append({"control_points": count, "deviation": round(worst, 3)})
+        if worst <= DEVIATION:
+            reason = (f"the smallest count on the ladder whose least-squares fits of {len(tests)} lattice paths "
+                      f"spread along the front stay within {DEVIATION} cell of them (largest {worst:.2f})")
+            break
+    else:
+        reason = (f"the cap: at {count} free points a fit of a lattice path still strays {worst:.2f} cell "
+                  f"from it (wanted {DEVIATION})")
+    return replace(scenario, control_points=count, representation_choice={
+        "control_points": "auto", "chosen": count, "tried": tried, "reason": reason,
+        "seconds": round(time.perf_counter() - started, 4)})
