@@ -13,7 +13,6 @@ from pathlib import Path
 from hybridplan import __version__
 from hybridplan.errors import InputError
 
-
 _PLANNERS = ("rrt", "rrtconnect", "prm", "rrtstar")
 # pipeline.SEEDERS, spelled out so that parsing the command line loads no numerical code (tested equal)
 SEED_WITH = ("random", "lattice", *_PLANNERS, *(f"{p}-only" for p in _PLANNERS))

@@ -16,8 +16,8 @@ from hybridplan.progress import Progress
 from hybridplan.refine import RefineOptions, choose_members, refine_members
 from hybridplan.scenario import AUTO, Scenario
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
-from hybridplan.seeding.planners import PLANNERS
 from hybridplan.seeding.lattice import LatticePlans, lattice_plans
+from hybridplan.seeding.planners import PLANNERS
 from hybridplan.seeding.sizing import size_representation
 from hybridplan.seeding.stage import SeedOptions, seeded_population
 from hybridplan.shapes import certify
@@ -162,8 +162,9 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
         lattice = lattice_plans(scenario)
     if scenario.control_points == AUTO:  # the same choice for every seeding arm: it rests on the lattice alone
         scenario = size_representation(scenario, lattice)
+        choice = scenario.representation_choice
         Progress("sizing", 1, quiet=options.quiet).message(
-            f"representation: {scenario.control_points} free control points ({scenario.representation_choice['reason']})")
+            f"representation: {scenario.control_points} free control points ({choice['reason']})")
     initial = initial_population(scenario, options, pop_size, rng, lattice)
     seconds["seeding"] = time.perf_counter() - t0
 

@@ -25,7 +25,6 @@ from hybridplan.metrics import non_dominated, to_minimised
 from hybridplan.scenario import Scenario
 from hybridplan.seeding.homotopy import representative_points, signature
 
-
 # Past this many labels, BOA* gives way to the supported front (about 100 MB of labels).
 MAX_LABELS = 2_000_000
 
