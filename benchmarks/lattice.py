@@ -75,27 +75,34 @@ def cluttered(name: str, side: int, fraction: float, blob: int, seed: int, contr
 
 
 def scenario(name: str, rep: str):
-    """The scenario `name` with the representation `rep`: "fixed" (its own count) or "auto"."""
-    count = "auto" if rep == "auto" else 8
+    """The scenario `name` with the representation `rep`: "fixed" (its own count) or "auto". Maps
+    other than the paper's get the paper cases' rule for the reference point: 1.1 x the worst length
+    and safety on the lattice front."""
     if name in CASES:
         scen = load_scenario(name)
-        return replace(scen, control_points="auto") if rep == "auto" else scen
-    if name in MOVINGAI:
-        return movingai(name, count)
-    spec = next(c for c in CLUTTERED if c[0] == name)
-    return cluttered(*spec, control_points=count)
+    elif name in MOVINGAI:
+        scen = movingai(name, 8)
+    else:
+        scen = cluttered(*next(c for c in CLUTTERED if c[0] == name), control_points=8)
+    if name not in CASES:
+        scen = replace(scen, reference_point=tuple(1.1 * lattice_front(scen)[0].max(axis=0)))
+    return replace(scen, control_points="auto") if rep == "auto" else scen
 
 
-def lattice_hypervolume(name: str) -> tuple[float, str]:
+def lattice_front(scen) -> tuple[np.ndarray, str]:
+    """(the lattice front's natural values, "exact" or "supported") of a scenario."""
     from hybridplan.reference import reference_front
     from hybridplan.seeding.lattice import lattice_plans
 
-    scen = scenario(name, "fixed")
-    senses = scen.objective_model().senses
     if scen.measures == ("potential",):
-        return natural_hypervolume(reference_front(scen).values, senses, scen.hv_reference()), "exact"
-    plans = lattice_plans(replace(scen, monotone=False))  # the lattice of all moves, as for potential
-    return natural_hypervolume(plans.values, senses, scen.hv_reference()), "supported"
+        return reference_front(scen).values, "exact"
+    return lattice_plans(replace(scen, monotone=False)).values, "supported"  # all moves, as for potential
+
+
+def lattice_hypervolume(name: str) -> tuple[float, str]:
+    scen = scenario(name, "fixed")
+    values, kind = lattice_front(scen)
+    return natural_hypervolume(values, scen.objective_model().senses, scen.hv_reference()), kind
 
 
 def one_run(job: tuple[str, str, str, int]) -> dict:

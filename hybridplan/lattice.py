@@ -135,8 +135,8 @@ def exact_front(grid: Grid, lattice: Lattice, cost_field: np.ndarray, start, goa
     cannot reach the front."""
     s, g, end_len, end_cost = _ends(lattice, grid, cost_field, start, goal)
     back_first, back_dst, back_move = lattice.reversed_rows
-    to_goal_length = _distances(back_first, back_dst, lattice.length[back_move], g)
-    to_goal_cost = _distances(back_first, back_dst, lattice.cost[back_move], g)
+    to_goal_length = _shortest(back_first, back_dst, lattice.length[back_move], g, -1)[0]
+    to_goal_cost = _shortest(back_first, back_dst, lattice.cost[back_move], g, -1)[0]
     if not np.isfinite(to_goal_length[s]):
         return LatticeFront(np.zeros((0, 2)), (), "exact", 0)
     found, node, parent, g1, g2, expanded = _boa_star(lattice.first, lattice.dst, lattice.length, lattice.cost,
@@ -174,10 +174,13 @@ def _without_ties(values: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _distances(first, dst, weight, source):
-    """(N,) the smallest total `weight` from `source` to every node (Dijkstra; inf where unreachable)."""
+def _shortest(first, dst, weight, source, target):
+    """Dijkstra from `source` over moves of `weight`: (distance (N,), the node and the move each node is
+    reached by (N,), -1 for none). It stops once `target` is settled; a target of -1 settles every node."""
     n = first.shape[0] - 1
     dist = np.full(n, np.inf)
+    came_node = np.full(n, -1, np.int64)
+    came_move = np.full(n, -1, np.int64)
     done = np.zeros(n, np.bool_)
     dist[source] = 0.0
     heap = [(0.0, source)]
@@ -186,13 +189,17 @@ def _distances(first, dst, weight, source):
         if done[v]:
             continue
         done[v] = True
+        if v == target:
+            break
         for e in range(first[v], first[v + 1]):
             m = dst[e]
             nd = d + weight[e]
             if nd < dist[m]:
                 dist[m] = nd
+                came_node[m] = v
+                came_move[m] = e
                 heapq.heappush(heap, (nd, m))
-    return dist
+    return dist, came_node, came_move
 
 
 @njit(cache=True)
@@ -246,47 +253,6 @@ def _boa_star(first, dst, c1, c2, h1, h2, start, goal, g1_start, g2_start, max_l
     return found, node[:size], parent[:size], g1[:size], g2[:size], expanded
 
 
-@njit(cache=True)
-def _dijkstra(first, dst, c1, c2, weight, start, goal):
-    """The path minimising length + weight x cost: (cells from start to goal, its length, its cost);
-    no cells when the goal cannot be reached."""
-    n = first.shape[0] - 1
-    dist = np.full(n, np.inf)
-    came_node = np.full(n, -1, np.int64)
-    came_move = np.full(n, -1, np.int64)
-    done = np.zeros(n, np.bool_)
-    dist[start] = 0.0
-    heap = [(0.0, start)]
-    while len(heap) > 0:
-        d, v = heapq.heappop(heap)
-        if done[v]:
-            continue
-        done[v] = True
-        if v == goal:
-            break
-        for e in range(first[v], first[v + 1]):
-            m = dst[e]
-            nd = d + c1[e] + weight * c2[e]
-            if nd < dist[m]:
-                dist[m] = nd
-                came_node[m] = v
-                came_move[m] = e
-                heapq.heappush(heap, (nd, m))
-    cells = [goal]
-    length = 0.0
-    cost = 0.0
-    if not done[goal]:
-        cells.pop()
-        return cells, length, cost
-    v = goal
-    while v != start:
-        length += c1[came_move[v]]
-        cost += c2[came_move[v]]
-        v = came_node[v]
-        cells.append(v)
-    return cells[::-1], length, cost
-
-
 def supported_front(grid: Grid, lattice: Lattice, cost_field: np.ndarray, start, goal,
                     max_searches: int = 64) -> LatticeFront:
     """The supported (length, cost) points: the shortest and the cheapest paths, then, for each pair
@@ -296,10 +262,19 @@ def supported_front(grid: Grid, lattice: Lattice, cost_field: np.ndarray, start,
     searches = 0
 
     def solve(weight: float) -> tuple[tuple[float, float], list[int]]:
+        """The path minimising length + weight x cost, as ((length, cost), cells); no cells if none."""
         nonlocal searches
         searches += 1
-        cells, length, cost = _dijkstra(lattice.first, lattice.dst, lattice.length, lattice.cost, weight, s, g)
-        return (length + end_len.sum(), cost + end_cost.sum()), list(cells)
+        dist, came_node, came_move = _shortest(lattice.first, lattice.dst, lattice.length + weight * lattice.cost,
+                                               s, g)
+        if not np.isfinite(dist[g]):
+            return (np.inf, np.inf), []
+        cells, moves = [g], []
+        while cells[-1] != s:
+            moves.append(came_move[cells[-1]])
+            cells.append(int(came_node[cells[-1]]))
+        length = float(lattice.length[moves].sum()) + end_len.sum()
+        return (length, float(lattice.cost[moves].sum()) + end_cost.sum()), cells[::-1]
 
     short = solve(1e-9)  # the shortest path, ties broken by cost
     if not short[1]:  # the goal cannot be reached on this lattice

@@ -74,11 +74,24 @@ def binary_tournament(pop, P, algorithm=None, random_state=None, **kwargs) -> np
     return nsga2_arrays.tournament_winners(P, pop.get("F"), cv, crowding, random_state)[:, None]
 
 
+def distribution_indices(n_var: int) -> tuple[float, float]:
+    """SBX's and polynomial mutation's distribution indices for `n_var` genes: pymoo's 15 and 20 up to
+    the paper's 8 free control points, then in proportion to the number of free points. A child's
+    spread is about the variable's range / (index + 1), and control points crowd closer together along
+    the route as their number grows, so the spread shrinks with their spacing. Measured (benchmarks/
+    README.md, lattice seeding): at 32-48 free points from seeds, pymoo's indices left the front short
+    of the lattice's (0.98 on a cluttered 64 x 64 map), these reached past it (1.01-1.03); at 8 and
+    from a random start they are pymoo's own."""
+    scale = max(1.0, n_var / 2 / 8)
+    return 15.0 * scale, 20.0 * scale
+
+
 def make_operators(ops: Operators, n_var: int) -> dict:
     rate = ops.mutation_rate
-    crossover = SBX(prob=0.9, eta=15) if ops.crossover == "sbx" else UX(prob=0.9)
+    eta_crossover, eta_mutation = distribution_indices(n_var)
+    crossover = SBX(prob=0.9, eta=eta_crossover) if ops.crossover == "sbx" else UX(prob=0.9)
     if ops.mutation == "pm":
-        mutation = PM(eta=20) if rate is None else PM(eta=20, prob_var=rate)
+        mutation = PM(eta=eta_mutation) if rate is None else PM(eta=eta_mutation, prob_var=rate)
     else:
         mutation = UniformMutation(rate if rate is not None else 0.05)
     return {"crossover": crossover, "mutation": mutation}

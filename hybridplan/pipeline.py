@@ -6,12 +6,13 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from hybridplan.errors import InputError
 from hybridplan.front import Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
 from hybridplan.objectives import Metrics
-from hybridplan.optimize import run_nsga2
+from hybridplan.optimize import distribution_indices, run_nsga2
 from hybridplan.progress import Progress
 from hybridplan.refine import RefineOptions, choose_members, refine_members
 from hybridplan.scenario import AUTO, Scenario
@@ -157,15 +158,18 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     t0 = time.perf_counter()
     _, use_lattice = seed_sources(options.seed_with)
     lattice = None
-    if use_lattice or scenario.control_points == AUTO:
-        Progress("lattice", 1, quiet=options.quiet).message("lattice: the Pareto front of 16-connected grid paths")
-        lattice = lattice_plans(scenario)
-    if scenario.control_points == AUTO:  # the same choice for every seeding arm: it rests on the lattice alone
-        scenario = size_representation(scenario, lattice)
-        choice = scenario.representation_choice
-        Progress("sizing", 1, quiet=options.quiet).message(
-            f"representation: {scenario.control_points} free control points ({choice['reason']})")
-    initial = initial_population(scenario, options, pop_size, rng, lattice)
+    # Seeding solves hundreds of tiny least-squares fits: more BLAS threads only contend for them (on a busy
+    # two-core machine they made the fits several times slower; benchmarks/README.md, lattice seeding).
+    with threadpool_limits(limits=1, user_api="blas"):
+        if use_lattice or scenario.control_points == AUTO:
+            Progress("lattice", 1, quiet=options.quiet).message("lattice: the Pareto front of 16-connected grid paths")
+            lattice = lattice_plans(scenario)
+        if scenario.control_points == AUTO:  # the same for every seeding arm: it rests on the lattice alone
+            scenario = size_representation(scenario, lattice)
+            choice = scenario.representation_choice
+            Progress("sizing", 1, quiet=options.quiet).message(
+                f"representation: {scenario.control_points} free control points ({choice['reason']})")
+        initial = initial_population(scenario, options, pop_size, rng, lattice)
     seconds["seeding"] = time.perf_counter() - t0
 
     reference = scenario.hv_reference()
@@ -192,7 +196,9 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
         "pop_size": pop_size, "generations": generations, "evaluations": result.evaluations,
         "operators": {"crossover": scenario.operators.crossover, "mutation": scenario.operators.mutation,
                       "mutation_rate": scenario.operators.mutation_rate,
-                      "eliminate_duplicates": scenario.operators.eliminate_duplicates},
+                      "eliminate_duplicates": scenario.operators.eliminate_duplicates,
+                      "distribution_indices": dict(zip(("sbx", "pm"),
+                                                       distribution_indices(2 * scenario.control_points)))},
         "algorithm": scenario.operators.algorithm,
         "penalty_mode": scenario.penalty_mode,
         "seconds": {k: round(v, 4) for k, v in seconds.items()},

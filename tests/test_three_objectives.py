@@ -36,6 +36,8 @@ start = [0.5, 0.5]
 goal = [63.5, 63.5]
 [objectives]
 safety = {json.dumps(measures)}
+[representation]
+control_points = 8
 [nsga2]
 pop_size = 40
 generations = 25

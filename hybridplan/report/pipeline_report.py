@@ -100,17 +100,23 @@ def summary_lines(front: Front) -> list[str]:
         f"start {tuple(scen['start'])}   goal {tuple(scen['goal'])}",
         "objectives: " + ", ".join(f"{n} ({sense})" for n, sense in front.objectives.items()),
         f"representation: {rep.get('kind', '?')} with {rep.get('control_points', '?')} free points, "
-        f"{'x-monotone' if rep.get('monotone') else 'non-monotone'}",
+        f"{'x-monotone' if rep.get('monotone') else 'non-monotone'}"
+        + (f"; chosen by \"auto\": {rep['auto']['reason']}" if rep.get("auto") else ""),
         f"{run.get('algorithm', 'nsga2').upper()}: population {run.get('pop_size')} x "
         f"{run.get('generations')} generations = {run.get('evaluations')} evaluations; "
         f"operators {run.get('operators', {})}",
         f"seed {run.get('seed')}   initial population: {run.get('seed_with')}   refinement: {run.get('refine')}",
     ]
     seeding = run.get("seeding")
-    if seeding:
-        lines.append(f"seeding: {seeding['classes_found']} homotopy classes in {seeding['tries']} plans; "
-                     f"{seeding['seeds_feasible']} of {seeding['seeds']} fitted seeds feasible, "
-                     f"{seeding['seeds_kept_class']} kept their class")
+    if seeding and seeding.get("tries"):
+        lines.append(f"seeding ({seeding['planner']}): {seeding['classes_found']} homotopy classes in "
+                     f"{seeding['tries']} plans; {seeding['seeds_feasible']} of {seeding['seeds']} fitted seeds "
+                     f"feasible, {seeding['seeds_kept_class']} kept their class")
+    lattice = (seeding or {}).get("lattice")
+    if lattice:
+        lines.append(f"seeding (lattice): {lattice['front']} front of {lattice['front_size']} grid paths "
+                     f"({lattice['proxy']}); {lattice['members_fitted']} fitted, {lattice['feasible']} feasible, "
+                     f"{lattice['kept']} kept (feasible and in their class)")
     feasible = sum(s.feasible for s in front.solutions)
     values = front.values
     lines += [

@@ -1,0 +1,169 @@
+"""The lattice fronts against brute force: every simple path of 16-connected moves on small maps, each
+move checked and costed by fine sampling alone (no project code), with the no-squeeze rule."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from hybridplan.grid import Grid
+from hybridplan.lattice import MOVES, build_lattice, exact_front, supported_front
+from hybridplan.reference import reference_front
+from hybridplan.scenario import scenario_from_dict
+
+
+def _rows_to_occ(rows: list[str]) -> np.ndarray:
+    return np.array([[c == "@" for c in row] for row in reversed(rows)], dtype=bool)
+
+
+def _potential(occ: np.ndarray) -> np.ndarray:
+    """The contract's field, by hand: 1 on obstacles, 0.15 per obstacle among the 8 neighbours."""
+    h, w = occ.shape
+    field = np.zeros((h, w))
+    for j, i in itertools.product(range(h), range(w)):
+        if occ[j, i]:
+            field[j, i] = 1.0
+            continue
+        near = [(i + a, j + b) for a in (-1, 0, 1) for b in (-1, 0, 1) if (a, b) != (0, 0)]
+        field[j, i] = 0.15 * sum(1 for x, y in near if 0 <= x < w and 0 <= y < h and occ[y, x])
+    return field
+
+
+def _brute_moves(occ: np.ndarray, field: np.ndarray, step: float = 1e-4):
+    """Allowed moves {(cell, cell): (length, cost)} by fine sampling: a move is allowed if no sample
+    lies in an obstacle cell and, for a diagonal, the two cells beside its corner are not both
+    obstacles; its cost is the midpoint-rule integral of the field over the samples."""
+    h, w = occ.shape
+    moves = {}
+    for j, i in itertools.product(range(h), range(w)):
+        if occ[j, i]:
+            continue
+        for di, dj in MOVES:
+            ni, nj = i + di, j + dj
+            if not (0 <= ni < w and 0 <= nj < h) or occ[nj, ni]:
+                continue
+            if abs(di) == abs(dj) == 1 and occ[j, ni] and occ[nj, i]:
+                continue
+            a, b = np.array([i + 0.5, j + 0.5]), np.array([ni + 0.5, nj + 0.5])
+            length = float(np.hypot(di, dj))
+            n = int(np.ceil(length / step))
+            pts = a + ((np.arange(n) + 0.5) / n)[:, None] * (b - a)
+            cells = np.floor(pts).astype(int)
+            if occ[cells[:, 1], cells[:, 0]].any():
+                continue
+            moves[(j * w + i, nj * w + ni)] = (length, float(field[cells[:, 1], cells[:, 0]].sum() * length / n))
+    return moves
+
+
+def _brute_front(occ: np.ndarray, start: int, goal: int) -> np.ndarray:
+    """The Pareto front of (length, potential) over every simple path from start to goal (a path with a
+    cycle is longer and no cheaper, so it is never on the front)."""
+    moves = _brute_moves(occ, _potential(occ))
+    out: dict[int, list] = {}
+    for (a, b), v in moves.items():
+        out.setdefault(a, []).append((b, v))
+    values = []
+
+    def walk(cell, seen, length, cost):
+        if cell == goal:
+            values.append((length, cost))
+            return
+        for nxt, (dl, dc) in out.get(cell, []):
+            if nxt not in seen:
+                seen.add(nxt)
+                walk(nxt, seen, length + dl, cost + dc)
+                seen.remove(nxt)
+
+    walk(start, {start}, 0.0, 0.0)
+    values = np.array(values)
+    keep = [k for k, v in enumerate(values)
+            if not np.any((values[:, 0] <= v[0] + 1e-9) & (values[:, 1] <= v[1] + 1e-9)
+                          & ((values[:, 0] < v[0] - 1e-9) | (values[:, 1] < v[1] - 1e-9)))]
+    front = np.unique(np.round(values[keep], 6), axis=0)
+    return front[np.argsort(front[:, 0])]
+
+
+SMALL_MAPS = [
+    (["..@.", ".@..", "...."], (0, 0), (3, 2)),
+    (["...", ".@.", "..@", "..."], (0, 0), (2, 3)),
+    (["..@", ".@.", "...", "@.."], (1, 0), (0, 3)),
+    (["....", ".@@.", "...."], (0, 1), (3, 1)),
+]
+
+
+@pytest.mark.parametrize("rows,start,goal", SMALL_MAPS)
+def test_exact_front_equals_brute_force(rows, start, goal):
+    occ = _rows_to_occ(rows)
+    grid = Grid(occ)
+    w = occ.shape[1]
+    expected = _brute_front(occ, start[1] * w + start[0], goal[1] * w + goal[0])
+    lattice = build_lattice(grid, grid.potential)
+    points = (start[0] + 0.5, start[1] + 0.5), (goal[0] + 0.5, goal[1] + 0.5)
+    front = exact_front(grid, lattice, grid.potential, *points)
+    assert front.values.shape == expected.shape
+    np.testing.assert_allclose(front.values, expected, atol=1e-3)
+    # every path it returns is made of allowed moves and has the value it claims
+    moves = _brute_moves(occ, _potential(occ))
+    for path, value in zip(front.paths, front.values):
+        cells = [int(j) * w + int(i) for i, j in np.floor(path)]
+        steps = [moves[a, b] for a, b in zip(cells[:-1], cells[1:])]
+        np.testing.assert_allclose(np.sum(steps, axis=0), value, atol=1e-3)
+    # the reference front of the same task is the same front
+    data = {"map": {"rows": rows}, "task": {"start": list(points[0]), "goal": list(points[1])}}
+    np.testing.assert_allclose(reference_front(scenario_from_dict(data, "t", None)).values, expected, atol=1e-3)
+
+
+def _squeezes(path: np.ndarray, occ: np.ndarray) -> bool:
+    """Whether a diagonal step of the polyline passes through the corner of two opposite obstacle cells."""
+    for a, b in zip(path[:-1], path[1:]):
+        d = np.round(b - a).astype(int)
+        if abs(d[0]) == abs(d[1]) == 1:
+            i, j = np.floor(a).astype(int)
+            if occ[j, i + d[0]] and occ[j + d[1], i]:
+                return True
+    return False
+
+
+def test_no_move_squeezes_through_a_corner_pinch():
+    # Start (1, 2) and goal (2, 1) are one diagonal step apart, through the pinch between the obstacle
+    # cells (2, 2) and (1, 1); the route around them is three diagonal steps (each touching only one
+    # obstacle's corner): 3 sqrt(2).
+    rows = ["..@", ".@.", "..."]
+    occ = _rows_to_occ(rows)
+    grid = Grid(occ)
+    lattice = build_lattice(grid, grid.potential)
+    front = exact_front(grid, lattice, grid.potential, (1.5, 2.5), (2.5, 1.5))
+    assert front.values[0, 0] == pytest.approx(3.0 * np.sqrt(2.0))
+    assert not any(_squeezes(p, occ) for p in front.paths)
+    # and where the pinch is the only way through, there is no lattice path at all
+    grid = Grid(_rows_to_occ([".@", "@."]))
+    lattice = build_lattice(grid, grid.potential)
+    assert len(exact_front(grid, lattice, grid.potential, (0.5, 0.5), (1.5, 1.5)).values) == 0
+
+
+def _turn(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+    """The z component of (b - a) x (c - a): positive for a left turn."""
+    return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+
+def test_supported_front_is_the_lower_convex_hull_of_the_exact_front():
+    rows = ["........", "..@@..@.", ".@....@.", "....@...", ".@@.....", "......@.", "........"]
+    occ = _rows_to_occ(rows)
+    grid = Grid(occ)
+    lattice = build_lattice(grid, grid.potential)
+    ends = (0.5, 0.5), (7.5, 6.5)
+    exact = exact_front(grid, lattice, grid.potential, *ends).values
+    supported = supported_front(grid, lattice, grid.potential, *ends).values
+    # every supported point is an exact front point
+    assert all(np.isclose(exact, v, atol=1e-9).all(axis=1).any() for v in supported)
+    # and every vertex of the exact front's lower convex hull is found (monotone chain over the points)
+    hull: list[np.ndarray] = []
+    for p in exact:
+        while len(hull) >= 2 and _turn(hull[-2], hull[-1], p) <= 1e-12:
+            hull.pop()
+        hull.append(p)
+    assert len(hull) >= 2
+    for v in hull:
+        assert np.isclose(supported, v, atol=1e-9).all(axis=1).any()
