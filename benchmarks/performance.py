@@ -2,7 +2,10 @@
 
 A. `hybridplan pipeline case_e --seed-with rrt --refine --no-report` at the paper's budget (200 x 500)
    against pymoo's NSGA-II on a zero-cost vectorised objective with the same population, generations,
-   number of variables and default operators: the floor. Alternated, medians of --repeats runs.
+   number of variables and default operators: the floor. Alternated, medians of --repeats runs; each
+   stage's share of the pipeline, the lattice stage (its front and fits, part of seeding) among them.
+   Then the used-by command `hybridplan pipeline case_e --seed-with rrt` (no report) as a new process
+   against the floor as a new process: process start, imports and files included.
 B. Batch evaluation of the case_e objectives (potential + crossings + overshoot): paths per second on
    one core, at the search's spacing (0.25) and at the contract's (0.05), and how the cost grows with
    path length, population and map size (16x16 .. the 384x384 ROS map).
@@ -21,6 +24,8 @@ import io
 import json
 import platform
 import pstats
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -66,7 +71,47 @@ def hybrid_pipeline(seed: int) -> tuple[float, dict]:
     with tempfile.TemporaryDirectory() as tmp:
         write_front(front, tmp)
         write_front_png(front, Path(tmp) / "front.png")
-    return time.perf_counter() - t0, front.run["seconds"]
+    lattice = front.run["seeding"]["lattice"]
+    # the lattice stage is part of seeding: the front search and the fits of its members
+    return time.perf_counter() - t0, {**front.run["seconds"],
+                                      "lattice": lattice["seconds_front"] + lattice["seconds_fitting"]}
+
+
+FLOOR_SCRIPT = """
+import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.problem import Problem
+from pymoo.optimize import minimize
+
+class ZeroCost(Problem):
+    def __init__(self):
+        super().__init__(n_var=16, n_obj=2, xl=0.0, xu=1.0)
+
+    def _evaluate(self, x, out, *args, **kwargs):
+        out["F"] = np.column_stack([x[:, 0], 1.0 - x[:, 0]])
+
+minimize(ZeroCost(), NSGA2(pop_size=200), ("n_gen", 500), seed=1, verbose=False)
+"""
+
+
+def process_seconds(command: list[str]) -> float:
+    t0 = time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def used_by_command_vs_floor(repeats: int) -> dict:
+    """`hybridplan pipeline case_e --seed-with rrt --no-report` as a user runs it (a new process: imports,
+    numba's cache, files) against a new process running pymoo's NSGA-II on the zero-cost problem."""
+    floor, pipe = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, "-c", "from hybridplan.cli import main; raise SystemExit(main())", "pipeline",
+                   "case_e", "--seed-with", "rrt", "--no-report", "--quiet", "--out", tmp]
+        process_seconds(command)  # warm the numba cache
+        for _ in range(repeats):
+            floor.append(process_seconds([sys.executable, "-c", FLOOR_SCRIPT]))
+            pipe.append(process_seconds(command))
+    return {"floor_seconds": floor, "pipeline_seconds": pipe, "ratio": float(np.median(pipe) / np.median(floor))}
 
 
 def paths_per_second(model: ObjectiveModel, rep: Representation, genes: np.ndarray, spacing: float,
@@ -112,6 +157,8 @@ def main() -> None:
                                     "ratio": float(np.median(pipe) / np.median(floor)),
                                     "median_share_of_pipeline": shares}
     print(json.dumps(results["pipeline_vs_floor"]), flush=True)
+    results["used_by_command_vs_floor"] = used_by_command_vs_floor(args.repeats)
+    print(json.dumps(results["used_by_command_vs_floor"]), flush=True)
 
     # B: evaluation throughput and scaling.
     from hybridplan.scenario import load_scenario

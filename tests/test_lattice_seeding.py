@@ -51,11 +51,12 @@ def test_every_lattice_seed_is_feasible_and_in_its_plans_class(case):
     assert len(seeds) == lattice["kept"] >= lattice["members_fitted"] // 2
     rep = scen.representation()
     centres = representative_points(scen.grid)
+    classes = {signature(p, centres) for p in plans.polylines}
     for g in seeds:
         path = rep.dense_path(g, 0.01)
         assert independent_crossings(path, scen.grid.occupancy) == 0
         assert path.min() >= 0.0 and path[:, 0].max() <= scen.width and path[:, 1].max() <= scen.height
-        assert signature(path, centres) in plans.signatures
+        assert signature(path, centres) in classes
     assert all(s in ("seed:lattice", "perturbed:lattice", "random") for s in sources)
 
 

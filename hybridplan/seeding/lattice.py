@@ -23,7 +23,6 @@ from scipy import ndimage
 from hybridplan.lattice import build_lattice, exact_front, supported_front
 from hybridplan.metrics import non_dominated, to_minimised
 from hybridplan.scenario import Scenario
-from hybridplan.seeding.homotopy import representative_points, signature
 
 # Past this many labels, BOA* gives way to the supported front (about 100 MB of labels).
 MAX_LABELS = 2_000_000
@@ -35,7 +34,6 @@ class LatticePlans:
 
     values: np.ndarray  # (K, 1 + M) natural objective values
     polylines: tuple[np.ndarray, ...]  # K paths (P, 2) from start to goal
-    signatures: tuple[tuple[int, ...], ...]  # their homotopy classes
     method: str  # "exact" or "supported" (how the front was searched)
     proxy: str  # the per-cell cost it was searched with
     seconds: float
@@ -94,6 +92,4 @@ def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS) -> LatticePl
         paths, values = [paths[k] for k in keep], values[keep]
     else:
         values = np.zeros((0, scenario.objective_model().n_obj))
-    centres = representative_points(grid)
-    signatures = tuple(signature(p, centres) for p in paths)
-    return LatticePlans(values, tuple(paths), signatures, front.method, proxy, time.perf_counter() - started)
+    return LatticePlans(values, tuple(paths), front.method, proxy, time.perf_counter() - started)

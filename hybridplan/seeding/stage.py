@@ -32,7 +32,7 @@ class SeedOptions:
     tries: int = 24  # at most this many plans
     fraction: float = 0.5  # of the population that comes from seeds (fitted seeds + perturbed copies)
     noise: float = 1.0  # cells: standard deviation of the perturbation of copied seeds
-    lattice_members: int = 24  # lattice front members fitted as seeds, spread by length
+    lattice_members: int = 12  # lattice front members fitted as seeds, spread by length
 
 
 @dataclass(frozen=True)
@@ -173,7 +173,7 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int) -> tuple[
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
-    chosen = [ClassPath(plans.signatures[k], plans.polylines[k], float(plans.values[k, 0]))
+    chosen = [ClassPath(signature(plans.polylines[k], centres), plans.polylines[k], float(plans.values[k, 0]))
               for k in plans.spread(members)]
     fits = [fit_seed(rep, model, scenario.grid, c, centres) for c in chosen]
     return chosen, fits
