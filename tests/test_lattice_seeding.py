@@ -126,3 +126,11 @@ def test_pipeline_records_the_lattice_stage_and_the_auto_choice(tmp_path):
                      "--no-report", "--quiet"]) == 0
     data = json.loads((out / "front.json").read_text())
     assert data["run"]["seeding"]["lattice"]["members_fitted"] > 0
+
+
+def test_ablation_arms_take_the_seeding_names():
+    from hybridplan.ablation import parse_arms
+
+    arms = parse_arms("random,rrt-only,lattice,rrt,rrt-only+refine")
+    assert [(a.seed_with, a.refine) for a in arms] == [("random", False), ("rrt-only", False), ("lattice", False),
+                                                        ("rrt", False), ("rrt-only", True)]
