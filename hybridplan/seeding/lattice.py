@@ -39,15 +39,20 @@ class LatticePlans:
     seconds: float
 
     def spread(self, count: int) -> list[int]:
-        """Indices of up to `count` members spread evenly by length (the shortest and the longest
-        included): for each of `count` evenly spaced target lengths, the nearest member not yet chosen."""
+        """Indices of up to `count` members spread evenly along the front in objective space (the
+        shortest and the safest included): by arc length along the front drawn in the first two
+        objectives, each scaled to [0, 1], so that a steep stretch, where the safety changes fast for
+        little length, gets its share. For each of `count` evenly spaced targets, the nearest member
+        not yet chosen."""
         n = len(self.polylines)
         if n <= count:
             return list(range(n))
-        lengths = self.values[:, 0]
+        span = np.ptp(self.values[:, :2], axis=0)
+        scaled = (self.values[:, :2] - self.values[:, :2].min(axis=0)) / np.where(span > 0, span, 1.0)
+        along = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(scaled, axis=0) ** 2).sum(axis=1)))])
         chosen: list[int] = []
-        for target in np.linspace(lengths[0], lengths[-1], count):
-            for k in np.argsort(np.abs(lengths - target), kind="stable"):
+        for target in np.linspace(0.0, along[-1], count):
+            for k in np.argsort(np.abs(along - target), kind="stable"):
                 if int(k) not in chosen:
                     chosen.append(int(k))
                     break
