@@ -231,8 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seeding stops after K distinct homotopy classes (default 8)")
     p.add_argument("--seed-time", type=_positive_float, default=20.0, metavar="S",
                    help="or after S seconds of planning (default 20)")
-    p.add_argument("--lattice-members", type=_positive_int, default=12, metavar="K",
-                   help="lattice front members fitted as seeds, spread by length (default 12)")
+    p.add_argument("--lattice-members", type=_positive_int, default=None, metavar="K",
+                   help="lattice front members fitted as seeds, spread along the front (default: as many as "
+                        "the free control points, 12 to 24)")
     p.add_argument("--seed-fraction", type=_fraction, default=0.5, metavar="F",
                    help="share of the initial population made from seeds and their perturbed copies (default 0.5)")
     p.add_argument("--pop-size", type=_pop_size)

@@ -32,7 +32,7 @@ class SeedOptions:
     tries: int = 24  # at most this many plans
     fraction: float = 0.5  # of the population that comes from seeds (fitted seeds + perturbed copies)
     noise: float = 1.0  # cells: standard deviation of the perturbation of copied seeds
-    lattice_members: int = 12  # lattice front members fitted as seeds, spread by length
+    lattice_members: int | None = None  # lattice front members fitted as seeds; None: lattice_members()
 
 
 @dataclass(frozen=True)
@@ -168,6 +168,16 @@ def is_x_monotone(polyline: np.ndarray) -> bool:
     return bool(np.all(np.diff(polyline[:, 0]) >= -1e-9))
 
 
+def lattice_members(n_free: int) -> int:
+    """How many lattice front members to fit for `n_free` free control points: as many as the free points,
+    between 12 and 24. A curve of few control points follows neighbouring members with nearly the same
+    curve, so more add little, and there each fit costs most (several obstacle-aware refits); with
+    many, more members reach more of the front (on a 64 x 64 map 22% blocked, 64 free points: the
+    front at 1.001 of the lattice front's hypervolume from 12 members, 1.005 from 24, 1.005 from 40;
+    benchmarks/README.md, lattice seeding)."""
+    return max(12, min(24, n_free))
+
+
 def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int) -> tuple[list[ClassPath], list[Seed]]:
     """Fit up to `members` lattice plans spread along the front: (the plans, their fits)."""
     rep = scenario.representation()
@@ -200,10 +210,11 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
     lattice_report = None
     plans_fitted: list[ClassPath] = []
     if lattice is not None:
+        members = options.lattice_members or lattice_members(rep.n_free)
         Progress("seeding (lattice)", 1, quiet=quiet).message(
             f"seeding (lattice): {len(lattice.polylines)} paths on the {lattice.method} lattice front; fitting "
-            f"{min(options.lattice_members, len(lattice.polylines))} of them")
-        plans_fitted, fits = fit_lattice(scenario, lattice, options.lattice_members)
+            f"{min(members, len(lattice.polylines))} of them")
+        plans_fitted, fits = fit_lattice(scenario, lattice, members)
         kept = [s for s in fits if s.feasible and s.same_class]  # every lattice seed: feasible, in its class
         seeds += [(s, "lattice") for s in kept]
         lattice_report = {
