@@ -92,11 +92,12 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
     return sorted(best.values(), key=lambda c: c.length), tries
 
 
-def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray
-             ) -> Seed:
+def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
+             first_retry: int = 1) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
     obstacle or changes class, fit again with obstacles in the objective: deviation from the plan plus
-    a hinge on the curve's clearance (signed distance) below a margin, growing the margin each retry."""
+    a hinge on the curve's clearance (signed distance) below a margin, growing the margin each retry.
+    `first_retry` > 1 starts the retries at that margin of FIT_MARGINS."""
     genes = rep.fit(cls.polyline)
     seed = _judge(rep, model, genes, cls, centres, 0)
     if seed.feasible and seed.same_class:
@@ -106,7 +107,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     u = np.linspace(0.0, 1.0, len(pts))
     a_fit = rep.basis_at(u)
     a_check = rep.basis_at(np.linspace(0.0, 1.0, 250))
-    for retry, margin in enumerate(FIT_MARGINS, start=1):
+    for retry, margin in list(enumerate(FIT_MARGINS, start=1))[first_retry - 1:]:
         def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
             deviation = (a_fit @ ctrl - pts).ravel()
@@ -185,7 +186,13 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int) -> tuple[
     centres = representative_points(scenario.grid)
     chosen = [ClassPath(signature(plans.polylines[k], centres), plans.polylines[k], float(plans.values[k, 0]))
               for k in plans.spread(members)]
-    fits = [fit_seed(rep, model, scenario.grid, c, centres) for c in chosen]
+    fits: list[Seed] = []
+    first_retry = 1
+    for plan in chosen:
+        fits.append(fit_seed(rep, model, scenario.grid, plan, centres, first_retry))
+        if fits[-1].feasible and fits[-1].same_class:
+            # Neighbours along the front are alike: the next starts at the margin this one needed.
+            first_retry = max(1, fits[-1].retries)
     return chosen, fits
 
 
