@@ -1,15 +1,17 @@
 """Lattice seeding: the final front's hypervolume as a fraction of the lattice front's, per seeding arm
 (random, OMPL only, lattice only, both) and per representation (the scenario's fixed count, "auto").
 
-    python benchmarks/lattice.py [--seeds 1 2 3 4 5] [--jobs 2] [--maps cases movingai cluttered]
+    python benchmarks/lattice.py [--seeds 1 2 3 4 5] [--jobs 2] [--maps cases movingai cluttered heldout]
                                  [--arms random rrt-only lattice rrt] [--reps fixed auto]
 
 Scenarios:
 - cases: the paper's case_a ... case_e at their own budgets and counts ("fixed" is the paper's count);
 - movingai: the shared Moving AI maps (potential, B-spline, non-monotone, 100 x 500, fixed = 8 free
   points), each on the longest connected query among the first ten lines of its .scen file;
-- cluttered: four maps this project never tuned on, made here from fixed seeds: single cells or 2 x 2
-  blobs, 10-22% of cells blocked, 48 x 48 and 64 x 64, start and goal in opposite corners.
+- cluttered: four maps made here from fixed seeds: single cells or 2 x 2 blobs, 12-22% of cells
+  blocked, 48 x 48 and 64 x 64, start and goal in opposite corners;
+- heldout: four more made the same way (single cells, 2 x 2 and 3 x 3 blobs, 10-18%, 40 to 64 a side)
+  after every choice was settled, to check them on maps nothing was tuned on.
 
 The denominator is the hypervolume of the exact lattice front (BOA*, `hybridplan/reference.py`) for
 potential scenarios; for hindrance and visibility (case_c, case_d) it is the lattice's supported front
@@ -40,6 +42,9 @@ MOVINGAI = ("random-32-32-20", "random-64-64-20", "room-32-32-4", "room-64-64-8"
 # (name, side, blocked fraction, blob size, seed)
 CLUTTERED = (("clutter-48-s12", 48, 0.12, 1, 11), ("clutter-48-b18", 48, 0.18, 2, 12),
              ("clutter-64-s20", 64, 0.20, 1, 13), ("clutter-64-b22", 64, 0.22, 2, 14))
+# Made after every choice above was settled and run once, to check it on maps nothing was tuned on.
+HELDOUT = (("heldout-40-s15", 40, 0.15, 1, 21), ("heldout-56-b16", 56, 0.16, 2, 22),
+           ("heldout-64-s10", 64, 0.10, 1, 23), ("heldout-64-c18", 64, 0.18, 3, 24))
 
 
 def _base(name: str, rows: list[str], start, goal, control_points) -> dict:
@@ -83,7 +88,7 @@ def scenario(name: str, rep: str):
     elif name in MOVINGAI:
         scen = movingai(name, 8)
     else:
-        scen = cluttered(*next(c for c in CLUTTERED if c[0] == name), control_points=8)
+        scen = cluttered(*next(c for c in CLUTTERED + HELDOUT if c[0] == name), control_points=8)
     if name not in CASES:
         scen = replace(scen, reference_point=tuple(1.1 * lattice_front(scen)[0].max(axis=0)))
     return replace(scen, control_points="auto") if rep == "auto" else scen
@@ -125,13 +130,14 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--maps", nargs="+", default=["cases", "movingai", "cluttered"])
+    ap.add_argument("--maps", nargs="+", default=["cases", "movingai", "cluttered", "heldout"])
     ap.add_argument("--only", nargs="+", default=None, help="scenario names instead of --maps")
     ap.add_argument("--arms", nargs="+", default=["random", "rrt-only", "lattice", "rrt"])
     ap.add_argument("--reps", nargs="+", default=["fixed", "auto"])
     ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "lattice.json"))
     args = ap.parse_args()
-    groups = {"cases": CASES, "movingai": MOVINGAI, "cluttered": tuple(c[0] for c in CLUTTERED)}
+    groups = {"cases": CASES, "movingai": MOVINGAI, "cluttered": tuple(c[0] for c in CLUTTERED),
+              "heldout": tuple(c[0] for c in HELDOUT)}
     names = args.only or [n for g in args.maps for n in groups[g]]
     references = {}
     for name in names:

@@ -233,7 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="or after S seconds of planning (default 20)")
     p.add_argument("--lattice-members", type=_positive_int, default=None, metavar="K",
                    help="lattice front members fitted as seeds, spread along the front (default: as many as "
-                        "the free control points, 12 to 24)")
+                        "the free control points, 8 to 24)")
     p.add_argument("--seed-fraction", type=_fraction, default=0.5, metavar="F",
                    help="share of the initial population made from seeds and their perturbed copies (default 0.5)")
     p.add_argument("--pop-size", type=_pop_size)

@@ -171,12 +171,12 @@ def is_x_monotone(polyline: np.ndarray) -> bool:
 
 def lattice_members(n_free: int) -> int:
     """How many lattice front members to fit for `n_free` free control points: as many as the free points,
-    between 12 and 24. A curve of few control points follows neighbouring members with nearly the same
-    curve, so more add little, and there each fit costs most (several obstacle-aware refits); with
-    many, more members reach more of the front (on a 64 x 64 map 22% blocked, 64 free points: the
-    front at 1.001 of the lattice front's hypervolume from 12 members, 1.005 from 24, 1.005 from 40;
-    benchmarks/README.md, lattice seeding)."""
-    return max(12, min(24, n_free))
+    between 8 and 24. A curve of few control points follows neighbouring members with nearly the same
+    curve, so more add little (8, 12 and 24 members gave the same fronts on case_b and case_e at 8 free
+    points), and there each fit costs most (several obstacle-aware refits); with many, more members reach
+    more of the front (on a 64 x 64 map 22% blocked, 64 free points: 1.001 of the lattice front's
+    hypervolume from 12 members, 1.005 from 24, 1.005 from 40; benchmarks/README.md, lattice seeding)."""
+    return max(8, min(24, n_free))
 
 
 def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int) -> tuple[list[ClassPath], list[Seed]]:
