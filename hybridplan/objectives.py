@@ -389,6 +389,20 @@ class ObjectiveModel:
         return f
 
 
+def integrate_field(occupancy: np.ndarray, field: np.ndarray, paths: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact (length, line integral of the cell-constant `field (H, W)`, feasible) of the polylines
+    `paths (B, M, 2)`, each (B,): the potential's walk with any field (the lattice's move costs)."""
+    paths = np.ascontiguousarray(paths, dtype=np.float64)
+    b = len(paths)
+    length, integral = np.empty(b), np.empty((b, 1))
+    crossings, overshoot = np.empty(b, dtype=np.int64), np.empty(b)
+    _score_paths(paths, np.ascontiguousarray(occupancy, dtype=np.bool_),
+                 np.ascontiguousarray(field, dtype=np.float64), np.zeros((1, 1)),
+                 np.array([_POTENTIAL_BIT], dtype=np.int64), 0, length, integral, crossings, overshoot)
+    return length, integral[:, 0], (crossings == 0) & (overshoot <= 0.0)
+
+
 # --- Smooth surrogates for gradient-based refinement -------------------------------------------------
 # Built from the same grid fields as the exact objectives, smoothed so that a gradient exists. A
 # surrogate only guides a refinement step; every refined path is re-scored exactly above.
@@ -457,16 +471,3 @@ def casadi_length(points):
     d = points[1:, :] - points[:-1, :]
     return casadi.sum1(casadi.sqrt(casadi.sum2(d * d) + 1e-9))
 
-
-def integrate_field(occupancy: np.ndarray, field: np.ndarray, paths: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Exact (length, line integral of the cell-constant `field (H, W)`, feasible) of the polylines
-    `paths (B, M, 2)`, each (B,): the potential's walk with any field (the lattice's move costs)."""
-    paths = np.ascontiguousarray(paths, dtype=np.float64)
-    b = len(paths)
-    length, integral = np.empty(b), np.empty((b, 1))
-    crossings, overshoot = np.empty(b, dtype=np.int64), np.empty(b)
-    _score_paths(paths, np.ascontiguousarray(occupancy, dtype=np.bool_),
-                 np.ascontiguousarray(field, dtype=np.float64), np.zeros((1, 1)),
-                 np.array([_POTENTIAL_BIT], dtype=np.int64), 0, length, integral, crossings, overshoot)
-    return length, integral[:, 0], (crossings == 0) & (overshoot <= 0.0)

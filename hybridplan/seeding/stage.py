@@ -204,7 +204,7 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
-    classes, seeds, tries = [], [], 0
+    classes, tries = [], 0
     t0 = time.perf_counter()
     if planner is not None:
         progress = Progress(f"seeding ({planner})", options.tries, quiet=quiet)
