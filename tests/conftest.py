@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -13,8 +14,13 @@ SHARED = ROOT.parent / "shared" / "benchmarks"
 
 @pytest.fixture(scope="session")
 def shared_benchmarks() -> Path:
+    """The shared benchmark maps. Missing maps fail the tests under CI (CI=true), where they must be
+    there, and skip them elsewhere, with the reason either way."""
     if not SHARED.exists():
-        pytest.skip(f"shared benchmark maps not found at {SHARED}")
+        message = f"shared benchmark maps not found at {SHARED}"
+        if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+            pytest.fail(message + " (CI=true: the map tests must run here)")
+        pytest.skip(message)
     return SHARED
 
 

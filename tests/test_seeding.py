@@ -90,8 +90,12 @@ def test_seeded_case_e_population_is_more_feasible_than_random():
     assert report.classes_found >= 2 and report.seeds_feasible >= 1
     assert sources.count("seed:rrt") == report.seeds
     assert len(genes) == 200 and sources.count("random") == 100
-    # Classes are named by the length of their plans: H1 is the shortest.
-    assert list(classes.labels.values())[:2] == ["H1", "H2"]
+    # Classes are named by the length of their plans: H1 is the class of the shortest plan. The plans are
+    # made again (the same derived seeds) and measured here by hand.
+    plans = [plan_once(s.grid, s.start, s.goal, "rrt", 2 * 1009 + k) for k in range(report.tries)]
+    plans = [p for p in plans if p is not None]
+    shortest = min(plans, key=lambda p: np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+    assert classes.labels[signature(shortest, representative_points(s.grid))] == "H1"
 
 
 def test_seeded_pipeline_reports_classes_and_sources_and_repeats():
