@@ -16,6 +16,7 @@ from pypdf import PdfReader
 from hybridplan.cli import main
 from hybridplan.errors import InputError
 from hybridplan.front import read_front
+from hybridplan.metrics import natural_hypervolume
 from hybridplan.objectives import ObjectiveModel
 from hybridplan.optimize import reference_directions
 from hybridplan.report.pipeline_report import ROWS_PER_TABLE_PAGE
@@ -144,5 +145,14 @@ def test_an_ablation_in_three_objectives(tmp_path):
                  "--generations", "5", "--jobs", "1", "--out", str(out), "--quiet"]) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert len(summary["reference_point"]) == 3 and "exact_reference" not in summary
-    assert all(hv >= 0 for arm in summary["arms"].values() for hv in arm["final_hypervolumes"])
-    assert (out / "report.pdf").stat().st_size > 0
+    # Each arm's final hypervolumes, recomputed from the fronts the runs stored, in all three objectives.
+    for arm, data in summary["arms"].items():
+        stored = []
+        for k in range(2):
+            front = json.loads((out / "runs" / arm / str(k) / "front.json").read_text())
+            values = [[s["objectives"][n] for n in front["objectives"]] for s in front["solutions"] if s["feasible"]]
+            stored.append(natural_hypervolume(values, list(front["objectives"].values()), summary["reference_point"]))
+        assert sorted(stored) == pytest.approx(sorted(data["final_hypervolumes"]))
+    assert max(summary["arms"]["rrt"]["final_hypervolumes"]) > 0  # seeded runs find feasible fronts
+    text = " ".join(page.extract_text() for page in PdfReader(out / "report.pdf").pages)
+    assert "random" in text and "rrt" in text
