@@ -32,21 +32,31 @@ def test_random_bytes_to_every_loader_give_only_input_errors(tmp_path, data, suf
     path = tmp_path / f"fuzz{suffix}"
     path.write_bytes(data)
     try:
-        load_scen(path) if suffix == ".scen" else load_map(path)
+        loaded = load_scen(path) if suffix == ".scen" else load_map(path)
     except InputError as e:
         assert str(path) in str(e) or "fuzz" in str(e)
+        return
+    # what loads is well formed: a non-empty boolean grid, or queries of whole cells and finite lengths
+    if suffix == ".scen":
+        for q in loaded:
+            assert all(isinstance(c, int) for c in (*q.start_cell, *q.goal_cell)) and np.isfinite(q.optimal_length)
+    else:
+        assert loaded.occupancy.dtype == bool and loaded.occupancy.ndim == 2 and min(loaded.occupancy.shape) >= 1
 
 
 @FUZZ
 @given(data=st.binary(max_size=200))
 def test_random_bytes_behind_a_pgm_header(tmp_path, data):
+    # A 4 x 4 8-bit PGM needs 16 pixel bytes: fewer is a truncated file; with 16 or more, the first 16 are
+    # the pixels, top row first, and a dark one (below 128) is an obstacle.
     path = tmp_path / "m.pgm"
     path.write_bytes(b"P5\n4 4\n255\n" + data)
-    try:
-        occ = load_map(path).occupancy
-        assert occ.shape == (4, 4)
-    except InputError:
-        pass
+    if len(data) < 16:
+        with pytest.raises(InputError, match="m.pgm"):
+            load_map(path)
+        return
+    pixels = np.frombuffer(data[:16], dtype=np.uint8).reshape(4, 4)
+    np.testing.assert_array_equal(load_map(path).occupancy, np.flipud(pixels < 128))
 
 
 toml_values = st.recursive(
@@ -64,6 +74,42 @@ def test_random_scenario_structures_give_only_input_errors(tmp_path, data):
         scenario_from_dict(data, "fuzz.toml", tmp_path)
     except InputError as e:
         assert "fuzz.toml" in str(e) or str(tmp_path) in str(e)
+
+
+VALID = {"map": {"rows": ["....", ".@..", "...."]}, "task": {"start": [0.5, 0.5], "goal": [3.5, 2.5]}}
+FIELDS = st.sampled_from([
+    ("map", "rows"), ("map", "unknown"), ("task", "start"), ("task", "goal"), ("objectives", "safety"),
+    ("objectives", "penalty_mode"), ("objectives", "reference_point"), ("representation", "kind"),
+    ("representation", "control_points"), ("representation", "monotone"), ("nsga2", "pop_size"),
+    ("nsga2", "generations"), ("nsga2", "crossover"), ("nsga2", "mutation_rate"), ("vehicle", "max_curvature"),
+])
+TAKEN_AS_GIVEN = {("representation", "kind"): "kind", ("representation", "control_points"): "control_points",
+                  ("representation", "monotone"): "monotone", ("nsga2", "pop_size"): "pop_size",
+                  ("nsga2", "generations"): "generations", ("objectives", "penalty_mode"): "penalty_mode"}
+
+
+@FUZZ
+@given(changes=st.lists(st.tuples(FIELDS, toml_values | st.sampled_from(["auto", "bspline", "sbx", "penalty"])),
+                        min_size=1, max_size=3, unique_by=lambda c: c[0]))
+def test_a_valid_scenario_with_random_values_loads_as_given_or_names_a_key(tmp_path, changes):
+    # Past the [map] check: a valid scenario with up to three values replaced by random ones.
+    data = {table: dict(values) for table, values in VALID.items()}
+    for (table, key), value in changes:
+        data.setdefault(table, {})[key] = value
+    try:
+        s = scenario_from_dict(data, "fuzz.toml", tmp_path)
+    except InputError as e:
+        message = str(e)
+        assert "fuzz.toml" in message
+        # it names a key that was changed ('map.rows', or 'rows' in [map]), or the task that a changed map
+        # or value made impossible
+        assert any(f"'{table}.{key}'" in message or (f"[{table}]" in message and f"'{key}'" in message)
+                   for (table, key), _ in changes) or "task." in message
+        return
+    for field, value in changes:
+        if field in TAKEN_AS_GIVEN:
+            assert getattr(s, TAKEN_AS_GIVEN[field]) == value
+    assert s.grid.is_free_point(s.start) and s.grid.is_free_point(s.goal) and s.grid.connected(s.start, s.goal)
 
 
 @FUZZ
