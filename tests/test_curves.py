@@ -66,3 +66,24 @@ def test_fit_recovers_a_curve_of_the_same_representation(seed, kind):
 def test_resample_polyline_is_even_in_arc_length():
     pts = resample_polyline(np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]]), 5)
     assert np.allclose(pts, [[0, 0], [1, 0], [2, 0], [3, 0], [3, 1]])
+
+
+@pytest.mark.parametrize("kind", ["bspline", "ppspline"])
+@pytest.mark.parametrize("order", [1, 2])
+def test_derivative_basis_matches_central_differences(kind, order):
+    rep = Representation(kind, 5, (0.5, 0.5), (9.5, 3.5), 10.0, 8.0, monotone=False)
+    ctrl = rep.control_points(np.random.default_rng(4).uniform(0.0, 8.0, rep.n_var))[0]
+    # 50 even parameters: none within 0.005 of a span's break (multiples of 1/4 and 1/6 here), so no
+    # difference straddles the jump of a higher derivative
+    m, h = 50, 1e-4
+    u = np.linspace(0.0, 1.0, m)[1:-1]
+    analytic = (rep.derivative_basis(m, order) @ ctrl)[1:-1]
+
+    def at(v):
+        return rep.basis_at(v) @ ctrl
+
+    if order == 1:
+        numeric = (at(u + h) - at(u - h)) / (2.0 * h)
+    else:
+        numeric = (at(u + h) - 2.0 * at(u) + at(u - h)) / (h * h)
+    np.testing.assert_allclose(analytic, numeric, rtol=1e-4, atol=1e-3 * order)

@@ -161,3 +161,17 @@ def test_penalty_and_constraint_modes():
     vis = ObjectiveModel(TINY, "visibility")
     mv = vis.measure_genes(rep, genes)
     assert np.allclose(vis.minimised(mv)[:, 1], -mv.safety)
+
+
+def test_hindrance_with_a_two_cell_neighbourhood_by_hand():
+    # Obstacles at (1, 1) and (4, 1). A straight path along row 3 (y = 3.5) from x = 0.5 to 2.5 visits
+    # cells (0, 3), (1, 3), (2, 3). With neighbourhood 2 (5 x 5 boxes), (1, 1) is within 2 of all three,
+    # (4, 1) of (2, 3) alone: 2 distinct obstacles. With neighbourhood 1 none is near: 0.
+    from hybridplan.grid import FieldConstants
+
+    occ = rows_to_occupancy(["......", "......", "......", ".@..@.", "......"], "h2")
+    assert occ[1, 1] and occ[1, 4] and occ.sum() == 2
+    path = line((0.5, 3.5), (2.5, 3.5))
+    wide = Grid(occ, FieldConstants(neighbourhood=2))
+    assert measure(path, "hindrance", wide).safety[0] == 2
+    assert measure(path, "hindrance", Grid(occ)).safety[0] == 0

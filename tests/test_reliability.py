@@ -229,3 +229,25 @@ def test_ctrl_c_stops_an_ablation_cleanly_and_it_resumes(tmp_path):
     assert 1 <= done_before < 8
     assert subprocess.run(command, cwd=tmp_path, capture_output=True, timeout=600).returncode == 0
     assert _count_done(out / "runs.sqlite") == 8
+
+
+@pytest.mark.parametrize("flag,value,named", [
+    ("--pipeline", "fancy", "fancy"), ("--refine-select", "some", "some"), ("--refine-select", "0", "'0'"),
+    ("--seed-fraction", "1.5", "1.5"), ("--seed-fraction", "0", "'0'"), ("--seed-time", "-1", "-1"),
+    ("--refine-time", "soon", "soon"), ("--lattice-members", "0", "'0'"), ("--seed-with", "rrt-onl", "rrt-onl"),
+])
+def test_each_pipeline_flag_refuses_a_bad_value_in_one_line(capsys, flag, value, named):
+    assert main(["pipeline", "case_a", flag, value, "--quiet", "--no-report"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and named in err[0] and (flag in err[0] or "pipeline" in err[0])
+
+
+def test_report_on_a_corrupt_front_json_and_an_arm_named_twice(tmp_path, capsys):
+    (tmp_path / "front.json").write_text('{"objectives": {"length": "min"}, "solutions": [{"feasible": 1}]}')
+    assert main(["report", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "front.json" in err[0]
+    assert main(["ablation", "case_a", "--arms", "random,rrt,random", "--runs", "1", "--out",
+                 str(tmp_path / "abl")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "twice" in err[0] and not (tmp_path / "abl").exists()
