@@ -123,3 +123,22 @@ def test_constraint_mode_finds_a_feasible_front(tmp_path):
     front = run_pipeline(scen, PipelineOptions(seed=2))
     assert front.solutions and all(s.feasible for s in front.solutions)
     assert front.run["penalty_mode"] == "constraint"
+
+
+def test_with_nothing_feasible_the_front_holds_the_least_infeasible():
+    # case_e from a random start at a tiny budget finds no feasible path: the front is then the
+    # non-dominated set of the penalised objectives (each plus 100 x violation), all of it infeasible.
+    scen = load_scenario("case_e")
+    front = run_pipeline(scen, PipelineOptions(seed_with="random", pop_size=20, generations=3))
+    assert front.solutions and not any(s.feasible for s in front.solutions)
+    model = scen.objective_model()
+    penalised = []
+    for s in front.solutions:
+        m = model.measure_paths(s.path[None])  # rescored from the written path
+        assert m.crossings[0] == s.crossings and (m.crossings[0] > 0 or m.overshoot[0] > 0)
+        violation = s.crossings + s.overshoot
+        penalised.append([s.objectives[0] + 100.0 * violation, s.objectives[1] + 100.0 * violation])
+    penalised = np.array(penalised)
+    for k, p in enumerate(penalised):
+        others = np.delete(penalised, k, axis=0)
+        assert not np.any(np.all(others <= p, axis=1) & np.any(others < p, axis=1))
