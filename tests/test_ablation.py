@@ -15,7 +15,9 @@ from hybridplan.ablation import AblationOptions, parse_arms, run_ablation
 from hybridplan.cli import main
 from hybridplan.errors import InputError
 from hybridplan.metrics import hypervolume_2d
+from hybridplan.reference import reference_front
 from hybridplan.report.ablation_report import median_attainment
+from hybridplan.scenario import load_scenario
 from hybridplan.stats import vargha_delaney_a12
 
 ARGS = ["ablation", "case_a", "--arms", "random,rrt", "--runs", "3", "--pop-size", "20", "--generations", "6",
@@ -64,8 +66,39 @@ def test_summary_is_recomputed_from_the_stored_fronts(small):
     assert vs["a12"] == pytest.approx(wins)
     best = max(np.median(finals["random"]), np.median(finals["rrt"]))
     assert summary["target_hypervolume"] == pytest.approx(0.95 * best)
-    assert 0 < summary["arms"]["rrt"]["fraction_of_reference"]["median"] < 1.2
-    assert summary["exact_reference"]["hypervolume"] > 0
+    exact = hypervolume_2d(reference_front(load_scenario("case_a")).values, ref)
+    assert summary["exact_reference"]["hypervolume"] == pytest.approx(exact)
+    for arm in ("random", "rrt"):
+        assert summary["arms"][arm]["fraction_of_reference"]["median"] == pytest.approx(np.median(finals[arm]) / exact)
+
+
+def test_progress_statistics_are_recomputed_from_the_store(small):
+    # success rate from the stored fronts; evaluations to the target and hypervolume against evaluations
+    # from the progress table, read with plain SQL
+    summary = json.loads((small / "summary.json").read_text())
+    db = sqlite3.connect(small / "runs.sqlite")
+    target = summary["target_hypervolume"]
+    medians = {}
+    for arm in ("random", "rrt"):
+        entry = summary["arms"][arm]
+        feasible = [any(s["feasible"] for s in json.loads((small / "runs" / arm / str(k) / "front.json")
+                                                          .read_text())["solutions"]) for k in range(3)]
+        assert entry["success_rate"] == pytest.approx(np.mean(feasible))
+        curves = [db.execute("SELECT evaluations, hypervolume FROM progress WHERE arm = ? AND k = ? "
+                             "ORDER BY generation", (arm, k)).fetchall() for k in range(3)]
+        reach = [next((float(e) for e, h in c if h >= target), None) for c in curves]
+        assert entry["evaluations_to_target"] == reach
+        finite = [r if r is not None else np.inf for r in reach]
+        medians[arm] = float(np.median(finite)) if np.isfinite(np.median(finite)) else None
+        assert entry["median_evaluations_to_target"] == medians[arm]
+        by_evals = entry["hypervolume_by_evaluations"]
+        assert by_evals["evaluations"] == [e for e, _ in curves[0]]
+        np.testing.assert_allclose(by_evals["median"], np.median([[h for _, h in c] for c in curves], axis=0))
+    ratio = summary["arms"]["rrt"]["evaluations_to_target_ratio_vs_first"]
+    if medians["random"] and medians["rrt"]:
+        assert ratio == pytest.approx(medians["rrt"] / medians["random"])
+    else:
+        assert ratio is None
 
 
 def test_ablation_report_pages(small):
