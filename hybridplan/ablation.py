@@ -7,6 +7,7 @@ the order: front file (temporary name, then rename), then the store's `done` tra
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -117,33 +118,51 @@ def run_ablation(scenario: str, folder: str | Path, options: AblationOptions,
         if on_run_done is not None:
             on_run_done(spec)
 
+    def fail(spec: RunSpec, error: Exception) -> None:
+        """A run that raised is stored as failed (a rerun computes it again); the others go on."""
+        store.mark_failed(spec.arm.name, spec.k)
+        # said even with --quiet: a failure is not progress
+        print(f"hybridplan ablation: run {spec.arm.name} #{spec.k} failed ({type(error).__name__}: {error})",
+              file=sys.stderr, flush=True)
+
     if options.executor == "dask":
-        _run_dask(todo, options, record)
+        _run_dask(todo, options, record, fail)
     else:
-        _run_local(todo, options, record)
+        _run_local(todo, options, record, fail)
     return store
 
 
-def _run_local(todo: list[RunSpec], options: AblationOptions, record) -> None:
+def _run_local(todo: list[RunSpec], options: AblationOptions, record, fail) -> None:
     if options.jobs <= 1:
         for spec in todo:
-            record(*execute_run(spec))
+            try:
+                outcome = execute_run(spec)
+            except Exception as error:  # one run's failure is recorded; Ctrl-C and exits still stop all
+                fail(spec, error)
+            else:
+                record(*outcome)
         return
     # spawn: workers start clean (no forked OMPL, numba or BLAS state).
     with ProcessPoolExecutor(max_workers=options.jobs, mp_context=get_context("spawn")) as pool:
-        pending = {pool.submit(execute_run, spec) for spec in todo}
+        pending = {pool.submit(execute_run, spec): spec for spec in todo}
         try:
             while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for future in finished:
-                    record(*future.result())
+                    spec = pending.pop(future)
+                    try:
+                        outcome = future.result()
+                    except Exception as error:
+                        fail(spec, error)
+                    else:
+                        record(*outcome)
         except BaseException:
             for future in pending:
                 future.cancel()
             raise
 
 
-def _run_dask(todo: list[RunSpec], options: AblationOptions, record) -> None:
+def _run_dask(todo: list[RunSpec], options: AblationOptions, record, fail) -> None:
     try:
         from dask.distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -161,9 +180,14 @@ def _run_dask(todo: list[RunSpec], options: AblationOptions, record) -> None:
                                dashboard_address=None)
         client = Client(cluster)
     try:
-        futures = [client.submit(execute_run, spec, pure=False) for spec in todo]
-        for future in as_completed(futures):
-            record(*future.result())
+        futures = {client.submit(execute_run, spec, pure=False): spec for spec in todo}
+        for future in as_completed(list(futures)):
+            try:
+                outcome = future.result()
+            except Exception as error:
+                fail(futures[future], error)
+            else:
+                record(*outcome)
     finally:
         client.close()
         if cluster is not None:

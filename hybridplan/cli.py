@@ -184,7 +184,9 @@ def cmd_ablation(args: argparse.Namespace) -> int:
     options = AblationOptions(arms=tuple(arms), runs=args.runs, seed=args.seed, pop_size=args.pop_size,
                               generations=args.generations, jobs=args.jobs or os.cpu_count() or 1,
                               executor=args.executor, scheduler=args.scheduler, force=args.force, quiet=args.quiet)
-    run_ablation(args.scenario, out, options).close()
+    store = run_ablation(args.scenario, out, options)
+    failed = [f"{r['arm']} #{r['k']}" for r in store.runs() if r["status"] == "failed"]
+    store.close()
     summary = summarise(out, [a.name for a in arms], scenario)
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1) + "\n")
     written = ["runs.sqlite", "runs/", "summary.json"]
@@ -202,6 +204,10 @@ def cmd_ablation(args: argparse.Namespace) -> int:
                   + (f", p = {entry['vs_first']['mann_whitney_p']:.3g}, A12 = {entry['vs_first']['a12']:.2f} "
                      f"vs {arms[0].name}" if "vs_first" in entry else ""))
         print("wrote " + ", ".join(str(out / name) for name in written))
+    if failed:
+        print(f"hybridplan ablation: {len(failed)} run(s) failed ({', '.join(failed)}) and are stored as failed; "
+              "the summary holds the rest, and the same command computes the failed ones again", file=sys.stderr)
+        return 1
     return 0
 
 

@@ -17,7 +17,7 @@ from hybridplan.errors import InputError
 from hybridplan.metrics import hypervolume_2d
 from hybridplan.reference import reference_front
 from hybridplan.report.ablation_report import median_attainment
-from hybridplan.scenario import load_scenario
+from hybridplan.scenario import builtin_folder, load_scenario
 from hybridplan.stats import vargha_delaney_a12
 
 ARGS = ["ablation", "case_a", "--arms", "random,rrt", "--runs", "3", "--pop-size", "20", "--generations", "6",
@@ -191,3 +191,56 @@ def test_unreachable_scheduler_and_corrupt_summary_are_input_errors(tmp_path, ca
     assert main(["report", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip()
     assert "summary.json" in err and len(err.splitlines()) == 1
+
+
+def test_a_run_that_fails_is_stored_as_failed_the_rest_kept_and_a_rerun_completes_it(tmp_path, capsys):
+    # The workers load the scenario file themselves: break it after the first run, and the runs after it
+    # fail in earnest; restore it, and the same command computes only those.
+    good = (builtin_folder("scenarios") / "case_a.toml").read_text().replace(
+        'file = "case_a.map"', f'file = "{builtin_folder("scenarios") / "case_a.map"}"')
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(good)
+    out = tmp_path / "abl"
+    opts = AblationOptions(arms=tuple(parse_arms("random")), runs=3, pop_size=12, generations=3, jobs=1)
+
+    def break_the_scenario(spec):
+        scenario.write_text("not = [valid toml")
+
+    run_ablation(str(scenario), out, opts, on_run_done=break_the_scenario).close()
+    status = dict(sqlite3.connect(out / "runs.sqlite").execute("SELECT k, status FROM runs").fetchall())
+    assert status == {0: "done", 1: "failed", 2: "failed"}
+    assert (out / "runs/random/0/front.json").exists() and not (out / "runs/random/1").exists()
+    assert capsys.readouterr().err.count("failed (InputError") == 2
+    first = (out / "runs/random/0/front.json").read_text()
+    scenario.write_text(good)
+    computed = []
+    run_ablation(str(scenario), out, opts, on_run_done=computed.append).close()
+    assert sorted(spec.k for spec in computed) == [1, 2]  # the done run is kept, not recomputed
+    assert (out / "runs/random/0/front.json").read_text() == first
+    status = dict(sqlite3.connect(out / "runs.sqlite").execute("SELECT k, status FROM runs").fetchall())
+    assert status == {0: "done", 1: "done", 2: "done"}
+
+
+def test_the_command_says_which_runs_failed_and_exits_1(tmp_path, capsys, monkeypatch):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text((builtin_folder("scenarios") / "case_a.toml").read_text().replace(
+        'file = "case_a.map"', 'file = "gone.map"'))
+    (tmp_path / "gone.map").write_text((builtin_folder("scenarios") / "case_a.map").read_text())
+    out = tmp_path / "abl"
+    # The parent loads the scenario; then the map file disappears before each run loads it (the real run
+    # then fails in its own load_scenario).
+    import hybridplan.ablation as ablation
+
+    real = ablation.execute_run
+
+    def remove_then_run(spec):
+        (tmp_path / "gone.map").unlink(missing_ok=True)
+        return real(spec)
+
+    monkeypatch.setattr(ablation, "execute_run", remove_then_run)
+    code = main(["ablation", str(scenario), "--arms", "random", "--runs", "2", "--pop-size", "12",
+                 "--generations", "3", "--jobs", "1", "--out", str(out), "--quiet", "--no-report"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "random #0" in err and "random #1" in err and "computes the failed ones again" in err
+    assert json.loads((out / "summary.json").read_text())["arms"]["random"]["runs"] == 0
