@@ -149,6 +149,13 @@ def test_other_options_on_an_existing_folder_are_refused_unless_forced(tmp_path)
         run_ablation("case_a", tmp_path, changed)
     store = run_ablation("case_a", tmp_path, AblationOptions(**{**changed.__dict__, "force": True}))
     assert [r["status"] for r in store.runs()] == ["done"]
+    store.close()
+    # the old run was discarded and computed again with the new options: 3 generations of progress, not 2
+    db = sqlite3.connect(tmp_path / "runs.sqlite")
+    assert db.execute("SELECT MAX(generation) FROM progress").fetchone() == (3,)
+    assert json.loads(db.execute("SELECT options FROM experiment").fetchone()[0])["generations"] == 3
+    front = json.loads((tmp_path / "runs" / "random" / "0" / "front.json").read_text())
+    assert front["run"]["generations"] == 3
 
 
 def test_bad_arms_are_input_errors(capsys):
