@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import independent_crossings
 from scipy.stats import spearmanr
 
 from hybridplan.metrics import hypervolume_2d, to_minimised
@@ -58,14 +59,19 @@ def test_refinement_keeps_feasibility_never_loses_hypervolume_and_accepts_only_i
     hv = lambda f: hypervolume_2d(to_minimised(f.values, ("min", "min")), ref)  # noqa: E731
     assert hv(refined) >= hv(plain) - 1e-12
     assert all(sol.feasible for sol in refined.solutions)
-    for rec in summary["members"]:
-        if rec["accepted"]:
-            before, after = np.array(rec["before"]), np.array(rec["after"])
-            assert not (np.all(before <= after) and np.any(before < after))  # not dominated by the original
-            assert np.any(after < before)  # strictly better in one objective (both minimised here)
-    for sol in refined.solutions:
-        if sol.source == "refined":
-            assert sol.refined_from is not None
+    # Every refined member on the front, rescored here from its written path: feasible, its stated values,
+    # not dominated by the member it came from and strictly better than it in one objective.
+    model = s.objective_model()
+    refined_members = [sol for sol in refined.solutions if sol.source == "refined"]
+    assert refined_members
+    for sol in refined_members:
+        m = model.measure_paths(sol.path[None])
+        assert m.feasible[0] and independent_crossings(sol.path, s.grid.occupancy) == 0
+        # the written path is sampled otherwise than the curve's 0.05 spans: the same values within 1e-3
+        np.testing.assert_allclose(model.natural(m)[0], sol.objectives, rtol=1e-3)
+        after, before = np.array(sol.objectives), np.array(sol.refined_from)
+        assert not (np.all(before <= after) and np.any(before < after))
+        assert np.any(after < before)
 
 
 @pytest.mark.parametrize("case", ["case_b", "case_c", "case_d"])
@@ -128,6 +134,10 @@ def test_maps_under_four_cells_across_get_interpolants_and_refine():
     genes = np.array([[2.5, 0.5, 5.5, 0.5, 6.5, 2.5]])  # under the obstacle, then up to the goal
     assert model.measure_genes(rep, genes).feasible[0]
     accepted, records = refine_members(s, genes, [0], RefineOptions())
+    assert len(records) == 1 and len(accepted) == 1  # refinement does something here, not only runs
+    before = model.natural(model.measure_genes(rep, genes))[0]
     for refined in accepted.values():
-        assert model.measure_genes(rep, refined[None]).feasible[0]
-    assert len(records) == 1
+        m = model.measure_genes(rep, refined[None])
+        assert m.feasible[0]
+        after = model.natural(m)[0]
+        assert np.any(after < before) and not np.any(after > before + 1e-9)  # better, here in both
