@@ -53,23 +53,16 @@ def test_visibility_on_an_empty_map_matches_geometry():
 
 def test_a_ray_stops_where_it_enters_an_obstacle_even_through_a_corner():
     g = grid_of("...", ".@.", "...", rays=8, visibility_box=5)
-    # From cell (0, 1), the east ray enters (1, 1) after 0.5.
-    # From cell (0, 0), the 45-degree ray passes exactly through the corner (1, 1) and enters (1, 1) at sqrt(0.5).
-    lengths_00 = []
-    for k in range(8):
-        a = 2 * np.pi * k / 8
-        cap = 2.5 / max(abs(np.cos(a)), abs(np.sin(a)))
-        cells = ray_cells(a, cap)
-        stop = cap
-        for di, dj, enter in cells:
-            ci, cj = di, dj
-            if not (0 <= ci < 3 and 0 <= cj < 3) or g.occupancy[cj, ci]:
-                stop = enter
-                break
-        lengths_00.append(stop)
-    assert lengths_00[1] == pytest.approx(np.sqrt(0.5))
-    assert lengths_00[0] == pytest.approx(2.5)  # east along the bottom row: free, then the map edge at 2.5
-    assert g.visibility[0, 0] == pytest.approx(np.mean(lengths_00))
+    r = np.sqrt(0.5)
+    # All eight rays by hand (east first, counter-clockwise), each ending where it enters the obstacle
+    # (1, 1) or leaves the 3 x 3 map, capped at the 5 x 5 box (2.5 straight, 2.5 sqrt(2) diagonal).
+    # From (0.5, 0.5): east and north run 2.5 to the map's edge; the 45-degree ray enters (1, 1) through
+    # its corner after sqrt(0.5); the others leave the map after 0.5 (straight) or sqrt(0.5) (through a
+    # corner of the map).
+    assert g.visibility[0, 0] == pytest.approx(np.mean([2.5, r, 2.5, r, 0.5, r, 0.5, r]))
+    # From (0.5, 1.5): east enters (1, 1) after 0.5; the 45- and 315-degree rays pass corners of (1, 1)
+    # that they only touch and leave the map at (2, 3) and (2, 0) after 1.5 sqrt(2); north and south run 1.5.
+    assert g.visibility[1, 0] == pytest.approx(np.mean([0.5, 3 * r, 1.5, r, 0.5, r, 1.5, 3 * r]))
 
 
 def test_ray_cells_skip_corner_touches():
