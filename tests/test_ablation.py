@@ -119,8 +119,9 @@ class _Crash(Exception):
     pass
 
 
-def test_resume_keeps_finished_runs_and_computes_only_the_rest(tmp_path):
-    opts = AblationOptions(arms=tuple(parse_arms("random")), runs=4, pop_size=12, generations=3, jobs=1)
+@pytest.mark.parametrize("jobs", [1, pytest.param(2, marks=pytest.mark.slow)])
+def test_resume_keeps_finished_runs_and_computes_only_the_rest(tmp_path, jobs):
+    opts = AblationOptions(arms=tuple(parse_arms("random")), runs=4, pop_size=12, generations=3, jobs=jobs)
     computed = []
 
     def crash_after_two(spec):
@@ -131,13 +132,14 @@ def test_resume_keeps_finished_runs_and_computes_only_the_rest(tmp_path):
     with pytest.raises(_Crash):
         run_ablation("case_a", tmp_path, opts, on_run_done=crash_after_two)
     db = sqlite3.connect(tmp_path / "runs.sqlite")
-    assert db.execute("SELECT k FROM runs WHERE status = 'done' ORDER BY k").fetchall() == [(0,), (1,)]
-    first_fronts = {k: (tmp_path / "runs" / "random" / str(k) / "front.json").read_bytes() for k in (0, 1)}
+    finished = [k for (k,) in db.execute("SELECT k FROM runs WHERE status = 'done' ORDER BY k")]
+    assert finished == sorted(computed)  # with two workers, whichever two finished first
+    first_fronts = {k: (tmp_path / "runs" / "random" / str(k) / "front.json").read_bytes() for k in finished}
     again = []
     run_ablation("case_a", tmp_path, opts, on_run_done=lambda spec: again.append(spec.k)).close()
-    assert sorted(again) == [2, 3]  # nothing that had finished was recomputed
+    assert sorted(again) == sorted(set(range(4)) - set(finished))  # nothing that had finished was recomputed
     assert db.execute("SELECT COUNT(*) FROM runs WHERE status = 'done'").fetchone() == (4,)
-    for k in (0, 1):
+    for k in finished:
         assert (tmp_path / "runs" / "random" / str(k) / "front.json").read_bytes() == first_fronts[k]
 
 
