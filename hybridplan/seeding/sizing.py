@@ -16,11 +16,13 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 
+import numpy as np
 from scipy.spatial import cKDTree
 
 from hybridplan.curves import Representation, resample_polyline
 from hybridplan.scenario import Scenario
 from hybridplan.seeding.lattice import LatticePlans
+from hybridplan.seeding.stage import polyline_length
 
 AUTO_LADDER = (4, 6, 8, 12, 16, 20, 24, 32, 48, 64, 96)
 SIZING_PLANS = 5
@@ -29,13 +31,16 @@ FALLBACK = 8  # with no lattice path to size from (no x-monotone route, say)
 _STEP = 0.05
 
 
-def deviation(rep: Representation, polyline, genes) -> float:
-    """The two-way largest distance between the curve of `genes` and `polyline (K, 2)`, both sampled
-    about 0.05 cell apart."""
+def _sampled(polyline) -> tuple[np.ndarray, cKDTree]:
+    """A lattice path sampled about 0.05 cell apart, and its nearest-point tree (built once per path)."""
+    path = resample_polyline(polyline, max(int(polyline_length(polyline) / _STEP) + 1, 2))
+    return path, cKDTree(path)
+
+
+def deviation(rep: Representation, genes, path: np.ndarray, tree: cKDTree) -> float:
+    """The two-way largest distance between the curve of `genes` and a path sampled by `_sampled`."""
     curve = rep.dense_path(genes, _STEP)
-    seg = ((polyline[1:] - polyline[:-1]) ** 2).sum(axis=1) ** 0.5
-    path = resample_polyline(polyline, max(int(seg.sum() / _STEP) + 1, 2))
-    return float(max(cKDTree(path).query(curve)[0].max(), cKDTree(curve).query(path)[0].max()))
+    return float(max(tree.query(curve)[0].max(), cKDTree(curve).query(path)[0].max()))
 
 
 def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
@@ -46,14 +51,13 @@ def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
         return replace(scenario, control_points=FALLBACK, representation_choice={
             "control_points": "auto", "chosen": FALLBACK, "tried": [],
             "reason": f"no lattice path to size from; the fallback {FALLBACK}", "seconds": 0.0})
-    tests = [plans.polylines[k] for k in plans.spread(SIZING_PLANS)]
+    tests = [(plans.polylines[k], *_sampled(plans.polylines[k])) for k in plans.spread(SIZING_PLANS)]
     tried = []
     for count in AUTO_LADDER:
-        rep = Representation(scenario.kind, count, scenario.start, scenario.goal, float(scenario.width),
-                             float(scenario.height), scenario.monotone)
+        rep = replace(scenario, control_points=count).representation()
         worst = 0.0
-        for plan in tests:  # the first plan it cannot follow settles this count
-            worst = max(worst, deviation(rep, plan, rep.fit(plan)))
+        for plan, path, tree in tests:  # the first plan it cannot follow settles this count
+            worst = max(worst, deviation(rep, rep.fit(plan), path, tree))
             if worst > DEVIATION:
                 break
         tried.append({"control_points": count, "deviation": round(worst, 3)})
