@@ -80,8 +80,11 @@ def _refine_select(text: str) -> str:
     raise argparse.ArgumentTypeError(f"{text!r}: allowed knee,extremes, all, or a whole number >= 1")
 
 
+PIPELINE_OPERATORS = ("crossover", "mutation", "mutation_rate", "algorithm")
+
+
 def _pipeline_defaults(name: str | None) -> dict:
-    """seed_with / refine named by pipelines/<name>.toml."""
+    """seed_with / refine and the [operators] table named by pipelines/<name>.toml."""
     if name is None:
         return {}
     from hybridplan.scenario import builtin_folder
@@ -91,7 +94,9 @@ def _pipeline_defaults(name: str | None) -> dict:
     if name not in known:
         raise InputError(f"--pipeline {name}: unknown pipeline (known: {', '.join(known)})")
     data = tomllib.loads((folder / f"{name}.toml").read_text())
-    return {k: data[k] for k in ("seed_with", "refine") if k in data}
+    defaults = {k: data[k] for k in ("seed_with", "refine") if k in data}
+    defaults["operators"] = {k: v for k, v in data.get("operators", {}).items() if k in PIPELINE_OPERATORS}
+    return defaults
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -119,7 +124,7 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     refinement = RefineOptions(select=args.refine_select, seconds=args.refine_time, verbose=args.verbose)
     options = PipelineOptions(seed_with=seed_with, refine=refine, seed=args.seed, pop_size=args.pop_size,
                               generations=args.generations, seeding=seeding, refinement=refinement,
-                              quiet=args.quiet)
+                              quiet=args.quiet, pipeline=args.pipeline, operators=defaults.get("operators", {}))
     out = _writable_folder(Path(args.out) if args.out else Path("reports") / scenario.name)
     front = run_pipeline(scenario, options)
     write_front(front, out)

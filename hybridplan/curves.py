@@ -1,10 +1,17 @@
 """Spline paths: genes (B, 2n) -> control points (B, n+2, 2) -> dense paths (B, M, 2), and fit().
 
-Both representations are linear in their control points for a fixed parameter grid, so a path is
-`basis (M, N) @ control_points (N, 2)`, with one basis matrix per M computed once and cached.
-- `bspline`: clamped uniform B-spline of order 4 (cubic) over start, n free control points, goal.
-- `ppspline`: C2 natural cubic spline through start, n free waypoints, goal (uniform parameter).
-Genes are laid out [x1, y1, x2, y2, ...]; with monotone decoding the free points are sorted by x.
+- `bspline`: clamped uniform B-spline of order 4 (cubic) over start, n free control points, goal. With
+  monotone decoding the control points are sorted by x between the start's and the goal's x, and the
+  curve is x-monotone (a B-spline's x(u) is monotone when its control points' x are).
+- `ppspline`: C2 natural cubic spline through start, n free waypoints, goal, parametric in a uniform
+  parameter. With monotone decoding it is instead y as a C2 natural cubic spline in x, through the
+  waypoints sorted by x (the paper's monotone representation): x-monotone by construction.
+Genes are laid out [x1, y1, x2, y2, ...].
+
+Every curve is piecewise cubic, one span between consecutive breaks of its parameter u in [0, 1], and
+`coefficients` gives each span's power-basis coefficients. All but the monotone PP-spline are linear
+in their control points for a fixed parameter grid (`linear`), so a path is `basis (M, N) @
+control_points (N, 2)`, with one basis matrix per M computed once and cached.
 """
 
 from __future__ import annotations
@@ -22,6 +29,11 @@ KINDS = ("bspline", "ppspline")
 SAMPLE_SPACING = 0.05  # CONTRACT section 2: paths are sampled at most this far apart
 _MIN_SAMPLES = 64
 _MAX_SAMPLES = 1 << 22
+# A monotone PP-spline's waypoints are kept at least this fraction of (goal x - start x) / spans apart in
+# x, so that every span of y(x) has a width (genes at a bound, or equal, would give none). With 1e-3,
+# near-equal x let y(x) swing thousands of cells off the map (paths 1e7 cells long, a memory and time sink
+# to sample); with 0.1 the steepest span rises at most about 10 x (map height) / (mean span width).
+_MIN_KNOT_GAP = 0.1
 
 
 def _uniform_clamped_knots(n_points: int, degree: int) -> np.ndarray:
@@ -57,27 +69,131 @@ class Representation:
         return 2 * self.n_free
 
     @property
+    def linear(self) -> bool:
+        """Whether the curve is `basis @ control points` for a fixed basis (all but the monotone PP-spline,
+        whose spans are where its waypoints' x are)."""
+        return not self.y_of_x
+
+    @property
+    def y_of_x(self) -> bool:
+        """The monotone PP-spline: y as a natural cubic spline in x through x-sorted waypoints."""
+        return self.kind == "ppspline" and self.monotone
+
+    @property
+    def _x_direction(self) -> float:
+        """+1 if the goal lies right of the start (a y(x) curve runs in increasing x), else -1."""
+        return 1.0 if self.goal[0] >= self.start[0] else -1.0
+
+    @property
     def lower(self) -> np.ndarray:
+        if self.monotone:  # an x-monotone curve stays between the start's and the goal's x
+            return np.tile([min(self.start[0], self.goal[0]), 0.0], self.n_free)
         return np.zeros(self.n_var)
 
     @property
     def upper(self) -> np.ndarray:
+        if self.monotone:
+            return np.tile([max(self.start[0], self.goal[0]), self.height], self.n_free)
         return np.tile([self.width, self.height], self.n_free)
 
     def control_points(self, genes: np.ndarray) -> np.ndarray:
-        """genes (B, 2n) -> control points (B, n+2, 2), start and goal fixed, sorted by x if monotone."""
+        """genes (B, 2n) -> control points (B, n+2, 2), start and goal fixed.
+
+        With monotone decoding the free points are sorted by x in the direction from start to goal and
+        taken into the x range between them (their genes' bounds), so that x never turns back. A monotone
+        PP-spline's waypoints are also pushed apart where they are closer than `_MIN_KNOT_GAP` allows (waypoints
+        that already keep that gap are left exactly as they are, so decoding control points as genes
+        gives the same curve)."""
         genes = np.atleast_2d(np.asarray(genes, dtype=np.float64))
         free = genes.reshape(len(genes), self.n_free, 2)
         if self.monotone:
-            order = np.argsort(free[:, :, 0], axis=1, kind="stable")
+            order = np.argsort(free[:, :, 0] * self._x_direction, axis=1, kind="stable")
             free = np.take_along_axis(free, order[:, :, None], axis=1)
+            lo, hi = sorted((self.start[0], self.goal[0]))
+            free = np.concatenate([np.clip(free[:, :, :1], lo, hi), free[:, :, 1:]], axis=2)
         b = len(genes)
         start = np.broadcast_to(np.asarray(self.start, dtype=np.float64), (b, 1, 2))
         goal = np.broadcast_to(np.asarray(self.goal, dtype=np.float64), (b, 1, 2))
-        return np.concatenate([start, free, goal], axis=1)
+        ctrl = np.concatenate([start, free, goal], axis=1)
+        if self.y_of_x:
+            ctrl[:, :, 0] = self._spread_knots(ctrl[:, :, 0])
+        return ctrl
+
+    def _spread_knots(self, x: np.ndarray) -> np.ndarray:
+        """(B, N) sorted waypoint x -> strictly monotone x from start to goal, consecutive ones at least
+        the minimum gap apart: a forward pass moves each that is too close to the previous one to a gap
+        after it, and a backward pass each too close to the next one (the goal first) to a gap before it.
+        A waypoint is moved only if it is closer than the gap by more than a millionth of it, so x that
+        already keep the gaps, and x decoded once, come out unchanged."""
+        d = self._x_direction
+        s = np.clip(d * x, d * self.start[0], d * self.goal[0])
+        n = x.shape[1]
+        gap = _MIN_KNOT_GAP * abs(self.goal[0] - self.start[0]) / (n - 1)
+        slack = 1e-6 * gap
+        for k in range(1, n - 1):
+            s[:, k] = np.where(s[:, k] < s[:, k - 1] + gap - slack, s[:, k - 1] + gap, s[:, k])
+        for k in range(n - 2, 0, -1):
+            s[:, k] = np.where(s[:, k] > s[:, k + 1] - gap + slack, s[:, k + 1] - gap, s[:, k])
+        return d * s
+
+    def coefficients(self, ctrl: np.ndarray) -> np.ndarray:
+        """(B, S, 4, 2) power-basis coefficients of every span of the curves with control points
+        `ctrl (B, N, 2)`: on span s, C(t) = sum_r coef[b, s, r] t^r for t in [0, 1]."""
+        ctrl = np.asarray(ctrl, dtype=np.float64)
+        if self.linear:
+            return np.matmul(self.spans[None], ctrl[:, None])  # (1, S, 4, N) @ (B, 1, N, 2)
+        x, y = ctrl[:, :, 0], ctrl[:, :, 1]
+        h = np.diff(x, axis=1)  # (B, S), signed: the spans' widths in x
+        m = _natural_second_derivatives(self._x_direction * x, y)  # d^2 y / dx^2 at the waypoints
+        h2 = h * h
+        coef = np.zeros((len(ctrl), h.shape[1], 4, 2))
+        coef[:, :, 0, 0] = x[:, :-1]
+        coef[:, :, 1, 0] = h  # x(t) = x_k + t h_k: linear in t
+        coef[:, :, 0, 1] = y[:, :-1]
+        coef[:, :, 1, 1] = np.diff(y, axis=1) - h2 * (2.0 * m[:, :-1] + m[:, 1:]) / 6.0
+        coef[:, :, 2, 1] = h2 * m[:, :-1] / 2.0
+        coef[:, :, 3, 1] = h2 * (m[:, 1:] - m[:, :-1]) / 6.0
+        return coef
+
+    def points(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(B, M, 2) the curves with control points `ctrl (B, N, 2)` at parameters `u (M,)`."""
+        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
+        breaks = self.breaks
+        s = np.clip(np.searchsorted(breaks, u, side="right") - 1, 0, len(breaks) - 2)
+        t = ((u - breaks[s]) / (breaks[s + 1] - breaks[s]))[None, :, None]
+        c = self.coefficients(ctrl)[:, s]  # (B, M, 4, 2)
+        return c[:, :, 0] + t * (c[:, :, 1] + t * (c[:, :, 2] + t * c[:, :, 3]))
+
+    def genes_of(self, free: np.ndarray) -> np.ndarray:
+        """(2n,) genes that decode to the free control points `free (n, 2)` (given in decoded order)."""
+        return np.asarray(free, dtype=np.float64).reshape(-1)
+
+    def _require_linear(self) -> None:
+        if not self.linear:
+            raise ValueError("a monotone PP-spline is not linear in its control points: use points() "
+                             "or y_basis()")
+
+    def y_basis(self, x_knots: np.ndarray, u: np.ndarray, order: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        """For a monotone PP-spline with waypoints at `x_knots (N,)` (decoded): (d^order x / du^order (M,),
+        (M, N) matrix A) with d^order y / du^order = A @ the waypoints' y, at parameters `u (M,)`.
+        With x held, y is linear in the waypoints' y: what refinement moves."""
+        d = self._x_direction
+        x_knots = np.asarray(x_knots, dtype=np.float64)
+        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
+        n = len(x_knots)
+        s = np.clip(np.floor(u * (n - 1)).astype(np.int64), 0, n - 2)
+        t = u * (n - 1) - s
+        h = np.diff(x_knots)[s]
+        x_du = h * (n - 1)  # dx/du, constant on a span
+        x = x_knots[s] + t * h
+        cardinal = CubicSpline(d * x_knots, np.eye(n), bc_type="natural")
+        a = cardinal(d * x, order) * (d * x_du[:, None]) ** order
+        x_values = (x, x_du, np.zeros_like(x))[order] if order <= 2 else np.zeros_like(x)
+        return x_values, a
 
     def basis_at(self, u: np.ndarray) -> np.ndarray:
         """(len(u), N): curve(u) = basis @ control_points for parameters u in [0, 1]."""
+        self._require_linear()
         u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
         n = self.n_points
         if self.kind == "bspline":
@@ -97,22 +213,18 @@ class Representation:
 
     def evaluate(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Points (M, 2) of the curve with control points `ctrl (N, 2)` at parameters `u (M,)`, from the
-        span polynomials (the same curve as `basis_at(u) @ ctrl`, without building the basis)."""
-        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
-        breaks = self.breaks
-        s = np.clip(np.searchsorted(breaks, u, side="right") - 1, 0, len(breaks) - 2)
-        t = (u - breaks[s]) / (breaks[s + 1] - breaks[s])
-        coef = self.spans @ ctrl  # (S, 4, 2): power-basis coefficients of each span
-        c = coef[s]
-        return c[:, 0] + t[:, None] * (c[:, 1] + t[:, None] * (c[:, 2] + t[:, None] * c[:, 3]))
+        span polynomials (for a linear representation the same curve as `basis_at(u) @ ctrl`)."""
+        return self.points(np.asarray(ctrl, dtype=np.float64)[None], u)[0]
 
     @cached_property
     def spans(self) -> np.ndarray:
         """(S, 4, N) power-basis matrices: on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points.
 
         Both representations are piecewise cubic in their parameter (B-spline: between knots; PP-spline:
-        between waypoints), so four samples per span determine each matrix exactly.
+        between waypoints), so four samples per span determine each matrix exactly. Linear
+        representations only.
         """
+        self._require_linear()
         breaks = self.breaks
         t = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
         power_inverse = np.linalg.inv(np.vander(t, 4, increasing=True))
@@ -125,7 +237,7 @@ class Representation:
         """(B,) the largest curvature |x'y'' - y'x''| / |C'|^3 (1/cell) of each curve, from the exact
         span polynomials sampled `samples_per_span` times per span; a cusp (|C'| = 0) counts as infinite."""
         ctrl = self.control_points(genes)
-        coef = np.einsum("srn,bnd->bsrd", self.spans, ctrl)  # (B, S, 4, 2): a0 .. a3 per span
+        coef = self.coefficients(ctrl)  # (B, S, 4, 2): a0 .. a3 per span
         t = np.linspace(0.0, 1.0, samples_per_span)[:, None]
         a1, a2, a3 = coef[:, :, None, 1], coef[:, :, None, 2], coef[:, :, None, 3]
         d1 = a1 + 2.0 * a2 * t + 3.0 * a3 * t**2  # (B, S, T, 2)
@@ -138,6 +250,7 @@ class Representation:
 
     def derivative_basis(self, m: int, order: int) -> np.ndarray:
         """(m, N): d^order C / du^order at m evenly spaced parameters = this matrix @ control points."""
+        self._require_linear()
         u = np.linspace(0.0, 1.0, m)
         n = self.n_points
         if self.kind == "bspline":
@@ -149,6 +262,7 @@ class Representation:
 
     def basis(self, m: int) -> np.ndarray:
         """Cached (m, N) basis at m parameters spaced evenly over [0, 1]."""
+        self._require_linear()
         if m not in self._bases:
             matrix = self.basis_at(np.linspace(0.0, 1.0, m))
             matrix.setflags(write=False)
@@ -157,6 +271,8 @@ class Representation:
 
     def curve(self, ctrl: np.ndarray, m: int) -> np.ndarray:
         """control points (B, N, 2) -> points (B, m, 2) at evenly spaced parameters."""
+        if not self.linear:
+            return self.points(ctrl, np.linspace(0.0, 1.0, m))
         return np.matmul(self.basis(m), ctrl)
 
     def _speed_bound(self, ctrl: np.ndarray) -> np.ndarray:
@@ -232,6 +348,8 @@ class Representation:
         With monotone decoding the result is returned in x order, as decoding would use it.
         """
         pts = resample_polyline(np.asarray(polyline, dtype=np.float64), samples)
+        if self.y_of_x:
+            return self._fit_y_of_x(pts)
         u = np.linspace(0.0, 1.0, samples)
         probe_u = np.linspace(0.0, 1.0, 512)
         probe_basis = self.basis_at(probe_u)
@@ -246,11 +364,48 @@ class Representation:
             u[0], u[-1] = 0.0, 1.0
         return best.reshape(-1)
 
+    def _fit_y_of_x(self, pts: np.ndarray) -> np.ndarray:
+        """fit() for the monotone PP-spline. For given waypoint x, the best y are a linear least-squares
+        problem (y(x) at the samples is linear in the waypoints' y), so only the x are searched, by
+        nonlinear least squares on the vertical distances with the y solved inside (variable
+        projection). It starts from the x the polyline `pts (S, 2)` has at evenly spaced arc lengths
+        (taken x-monotone) and from evenly spaced x; the better fit, two-way, wins."""
+        from scipy.optimize import least_squares
+
+        d = self._x_direction
+        lo, hi = min(self.start[0], self.goal[0]), max(self.start[0], self.goal[0])
+        xs = d * np.maximum.accumulate(d * np.clip(pts[:, 0], lo, hi))
+
+        def waypoints(free_x: np.ndarray, bounded: bool) -> np.ndarray:
+            knots = self.control_points(np.column_stack([free_x, np.zeros(self.n_free)]).reshape(1, -1))[0, :, 0]
+            a = CubicSpline(d * knots, np.eye(self.n_points), bc_type="natural")(d * xs)
+            rhs = pts[:, 1] - a[:, 0] * self.start[1] - a[:, -1] * self.goal[1]
+            if bounded:
+                y = lsq_linear(a[:, 1:-1], rhs, bounds=(0.0, self.height), method="bvls").x
+            else:
+                y = np.linalg.lstsq(a[:, 1:-1], rhs, rcond=None)[0]
+            return np.column_stack([knots[1:-1], y]), a[:, 1:-1] @ y - rhs
+
+        inner = np.linspace(0.0, 1.0, self.n_points)[1:-1]
+        starts = [np.interp(inner * (len(xs) - 1), np.arange(len(xs)), xs),
+                  self.start[0] + inner * (self.goal[0] - self.start[0])]
+        probe_u = np.linspace(0.0, 1.0, 512)
+        best, best_error = None, np.inf
+        for free_x in starts:
+            free_x = least_squares(lambda fx: waypoints(fx, False)[1], free_x, bounds=(lo, hi) if lo < hi else (-np.inf, np.inf),
+                                   max_nfev=20 * self.n_free, xtol=1e-4, ftol=1e-6).x if lo < hi else free_x
+            free, _ = waypoints(free_x, True)
+            probe = self.evaluate(np.vstack([self.start, free, self.goal]), probe_u)
+            error, _ = _fit_distances(pts, probe, np.zeros(len(pts)), probe_u, 1.0)
+            if error < best_error:
+                best, best_error = free, error
+        return self.genes_of(best)
+
     def _least_squares(self, a: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Free points (n, 2) minimising |a @ [start; free; goal] - pts| within the map's bounds.
 
-        With monotone decoding, x is solved as a first value plus non-negative increments, so the
-        points come out in x order and decoding (which sorts by x) keeps exactly the fitted curve.
+        With monotone decoding, x is solved as the start's x plus increments towards the goal's x, so
+        the points come out in x order between them and decoding keeps exactly the fitted curve.
         """
         rhs = pts - np.outer(a[:, 0], self.start) - np.outer(a[:, -1], self.goal)
         inner = a[:, 1:-1]
@@ -258,10 +413,39 @@ class Representation:
         if not self.monotone:
             x = lsq_linear(inner, rhs[:, 0], bounds=(0.0, self.width), method="bvls").x
             return np.column_stack([x, y])
+        # x = start x + d (cumulative sum of non-negative steps), in the direction d from start to goal
+        d = self._x_direction
         cumulative = np.tril(np.ones((self.n_free, self.n_free)))
-        steps = lsq_linear(inner @ cumulative, rhs[:, 0], bounds=(0.0, self.width), method="bvls").x
-        x = np.minimum(cumulative @ steps, self.width)
+        span = abs(self.goal[0] - self.start[0])
+        target = d * (rhs[:, 0] - inner.sum(axis=1) * self.start[0])
+        steps = lsq_linear(inner @ cumulative, target, bounds=(0.0, max(span, 1e-12)), method="bvls").x
+        x = self.start[0] + d * np.minimum(cumulative @ steps, span)
         return np.column_stack([x, y])
+
+
+def _natural_second_derivatives(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(B, K) second derivatives d^2 y / dx^2 at the knots of the natural cubic splines through
+    (x, y) (B, K), x strictly increasing along each row: the tridiagonal system of the spline's C2
+    conditions, zero at both ends, solved by the Thomas algorithm over the whole batch at once
+    (it is diagonally dominant, so no pivoting is needed)."""
+    h = np.diff(x, axis=1)
+    slope = np.diff(y, axis=1) / h
+    second = np.zeros_like(x)
+    n = x.shape[1] - 2
+    if n < 1:
+        return second
+    sub, diag, sup = h[:, :-1], 2.0 * (h[:, :-1] + h[:, 1:]), h[:, 1:]
+    rhs = 6.0 * np.diff(slope, axis=1)
+    c, r = np.empty_like(diag), np.empty_like(rhs)
+    c[:, 0], r[:, 0] = sup[:, 0] / diag[:, 0], rhs[:, 0] / diag[:, 0]
+    for k in range(1, n):
+        den = diag[:, k] - sub[:, k] * c[:, k - 1]
+        c[:, k] = sup[:, k] / den
+        r[:, k] = (rhs[:, k] - sub[:, k] * r[:, k - 1]) / den
+    second[:, n] = r[:, n - 1]
+    for k in range(n - 2, -1, -1):
+        second[:, k + 1] = r[:, k] - c[:, k] * second[:, k + 2]
+    return second
 
 
 @njit(cache=True, nogil=True)

@@ -54,6 +54,24 @@ def ray_cells(angle: float, cap: float) -> list[tuple[int, int, float]]:
     return cells
 
 
+def ray_corners(angle: float, cap: float) -> list[tuple[int, int, float]]:
+    """Grid corner points a ray from a cell's centre passes through before `cap`, as (di, dj, distance):
+    the corner (di, dj) relative to the cell's lower-left corner. The ray stops there if the corner is a
+    pinch (two diagonally opposite obstacle cells meet at it: CONTRACT section 1). Of the 16 rays only
+    those at 45 degrees pass through corners (a ray from a centre meets one only where tan(angle) is a
+    ratio of odd integers)."""
+    c, s = np.cos(angle), np.sin(angle)
+    c = 0.0 if abs(c) < 1e-12 else c
+    s = 0.0 if abs(s) < 1e-12 else s
+    if c == 0.0 or s == 0.0:
+        return []
+    k = np.arange(-int(cap) - 2, int(cap) + 3)
+    t = (k - 0.5) / c  # where the ray meets each vertical grid line x = k
+    y = 0.5 + t * s
+    on = (t > 1e-9) & (t < cap - 1e-9) & (np.abs(y - np.round(y)) < 1e-9)
+    return [(int(di), int(round(dj)), float(d)) for di, dj, d in zip(k[on], y[on], t[on])]
+
+
 @dataclass(frozen=True, eq=False)
 class Grid:
     """Occupancy `occ (H, W)` (occ[j, i], j from the bottom) and its cached fields."""
@@ -120,18 +138,29 @@ class Grid:
             angle = 2.0 * np.pi * r / k.rays
             cap = half / max(abs(np.cos(angle)), abs(np.sin(angle)))
             length = np.full((h, w), cap)
-            # Walk the offsets from the far end back, so the nearest blocking cell is written last.
-            for di, dj, enter in reversed(ray_cells(angle, cap)):
+            for di, dj, enter in ray_cells(angle, cap):
                 ci, cj = ii + di, jj + dj
                 off_map = (ci < 0) | (ci >= w) | (cj < 0) | (cj >= h)
                 blocked = off_map.copy()
                 on = ~off_map
                 blocked[on] = self.occupancy[cj[on], ci[on]]
-                length[blocked] = enter
+                np.minimum(length, np.where(blocked, enter, np.inf), out=length)
+            for di, dj, at in ray_corners(angle, cap):
+                ci, cj = ii + di, jj + dj
+                on = (ci >= 0) & (ci <= w) & (cj >= 0) & (cj <= h)
+                pinched = np.zeros((h, w), dtype=bool)
+                pinched[on] = self.pinches[cj[on], ci[on]]
+                np.minimum(length, np.where(pinched, at, np.inf), out=length)
             total += length
         vis = total / k.rays
         vis.setflags(write=False)
         return vis
+
+    @cached_property
+    def pinches(self) -> np.ndarray:
+        """(H + 1, W + 1) bool: corner point (i, j) is shared by two diagonally opposite obstacle cells."""
+        occ = np.pad(self.occupancy, 1)  # cells off the map are free: no pinch on the boundary
+        return (occ[:-1, :-1] & occ[1:, 1:]) | (occ[1:, :-1] & occ[:-1, 1:])
 
     @cached_property
     def signed_distance(self) -> np.ndarray:

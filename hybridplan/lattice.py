@@ -2,9 +2,10 @@
 
 A move joins two free cell centres by one of the 16 steps (1, 0), (1, 1), (1, 2), ... and is a straight
 segment scored by the shared objective module, so its length and potential are exact under the
-contract. A move is allowed only if it passes through no obstacle cell and does not squeeze through
-the corner point shared by two diagonally opposite obstacle cells (CONTRACT section 1; only the
-diagonal steps pass through corner points at all: a knight step crosses grid lines mid-edge).
+contract. A move is allowed only if the objective module finds it feasible: it passes through no
+obstacle cell and does not squeeze through the corner point shared by two diagonally opposite
+obstacle cells (CONTRACT section 1; only the diagonal steps pass through corner points at all: a
+knight step crosses grid lines mid-edge).
 
 Two fronts are searched here, both in numba over the moves in compressed rows:
 - `exact_front`: every Pareto-optimal (length, cost) pair for an additive per-move cost, by BOA*
@@ -84,14 +85,13 @@ def build_lattice(grid: Grid, cost_field: np.ndarray, monotone: bool = False) ->
         ni, nj = ii + di, jj + dj
         ok = (ni >= 0) & (ni < w) & (nj >= 0) & (nj < h)
         ok[ok] &= ~occ[nj[ok], ni[ok]]
-        if abs(di) == 1 and abs(dj) == 1:  # the no-squeeze rule: both cells beside the corner blocked
-            ok[ok] &= ~(occ[jj[ok], ni[ok]] & occ[nj[ok], ii[ok]])
         a = np.column_stack([ii[ok], jj[ok]]) + 0.5
         b = np.column_stack([ni[ok], nj[ok]]) + 0.5
         src.append(jj[ok] * w + ii[ok])
         dst.append(nj[ok] * w + ni[ok])
         segs.append(np.stack([a, b], axis=1))
     src_a, dst_a = np.concatenate(src), np.concatenate(dst)
+    # The objective module's walk decides which moves are free, pinches included (the no-squeeze rule).
     length, cost, free = integrate_field(occ, cost_field, np.concatenate(segs))
     src_a, dst_a, length, cost = src_a[free], dst_a[free], length[free], cost[free]
     order = np.argsort(src_a, kind="stable")

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -47,6 +48,10 @@ class PipelineOptions:
     seeding: SeedOptions = field(default_factory=SeedOptions)
     refinement: RefineOptions = field(default_factory=RefineOptions)
     quiet: bool = True
+    # A named configuration (pipelines/<name>.toml), and the [nsga2] operator settings it overrides
+    # (crossover, mutation, mutation_rate, algorithm): the paper's method runs the paper's operators.
+    pipeline: str | None = None
+    operators: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -150,6 +155,8 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
 
 
 def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
+    if options.operators:
+        scenario = replace(scenario, operators=replace(scenario.operators, **options.operators))
     pop_size = options.pop_size or scenario.pop_size
     generations = options.generations or scenario.generations
     rng = np.random.default_rng(options.seed)
@@ -191,7 +198,7 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
 
     classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))
     run = {
-        "seed": options.seed, "seed_with": options.seed_with, "refine": options.refine,
+        "seed": options.seed, "pipeline": options.pipeline, "seed_with": options.seed_with, "refine": options.refine,
         "seeding": initial.report, "refinement": refinement, "homotopy_classes_on_front": classes_on_front,
         "pop_size": pop_size, "generations": generations, "evaluations": result.evaluations,
         "operators": {"crossover": scenario.operators.crossover, "mutation": scenario.operators.mutation,

@@ -6,7 +6,8 @@ For a member with free control points P0, one nonlinear program over the free po
 (with several safety measures, one `safer:<measure>` step each, every other objective held at most
 at its value at P0); all with the clearance (signed distance, a B-spline interpolant) of points sampled
 along the curve at least a margin, the curve inside the map, start and goal fixed, and, for x-monotone
-decoding, the free points kept in x order. Each result is scored with the exact objectives and accepted only if it is
+decoding, the free points kept in x order (a monotone PP-spline, y as a spline in x, moves its
+waypoints in y only: with their x held, y is linear in them). Each result is scored with the exact objectives and accepted only if it is
 feasible, not dominated by the member, and strictly better in one objective; the best accepted step
 (by how much it dominates) wins. A failed or slow solve keeps the member.
 """
@@ -96,9 +97,12 @@ class Refiner:
         self.fields = [casadi_cell_interpolant(m, surrogate_field(grid, m)).map(SAMPLES - 1)
                        for m in scenario.measures]
         self.steps = step_names(scenario.measures)
-        self.basis = casadi.DM(self.rep.basis(SAMPLES))
-        if scenario.max_curvature is not None:  # C' and C'' at the samples, for the curvature constraint
-            self.derivative_bases = tuple(casadi.DM(self.rep.derivative_basis(SAMPLES, order)) for order in (1, 2))
+        self._knots_x = None  # a monotone PP-spline's waypoint x, held during a solve
+        if self.rep.linear:
+            self.basis = casadi.DM(self.rep.basis(SAMPLES))
+            if scenario.max_curvature is not None:  # C' and C'' at the samples, for the curvature constraint
+                self.derivative_bases = tuple(casadi.DM(self.rep.derivative_basis(SAMPLES, order))
+                                              for order in (1, 2))
 
     def _control_points(self, free):
         """Start, the free points, goal: the curve's (n + 2, 2) control points."""
@@ -106,8 +110,17 @@ class Refiner:
         return casadi.vertcat(casadi.DM(np.asarray(self.scenario.start)).T, free,
                               casadi.DM(np.asarray(self.scenario.goal)).T)
 
-    def _curve(self, free):
-        return self.casadi.mtimes(self.basis, self._control_points(free))
+    def _curve(self, free, order: int = 0):
+        """The curve's points (order 0), or its first or second derivative in u, at the samples."""
+        casadi = self.casadi
+        ctrl = self._control_points(free)
+        if self.rep.linear:
+            return casadi.mtimes(self.basis if order == 0 else self.derivative_bases[order - 1], ctrl)
+        # y(x) with the waypoints' x held (_knots_x): x along the curve is fixed and y is linear in the
+        # waypoints' y.
+        u = np.linspace(0.0, 1.0, SAMPLES)
+        x, a = self.rep.y_basis(self._knots_x, u, order)
+        return casadi.horzcat(casadi.DM(x), casadi.mtimes(casadi.DM(a), ctrl[:, 1]))
 
     def _objectives(self, points) -> list:
         """The smooth objectives of a sampled curve, all minimised: length, then each safety measure."""
@@ -120,6 +133,9 @@ class Refiner:
         opti = casadi.Opti()
         n = len(free0)
         free = opti.variable(n, 2)
+        if not self.rep.linear:
+            self._knots_x = np.concatenate([[self.scenario.start[0]], free0[:, 0], [self.scenario.goal[0]]])
+            opti.subject_to(free[:, 0] == free0[:, 0])
         points = self._curve(free)
         objectives = self._objectives(points)
         p0 = self._curve(casadi.DM(free0))
@@ -134,16 +150,15 @@ class Refiner:
         clearance0 = np.asarray(self.clearance(casadi.evalf(p0).T)).ravel()  # the NLP's own interpolant
         margin = casadi.DM(np.minimum(MARGIN, clearance0 - 1e-3)).T
         opti.subject_to(self.clearance(points.T) >= margin)
-        w, h = self.scenario.width, self.scenario.height
-        opti.subject_to(opti.bounded(0.0, free[:, 0], w))
-        opti.subject_to(opti.bounded(0.0, free[:, 1], h))
+        (x_lo, y_lo), (x_hi, y_hi) = self.rep.lower[:2], self.rep.upper[:2]  # the genes' bounds
+        opti.subject_to(opti.bounded(x_lo, free[:, 0], x_hi))
+        opti.subject_to(opti.bounded(y_lo, free[:, 1], y_hi))
         if self.rep.monotone and n > 1:
             opti.subject_to(free[1:, 0] >= free[:-1, 0])
         bound = self.scenario.max_curvature
         if bound is not None:
             # curvature <= bound as the smooth |x'y'' - y'x''|^2 <= bound^2 |C'|^6 at the samples
-            ctrl = self._control_points(free)
-            d1, d2 = (casadi.mtimes(basis, ctrl) for basis in self.derivative_bases)
+            d1, d2 = self._curve(free, 1), self._curve(free, 2)
             cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
             opti.subject_to(cross**2 <= bound**2 * casadi.sum2(d1 * d1) ** 3)
         opti.set_initial(free, free0)
@@ -203,7 +218,7 @@ def refine_members(scenario: Scenario, genes: np.ndarray, members: list[int], op
             # The surrogates and the sampled clearance only guide: walk back from IPOPT's point towards
             # the member until the exact objectives accept a point (feasible and improving).
             for t in BACKTRACK:
-                candidate = (free0 + t * (free - free0)).reshape(-1)
+                candidate = rep.genes_of(free0 + t * (free - free0))
                 m = model.measure_genes(rep, candidate[None])
                 after = model.minimised(m)[0]
                 if bool(m.feasible[0]) and not _dominates(before, after) and bool(np.any(after < before)):

@@ -63,6 +63,68 @@ def test_fit_recovers_a_curve_of_the_same_representation(seed, kind):
     assert d.mean() < 0.01 * length
 
 
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 12), seed=st.integers(0, 10_000), rightwards=st.booleans(),
+       ties=st.booleans(), out_of_range=st.booleans())
+def test_a_monotone_ppspline_is_y_of_x_through_its_waypoints(n, seed, rightwards, ties, out_of_range):
+    """x-monotone by construction, for any genes: equal x, x at or beyond the ends, either direction. And
+    it is the natural cubic spline y(x) through the decoded waypoints, as scipy computes it."""
+    from scipy.interpolate import CubicSpline
+
+    start, goal = ((0.5, 3.5), (29.5, 20.5)) if rightwards else ((29.5, 3.5), (0.5, 20.5))
+    rep = Representation("ppspline", n, start, goal, 30, 24, monotone=True)
+    rng = np.random.default_rng(seed)
+    genes = rng.uniform(-5.0, 35.0, (4, rep.n_var)) if out_of_range else \
+        rep.lower + rng.random((4, rep.n_var)) * (rep.upper - rep.lower)
+    if ties:
+        genes[:, 2::2] = genes[:, 0:1]  # every free x equal
+    ctrl = rep.control_points(genes)
+    direction = 1.0 if rightwards else -1.0
+    gaps = direction * np.diff(ctrl[:, :, 0], axis=1)
+    assert (gaps > 0).all()
+    for b in range(len(genes)):
+        path = rep.dense_path(genes[b], 0.02)
+        assert (direction * np.diff(path[:, 0]) >= -1e-12).all()
+        assert np.allclose(path[0], start) and np.allclose(path[-1], goal)
+        knots = direction * ctrl[b, :, 0]
+        scipy_y = CubicSpline(knots, ctrl[b, :, 1], bc_type="natural")(direction * path[:, 0])
+        np.testing.assert_allclose(path[:, 1], scipy_y, atol=1e-9 * max(1.0, np.abs(scipy_y).max()))
+    # decoded waypoints read back as genes give the same waypoints (nothing moves twice)
+    again = rep.control_points(ctrl[:, 1:-1].reshape(len(genes), -1))
+    np.testing.assert_array_equal(again, ctrl)
+
+
+def test_monotone_ppspline_waypoints_that_keep_their_gaps_are_not_moved():
+    rep = Representation("ppspline", 3, (0.5, 0.5), (15.5, 15.5), 16, 16, monotone=True)
+    ctrl = rep.control_points(np.array([[9.0, 2.0, 3.0, 7.0, 12.0, 1.0]]))[0]
+    assert ctrl[1:-1].tolist() == [[3.0, 7.0], [9.0, 2.0], [12.0, 1.0]]
+
+
+@pytest.mark.parametrize("order", [1, 2])
+def test_the_y_basis_of_a_monotone_ppspline_matches_finite_differences(order):
+    rep = Representation("ppspline", 4, (0.5, 0.5), (15.5, 15.5), 16, 16, monotone=True)
+    ctrl = rep.control_points(rep.lower + np.random.default_rng(3).random((1, rep.n_var)) * (rep.upper - rep.lower))
+    u = np.linspace(0.013, 0.987, 61)  # inside spans: the parameter speed jumps at the waypoints
+    x_d, a = rep.y_basis(ctrl[0, :, 0], u, order)
+    h = 1e-6 if order == 1 else 1e-4
+    if order == 1:
+        expected = (rep.points(ctrl, u + h)[0] - rep.points(ctrl, u - h)[0]) / (2 * h)
+    else:
+        expected = (rep.points(ctrl, u + h)[0] - 2 * rep.points(ctrl, u)[0] + rep.points(ctrl, u - h)[0]) / h**2
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(a @ ctrl[0, :, 1], expected[:, 1], atol=1e-5 * scale)
+    np.testing.assert_allclose(x_d, expected[:, 0], atol=1e-5 * scale)
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 12), seed=st.integers(0, 10_000))
+def test_a_monotone_bspline_is_x_monotone(n, seed):
+    rep = Representation("bspline", n, (0.5, 3.5), (29.5, 20.5), 30, 24, monotone=True)
+    genes = rep.lower + np.random.default_rng(seed).random((3, rep.n_var)) * (rep.upper - rep.lower)
+    for b in range(3):
+        assert (np.diff(rep.dense_path(genes[b], 0.02)[:, 0]) >= -1e-12).all()
+
+
 def test_resample_polyline_is_even_in_arc_length():
     pts = resample_polyline(np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0]]), 5)
     assert np.allclose(pts, [[0, 0], [1, 0], [2, 0], [3, 0], [3, 1]])

@@ -25,15 +25,16 @@ def _assert_same(arrays_run, pymoo_run):
     assert arrays_run.history == pymoo_run.history  # per generation: evaluations, feasible count, hypervolume
 
 
-@pytest.mark.parametrize("case, crossover, mutation, pop_size", [
-    ("case_a", "sbx", "pm", 41),  # odd: pymoo makes 42 children and keeps the first 41
-    ("case_a", "ux", "uniform", 40),  # the paper's operators
-    ("case_b_three", "sbx", "pm", 36),  # three objectives
+# Generations: enough for the first feasible path (case_a's y(x) curves from a random start take 30-80)
+@pytest.mark.parametrize("case, crossover, mutation, pop_size, generations", [
+    ("case_a", "sbx", "pm", 41, 45),  # odd: pymoo makes 42 children and keeps the first 41
+    ("case_a", "ux", "uniform", 40, 90),  # the paper's operators
+    ("case_b_three", "sbx", "pm", 36, 25),  # three objectives
 ])
-def test_same_population_as_pymoo_from_random_start(case, crossover, mutation, pop_size):
+def test_same_population_as_pymoo_from_random_start(case, crossover, mutation, pop_size, generations):
     scenario = load_scenario(case)
     ops = dataclasses.replace(scenario.operators, crossover=crossover, mutation=mutation)
-    ours, theirs = _both(scenario, scenario.objective_model(), ops, pop_size, 25, seed=7)
+    ours, theirs = _both(scenario, scenario.objective_model(), ops, pop_size, generations, seed=7)
     _assert_same(ours, theirs)
     assert len({(r.feasible, r.hypervolume) for r in ours.history}) > 1  # the search moved: not a trivial match
 

@@ -142,7 +142,8 @@ def test_visited_cells_match_fine_sampling():
     rep = scen.representation()
     genes = rep.lower + np.random.default_rng(3).random((1, rep.n_var)) * (rep.upper - rep.lower)
     path = rep.dense_path(genes[0])
-    visited = {c for c in cells_touched_by_sampling(path) if 0 <= c[0] < 32 and 0 <= c[1] < 32}
+    # 0.0002 apart: this path clips one cell's corner by less than the helper's default 0.002
+    visited = {c for c in cells_touched_by_sampling(path, 0.0002) if 0 <= c[0] < 32 and 0 <= c[1] < 32}
     vis = ObjectiveModel(scen.grid, "visibility").measure_paths(path[None]).safety[0]
     assert vis == pytest.approx(np.mean([scen.grid.visibility[j, i] for i, j in visited]), rel=1e-9)
 

@@ -59,7 +59,8 @@ def test_span_evaluation_is_the_basis_evaluation():
     rng = np.random.default_rng(4)
     for kind in ("bspline", "ppspline"):
         for n in (1, 2, 5, 12):
-            rep = Representation(kind, n, (0.5, 0.5), (30.5, 20.5), 32, 32, monotone=bool(n % 2))
+            # the monotone PP-spline (y of x) is not a fixed basis: test_curves checks it against scipy
+            rep = Representation(kind, n, (0.5, 0.5), (30.5, 20.5), 32, 32, monotone=kind == "bspline" and n % 2 == 1)
             ctrl = rep.control_points(rep.lower + rng.random((1, rep.n_var)) * (rep.upper - rep.lower))[0]
             u = np.concatenate([rng.random(300), rep.breaks, [0.0, 1.0]])
             assert np.allclose(rep.evaluate(ctrl, u), rep.basis_at(u) @ ctrl, atol=1e-10)
@@ -102,7 +103,7 @@ def test_span_kernel_scores_exactly_the_chords_it_samples(case):
     spacing = 0.25
     fast = model.measure_genes(rep, genes, spacing)
     for k, g in enumerate(genes):
-        coef = np.einsum("srn,nd->srd", rep.spans, rep.control_points(g[None])[0])  # (S, 4, 2)
+        coef = rep.coefficients(rep.control_points(g[None]))[0]  # (S, 4, 2)
         points = [coef[0, 0]]
         for a0, a1, a2, a3 in coef:
             speed = max(np.hypot(*a1), np.hypot(*(a1 + a2)), np.hypot(*(a1 + 2 * a2 + 3 * a3)))

@@ -104,14 +104,18 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         return seed
     tried = [seed]
     pts = resample_polyline(cls.polyline, 80)
-    u = np.linspace(0.0, 1.0, len(pts))
-    a_fit = rep.basis_at(u)
-    a_check = rep.basis_at(np.linspace(0.0, 1.0, 250))
+    u_fit, u_check = np.linspace(0.0, 1.0, len(pts)), np.linspace(0.0, 1.0, 250)
+    if rep.linear:
+        a_fit, a_check = rep.basis_at(u_fit), rep.basis_at(u_check)
     for retry, margin in list(enumerate(FIT_MARGINS, start=1))[first_retry - 1:]:
         def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
-            deviation = (a_fit @ ctrl - pts).ravel()
-            clearance = grid.clearance_at(a_check @ ctrl)
+            if rep.linear:
+                on_fit, on_check = a_fit @ ctrl, a_check @ ctrl
+            else:
+                on_fit, on_check = rep.evaluate(ctrl, u_fit), rep.evaluate(ctrl, u_check)
+            deviation = (on_fit - pts).ravel()
+            clearance = grid.clearance_at(on_check)
             return np.concatenate([DEVIATION_WEIGHT * deviation, HINGE_WEIGHT * np.maximum(0.0, margin - clearance)])
 
         def jacobian(g: np.ndarray, margin: float = margin) -> np.ndarray:
@@ -119,8 +123,9 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
 
         # Loose tolerances: over case_b-e x 5 seeds, 1e-3 gives as many feasible seeds as 1e-5 (98) with
         # 44% fewer evaluations; 1e-2 loses some (94).
-        genes = least_squares(residuals, genes, jac=jacobian, bounds=(rep.lower, rep.upper),
-                              max_nfev=30 * rep.n_var, ftol=1e-3, xtol=1e-3).x
+        # The monotone PP-spline has no analytic Jacobian here: least_squares differences the genes.
+        genes = least_squares(residuals, genes, jac=jacobian if rep.linear else "2-point",
+                              bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var, ftol=1e-3, xtol=1e-3).x
         seed = _judge(rep, model, genes, cls, centres, retry)
         if seed.feasible and seed.same_class:
             return seed
