@@ -392,8 +392,9 @@ class Representation:
         probe_u = np.linspace(0.0, 1.0, 512)
         best, best_error = None, np.inf
         for free_x in starts:
-            free_x = least_squares(lambda fx: waypoints(fx, False)[1], free_x, bounds=(lo, hi) if lo < hi else (-np.inf, np.inf),
-                                   max_nfev=20 * self.n_free, xtol=1e-4, ftol=1e-6).x if lo < hi else free_x
+            if lo < hi:  # (a vertical task leaves no x to search)
+                free_x = least_squares(lambda fx: waypoints(fx, False)[1], free_x, bounds=(lo, hi),
+                                       max_nfev=20 * self.n_free, xtol=1e-4, ftol=1e-6).x
             free, _ = waypoints(free_x, True)
             probe = self.evaluate(np.vstack([self.start, free, self.goal]), probe_u)
             error, _ = _fit_distances(pts, probe, np.zeros(len(pts)), probe_u, 1.0)

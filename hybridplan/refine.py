@@ -7,9 +7,10 @@ For a member with free control points P0, one nonlinear program over the free po
 at its value at P0); all with the clearance (signed distance, a B-spline interpolant) of points sampled
 along the curve at least a margin, the curve inside the map, start and goal fixed, and, for x-monotone
 decoding, the free points kept in x order (a monotone PP-spline, y as a spline in x, moves its
-waypoints in y only: with their x held, y is linear in them). Each result is scored with the exact objectives and accepted only if it is
-feasible, not dominated by the member, and strictly better in one objective; the best accepted step
-(by how much it dominates) wins. A failed or slow solve keeps the member.
+waypoints in y only: with their x held, y is linear in them). Each result is scored with the exact
+objectives and accepted only if it is feasible, not dominated by the member, and strictly better in
+one objective; the best accepted step (by how much it dominates) wins. A failed or slow solve keeps
+the member.
 """
 
 from __future__ import annotations
