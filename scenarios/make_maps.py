@@ -92,7 +92,25 @@ def case_d() -> np.ndarray:
 
 
 def case_e() -> np.ndarray:
-    """Walls force the route right, back left, up over a central wall, and down to the goal."""
+    """Walls force the route right, back left, up over a central wall, and down to the goal; the rest of
+    the 887 cells are two solid blocks beside the route, so corridors stay 6 cells wide or more. The
+    paper's method (a random start, 8 free control points) solves it in most seeds, as the paper's own
+    case E was solved (benchmarks/README.md, the paper's method)."""
+    occ = np.zeros((64, 64), dtype=bool)
+    rect(occ, 30, 0, 34, 46)  # central wall, open above j = 46: the route must climb, then descend
+    rect(occ, 0, 12, 16, 18)  # over the start, open at its right (x 16-30)
+    rect(occ, 10, 28, 30, 34)  # above that, open at the left (x 0-10): the route must turn back in x
+    rect(occ, 0, 56, 22, 64)  # top-left corner
+    rect(occ, 42, 8, 56, 34)  # right of the descent; 53 cells over 887, trimmed from its top right below
+    extra = int(occ.sum()) - 887
+    for j, i in [(j, i) for j in range(63, -1, -1) for i in range(46, 64) if occ[j, i]][:extra]:
+        occ[j, i] = False
+    return occ
+
+
+def case_e_clutter() -> np.ndarray:
+    """case_e's first reconstruction: the same kind of route through 3-cell corridors of random blobs.
+    The paper's method finds no feasible path on it; it stays as the seeding showcase."""
     occ = np.zeros((64, 64), dtype=bool)
     rect(occ, 31, 0, 34, 54)  # central wall, open above j = 54: the route must climb, then descend
     rect(occ, 0, 18, 25, 21)  # gap at the right
@@ -111,7 +129,7 @@ def write_movingai(path: Path, occ: np.ndarray) -> None:
 
 def main() -> None:
     for name, build in [("case_a", case_a), ("case_b", case_b), ("case_c", case_c), ("case_d", case_d),
-                        ("case_e", case_e)]:
+                        ("case_e", case_e), ("case_e_clutter", case_e_clutter)]:
         occ = build()
         write_movingai(HERE / f"{name}.map", occ)
         print(f"{name}: {occ.shape[1]}x{occ.shape[0]}, {int(occ.sum())} obstacle cells")

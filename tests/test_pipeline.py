@@ -93,7 +93,7 @@ def test_visibility_front_reports_positive_visibility_and_maximises_it():
 def test_cli_list_and_bad_input(capsys, tmp_path):
     assert main(["list"]) == 0
     assert capsys.readouterr().out.split() == ["case_a", "case_b", "case_b_three", "case_c", "case_d", "case_e",
-                                               "warehouse"]
+                                               "case_e_clutter", "warehouse"]
     for argv, fragment in [
         (["pipeline", "nope"], "nope"),
         (["pipeline", "case_a", "--generations", "zero"], "--generations"),
@@ -126,9 +126,9 @@ def test_constraint_mode_finds_a_feasible_front(tmp_path):
 
 
 def test_with_nothing_feasible_the_front_holds_the_least_infeasible():
-    # case_e from a random start at a tiny budget finds no feasible path: the front is then the
+    # case_e_clutter from a random start at a tiny budget finds no feasible path: the front is then the
     # non-dominated set of the penalised objectives (each plus 100 x violation), all of it infeasible.
-    scen = load_scenario("case_e")
+    scen = load_scenario("case_e_clutter")
     front = run_pipeline(scen, PipelineOptions(seed_with="random", pop_size=20, generations=3))
     assert front.solutions and not any(s.feasible for s in front.solutions)
     model = scen.objective_model()
@@ -142,3 +142,28 @@ def test_with_nothing_feasible_the_front_holds_the_least_infeasible():
     for k, p in enumerate(penalised):
         others = np.delete(penalised, k, axis=0)
         assert not np.any(np.all(others <= p, axis=1) & np.any(others < p, axis=1))
+
+
+def test_every_front_path_of_the_monotone_ppspline_case_is_x_monotone(tmp_path):
+    """case_a (a monotone PP-spline: y as a spline in x) through the whole hybrid, seeding fits and refined
+    members included: every written path advances in x, checked on the written points."""
+    scen = load_scenario("case_a")
+    opts = PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=40, refine=True)
+    front = run_pipeline(scen, opts)
+    assert front.solutions and all(s.feasible for s in front.solutions)
+    for s in front.solutions:
+        assert (np.diff(s.path[:, 0]) >= -1e-12).all(), s.source
+    assert front.run["refinement"] is not None
+
+
+def test_the_papers_pipeline_runs_the_papers_operators(tmp_path):
+    out = tmp_path / "paper"
+    assert main(["pipeline", "case_a", "--pipeline", "paper", "--generations", "5", "--no-report", "--quiet",
+                 "--out", str(out)]) == 0
+    run = json.loads((out / "front.json").read_text())["run"]
+    assert run["pipeline"] == "paper" and run["seed_with"] == "random" and run["refine"] is False
+    assert (run["operators"]["crossover"], run["operators"]["mutation"]) == ("uniform", "uniform")
+    assert 0.03 <= run["operators"]["mutation_rate"] <= 0.08  # the paper's range
+    assert run["algorithm"] == "nsga2"
+    assert all(s["source"] == "nsga2" or s["source"] == "random"
+               for s in json.loads((out / "front.json").read_text())["solutions"])

@@ -69,6 +69,7 @@ def test_builtin_cases_have_the_papers_facts():
         "case_c": (32, 32, 245, "hindrance", "bspline", 5, True, 200, 300),
         "case_d": (32, 32, None, "visibility", "bspline", 5, True, 200, 300),
         "case_e": (64, 64, 887, "potential", "bspline", 8, False, 200, 500),
+        "case_e_clutter": (64, 64, 887, "potential", "bspline", 8, False, 200, 500),
     }
     assert set(facts) <= set(builtin_names())
     for name, (w, h, obstacles, safety, kind, n, mono, pop, gens) in facts.items():
@@ -105,8 +106,9 @@ def _monotone_reachable(occ: np.ndarray, start: tuple[int, int], goal: tuple[int
     return False
 
 
-def test_case_e_has_a_path_but_no_x_monotone_and_no_y_monotone_one():
-    s = load_scenario("case_e")
+@pytest.mark.parametrize("name", ["case_e", "case_e_clutter"])
+def test_case_e_has_a_path_but_no_x_monotone_and_no_y_monotone_one(name):
+    s = load_scenario(name)
     occ = s.grid.occupancy
     start, goal = s.grid.cell_of(s.start), s.grid.cell_of(s.goal)
     assert s.grid.connected(s.start, s.goal)

@@ -78,8 +78,8 @@ def test_same_seed_same_plan(planner):
     assert np.array_equal(a, b)
 
 
-def test_seeded_case_e_population_is_more_feasible_than_random():
-    s = load_scenario("case_e")
+def test_seeded_case_e_clutter_population_is_more_feasible_than_random():
+    s = load_scenario("case_e_clutter")
     rep, model = s.representation(), s.objective_model()
     opts = SeedOptions(classes=6, tries=12)
     genes, sources, report, classes = seeded_population(s, "rrt", 200, np.random.default_rng(2), 2, opts)
