@@ -32,7 +32,8 @@ _MAX_SAMPLES = 1 << 22
 # A monotone PP-spline's waypoints are kept at least this fraction of (goal x - start x) / spans apart in
 # x, so that every span of y(x) has a width (genes at a bound, or equal, would give none). With 1e-3,
 # near-equal x let y(x) swing thousands of cells off the map (paths 1e7 cells long, a memory and time sink
-# to sample); with 0.1 the steepest span rises at most about 10 x (map height) / (mean span width).
+# to sample); with 0.1 the longest of 2000 random 12-waypoint curves on a 30 x 24 map, all waypoints at
+# one x, was 3000 cells.
 _MIN_KNOT_GAP = 0.1
 
 
@@ -126,7 +127,7 @@ class Representation:
         A waypoint is moved only if it is closer than the gap by more than a millionth of it, so x that
         already keep the gaps, and x decoded once, come out unchanged."""
         d = self._x_direction
-        s = np.clip(d * x, d * self.start[0], d * self.goal[0])
+        s = d * x  # increasing from start to goal
         n = x.shape[1]
         gap = _MIN_KNOT_GAP * abs(self.goal[0] - self.start[0]) / (n - 1)
         slack = 1e-6 * gap
@@ -175,7 +176,8 @@ class Representation:
 
     def y_basis(self, x_knots: np.ndarray, u: np.ndarray, order: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """For a monotone PP-spline with waypoints at `x_knots (N,)` (decoded): (d^order x / du^order (M,),
-        (M, N) matrix A) with d^order y / du^order = A @ the waypoints' y, at parameters `u (M,)`.
+        (M, N) matrix A) with d^order y / du^order = A @ the waypoints' y, at parameters `u (M,)`, for
+        order 0, 1 or 2 (x is linear on each span, so its second derivative is 0).
         With x held, y is linear in the waypoints' y: what refinement moves."""
         d = self._x_direction
         x_knots = np.asarray(x_knots, dtype=np.float64)
@@ -188,8 +190,7 @@ class Representation:
         x = x_knots[s] + t * h
         cardinal = CubicSpline(d * x_knots, np.eye(n), bc_type="natural")
         a = cardinal(d * x, order) * (d * x_du[:, None]) ** order
-        x_values = (x, x_du, np.zeros_like(x))[order] if order <= 2 else np.zeros_like(x)
-        return x_values, a
+        return (x, x_du, np.zeros_like(x))[order], a
 
     def basis_at(self, u: np.ndarray) -> np.ndarray:
         """(len(u), N): curve(u) = basis @ control_points for parameters u in [0, 1]."""
@@ -376,7 +377,8 @@ class Representation:
         lo, hi = min(self.start[0], self.goal[0]), max(self.start[0], self.goal[0])
         xs = d * np.maximum.accumulate(d * np.clip(pts[:, 0], lo, hi))
 
-        def waypoints(free_x: np.ndarray, bounded: bool) -> np.ndarray:
+        def waypoints(free_x: np.ndarray, bounded: bool) -> tuple[np.ndarray, np.ndarray]:
+            """(free points (n, 2), vertical residuals at the samples) for waypoint x `free_x`."""
             knots = self.control_points(np.column_stack([free_x, np.zeros(self.n_free)]).reshape(1, -1))[0, :, 0]
             a = CubicSpline(d * knots, np.eye(self.n_points), bc_type="natural")(d * xs)
             rhs = pts[:, 1] - a[:, 0] * self.start[1] - a[:, -1] * self.goal[1]

@@ -158,8 +158,8 @@ def _walk_segment(x0, y0, x1, y1, run, run_along_x, run_along_y, careful, b, occ
     Pieces along a grid line and points on a corner point (pinches) are rare, and testing for them
     in full made the walk 1.8 times slower. So with `careful` False the walk only notices them
     (`acc[_RARE]`), and the caller walks that path again with `careful` True, which gives such a
-    piece to its free side (`_edge_cell`) and counts pinches. Both are this code, compiled for each
-    value of the constant `careful`.
+    piece to its free side (`_edge_cell`) and counts pinches. Both passes are this code: inlined with
+    `careful` a constant, the fast pass compiles without the careful branches.
 
     A stamp `stamp_*[cell] == b` marks a cell already counted for path b, so a distinct cell costs
     O(1) and the work follows the path's length, not the map's area. `measures` holds one bit per
@@ -235,14 +235,12 @@ def _same_cell(x0, y0, x1, y1):
     return np.floor(x0) == np.floor(x1) and np.floor(y0) == np.floor(y1)
 
 
-
 @njit(cache=True, nogil=True, inline="always")
 def _forward_differences(a1, a2, a3, h):
     """First, second and third forward differences at t = 0, step h, of a1 t + a2 t^2 + a3 t^3."""
     h2 = h * h
     h3 = h2 * h
     return a1 * h + a2 * h2 + a3 * h3, 2.0 * a2 * h2 + 6.0 * a3 * h3, 6.0 * a3 * h3
-
 
 
 @njit(cache=True, nogil=True)
@@ -260,15 +258,12 @@ def _store(acc, b, codes, length, safety, crossings, overshoot):
             safety[b, k] = acc[_VIS_SUM] / acc[_VIS_COUNT] if acc[_VIS_COUNT] > 0 else 0.0
 
 
-
 @njit(cache=True, nogil=True)
 def _measure_bits(codes):
     bits = 0
     for code in codes:
         bits |= code
     return bits
-
-
 
 
 @njit(cache=True, nogil=True, inline="always")
