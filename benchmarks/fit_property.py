@@ -1,6 +1,7 @@
 """How often `Representation.fit` misses the bound its property test states (tests/test_curves.py): the
-refitted curve within 4% (max) and 1% (mean) of the curve's length from the original, over every seed
-the test can draw (0-1000) and both representations.
+refitted curve within 4% (max) and 1% (mean) of the curve's length from the original, measured both ways
+(each curve's points from the other curve: the symmetric Hausdorff distance and both mean distances),
+over every seed the test can draw (0-1000) and both representations.
 
     python benchmarks/fit_property.py [--seeds 1001]
 """
@@ -12,6 +13,14 @@ import argparse
 import numpy as np
 
 from hybridplan.curves import Representation
+
+
+def two_way(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """(symmetric Hausdorff distance, the larger of the two mean distances) between polylines' points."""
+    from scipy.spatial import cKDTree
+
+    ab, ba = cKDTree(b).query(a)[0], cKDTree(a).query(b)[0]
+    return float(max(ab.max(), ba.max())), float(max(ab.mean(), ba.mean()))
 
 
 def main() -> None:
@@ -27,10 +36,10 @@ def main() -> None:
             genes = np.clip(np.column_stack([along, along * 40 / 60]) + noise, 0, 64).reshape(-1)
             path = rep.dense_path(genes)
             again = rep.dense_path(rep.fit(path))
-            d = np.sqrt(((again[:, None, :] - path[None, ::4, :]) ** 2).sum(axis=2)).min(axis=1)
+            worst, mean = two_way(path, again)
             length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
-            if not (d.max() < 0.04 * length and d.mean() < 0.01 * length):
-                fails.append((kind, seed, d.max() / length, d.mean() / length))
+            if not (worst < 0.04 * length and mean < 0.01 * length):
+                fails.append((kind, seed, worst / length, mean / length))
     print(f"{len(fails)} of {2 * args.seeds} curves miss the bound")
     for kind, seed, worst, mean in fails:
         print(f"| {kind} | {seed} | {100 * worst:.2f}% | {100 * mean:.2f}% |")

@@ -391,12 +391,22 @@ class Representation:
         inner = np.linspace(0.0, 1.0, self.n_points)[1:-1]
         starts = [np.interp(inner * (len(xs) - 1), np.arange(len(xs)), xs),
                   self.start[0] + inner * (self.goal[0] - self.start[0])]
+        # The search runs over the steps between consecutive waypoints, each at least the minimum gap, so
+        # that decoding never has to push waypoints apart (where it does, the residual stops changing and
+        # the search stalls with waypoints bunched at the gap).
+        gap = _MIN_KNOT_GAP * (hi - lo) / (self.n_points - 1)
+
+        def from_steps(steps: np.ndarray) -> np.ndarray:
+            return self.start[0] + d * np.cumsum(steps)
+
         probe_u = np.linspace(0.0, 1.0, 512)
         best, best_error = None, np.inf
         for free_x in starts:
             if lo < hi:  # (a vertical task leaves no x to search)
-                free_x = least_squares(lambda fx: waypoints(fx, False)[1], free_x, bounds=(lo, hi),
-                                       max_nfev=20 * self.n_free, xtol=1e-4, ftol=1e-6).x
+                steps = np.maximum(np.diff(np.concatenate([[self.start[0]], free_x])) * d, gap)
+                steps = least_squares(lambda st: waypoints(from_steps(st), False)[1], steps,
+                                      bounds=(gap, hi - lo), max_nfev=20 * self.n_free, xtol=1e-4, ftol=1e-6).x
+                free_x = from_steps(steps)
             free, _ = waypoints(free_x, True)
             probe = self.evaluate(np.vstack([self.start, free, self.goal]), probe_u)
             error, _ = _fit_distances(pts, probe, np.zeros(len(pts)), probe_u, 1.0)

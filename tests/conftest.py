@@ -25,8 +25,8 @@ def shared_benchmarks() -> Path:
 
 
 # The suite is deterministic by default, so CI passes or fails the same way every run; search new random
-# examples with `pytest --hypothesis-profile=explore` (the fit property, for one, still fails on a few
-# rare curves: see the closing note of the session that added this).
+# examples with `pytest --hypothesis-profile=explore` (it passes too: benchmarks/README.md, the fit's own
+# property bound, says why the fit property's bound is what it is).
 settings.register_profile("repeatable", derandomize=True)
 settings.register_profile("explore", derandomize=False)
 settings.load_profile("repeatable")

@@ -16,7 +16,7 @@ from hybridplan.cli import main
 from hybridplan.errors import InputError
 from hybridplan.metrics import hypervolume_2d
 from hybridplan.reference import reference_front
-from hybridplan.report.ablation_report import median_attainment
+from hybridplan.report.ablation_report import ablation_data, attainment_data, median_attainment
 from hybridplan.scenario import builtin_folder, load_scenario
 from hybridplan.stats import vargha_delaney_a12
 
@@ -106,6 +106,30 @@ def test_ablation_report_pages(small):
     assert len(reader.pages) == 4
     assert "case_a" in reader.pages[0].extract_text() and "A12" in reader.pages[0].extract_text()
     assert "attainment" in reader.pages[3].extract_text()
+
+
+def test_the_attainment_page_draws_the_stored_fronts_and_the_exact_front(small):
+    """The attainment page's data against the run folders read here and the reference front made again."""
+    surfaces, reference = attainment_data(ablation_data(small))
+    np.testing.assert_allclose(reference, reference_front(load_scenario("case_a")).values, rtol=1e-9)
+    for arm in ("random", "rrt"):
+        fronts = []
+        for k in range(3):
+            data = json.loads((small / "runs" / arm / str(k) / "front.json").read_text())
+            fronts.append(np.array([[s["objectives"]["length"], s["objectives"]["potential"]]
+                                    for s in data["solutions"] if s["feasible"]]).reshape(-1, 2))
+        surface = surfaces[arm]
+        assert (len(surface) > 0) == (sum(len(f) > 0 for f in fronts) >= 2)  # at this tiny budget some runs fail
+
+        def attained(x, y, fronts=fronts):  # runs with a point no worse than (x, y) in both objectives
+            return sum(bool(((f[:, 0] <= x + 1e-12) & (f[:, 1] <= y + 1e-12)).any()) for f in fronts)
+
+        for x, y in surface:
+            assert attained(x, y) >= 2  # the median surface: at least 2 of the 3 runs attain each point
+            assert attained(x, y - 1e-6) < 2  # and nothing below it is
+        if len(surface):  # it starts at the second-shortest of the runs' shortest paths
+            assert surface[0, 0] == pytest.approx(sorted(f[:, 0].min() for f in fronts if len(f))[1])
+    assert any(len(s) for s in surfaces.values())
 
 
 def test_a12_and_attainment_by_hand():

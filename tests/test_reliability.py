@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import cells_touched_by_sampling, independent_crossings
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -163,8 +164,13 @@ def test_edge_case_maps_plan_feasible_fronts(name, scen):
     front = run_pipeline(s, PipelineOptions(seed_with="rrtconnect", seed=1, pop_size=16, generations=15))
     assert any(sol.feasible for sol in front.solutions), name
     for sol in front.solutions:
-        if sol.feasible:
-            assert sol.objectives[0] >= np.hypot(s.goal[0] - s.start[0], s.goal[1] - s.start[1]) - 1e-9
+        if sol.feasible:  # checked on the written path by plain sampling, not by the objective module
+            path = sol.path
+            assert sol.objectives[0] == pytest.approx(np.linalg.norm(np.diff(path, axis=0), axis=1).sum(), rel=1e-4)
+            assert independent_crossings(path, s.grid.occupancy) == 0
+            assert path.min() >= -1e-9 and (path.max(axis=0) <= [s.width + 1e-9, s.height + 1e-9]).all()
+            if name == "one-cell passage":  # the only way through the wall at x = 4 is its cell (4, 2)
+                assert (4, 2) in cells_touched_by_sampling(path)
 
 
 def test_one_cell_wide_map_is_a_corridor_the_straight_line_solves():

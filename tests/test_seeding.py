@@ -66,8 +66,14 @@ def test_each_planner_solves_moving_ai_queries(shared_benchmarks, planner, name)
         path = plan_once(grid, q.start, q.goal, planner, seed=11)
         assert path is not None, (name, q)
         assert independent_crossings(path, grid.occupancy) == 0
+        # Against the benchmark's own optimum (8-connected between cell centres, no corner cutting). Below:
+        # a grid path may not pass an obstacle's corner diagonally (two straight moves for one diagonal, a
+        # factor sqrt 2) and the octile metric overestimates a straight line by up to 8.2%, so no path is
+        # shorter than 1 / (1.082 sqrt 2) = 0.65 of it (room-32-32-4's first query: 0.74); a shortcut
+        # through a wall is (0.24 on maze-32-32-2's). Above: one RRT plan may take a longer homotopy class
+        # (1.74 on random-64-64-20), so the bound is loose.
         length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
-        assert length >= np.hypot(q.goal[0] - q.start[0], q.goal[1] - q.start[1]) - 1e-9
+        assert 0.65 * q.optimal_length <= length <= 2.0 * q.optimal_length, (name, q, length)
 
 
 @pytest.mark.parametrize("planner", PLANNERS)

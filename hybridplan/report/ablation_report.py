@@ -56,6 +56,16 @@ def ablation_data(folder: Path) -> dict:
     return summary
 
 
+def attainment_data(data: dict) -> tuple[dict[str, np.ndarray], np.ndarray | None]:
+    """What the attainment page draws, from `ablation_data`: each arm's median attainment surface in
+    length and the first safety measure (natural units), and the exact reference front (or None)."""
+    sign = np.array([1.0 if s == "min" else -1.0 for s in data.get("senses", ["min", "min"])])[:2]
+    surfaces = {arm: median_attainment([f[:, :2] * sign for f in data["fronts"][arm]]) * sign
+                for arm in data["arms"]}
+    reference = np.array(data["exact_reference"]["values"]) if "exact_reference" in data else None
+    return surfaces, reference
+
+
 def ratio_text(arm: dict) -> str:
     """Evaluations-to-target ratio against the first arm: a number, a bound '< x', or '-'."""
     if arm.get("evaluations_to_target_ratio_vs_first") is not None:
@@ -155,13 +165,12 @@ def write_ablation_report(folder: str | Path) -> Path:
 
         fig, ax = plt.subplots(figsize=(8.27, 6.2))
         # Drawn in length and the first safety measure; with more objectives, a projection.
-        sign = np.array([1.0 if s == "min" else -1.0 for s in data.get("senses", ["min", "min"])])[:2]
+        surfaces, ref = attainment_data(data)
         for arm in arms:
-            surface = median_attainment([f[:, :2] * sign for f in data["fronts"][arm]]) * sign
-            if len(surface):
-                ax.step(surface[:, 0], surface[:, 1], where="post", color=colours[arm], label=f"{arm} (median)")
-        if "exact_reference" in data:
-            ref = np.array(data["exact_reference"]["values"])
+            if len(surfaces[arm]):
+                ax.step(surfaces[arm][:, 0], surfaces[arm][:, 1], where="post", color=colours[arm],
+                        label=f"{arm} (median)")
+        if ref is not None:
             ax.step(ref[:, 0], ref[:, 1], where="post", color="black", linestyle="--", label="exact reference")
         names = data.get("names", ["length", "safety"])
         ax.set_xlabel(names[0])
