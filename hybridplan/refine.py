@@ -98,7 +98,6 @@ class Refiner:
         self.fields = [casadi_cell_interpolant(m, surrogate_field(grid, m)).map(SAMPLES - 1)
                        for m in scenario.measures]
         self.steps = step_names(scenario.measures)
-        self._knots_x = None  # a monotone PP-spline's waypoint x, held during a solve
         if self.rep.linear:
             self.basis = casadi.DM(self.rep.basis(SAMPLES))
             if scenario.max_curvature is not None:  # C' and C'' at the samples, for the curvature constraint
@@ -111,16 +110,16 @@ class Refiner:
         return casadi.vertcat(casadi.DM(np.asarray(self.scenario.start)).T, free,
                               casadi.DM(np.asarray(self.scenario.goal)).T)
 
-    def _curve(self, free, order: int = 0):
-        """The curve's points (order 0), or its first or second derivative in u, at the samples."""
+    def _curve(self, free, knots_x: np.ndarray | None, order: int = 0):
+        """The curve's points (order 0), or its first or second derivative in u, at the samples.
+        `knots_x`: a monotone PP-spline's waypoint x (start and goal included), held; None otherwise."""
         casadi = self.casadi
         ctrl = self._control_points(free)
         if self.rep.linear:
             return casadi.mtimes(self.basis if order == 0 else self.derivative_bases[order - 1], ctrl)
-        # y(x) with the waypoints' x held (_knots_x): x along the curve is fixed and y is linear in the
-        # waypoints' y.
+        # y(x) with the waypoints' x held: x along the curve is fixed and y is linear in the waypoints' y.
         u = np.linspace(0.0, 1.0, SAMPLES)
-        x, a = self.rep.y_basis(self._knots_x, u, order)
+        x, a = self.rep.y_basis(knots_x, u, order)
         return casadi.horzcat(casadi.DM(x), casadi.mtimes(casadi.DM(a), ctrl[:, 1]))
 
     def _objectives(self, points) -> list:
@@ -134,12 +133,13 @@ class Refiner:
         opti = casadi.Opti()
         n = len(free0)
         free = opti.variable(n, 2)
+        knots_x = None
         if not self.rep.linear:
-            self._knots_x = np.concatenate([[self.scenario.start[0]], free0[:, 0], [self.scenario.goal[0]]])
+            knots_x = np.concatenate([[self.scenario.start[0]], free0[:, 0], [self.scenario.goal[0]]])
             opti.subject_to(free[:, 0] == free0[:, 0])
-        points = self._curve(free)
+        points = self._curve(free, knots_x)
         objectives = self._objectives(points)
-        p0 = self._curve(casadi.DM(free0))
+        p0 = self._curve(casadi.DM(free0), knots_x)
         at_p0 = [float(casadi.evalf(v)) for v in self._objectives(p0)]
         chosen = self.steps.index(step)
         opti.minimize(objectives[chosen])
@@ -159,7 +159,7 @@ class Refiner:
         bound = self.scenario.max_curvature
         if bound is not None:
             # curvature <= bound as the smooth |x'y'' - y'x''|^2 <= bound^2 |C'|^6 at the samples
-            d1, d2 = self._curve(free, 1), self._curve(free, 2)
+            d1, d2 = self._curve(free, knots_x, 1), self._curve(free, knots_x, 2)
             cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
             opti.subject_to(cross**2 <= bound**2 * casadi.sum2(d1 * d1) ** 3)
         opti.set_initial(free, free0)
