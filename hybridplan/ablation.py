@@ -67,8 +67,11 @@ def execute_run(spec: RunSpec) -> tuple[RunSpec, str, dict]:
     final_hv = natural_hypervolume(feasible, senses, front.reference_point)
     history = [{"generation": r.generation, "evaluations": r.evaluations, "hypervolume": r.hypervolume,
                 "feasible": r.feasible} for r in front.history]
-    return spec, front_json(front), {"seconds": front.run["seconds"], "evaluations": front.run["evaluations"],
-                                     "final_hv": final_hv, "feasible": bool(feasible), "history": history}
+    # A stored run keeps its control points, not its paths: they rebuild every curve (read_front), and
+    # a run's front stays small (under 1 MB on case_e) however many runs an ablation holds.
+    return spec, front_json(front, paths=False), {
+        "seconds": front.run["seconds"], "evaluations": front.run["evaluations"], "final_hv": final_hv,
+        "feasible": bool(feasible), "history": history}
 
 
 @dataclass(frozen=True)

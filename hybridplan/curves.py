@@ -27,6 +27,9 @@ from scipy.optimize import lsq_linear
 
 KINDS = ("bspline", "ppspline")
 SAMPLE_SPACING = 0.05  # CONTRACT section 2: paths are sampled at most this far apart
+# CONTRACT section 5: a written path stays within 0.001 cell of its curve. Chords keep within this much; the
+# rest of the 0.001 is for writing coordinates to 4 decimals (at most 0.00005 x sqrt(2) off).
+PATH_TOLERANCE = 0.0009
 _MIN_SAMPLES = 64
 _MAX_SAMPLES = 1 << 22
 # A monotone PP-spline's waypoints are kept at least this fraction of (goal x - start x) / spans apart in
@@ -337,6 +340,29 @@ class Representation:
         path = self.evaluate(self.control_points(np.atleast_2d(genes))[0], u)
         if np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).max(initial=0.0) > spacing:
             return fine  # the even-parameter sample always meets the spacing
+        return path
+
+    def polyline(self, genes: np.ndarray, tolerance: float = PATH_TOLERANCE) -> np.ndarray:
+        """One path (M, 2) from start to goal whose chords stay within `tolerance` of the curve: few points
+        where the curve is straight, more where it bends.
+
+        On each span the curve is a cubic in the span parameter t, so C'' is linear in t and its length is
+        largest at an end of the span. A chord over a parameter step dt strays from the arc by at most
+        dt^2 / 8 x max |C''| (linear interpolation's error bound), so each span is cut into
+        ceil(sqrt(max |C''| / (8 tolerance))) equal steps.
+        """
+        ctrl = self.control_points(np.atleast_2d(genes))
+        coef = self.coefficients(ctrl)[0]  # (S, 4, 2)
+        bend = np.maximum(np.linalg.norm(2.0 * coef[:, 2], axis=1),
+                          np.linalg.norm(2.0 * coef[:, 2] + 6.0 * coef[:, 3], axis=1))
+        steps = np.maximum(1, np.ceil(np.sqrt(bend / (8.0 * tolerance)))).astype(np.int64)
+        span = np.repeat(np.arange(len(coef)), steps)
+        first = np.concatenate([[0], np.cumsum(steps)[:-1]])
+        t = ((np.arange(len(span)) - first[span]) / steps[span])[:, None]
+        c = coef[span]
+        path = np.empty((len(span) + 1, 2))
+        path[:-1] = c[:, 0] + t * (c[:, 1] + t * (c[:, 2] + t * c[:, 3]))
+        path[0], path[-1] = ctrl[0, 0], ctrl[0, -1]
         return path
 
     def fit(self, polyline: np.ndarray, samples: int = 150, rounds: int = 12) -> np.ndarray:

@@ -32,7 +32,7 @@ class Solution:
     overshoot: float
     source: str  # nsga2 | random | seed:<planner> | refined
     control_points: np.ndarray  # (n + 2, 2), start and goal included, in decoded order
-    path: np.ndarray  # (M, 2), consecutive points at most 0.05 apart
+    path: np.ndarray  # (M, 2), within 0.001 cell of the curve (Representation.polyline)
     homotopy: str | None = None
     refined_from: tuple[float, ...] | None = None  # objectives of the member this was refined from
     max_curvature: float | None = None  # 1/cell, of the spline itself
@@ -83,12 +83,15 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
     }
 
 
-def _round_points(points: np.ndarray, digits: int = 6) -> list[list[float]]:
-    return np.round(np.asarray(points, dtype=np.float64), digits).tolist()
+# A path is within 0.0009 cell of its curve (curves.PATH_TOLERANCE); 4 decimals keep it within 0.001.
+PATH_DIGITS = 4
 
 
-def front_to_dict(front: Front, paths: bool = True) -> dict[str, Any]:
-    """front.json as a dict; `paths=False` leaves each solution's "path" out (front_json writes it)."""
+def front_to_dict(front: Front) -> dict[str, Any]:
+    """front.json as a dict, without each solution's "path" (front_json writes it).
+
+    Control points are written in full (the shortest decimal that reads back as the same float), so
+    the curves they rebuild are the very curves that were scored."""
     names = front.names
     return {
         "hybridplan_version": __version__,
@@ -108,8 +111,7 @@ def front_to_dict(front: Front, paths: bool = True) -> dict[str, Any]:
                 else float(s.max_curvature),
                 "certified": s.certified,
                 "clearance": s.clearance,
-                "control_points": _round_points(s.control_points),
-                **({"path": _round_points(s.path)} if paths else {}),
+                "control_points": np.asarray(s.control_points, dtype=np.float64).tolist(),
             }
             for s in front.solutions
         ],
@@ -133,16 +135,17 @@ def front_to_csv(front: Front) -> str:
     return out.getvalue()
 
 
-def front_json(front: Front) -> str:
+def front_json(front: Front, paths: bool = True) -> str:
     """front.json text: the C JSON encoder (indent= would use the slow Python one on ~10^5 points) and
-    `points_json` for the dense paths, with a line per top-level key and per solution so the file is
-    still readable."""
-    data = front_to_dict(front, paths=False)
+    `points_json` for the paths, with a line per top-level key and per solution so the file is still
+    readable. With `paths=False` (an ablation's stored runs) no solution has a "path": its control
+    points rebuild it (`read_front`)."""
+    data = front_to_dict(front)
     parts = []
     for key, value in data.items():
         if key == "solutions":
-            inner = ",\n  ".join(f'{json.dumps(sol)[:-1]}, "path": {points_json(s.path)}}}'
-                                  for sol, s in zip(value, front.solutions))
+            inner = ",\n  ".join((f'{json.dumps(sol)[:-1]}, "path": {points_json(s.path, PATH_DIGITS)}}}' if paths
+                                   else json.dumps(sol)) for sol, s in zip(value, front.solutions))
             parts.append(f' "solutions": [\n  {inner}\n ]')
         else:
             parts.append(f" {json.dumps(key)}: {json.dumps(value)}")
@@ -156,6 +159,17 @@ def write_front(front: Front, folder: str | Path) -> None:
     write_text_atomic(folder / "front.csv", front_to_csv(front))
 
 
+def rebuilt_path(scenario: dict[str, Any], control_points: np.ndarray) -> np.ndarray:
+    """The path of a curve from its control points (N, 2) and front.json's `scenario` (representation,
+    start, goal, size): what a front written without paths draws."""
+    from hybridplan.curves import Representation
+
+    rep_info = scenario["representation"]
+    rep = Representation(rep_info["kind"], len(control_points) - 2, tuple(scenario["start"]), tuple(scenario["goal"]),
+                         scenario["width"], scenario["height"], rep_info["monotone"])
+    return rep.polyline(rep.genes_of(control_points[1:-1]))
+
+
 def read_front(path: str | Path) -> Front:
     """Read a front.json back (for reports); a missing or malformed file is an InputError."""
     path = Path(path)
@@ -167,7 +181,9 @@ def read_front(path: str | Path) -> Front:
                 objectives=tuple(float(s["objectives"][n]) for n in names),
                 feasible=bool(s["feasible"]), crossings=int(s["crossings"]), overshoot=float(s["overshoot"]),
                 source=str(s["source"]), control_points=np.array(s["control_points"], dtype=np.float64),
-                path=np.array(s["path"], dtype=np.float64), homotopy=s.get("homotopy"),
+                path=(np.array(s["path"], dtype=np.float64) if "path" in s
+                      else rebuilt_path(data["scenario"], np.array(s["control_points"], dtype=np.float64))),
+                homotopy=s.get("homotopy"),
                 refined_from=None if s.get("refined_from") is None
                 else tuple(float(s["refined_from"][n]) for n in names),
                 max_curvature=s.get("max_curvature"), certified=s.get("certified"), clearance=s.get("clearance"),

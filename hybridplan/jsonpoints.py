@@ -1,8 +1,8 @@
-"""Fast JSON text for long point lists: a front's dense paths are ~10^6 coordinates, and turning them
+"""Fast JSON text for long point lists: a front's paths are ~10^5-10^6 coordinates, and turning them
 into Python floats for the json module costs about a second per front (benchmarks/README.md).
 
-`points_json(p)` gives the same JSON value as `json.dumps(np.round(p, 6).tolist())`: each coordinate
-is written as its nearest multiple of 1e-6 in plain decimal, trailing zeros dropped.
+`points_json(p, digits)` gives the same JSON value as `json.dumps(np.round(p, digits).tolist())`: each
+coordinate is written as its nearest multiple of 10^-digits in plain decimal, trailing zeros dropped.
 """
 
 from __future__ import annotations
@@ -10,18 +10,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-_DIGITS = 6
-_SCALE = 10**_DIGITS
-
-
 @njit(cache=True, nogil=True)
-def _write_number(buf, pos, q):
-    """Write the integer q / 10^6 as a decimal at buf[pos:]; returns the new position."""
+def _write_number(buf, pos, q, digits, scale):
+    """Write the integer q / 10^digits (scale = 10^digits) as a decimal at buf[pos:]; returns the new
+    position."""
     if q < 0:
         buf[pos] = 45  # '-'
         pos += 1
         q = -q
-    whole, frac = q // _SCALE, q % _SCALE
+    whole, frac = q // scale, q % scale
     # the whole part, digits reversed into place
     start = pos
     while True:
@@ -37,7 +34,6 @@ def _write_number(buf, pos, q):
         return pos + 2
     buf[pos] = 46
     pos += 1
-    digits = _DIGITS
     while frac % 10 == 0:  # drop trailing zeros
         frac //= 10
         digits -= 1
@@ -48,8 +44,8 @@ def _write_number(buf, pos, q):
 
 
 @njit(cache=True, nogil=True)
-def _format(q):
-    # at most 20 characters a number (sign, 12 whole digits, '.', 6 decimals) plus "[", ",", "]," each point
+def _format(q, digits, scale):
+    # at most 20 characters a number (sign, 12 whole digits, '.', up to 6 decimals) plus "[", ",", "]," each point
     buf = np.empty(q.shape[0] * (2 * 20 + 4) + 2, np.uint8)
     pos = 0
     buf[pos] = 91  # '['
@@ -61,20 +57,23 @@ def _format(q):
             pos += 2
         buf[pos] = 91
         pos += 1
-        pos = _write_number(buf, pos, q[k, 0])
+        pos = _write_number(buf, pos, q[k, 0], digits, scale)
         buf[pos] = 44
         buf[pos + 1] = 32
         pos += 2
-        pos = _write_number(buf, pos, q[k, 1])
+        pos = _write_number(buf, pos, q[k, 1], digits, scale)
         buf[pos] = 93  # ']'
         pos += 1
     buf[pos] = 93
     return buf[:pos + 1]
 
 
-def points_json(points: np.ndarray) -> str:
-    """JSON text of `points (M, 2)` rounded to 1e-6 (finite values below 1e12 in size)."""
+def points_json(points: np.ndarray, digits: int = 6) -> str:
+    """JSON text of `points (M, 2)` rounded to 10^-digits, digits 0 to 6 (finite values below 1e12 in size)."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
     if not np.isfinite(p).all() or np.abs(p).max(initial=0.0) >= 1e12:
         raise ValueError("points_json takes finite coordinates below 1e12")
-    return _format(np.rint(p * _SCALE).astype(np.int64)).tobytes().decode("ascii")
+    if not 0 <= digits <= 6:
+        raise ValueError("points_json writes 0 to 6 decimals")
+    scale = 10**digits
+    return _format(np.rint(p * scale).astype(np.int64), digits, scale).tobytes().decode("ascii")

@@ -9,7 +9,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hybridplan.errors import InputError
-from hybridplan.front import Front, Solution, scenario_summary
+from hybridplan.front import PATH_DIGITS, Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
 from hybridplan.objectives import Metrics
 from hybridplan.optimize import distribution_indices, run_nsga2
@@ -100,7 +100,7 @@ def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], class
 
 def _solutions(scenario: Scenario, genes: np.ndarray, metrics: Metrics, sources: list[str],
                classes: ClassRegistry, refined_from: list) -> tuple[Solution, ...]:
-    """Solutions of `genes (K, 2n)` with their exact `metrics` (row k for row k): the dense path,
+    """Solutions of `genes (K, 2n)` with their exact `metrics` (row k for row k): the path (within 0.001 cell),
     homotopy class, curvature and (with shapes) the certificate of each."""
     rep = scenario.representation()
     natural = scenario.objective_model().natural(metrics)
@@ -109,7 +109,7 @@ def _solutions(scenario: Scenario, genes: np.ndarray, metrics: Metrics, sources:
     centres = representative_points(scenario.grid)
     solutions = []
     for k in range(len(genes)):
-        path = rep.dense_path(genes[k])
+        path = np.round(rep.polyline(genes[k]), PATH_DIGITS)  # as front.json writes it: certify what is written
         cert = certify(path, scenario.shapes) if scenario.shapes is not None else None
         solutions.append(Solution(
             objectives=tuple(float(v) for v in natural[k]),

@@ -20,3 +20,31 @@ def independent_crossings(path: np.ndarray, occ: np.ndarray) -> int:
     """Obstacle cells that points sampled finely along `path` fall in (off-map cells ignored)."""
     h, w = occ.shape
     return sum(1 for i, j in cells_touched_by_sampling(path) if 0 <= i < w and 0 <= j < h and occ[j, i])
+
+
+def scipy_curve(kind: str, monotone: bool, ctrl: np.ndarray, samples: int = 20001) -> np.ndarray:
+    """(samples, 2) points of the curve that control points `ctrl (N, 2)` (start, free, goal, as
+    front.json writes them) define, built with scipy from CONTRACT section 3 alone: a clamped uniform
+    cubic B-spline; a natural cubic spline through the waypoints in their order; or, for a monotone
+    PP-spline, y as a natural cubic spline in x."""
+    from scipy.interpolate import BSpline, CubicSpline
+
+    ctrl = np.asarray(ctrl, dtype=np.float64)
+    n = len(ctrl)
+    u = np.linspace(0.0, 1.0, samples)
+    if kind == "bspline":
+        degree = min(3, n - 1)
+        knots = np.concatenate([np.zeros(degree), np.linspace(0.0, 1.0, n - degree + 1), np.ones(degree)])
+        return BSpline(knots, ctrl, degree)(u)
+    if monotone:
+        direction = 1.0 if ctrl[-1, 0] >= ctrl[0, 0] else -1.0
+        x = ctrl[0, 0] + u * (ctrl[-1, 0] - ctrl[0, 0])
+        return np.column_stack([x, CubicSpline(direction * ctrl[:, 0], ctrl[:, 1], bc_type="natural")(direction * x)])
+    return CubicSpline(np.arange(n, dtype=np.float64), ctrl, bc_type="natural")(u * (n - 1))
+
+
+def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
+    """(M,) the distance from each of `points (M, 2)` to the polyline (K, 2), by shapely."""
+    import shapely
+
+    return shapely.distance(shapely.points(points), shapely.LineString(polyline))

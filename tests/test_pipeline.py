@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import independent_crossings
+from helpers import distance_to_polyline, independent_crossings, scipy_curve
 
 from hybridplan.cli import main
 from hybridplan.metrics import hypervolume_2d, to_minimised
@@ -37,8 +37,9 @@ def test_front_json_has_the_contract_fields(case_a_front):
     assert (out / "front.png").stat().st_size > 10_000
 
 
-def test_front_solutions_are_feasible_dense_and_non_dominated(case_a_front):
+def test_front_solutions_are_feasible_near_their_curves_and_non_dominated(case_a_front):
     _, data = case_a_front
+    rep = data["scenario"]["representation"]
     occ = np.flipud(np.array([[c == "@" for c in row] for row in data["scenario"]["rows"]]))
     sols = data["solutions"]
     assert sols and all(s["feasible"] for s in sols)
@@ -46,7 +47,10 @@ def test_front_solutions_are_feasible_dense_and_non_dominated(case_a_front):
     for s in sols:
         path = np.array(s["path"])
         assert np.allclose(path[0], [0.5, 0.5]) and np.allclose(path[-1], [15.5, 15.5])
-        assert np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).max() <= 0.05 + 1e-6
+        # CONTRACT section 5: within 0.001 cell of the curve, rebuilt here by scipy from the control points
+        curve = scipy_curve(rep["kind"], rep["monotone"], np.array(s["control_points"]))
+        assert distance_to_polyline(curve, path).max() <= 1e-3
+        assert distance_to_polyline(path, curve).max() <= 1e-3
         assert independent_crossings(path, occ) == 0
         assert path.min() >= 0.0 and path.max() <= 16.0
         length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()

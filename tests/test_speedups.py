@@ -50,9 +50,9 @@ def test_binary_tournament_decides_as_pymoo_does():
 
 @settings(max_examples=200, deadline=None)
 @given(arrays(np.float64, st.tuples(st.integers(0, 30), st.just(2)),
-              elements=st.floats(-1e9, 1e9, allow_nan=False, allow_infinity=False)))
-def test_points_json_is_the_json_of_the_rounded_points(points):
-    assert json.loads(points_json(points)) == json.loads(json.dumps(np.round(points, 6).tolist()))
+              elements=st.floats(-1e9, 1e9, allow_nan=False, allow_infinity=False)), st.integers(0, 6))
+def test_points_json_is_the_json_of_the_rounded_points(points, digits):
+    assert json.loads(points_json(points, digits)) == json.loads(json.dumps(np.round(points, digits).tolist()))
 
 
 def test_span_evaluation_is_the_basis_evaluation():

@@ -14,7 +14,7 @@ from hybridplan.grid import Grid
 from hybridplan.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.scenario import Scenario
-from hybridplan.seeding.homotopy import SIGNATURE_STEP, ClassRegistry, representative_points, signature
+from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice import LatticePlans
 from hybridplan.seeding.planners import plan_once
 
@@ -163,10 +163,8 @@ def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndar
 
 def _judge(rep, model, genes, cls, centres, retry) -> Seed:
     metrics = model.measure_genes(rep, genes[None])
-    # The signature thins the path to points about SIGNATURE_STEP apart; from a path sampled at half that
-    # spacing they are at most 1.5 SIGNATURE_STEP apart, still far under a half turn around any centre a
-    # feasible path keeps 0.5 from: the same winding numbers as from the contract's 0.05, at a tenth of the cost.
-    sig = signature(rep.dense_path(genes, SIGNATURE_STEP / 2), centres)
+    # Counted crossings are exact on any polyline: the written path's (within 0.001 of the curve) will do.
+    sig = signature(rep.polyline(genes), centres)
     return Seed(genes, sig, bool(metrics.feasible[0]), sig == cls.signature, retry)
 
 
