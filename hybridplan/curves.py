@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 from scipy.interpolate import BSpline, CubicSpline
 from scipy.optimize import lsq_linear
+from scipy.spatial import cKDTree
 
 KINDS = ("bspline", "ppspline")
 SAMPLE_SPACING = 0.05  # CONTRACT section 2: paths are sampled at most this far apart
@@ -365,29 +366,35 @@ class Representation:
         path[0], path[-1] = ctrl[0, 0], ctrl[0, -1]
         return path
 
-    def fit(self, polyline: np.ndarray, samples: int = 150, rounds: int = 12) -> np.ndarray:
+    def fit(self, polyline: np.ndarray, samples: int | None = None, rounds: int = 12) -> np.ndarray:
         """Least-squares genes (2n,) whose curve follows `polyline (K, 2)` from start to goal.
 
-        The polyline is resampled evenly by arc length; start and goal stay fixed. The curve's
+        The polyline is resampled evenly by arc length (`samples` points; by default 150, or one a cell
+        on a longer route, and at least four per control point, so that a long route's every turn is
+        seen and every control point is determined); start and goal stay fixed. The curve's
         parameter is not its arc length, so each round moves every sample's parameter to where the
         fitted curve passes closest (searching near its current parameter, so as not to jump to
         another stretch of the curve) and fits again; the round with the smallest geometric error wins.
         With monotone decoding the result is returned in x order, as decoding would use it.
         """
-        pts = resample_polyline(np.asarray(polyline, dtype=np.float64), samples)
+        polyline = np.asarray(polyline, dtype=np.float64)
+        if samples is None:
+            length = float(np.linalg.norm(np.diff(polyline, axis=0), axis=1).sum())
+            samples = max(150, 4 * self.n_points, int(np.ceil(length)))
+        pts = resample_polyline(polyline, samples)
         if self.y_of_x:
             return self._fit_y_of_x(pts)
         u = np.linspace(0.0, 1.0, samples)
-        probe_u = np.linspace(0.0, 1.0, 512)
+        probe_u = np.linspace(0.0, 1.0, max(512, 2 * samples))
         probe_basis = self.basis_at(probe_u)
         best, best_error = None, np.inf
         for _ in range(rounds):
             free = self._least_squares(self.basis_at(u), pts)
             probe = probe_basis @ np.vstack([self.start, free, self.goal])
-            error, nearest = _fit_distances(pts, probe, u, probe_u, 0.1)
+            error = _two_way_error(pts, probe)
             if error < best_error:
                 best, best_error = free, error
-            u = np.maximum.accumulate(probe_u[nearest])
+            u = np.maximum.accumulate(probe_u[_nearest_within(pts, probe, u, probe_u, 0.1)])
             u[0], u[-1] = 0.0, 1.0
         return best.reshape(-1)
 
@@ -435,7 +442,7 @@ class Representation:
                 free_x = from_steps(steps)
             free, _ = waypoints(free_x, True)
             probe = self.evaluate(np.vstack([self.start, free, self.goal]), probe_u)
-            error, _ = _fit_distances(pts, probe, np.zeros(len(pts)), probe_u, 1.0)
+            error = _two_way_error(pts, probe)
             if error < best_error:
                 best, best_error = free, error
         return self.genes_of(best)
@@ -487,28 +494,34 @@ def _natural_second_derivatives(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return second
 
 
+def _two_way_error(pts: np.ndarray, probe: np.ndarray) -> float:
+    """The largest distance of a sample `pts (S, 2)` from the curve points `probe (P, 2)`, or of a curve
+    point from the samples (nearest-neighbour trees: a long route's thousands of samples stay cheap)."""
+    return float(max(cKDTree(probe).query(pts)[0].max(), cKDTree(pts).query(probe)[0].max()))
+
+
+def _nearest_within(pts: np.ndarray, probe: np.ndarray, u: np.ndarray, probe_u: np.ndarray,
+                    window: float) -> np.ndarray:
+    """(S,) per sample, the nearest curve point among those whose parameter (`probe_u`, increasing) is
+    within `window` of the sample's `u`."""
+    lo = np.searchsorted(probe_u, u - window, side="left")
+    hi = np.searchsorted(probe_u, u + window, side="right")
+    return _nearest_in_ranges(pts, probe, lo, hi)
+
+
 @njit(cache=True, nogil=True)
-def _fit_distances(pts, probe, u, probe_u, window):
-    """fit's distances between samples `pts (S, 2)` and curve points `probe (P, 2)`: the two-way error
-    (the largest distance of a sample from the curve or of the curve from the samples) and, per
-    sample, the nearest probe among those with parameter within `window` of the sample's `u`.
-    One pass over the pairs, without the (S, P) matrix."""
-    n_s, n_p = pts.shape[0], probe.shape[0]
-    row_min = np.full(n_s, np.inf)
-    col_min = np.full(n_p, np.inf)
-    nearest = np.zeros(n_s, np.int64)
-    for i in range(n_s):
+def _nearest_in_ranges(pts, probe, lo, hi):
+    nearest = np.zeros(pts.shape[0], np.int64)
+    for i in range(pts.shape[0]):
         best = np.inf
-        for j in range(n_p):
+        for j in range(lo[i], hi[i]):
             dx = pts[i, 0] - probe[j, 0]
             dy = pts[i, 1] - probe[j, 1]
             d2 = dx * dx + dy * dy
-            row_min[i] = min(row_min[i], d2)
-            col_min[j] = min(col_min[j], d2)
-            if abs(probe_u[j] - u[i]) <= window and d2 < best:
+            if d2 < best:
                 best = d2
                 nearest[i] = j
-    return np.sqrt(max(row_min.max(), col_min.max())), nearest
+    return nearest
 
 
 def resample_polyline(polyline: np.ndarray, count: int) -> np.ndarray:

@@ -7,7 +7,9 @@ obstacle cell and does not squeeze through the corner point shared by two diagon
 obstacle cells (CONTRACT section 1; only the diagonal steps pass through corner points at all: a
 knight step crosses grid lines mid-edge).
 
-Two fronts are searched here, both in numba over the moves in compressed rows:
+Moves are not stored: each is checked and costed when a search reaches it, from a stencil of the cells
+it passes through (the same from every cell), so a search needs a few bytes a cell. Two fronts are
+searched here, both in numba:
 - `exact_front`: every Pareto-optimal (length, cost) pair for an additive per-move cost, by BOA*
   (Hernandez et al. 2020). Labels leave a heap in lexicographic order of (length + distance to goal,
   cost); a label is kept only if its cost is below every cost already settled at its node and at the
@@ -15,21 +17,20 @@ Two fronts are searched here, both in numba over the moves in compressed rows:
   front of the contract's objectives over lattice paths.
 - `supported_front`: the supported points only (those on the lower convex hull), by the dichotomic
   weighted-sum search of Aneja and Nair (1979): one Dijkstra per weight, each weight the normal of the
-  hull edge between two points already found. This is the stand-in for measures that are not sums
-  along a path (hindrance, visibility), searched over an additive per-cell proxy, and the fallback
-  when an exact front would need more labels than `max_labels`.
+  hull edge between two points already found, each an A* search towards the goal. This is the stand-in
+  for measures that are not sums along a path (hindrance, visibility), searched over an additive per-cell
+  proxy, and for maps where an exact front would need too many labels.
 """
 
 from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from numba import njit
 
-from hybridplan.grid import Grid
+from hybridplan.grid import Grid, ray_cells, ray_corners
 from hybridplan.objectives import integrate_field
 
 MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
@@ -39,64 +40,134 @@ MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
 TIE = 1e-9
 
 
+def _move_stencils() -> dict[str, np.ndarray]:
+    """The cells each move passes through and the corner point it may pass, the same from every cell:
+    a move joins two cell centres, so it is a ray from a centre (grid.ray_cells, grid.ray_corners).
+    Per move m: the offsets of the cells it visits with the length inside each (the start cell's
+    included), and for the diagonal steps the corner point they pass through (a pinch there blocks them)."""
+    count = len(MOVES)
+    most = 8
+    cell_di, cell_dj = np.zeros((count, most), np.int64), np.zeros((count, most), np.int64)
+    cell_length = np.zeros((count, most))
+    cells = np.zeros(count, np.int64)
+    corner = np.full((count, 2), -1, np.int64)  # (di, dj) of the corner point, -1 for none
+    for m, (di, dj) in enumerate(MOVES):
+        total = float(np.hypot(di, dj))
+        angle = float(np.arctan2(dj, di))
+        entered = ray_cells(angle, total)
+        offsets = [(0, 0)] + [(a, b) for a, b, _ in entered]
+        bounds = [0.0] + [d for _, _, d in entered] + [total]
+        for k, (a, b) in enumerate(offsets):
+            cell_di[m, k], cell_dj[m, k], cell_length[m, k] = a, b, bounds[k + 1] - bounds[k]
+        cells[m] = len(offsets)
+        for a, b, _ in ray_corners(angle, total):
+            corner[m] = a, b
+    return {"cell_di": cell_di, "cell_dj": cell_dj, "cell_length": cell_length, "cells": cells, "corner": corner,
+            "di": np.array([d[0] for d in MOVES], np.int64), "dj": np.array([d[1] for d in MOVES], np.int64),
+            "length": np.array([np.hypot(*d) for d in MOVES])}
+
+
+_STENCILS = _move_stencils()
+# The move that undoes each move: the same segment walked back, so the same length, cost and freedom.
+REVERSE = np.array([MOVES.index((-di, -dj)) for di, dj in MOVES], dtype=np.int64)
+
+
 @dataclass(frozen=True, eq=False)
 class Lattice:
-    """The allowed moves of a grid in compressed rows: moves out of cell c (index j * W + i) are
-    `first[c]:first[c + 1]`, to `dst`, with exact `length` and `cost` (the line integral of a per-cell
-    field along the move)."""
+    """The 16-connected lattice of a grid's free cell centres, its moves costed by a per-cell field.
 
-    width: int
-    height: int
-    first: np.ndarray  # (H W + 1,)
-    dst: np.ndarray  # (E,)
-    length: np.ndarray  # (E,)
-    cost: np.ndarray  # (E,)
+    Moves are not stored: from every cell they pass through the same few cells (`_STENCILS`), so each
+    is checked and costed when a search reaches it. Memory stays a few bytes a cell, which a building
+    floor's millions of cells need (stored, 16 moves a cell took 8 GB on a 2048 x 2048 map)."""
+
+    occupancy: np.ndarray  # (H, W) bool
+    pinches: np.ndarray  # (H + 1, W + 1) bool, Grid.pinches
+    cost_field: np.ndarray  # (H, W) float
+    allowed: np.ndarray  # (16,) bool: which MOVES may be taken (monotone: none to the left)
+
+    @property
+    def width(self) -> int:
+        return self.occupancy.shape[1]
+
+    @property
+    def height(self) -> int:
+        return self.occupancy.shape[0]
+
+    @property
+    def reversed_allowed(self) -> np.ndarray:
+        """The moves of a search backwards from the goal: the reverses of the allowed ones."""
+        out = np.zeros(len(MOVES), dtype=np.bool_)
+        out[REVERSE[self.allowed]] = True
+        return out
 
     def centre(self, cells: np.ndarray) -> np.ndarray:
         """(K, 2) the centres of cell indices `cells (K,)`."""
         cells = np.asarray(cells)
         return np.column_stack([cells % self.width, cells // self.width]) + 0.5
 
-    @cached_property
-    def reversed_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The moves reversed, in compressed rows: (first, dst, move), where `move` is the index of the
-        forward move that each reversed one undoes (for its length and cost)."""
-        src = np.repeat(np.arange(len(self.first) - 1), np.diff(self.first))
-        order = np.argsort(self.dst, kind="stable")
-        first = np.searchsorted(self.dst[order], np.arange(len(self.first))).astype(np.int64)
-        return first, src[order].astype(np.int64), order.astype(np.int64)
-
     def cell(self, point: tuple[float, float]) -> int:
         i = min(max(int(np.floor(point[0])), 0), self.width - 1)
         j = min(max(int(np.floor(point[1])), 0), self.height - 1)
         return j * self.width + i
 
+    def moves(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every allowed move as arrays (source cell, destination cell, length, cost): for tests and
+        small maps (a search never needs them all)."""
+        return _all_moves(self.occupancy, self.pinches, self.cost_field, self.allowed, *_tables())
+
+
+def _tables():
+    t = _STENCILS
+    return t["di"], t["dj"], t["length"], t["cell_di"], t["cell_dj"], t["cell_length"], t["cells"], t["corner"]
+
 
 def build_lattice(grid: Grid, cost_field: np.ndarray, monotone: bool = False) -> Lattice:
-    """Every allowed move of `grid`, costed by `cost_field (H, W)`; with `monotone`, only moves that do
+    """The lattice of `grid` with moves costed by `cost_field (H, W)`; with `monotone`, only moves that do
     not go left (the lattice of x-monotone paths)."""
-    occ = grid.occupancy
-    h, w = grid.height, grid.width
-    jj, ii = np.nonzero(~occ)
-    src, dst, segs = [], [], []
-    for di, dj in MOVES:
-        if monotone and di < 0:
+    allowed = np.array([not (monotone and di < 0) for di, _ in MOVES], dtype=np.bool_)
+    return Lattice(grid.occupancy, grid.pinches, np.ascontiguousarray(cost_field, dtype=np.float64), allowed)
+
+
+@njit(cache=True, inline="always")
+def _move(occ, pinches, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells, corner):
+    """(destination cell, cost) of move m from cell v, or (-1, 0) when it leaves the map, visits an
+    obstacle cell or passes through a pinch (CONTRACT section 1). The cells a move visits lie between
+    its two ends, so inside the map once its destination is."""
+    h, w = occ.shape
+    i, j = v % w, v // w
+    ti, tj = i + di[m], j + dj[m]
+    if ti < 0 or ti >= w or tj < 0 or tj >= h:
+        return -1, 0.0
+    cost = 0.0
+    for k in range(cells[m]):
+        ci, cj = i + cell_di[m, k], j + cell_dj[m, k]
+        if occ[cj, ci]:
+            return -1, 0.0
+        cost += cell_length[m, k] * field[cj, ci]
+    if corner[m, 0] >= 0:
+        if pinches[j + corner[m, 1], i + corner[m, 0]]:
+            return -1, 0.0
+    return tj * w + ti, cost
+
+
+@njit(cache=True)
+def _all_moves(occ, pinches, field, allowed, di, dj, length, cell_di, cell_dj, cell_length, cells, corner):
+    h, w = occ.shape
+    size = h * w * len(di)
+    src, dst = np.empty(size, np.int64), np.empty(size, np.int64)
+    lengths, costs = np.empty(size), np.empty(size)
+    k = 0
+    for v in range(h * w):
+        if occ[v // w, v % w]:
             continue
-        ni, nj = ii + di, jj + dj
-        ok = (ni >= 0) & (ni < w) & (nj >= 0) & (nj < h)
-        ok[ok] &= ~occ[nj[ok], ni[ok]]
-        a = np.column_stack([ii[ok], jj[ok]]) + 0.5
-        b = np.column_stack([ni[ok], nj[ok]]) + 0.5
-        src.append(jj[ok] * w + ii[ok])
-        dst.append(nj[ok] * w + ni[ok])
-        segs.append(np.stack([a, b], axis=1))
-    src_a, dst_a = np.concatenate(src), np.concatenate(dst)
-    # The objective module's walk decides which moves are free, pinches included (the no-squeeze rule).
-    length, cost, free = integrate_field(occ, cost_field, np.concatenate(segs))
-    src_a, dst_a, length, cost = src_a[free], dst_a[free], length[free], cost[free]
-    order = np.argsort(src_a, kind="stable")
-    first = np.searchsorted(src_a[order], np.arange(w * h + 1)).astype(np.int64)
-    return Lattice(w, h, first, dst_a[order].astype(np.int64), length[order], cost[order])
+        for m in range(len(di)):
+            if not allowed[m]:
+                continue
+            u, cost = _move(occ, pinches, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells, corner)
+            if u >= 0:
+                src[k], dst[k], lengths[k], costs[k] = v, u, length[m], cost
+                k += 1
+    return src[:k], dst[:k], lengths[:k], costs[:k]
 
 
 @dataclass(frozen=True)
@@ -109,12 +180,12 @@ class LatticeFront:
     labels: int  # labels expanded (exact) or shortest-path searches run (supported)
 
 
-def _ends(lattice: Lattice, grid: Grid, cost_field: np.ndarray, start, goal):
+def _ends(lattice: Lattice, start, goal):
     """Start and goal cells, and the exact (length, cost) of the segments joining start and goal to
     their cells' centres (they need not be centres)."""
     s, g = lattice.cell(start), lattice.cell(goal)
     segs = np.array([[start, lattice.centre([s])[0]], [lattice.centre([g])[0], goal]], dtype=np.float64)
-    length, cost, _ = integrate_field(grid.occupancy, cost_field, segs)
+    length, cost, _ = integrate_field(lattice.occupancy, lattice.cost_field, segs)
     return s, g, length, cost
 
 
@@ -126,22 +197,31 @@ def _polyline(lattice: Lattice, cells: list[int], start, goal) -> np.ndarray:
     return path[keep]
 
 
-def exact_front(grid: Grid, lattice: Lattice, cost_field: np.ndarray, start, goal,
-                max_labels: int = 5_000_000) -> LatticeFront | None:
+def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: np.ndarray, guided: bool):
+    """Shortest paths in length + weight x cost from `source`: (distance (N,), the cell each cell is
+    reached from (N,), -1 for none). With `guided`, A* towards `target` (the straight-line length to
+    it never overestimates: a move is at least as long as the line between its ends, and costs are not
+    negative); it stops once `target` is settled. A target of -1 settles every cell (Dijkstra)."""
+    return _shortest(lattice.occupancy, lattice.pinches, lattice.cost_field, allowed, weight, source, target,
+                     guided, *_tables())
+
+
+def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000) -> LatticeFront | None:
     """The exact (length, cost) front by BOA*, or None when it would take more than `max_labels` labels.
 
     Both heuristics are exact: the shortest lattice length and the smallest lattice cost from each
-    cell to the goal (one Dijkstra each over the reversed moves), so BOA* expands few labels that
-    cannot reach the front."""
-    s, g, end_len, end_cost = _ends(lattice, grid, cost_field, start, goal)
-    back_first, back_dst, back_move = lattice.reversed_rows
-    to_goal_length = _shortest(back_first, back_dst, lattice.length[back_move], g, -1)[0]
-    to_goal_cost = _shortest(back_first, back_dst, lattice.cost[back_move], g, -1)[0]
+    cell to the goal (a search each over the reversed moves), so BOA* expands few labels that cannot
+    reach the front."""
+    s, g, end_len, end_cost = _ends(lattice, start, goal)
+    back = lattice.reversed_allowed
+    # Costs alone: length weighted by 0 (a weight on length, not cost, is what _search takes).
+    to_goal_length = _search(lattice, g, -1, 0.0, back, False)[0]
+    to_goal_cost = _cost_to_go(lattice, g, back)
     if not np.isfinite(to_goal_length[s]):
         return LatticeFront(np.zeros((0, 2)), (), "exact", 0)
-    found, node, parent, g1, g2, expanded = _boa_star(lattice.first, lattice.dst, lattice.length, lattice.cost,
-                                                      to_goal_length, to_goal_cost, s, g, end_len[0], end_cost[0],
-                                                      max_labels)
+    found, node, parent, g1, g2, expanded = _boa_star(
+        lattice.occupancy, lattice.pinches, lattice.cost_field, lattice.allowed, to_goal_length, to_goal_cost,
+        s, g, end_len[0], end_cost[0], max_labels, *_tables())
     if expanded < 0:
         return None
     paths, values = [], []
@@ -156,6 +236,12 @@ def exact_front(grid: Grid, lattice: Lattice, cost_field: np.ndarray, start, goa
     keep = _without_ties(np.array(values, dtype=np.float64).reshape(-1, 2))
     return LatticeFront(np.array(values, dtype=np.float64).reshape(-1, 2)[keep],
                         tuple(paths[k] for k in keep), "exact", int(expanded))
+
+
+def _cost_to_go(lattice: Lattice, goal: int, back: np.ndarray) -> np.ndarray:
+    """(N,) the smallest lattice cost from each cell to `goal`, ties broken by nothing (BOA*'s h2)."""
+    return _shortest(lattice.occupancy, lattice.pinches, lattice.cost_field, back, np.inf, goal, -1, False,
+                     *_tables())[0]
 
 
 def _without_ties(values: np.ndarray) -> np.ndarray:
@@ -174,32 +260,42 @@ def _without_ties(values: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _shortest(first, dst, weight, source, target):
-    """Dijkstra from `source` over moves of `weight`: (distance (N,), the node and the move each node is
-    reached by (N,), -1 for none). It stops once `target` is settled; a target of -1 settles every node."""
-    n = first.shape[0] - 1
+def _shortest(occ, pinches, field, allowed, weight, source, target, guided, di, dj, length, cell_di, cell_dj,
+              cell_length, cells, corner):
+    """Dijkstra (or A* with `guided`) from `source` over the allowed moves, each weighing length +
+    weight x cost; weight = inf weighs cost alone. Returns (distance (N,), predecessor cell (N,))."""
+    h, w = occ.shape
+    n = h * w
     dist = np.full(n, np.inf)
-    came_node = np.full(n, -1, np.int64)
-    came_move = np.full(n, -1, np.int64)
+    came = np.full(n, -1, np.int64)
     done = np.zeros(n, np.bool_)
+    cost_only = weight == np.inf
+    tx, ty = (target % w) + 0.5, (target // w) + 0.5
     dist[source] = 0.0
     heap = [(0.0, source)]
     while len(heap) > 0:
-        d, v = heapq.heappop(heap)
+        _, v = heapq.heappop(heap)
         if done[v]:
             continue
         done[v] = True
         if v == target:
             break
-        for e in range(first[v], first[v + 1]):
-            m = dst[e]
-            nd = d + weight[e]
-            if nd < dist[m]:
-                dist[m] = nd
-                came_node[m] = v
-                came_move[m] = e
-                heapq.heappush(heap, (nd, m))
-    return dist, came_node, came_move
+        d = dist[v]
+        for m in range(len(di)):
+            if not allowed[m]:
+                continue
+            u, cost = _move(occ, pinches, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells, corner)
+            if u < 0 or done[u]:
+                continue
+            nd = d + (cost if cost_only else length[m] + weight * cost)
+            if nd < dist[u]:
+                dist[u] = nd
+                came[u] = v
+                key = nd
+                if guided:
+                    key += np.hypot((u % w) + 0.5 - tx, (u // w) + 0.5 - ty)
+                heapq.heappush(heap, (key, u))
+    return dist, came
 
 
 @njit(cache=True)
@@ -210,11 +306,12 @@ def _grow(a, size):
 
 
 @njit(cache=True)
-def _boa_star(first, dst, c1, c2, h1, h2, start, goal, g1_start, g2_start, max_labels):
+def _boa_star(occ, pinches, field, allowed, h1, h2, start, goal, g1_start, g2_start, max_labels, di, dj, length,
+              cell_di, cell_dj, cell_length, cells, corner):
     """BOA* labels: (goal labels in the order found, node, parent, g1, g2 of every label, expanded);
     expanded is -1 when the label budget ran out. (An open list of arrays instead of heapq's tuples
     measured 1.2-2.3 times slower on case_e.)"""
-    n = first.shape[0] - 1
+    n = occ.shape[0] * occ.shape[1]
     best = np.full(n, np.inf)  # the smallest cost settled at each node so far
     capacity = 1 << 12
     node = np.empty(capacity, np.int64)
@@ -237,50 +334,74 @@ def _boa_star(first, dst, c1, c2, h1, h2, start, goal, g1_start, g2_start, max_l
         if v == goal:
             found.append(label)
             continue
-        for e in range(first[v], first[v + 1]):
-            m = dst[e]
-            c = cost + c2[e]
+        for e in range(len(di)):
+            if not allowed[e]:
+                continue
+            m, step_cost = _move(occ, pinches, field, v, e, di, dj, cell_di, cell_dj, cell_length, cells, corner)
+            if m < 0:
+                continue
+            c = cost + step_cost
             if c >= best[m] - TIE or c + h2[m] >= best[goal] - TIE:
                 continue
             if size == max_labels:
                 return found, node[:size], parent[:size], g1[:size], g2[:size], -1
             if size == len(node):
                 node, parent, g1, g2 = _grow(node, size), _grow(parent, size), _grow(g1, size), _grow(g2, size)
-            d = g1[label] + c1[e]
+            d = g1[label] + length[e]
             node[size], parent[size], g1[size], g2[size] = m, label, d, c
             heapq.heappush(heap, (d + h1[m], c, size))
             size += 1
     return found, node[:size], parent[:size], g1[:size], g2[:size], expanded
 
 
-def supported_front(grid: Grid, lattice: Lattice, cost_field: np.ndarray, start, goal,
-                    max_searches: int = 64) -> LatticeFront:
+def _path_totals(lattice: Lattice, cells: list[int]) -> tuple[float, float]:
+    """(length, cost) of the moves joining consecutive `cells`, each move's own (as a search adds them)."""
+    return _sum_moves(lattice.occupancy, lattice.pinches, lattice.cost_field, np.array(cells, dtype=np.int64),
+                      *_tables())
+
+
+@njit(cache=True)
+def _sum_moves(occ, pinches, field, path, di, dj, length, cell_di, cell_dj, cell_length, cells, corner):
+    w = occ.shape[1]
+    total_length, total_cost = 0.0, 0.0
+    for k in range(len(path) - 1):
+        a, b = path[k], path[k + 1]
+        for m in range(len(di)):
+            if b % w - a % w == di[m] and b // w - a // w == dj[m]:
+                total_length += length[m]
+                total_cost += _move(occ, pinches, field, a, m, di, dj, cell_di, cell_dj, cell_length, cells, corner)[1]
+                break
+    return total_length, total_cost
+
+
+def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> LatticeFront:
     """The supported (length, cost) points: the shortest and the cheapest paths, then, for each pair
     of neighbours on the hull found so far, the path minimising the weighted sum whose weight is that
-    edge's normal; a new point strictly below the edge splits it (Aneja and Nair 1979)."""
-    s, g, end_len, end_cost = _ends(lattice, grid, cost_field, start, goal)
+    edge's normal; a new point strictly below the edge splits it (Aneja and Nair 1979). Each search is
+    an A* towards the goal, so on a large map it settles the cells near the route, not the whole map."""
+    s, g, end_len, end_cost = _ends(lattice, start, goal)
     searches = 0
 
     def solve(weight: float) -> tuple[tuple[float, float], list[int]]:
         """The path minimising length + weight x cost, as ((length, cost), cells); no cells if none."""
         nonlocal searches
         searches += 1
-        dist, came_node, came_move = _shortest(lattice.first, lattice.dst, lattice.length + weight * lattice.cost,
-                                               s, g)
+        dist, came = _search(lattice, s, g, weight, lattice.allowed, True)
         if not np.isfinite(dist[g]):
             return (np.inf, np.inf), []
-        cells, moves = [g], []
+        cells = [g]
         while cells[-1] != s:
-            moves.append(came_move[cells[-1]])
-            cells.append(int(came_node[cells[-1]]))
-        length = float(lattice.length[moves].sum()) + end_len.sum()
-        return (length, float(lattice.cost[moves].sum()) + end_cost.sum()), cells[::-1]
+            cells.append(int(came[cells[-1]]))
+        cells = cells[::-1]
+        total_length, total_cost = _path_totals(lattice, cells)
+        return (total_length + float(end_len.sum()), total_cost + float(end_cost.sum())), cells
 
     short = solve(1e-9)  # the shortest path, ties broken by cost
     if not short[1]:  # the goal cannot be reached on this lattice
         return LatticeFront(np.zeros((0, 2)), (), "supported", searches)
-    total_length = float(lattice.length.max(initial=1.0)) * lattice.width * lattice.height
-    cheap = solve(1e3 * total_length / max(float(lattice.cost[lattice.cost > 0].min(initial=1.0)), 1e-9))
+    positive = lattice.cost_field[lattice.cost_field > 0]
+    total_length = float(_STENCILS["length"].max()) * lattice.width * lattice.height
+    cheap = solve(1e3 * total_length / max(float(positive.min(initial=1.0)), 1e-9))
     points = {short[0]: short[1], cheap[0]: cheap[1]}
     pending = [(short[0], cheap[0])] if cheap[0][1] < short[0][1] else []
     while pending and searches < max_searches:

@@ -29,5 +29,5 @@ def reference_front(scenario: Scenario) -> ReferenceFront:
         raise ValueError("exact reference fronts are defined for length against potential only")
     grid = scenario.grid
     lattice = build_lattice(grid, grid.potential)
-    front = exact_front(grid, lattice, grid.potential, scenario.start, scenario.goal, max_labels=1 << 62)
+    front = exact_front(lattice, scenario.start, scenario.goal, max_labels=1 << 62)
     return ReferenceFront(front.values, front.labels, front.paths)

@@ -49,6 +49,7 @@ def _brute_moves(occ: np.ndarray, field: np.ndarray, step: float = 1e-4):
             a, b = np.array([i + 0.5, j + 0.5]), np.array([ni + 0.5, nj + 0.5])
             length = float(np.hypot(di, dj))
             n = int(np.ceil(length / step))
+            n += n % 2  # no sample exactly at the middle: a diagonal's corner point visits no cell
             pts = a + ((np.arange(n) + 0.5) / n)[:, None] * (b - a)
             cells = np.floor(pts).astype(int)
             if occ[cells[:, 1], cells[:, 0]].any():
@@ -101,7 +102,7 @@ def test_exact_front_equals_brute_force(rows, start, goal):
     expected = _brute_front(occ, start[1] * w + start[0], goal[1] * w + goal[0])
     lattice = build_lattice(grid, grid.potential)
     points = (start[0] + 0.5, start[1] + 0.5), (goal[0] + 0.5, goal[1] + 0.5)
-    front = exact_front(grid, lattice, grid.potential, *points)
+    front = exact_front(lattice, *points)
     assert front.values.shape == expected.shape
     np.testing.assert_allclose(front.values, expected, atol=1e-3)
     # every path it returns is made of allowed moves and has the value it claims
@@ -134,13 +135,13 @@ def test_no_move_squeezes_through_a_corner_pinch():
     occ = _rows_to_occ(rows)
     grid = Grid(occ)
     lattice = build_lattice(grid, grid.potential)
-    front = exact_front(grid, lattice, grid.potential, (1.5, 2.5), (2.5, 1.5))
+    front = exact_front(lattice, (1.5, 2.5), (2.5, 1.5))
     assert front.values[0, 0] == pytest.approx(3.0 * np.sqrt(2.0))
     assert not any(_squeezes(p, occ) for p in front.paths)
     # and where the pinch is the only way through, there is no lattice path at all
     grid = Grid(_rows_to_occ([".@", "@."]))
     lattice = build_lattice(grid, grid.potential)
-    assert len(exact_front(grid, lattice, grid.potential, (0.5, 0.5), (1.5, 1.5)).values) == 0
+    assert len(exact_front(lattice, (0.5, 0.5), (1.5, 1.5)).values) == 0
 
 
 def _turn(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
@@ -154,8 +155,8 @@ def test_supported_front_is_the_lower_convex_hull_of_the_exact_front():
     grid = Grid(occ)
     lattice = build_lattice(grid, grid.potential)
     ends = (0.5, 0.5), (7.5, 6.5)
-    exact = exact_front(grid, lattice, grid.potential, *ends).values
-    supported = supported_front(grid, lattice, grid.potential, *ends).values
+    exact = exact_front(lattice, *ends).values
+    supported = supported_front(lattice, *ends).values
     # every supported point is an exact front point
     assert all(np.isclose(exact, v, atol=1e-9).all(axis=1).any() for v in supported)
     # and every vertex of the exact front's lower convex hull is found (monotone chain over the points)
@@ -167,3 +168,27 @@ def test_supported_front_is_the_lower_convex_hull_of_the_exact_front():
     assert len(hull) >= 2
     for v in hull:
         assert np.isclose(supported, v, atol=1e-9).all(axis=1).any()
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("monotone", [False, True])
+def test_the_lattices_moves_are_the_sampled_moves_and_the_objective_modules(seed, monotone):
+    """Moves are checked and costed from a stencil when a search reaches them: every one must be the
+    move fine sampling allows (with its length and cost), and the objective module's walk of the same
+    segment must agree to rounding."""
+    from hybridplan.objectives import integrate_field
+
+    occ = np.random.default_rng(seed).random((7, 8)) < 0.3
+    grid = Grid(occ)
+    src, dst, length, cost = build_lattice(grid, grid.potential, monotone=monotone).moves()
+    w = occ.shape[1]
+    expected = {k: v for k, v in _brute_moves(occ, _potential(occ)).items()
+                if not (monotone and k[1] % w < k[0] % w)}
+    assert set(zip(src.tolist(), dst.tolist())) == set(expected)
+    for a, b, l, c in zip(src, dst, length, cost):
+        np.testing.assert_allclose((l, c), expected[(a, b)], atol=1e-3)
+    segments = np.stack([np.column_stack([src % w, src // w]), np.column_stack([dst % w, dst // w])], axis=1) + 0.5
+    walk_length, walk_cost, free = integrate_field(occ, grid.potential, segments.astype(np.float64))
+    assert free.all()
+    np.testing.assert_allclose(walk_length, length, rtol=1e-12)
+    np.testing.assert_allclose(walk_cost, cost, rtol=1e-12, atol=1e-12)

@@ -139,9 +139,9 @@ def test_a_45_degree_ray_stops_at_a_pinch():
 
 def test_lattice_moves_obey_the_pinch_rule_from_the_objective_module():
     lattice = build_lattice(PINCH, PINCH.potential)
-    src = np.repeat(np.arange(16), np.diff(lattice.first))
-    moves = set(zip(src.tolist(), lattice.dst.tolist()))
+    src, dst, _, _ = lattice.moves()
+    moves = set(zip(src.tolist(), dst.tolist()))
     assert (0, 5) not in moves and (5, 0) not in moves  # (0, 0) <-> (1, 1) through the pinch
     assert (2, 7) in moves  # (2, 0) -> (3, 1): a corner of free cells
-    front = exact_front(PINCH, lattice, PINCH.potential, (0.5, 0.5), (1.5, 1.5))
+    front = exact_front(lattice, (0.5, 0.5), (1.5, 1.5))
     assert len(front.values) == 0  # the pinch is the only way out of cell (0, 0)

@@ -5,7 +5,7 @@ Hindrance and visibility are not sums along a path, so their front is searched o
 per-cell proxy, as its supported points (dichotomic weighted sums): hindrance by the obstacle cells
 in each cell's neighbourhood, visibility by how far each cell's visibility falls short of the best
 cell's. The same supported search stands in for the exact one when that would need more than
-MAX_LABELS labels (large maps). Either way every path found is then scored exactly in the
+MAX_LABELS labels, and on maps of more than EXACT_MAX_CELLS cells. Either way every path found is then scored exactly in the
 scenario's own objectives, and only the non-dominated ones are kept.
 
 With monotone decoding the lattice has only the moves that do not go left, so every plan is a path
@@ -26,6 +26,14 @@ from hybridplan.scenario import Scenario
 
 # Past this many labels, BOA* gives way to the supported front (about 100 MB of labels).
 MAX_LABELS = 2_000_000
+# Past this many cells the supported front is searched from the start: BOA*'s two exact heuristics each
+# settle every cell (8 s on a 2048 x 2048 map), and its labels outgrow MAX_LABELS there anyway, while an
+# A* weighted-sum search settles the cells near the route (0.5 s). On the 1024 x 1024 benchmark map the
+# exact front took 5.2 s, the supported one 1.4 s (benchmarks/README.md, building-size maps).
+EXACT_MAX_CELLS = 1 << 19
+# The weighted-sum searches on such a map: 2048 x 2048 ran 23 in 10 s for 12 front points; the seeding
+# fits 8-24 of them.
+LARGE_MAP_SEARCHES = 16
 
 
 @dataclass(frozen=True)
@@ -37,6 +45,8 @@ class LatticePlans:
     method: str  # "exact" or "supported" (how the front was searched)
     proxy: str  # the per-cell cost it was searched with
     seconds: float
+    why: str = ""  # why this method (the supported front is approximate: its points on the hull alone)
+    work: int = 0  # labels expanded (exact) or weighted-sum searches run (supported)
 
     def spread(self, count: int) -> list[int]:
         """Indices of up to `count` members spread evenly along the front in objective space (the
@@ -80,10 +90,17 @@ def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS) -> LatticePl
     field, proxy = proxy_field(scenario)
     lattice = build_lattice(grid, field, monotone=scenario.monotone)
     front = None
-    if scenario.measures[0] == "potential":
-        front = exact_front(grid, lattice, field, scenario.start, scenario.goal, max_labels)
+    if scenario.measures[0] != "potential":
+        why = "supported front over an additive proxy (the measure is not a sum along the path)"
+    elif grid.width * grid.height > EXACT_MAX_CELLS:
+        why = f"supported front, at most {LARGE_MAP_SEARCHES} searches (the map has more than {EXACT_MAX_CELLS} cells)"
+    else:
+        front = exact_front(lattice, scenario.start, scenario.goal, max_labels)
+        why = "exact front (BOA*)" if front is not None else \
+            f"supported front (the exact one would need more than {max_labels} labels)"
     if front is None:
-        front = supported_front(grid, lattice, field, scenario.start, scenario.goal)
+        large = grid.width * grid.height > EXACT_MAX_CELLS
+        front = supported_front(lattice, scenario.start, scenario.goal, LARGE_MAP_SEARCHES if large else 64)
     paths = list(front.paths)
     if paths:
         model = scenario.objective_model()
@@ -97,4 +114,4 @@ def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS) -> LatticePl
         paths, values = [paths[k] for k in keep], values[keep]
     else:
         values = np.zeros((0, scenario.objective_model().n_obj))
-    return LatticePlans(values, tuple(paths), front.method, proxy, time.perf_counter() - started)
+    return LatticePlans(values, tuple(paths), front.method, proxy, time.perf_counter() - started, why, front.labels)

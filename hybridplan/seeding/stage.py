@@ -228,7 +228,8 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
         kept = [s for s in fits if s.feasible and s.same_class]  # every lattice seed: feasible, in its class
         seeds += [(s, "lattice") for s in kept]
         lattice_report = {
-            "front": lattice.method, "proxy": lattice.proxy, "front_size": len(lattice.polylines),
+            "front": lattice.method, "why": lattice.why, "work": lattice.work, "proxy": lattice.proxy,
+            "front_size": len(lattice.polylines),
             "members_fitted": len(fits), "feasible": sum(s.feasible for s in fits), "kept": len(kept),
             "seconds_front": round(lattice.seconds, 4), "seconds_fitting": round(time.perf_counter() - t2, 4),
         }
