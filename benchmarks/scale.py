@@ -105,7 +105,19 @@ def run_size(side: int, seed: int, folder: Path) -> dict:
         "front_json_mib": round((out / "front.json").stat().st_size / 2**20, 3),
         "report_mib": round((out / "report.pdf").stat().st_size / 2**20, 3) if (out / "report.pdf").exists() else None,
         "shortest": min((s["objectives"]["length"] for s in solutions if s["feasible"]), default=None),
+        "seeding": _seeding_summary(front["run"]["seeding"]),
+        "auto": front["scenario"]["representation"].get("auto", {}).get("reason"),
     }
+
+
+def _seeding_summary(seeding: dict) -> dict:
+    """What the seeding stage did: OMPL's plans and fits, the lattice front's method and fits."""
+    lattice = seeding.get("lattice") or {}
+    return {"tries": seeding["tries"], "classes": seeding["classes_found"], "ompl_seeds_feasible": seeding["seeds_feasible"],
+            "seconds_planning": seeding["seconds_planning"], "seconds_fitting": seeding["seconds_fitting"],
+            "lattice_front": lattice.get("front"), "lattice_work": lattice.get("work"),
+            "lattice_seconds_front": lattice.get("seconds_front"), "lattice_seconds_fitting": lattice.get("seconds_fitting"),
+            "lattice_kept": lattice.get("kept"), "lattice_fitted": lattice.get("members_fitted")}
 
 
 def main() -> None:

@@ -185,9 +185,15 @@ def cmd_ablation(args: argparse.Namespace) -> int:
 
     scenario = load_scenario(args.scenario)  # bad input fails here, before any worker starts
     arms = parse_arms(args.arms)
+    from hybridplan.budget import check_fits
+    from hybridplan.pipeline import largest_control_points
+
+    jobs = args.jobs or os.cpu_count() or 1
+    check_fits(scenario.source, scenario.width * scenario.height, largest_control_points(scenario),
+               args.pop_size or scenario.pop_size, copies=min(jobs, args.runs * len(arms)))
     out = _writable_folder(Path(args.out) if args.out else Path("reports") / f"{scenario.name}-ablation")
     options = AblationOptions(arms=tuple(arms), runs=args.runs, seed=args.seed, pop_size=args.pop_size,
-                              generations=args.generations, jobs=args.jobs or os.cpu_count() or 1,
+                              generations=args.generations, jobs=jobs,
                               executor=args.executor, scheduler=args.scheduler, force=args.force, quiet=args.quiet)
     store = run_ablation(args.scenario, out, options)
     failed = [f"{r['arm']} #{r['k']}" for r in store.runs() if r["status"] == "failed"]

@@ -275,10 +275,10 @@ class Representation:
         return self._bases[m]
 
     def curve(self, ctrl: np.ndarray, m: int) -> np.ndarray:
-        """control points (B, N, 2) -> points (B, m, 2) at evenly spaced parameters."""
-        if not self.linear:
-            return self.points(ctrl, np.linspace(0.0, 1.0, m))
-        return np.matmul(self.basis(m), ctrl)
+        """control points (B, N, 2) -> points (B, m, 2) at evenly spaced parameters, from the span
+        polynomials: a dense (m, N) basis would take m x N x 8 bytes (100 MB for a 3000-cell route sampled
+        at 0.025 with 96 control points)."""
+        return self.points(ctrl, np.linspace(0.0, 1.0, m))
 
     def _speed_bound(self, ctrl: np.ndarray) -> np.ndarray:
         """(B,) an upper bound of |dC/du| over u in [0, 1] for B-spline control points (B, N, 2)."""

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hybridplan.budget import check_fits
 from hybridplan.errors import InputError
 
 ASCII_OBSTACLE = "@#"
@@ -121,8 +122,13 @@ def _read_image(path: Path) -> np.ndarray:
     """Pixels as (H, W) or (H, W, C) uint8, top row first."""
     from PIL import Image, UnidentifiedImageError
 
+    # PIL's own guard (an error past 179 M pixels) would end in a traceback; check_fits below refuses a map
+    # by this machine's memory instead, with the estimate.
+    Image.MAX_IMAGE_PIXELS = None
     try:
         with Image.open(path) as im:
+            width, height = im.size
+            check_fits(str(path), width * height)  # before the pixels are decoded
             im.load()
             if im.mode in ("I", "I;16", "I;16B", "F"):
                 arr = np.asarray(im, dtype=np.float64)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from hybridplan.budget import check_fits
 from hybridplan.errors import InputError
 from hybridplan.front import PATH_DIGITS, Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
@@ -15,7 +16,7 @@ from hybridplan.objectives import Metrics
 from hybridplan.optimize import distribution_indices, run_nsga2
 from hybridplan.progress import Progress
 from hybridplan.refine import RefineOptions, choose_members, refine_members
-from hybridplan.scenario import AUTO, Scenario
+from hybridplan.scenario import AUTO, AUTO_LADDER_TOP, Scenario
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice import LatticePlans, lattice_plans
 from hybridplan.seeding.planners import PLANNERS
@@ -25,6 +26,12 @@ from hybridplan.shapes import certify
 
 # random; lattice alone; an OMPL planner with the lattice (the default hybrid); an OMPL planner alone
 SEEDERS = ("random", "lattice", *PLANNERS, *(f"{p}-only" for p in PLANNERS))
+
+
+def largest_control_points(scenario: Scenario) -> int:
+    """Control points (start and goal included) the run may use: "auto" sizes up to the ladder's top."""
+    free = AUTO_LADDER_TOP if scenario.control_points == AUTO else scenario.control_points
+    return free + 2
 
 
 def seed_sources(seed_with: str) -> tuple[str | None, bool]:
@@ -158,6 +165,7 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
         scenario = replace(scenario, operators=replace(scenario.operators, **options.operators))
     pop_size = options.pop_size or scenario.pop_size
     generations = options.generations or scenario.generations
+    check_fits(scenario.source, scenario.width * scenario.height, largest_control_points(scenario), pop_size)
     rng = np.random.default_rng(options.seed)
     seconds: dict[str, float] = {}
 

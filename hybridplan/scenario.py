@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from hybridplan.budget import check_fits
 from hybridplan.curves import KINDS, Representation
 from hybridplan.errors import InputError
 from hybridplan.grid import FieldConstants, Grid
@@ -27,6 +28,7 @@ CROSSOVERS = ("sbx", "uniform")
 MUTATIONS = ("pm", "uniform")
 _REQUIRED = object()
 AUTO = "auto"  # control_points chosen by the planner
+AUTO_LADDER_TOP = 96  # the most free control points "auto" may choose (the top of seeding/sizing.py AUTO_LADDER)
 
 
 def builtin_folder(kind: str):
@@ -321,6 +323,8 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     goal = t.get("goal", _REQUIRED, "[x, y], a world point in cell units", _is_point)
     t.finish()
 
+    # Before any field of the map is computed (the population is checked when a run starts: --pop-size).
+    check_fits(where, occupancy.size, 2 + (AUTO_LADDER_TOP if control_points == AUTO else control_points))
     grid = Grid(occupancy, constants)
     start_pt = (float(start[0]) * to_cells, float(start[1]) * to_cells)
     goal_pt = (float(goal[0]) * to_cells, float(goal[1]) * to_cells)

@@ -11,12 +11,16 @@ import pytest
 from pypdf import PdfReader
 from scipy.stats import mannwhitneyu
 
+from helpers import distance_to_polyline, scipy_curve
+
 from hybridplan.ablation import AblationOptions, parse_arms, run_ablation
 from hybridplan.cli import main
 from hybridplan.errors import InputError
+from hybridplan.front import read_front
 from hybridplan.metrics import hypervolume_2d
 from hybridplan.reference import reference_front
 from hybridplan.report.ablation_report import ablation_data, attainment_data, median_attainment
+from hybridplan.report.pipeline_report import ROWS_PER_TABLE_PAGE
 from hybridplan.scenario import builtin_folder, load_scenario
 from hybridplan.stats import vargha_delaney_a12
 
@@ -42,6 +46,35 @@ def test_store_holds_every_run_and_its_progress(small):
         assert (small / front_path).exists() and evaluations >= 20 * 6 * 0.9
     counts = db.execute("SELECT arm, k, COUNT(*), MAX(generation) FROM progress GROUP BY arm, k").fetchall()
     assert all(c == 6 and g == 6 for _, _, c, g in counts) and len(counts) == 6
+
+
+def test_a_stored_run_holds_control_points_that_rescore_to_its_objectives_and_rebuild_its_paths(small):
+    """A run's front is kept small (no paths); what it keeps must still prove every claim: the control
+    points, scored again, give the stored objectives, and `read_front` redraws curves from them."""
+    scenario = load_scenario("case_a")
+    rep, model = scenario.representation(), scenario.objective_model()
+    for arm in ("random", "rrt"):
+        path = small / "runs" / arm / "0" / "front.json"
+        data = json.loads(path.read_text())
+        assert path.stat().st_size < 2**20 and all("path" not in s for s in data["solutions"])
+        ctrl = np.array([s["control_points"] for s in data["solutions"]])
+        genes = np.array([rep.genes_of(c[1:-1]) for c in ctrl])
+        np.testing.assert_array_equal(rep.control_points(genes), ctrl)  # written in full: the same curves
+        metrics = model.measure_genes(rep, genes)
+        stored = np.array([[s["objectives"]["length"], s["objectives"]["potential"]] for s in data["solutions"]])
+        np.testing.assert_allclose(model.natural(metrics), stored, rtol=1e-12)
+        assert list(metrics.feasible) == [s["feasible"] for s in data["solutions"]]
+        front = read_front(path)
+        rep_info = data["scenario"]["representation"]
+        for sol, c in zip(front.solutions, ctrl):
+            curve = scipy_curve(rep_info["kind"], rep_info["monotone"], c)
+            assert distance_to_polyline(curve, sol.path).max() <= 1e-3
+            assert np.allclose(sol.path[[0, -1]], c[[0, -1]])
+    # and the report of one run's folder draws them
+    run = small / "runs" / "rrt" / "0"
+    assert main(["report", str(run)]) == 0
+    table_pages = -(-len(read_front(run / "front.json").solutions) // ROWS_PER_TABLE_PAGE)
+    assert len(PdfReader(run / "report.pdf").pages) == 5 + table_pages
 
 
 def test_summary_is_recomputed_from_the_stored_fronts(small):

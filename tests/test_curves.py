@@ -159,3 +159,23 @@ def test_derivative_basis_matches_central_differences(kind, order):
     else:
         numeric = (at(u + h) - 2.0 * at(u) + at(u - h)) / (h * h)
     np.testing.assert_allclose(analytic, numeric, rtol=1e-4, atol=1e-3 * order)
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 16), seed=st.integers(0, 10_000), kind=st.sampled_from(["bspline", "ppspline"]),
+       monotone=st.booleans())
+def test_the_written_path_stays_within_its_tolerance_of_the_curve_both_ways(n, seed, kind, monotone):
+    """CONTRACT section 5: within 0.001 cell of the curve, here the curve scipy builds from the control
+    points, sampled 20001 times; with fewer points than the 0.05-cell sampling wherever the curve is
+    smooth enough to allow it."""
+    from helpers import distance_to_polyline, scipy_curve
+
+    rep = Representation(kind, n, (0.5, 0.5), (40.5, 25.5), 48, 32, monotone=monotone)
+    rng = np.random.default_rng(seed)
+    genes = rep.lower + rng.random(rep.n_var) * (rep.upper - rep.lower)
+    path = rep.polyline(genes)
+    ctrl = rep.control_points(genes)[0]
+    curve = scipy_curve(kind, monotone, ctrl)
+    assert distance_to_polyline(curve, path).max() <= 0.0009 + 1e-9
+    assert distance_to_polyline(path, curve).max() <= 1e-6  # its points lie on the curve
+    assert np.array_equal(path[0], ctrl[0]) and np.array_equal(path[-1], ctrl[-1])

@@ -60,6 +60,12 @@ def test_front_solutions_are_feasible_near_their_curves_and_non_dominated(case_a
     for k, v in enumerate(values):
         others = np.delete(values, k, axis=0)
         assert not np.any(np.all(others <= v, axis=1) & np.any(others < v, axis=1))
+    # the control points are written in full: scored again, they give the very objectives claimed
+    scenario = load_scenario("case_a")
+    genes = np.array([np.array(s["control_points"])[1:-1].ravel() for s in sols])
+    model = scenario.objective_model()
+    np.testing.assert_allclose(model.natural(model.measure_genes(scenario.representation(), genes)), values,
+                               rtol=1e-12)
 
 
 def test_history_records_feasible_count_and_a_non_decreasing_hypervolume(case_a_front):

@@ -14,7 +14,7 @@ from hybridplan.grid import Grid
 from hybridplan.maps import load_map, load_scen, rows_to_occupancy
 from hybridplan.pipeline import PipelineOptions, random_population, run_pipeline
 from hybridplan.scenario import load_scenario
-from hybridplan.seeding.homotopy import representative_points, signature
+from hybridplan.seeding.homotopy import representative_points, signature, winding_numbers
 from hybridplan.seeding.planners import PLANNERS, plan_once
 from hybridplan.seeding.stage import SeedOptions, seeded_population
 
@@ -127,3 +127,27 @@ def test_cli_seeded_refined_run_prints_no_ompl_leaks_and_no_ipopt_logs(tmp_path)
     assert "leak" not in proc.stderr.lower() and proc.stderr.strip() == ""
     assert "Ipopt" not in proc.stdout and "EXIT:" not in proc.stdout and proc.stdout.strip() == ""  # no solver logs
     assert (tmp_path / "out" / "front.json").exists()
+
+
+def _angle_winding(path: np.ndarray, point: np.ndarray) -> int:
+    """The winding number of `path` closed by the straight line back to its start around `point`, summed
+    from the angles of points 0.01 apart along it: an independent count."""
+    loop = np.vstack([path, path[:1]])
+    pts = [a + t * (b - a) for a, b in zip(loop[:-1], loop[1:])
+           for t in np.linspace(0.0, 1.0, max(2, int(np.linalg.norm(b - a) / 0.01)), endpoint=False)]
+    rel = np.array(pts + [loop[-1]]) - point
+    step = np.diff(np.arctan2(rel[:, 1], rel[:, 0]))
+    return int(np.rint(((step + np.pi) % (2 * np.pi) - np.pi).sum() / (2 * np.pi)))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_counted_winding_numbers_equal_the_summed_angles(seed):
+    """The signature counts ray crossings per column; every winding number must equal the one summed
+    from angles, for wild random polylines (loops, backtracking) around the components of a random map."""
+    rng = np.random.default_rng(seed)
+    grid = Grid(rng.random((20, 24)) < 0.12)
+    centres = representative_points(grid)
+    path = np.vstack([[0.3, 0.2], rng.random((12, 2)) * [24, 20], [23.7, 19.6]])
+    expected = [_angle_winding(path, p) for p in centres.points]
+    assert list(winding_numbers(path, centres)) == expected
+    assert any(expected)  # the random loop does wind round something

@@ -20,11 +20,11 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from hybridplan.curves import Representation, resample_polyline
-from hybridplan.scenario import Scenario
+from hybridplan.scenario import AUTO_LADDER_TOP, Scenario
 from hybridplan.seeding.lattice import LatticePlans
 from hybridplan.seeding.stage import polyline_length
 
-AUTO_LADDER = (4, 6, 8, 12, 16, 20, 24, 32, 48, 64, 96)
+AUTO_LADDER = (4, 6, 8, 12, 16, 20, 24, 32, 48, 64, AUTO_LADDER_TOP)
 SIZING_PLANS = 5
 DEVIATION = 0.5  # cells
 FALLBACK = 8  # with no lattice path to size from (no x-monotone route, say)
