@@ -44,7 +44,13 @@ def scipy_curve(kind: str, monotone: bool, ctrl: np.ndarray, samples: int = 2000
 
 
 def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
-    """(M,) the distance from each of `points (M, 2)` to the polyline (K, 2), by shapely."""
+    """(M,) the distance from each of `points (M, 2)` to the polyline (K, 2): to its nearest segment, by
+    shapely's tree of the segments."""
     import shapely
 
-    return shapely.distance(shapely.points(points), shapely.LineString(polyline))
+    segments = shapely.linestrings(np.stack([polyline[:-1], polyline[1:]], axis=1))
+    (which, _), distance = shapely.STRtree(segments).query_nearest(shapely.points(points), return_distance=True,
+                                                                     all_matches=False)
+    out = np.empty(len(points))
+    out[which] = distance
+    return out
