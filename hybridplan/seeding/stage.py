@@ -22,7 +22,8 @@ from hybridplan.seeding.planners import plan_once
 # feasible before the last two; these give more feasible seeds and better fronts (benchmarks/README.md,
 # seeding: `benchmarks/seed_margins.py`).
 FIT_MARGINS = (0.45, 0.6, 0.75, 0.9)
-DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
+DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0
+FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a long route  # fit_seed's residuals: distance from the plan, clearance hinge
 
 
 @dataclass(frozen=True)
@@ -103,8 +104,9 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     if seed.feasible and seed.same_class:
         return seed
     tried = [seed]
-    pts = resample_polyline(cls.polyline, 80)
-    u_fit, u_check = np.linspace(0.0, 1.0, len(pts)), np.linspace(0.0, 1.0, 250)
+    fit_count, check_count = fit_sample_counts(cls.length)
+    pts = resample_polyline(cls.polyline, fit_count)
+    u_fit, u_check = np.linspace(0.0, 1.0, len(pts)), np.linspace(0.0, 1.0, check_count)
     if rep.linear:
         a_fit, a_check = rep.basis_at(u_fit), rep.basis_at(u_check)
     for retry, margin in list(enumerate(FIT_MARGINS, start=1))[first_retry - 1:]:
@@ -132,6 +134,13 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         tried.append(seed)
     feasible = [s for s in tried if s.feasible]
     return feasible[-1] if feasible else tried[-1]
+
+
+def fit_sample_counts(length: float) -> tuple[int, int]:
+    """(points the refit follows, points whose clearance it checks) for a plan `length` cells long: 80 and
+    250 on the paper's maps; on a longer route one every FIT_SPACING and CHECK_SPACING cells, so that a
+    3000-cell route's turns and obstacles are seen as a 100-cell one's are."""
+    return max(80, int(np.ceil(length / FIT_SPACING))), max(250, int(np.ceil(length / CHECK_SPACING)))
 
 
 def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndarray, a_check: np.ndarray,
