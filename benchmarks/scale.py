@@ -113,11 +113,12 @@ def run_size(side: int, seed: int, folder: Path) -> dict:
 def _seeding_summary(seeding: dict) -> dict:
     """What the seeding stage did: OMPL's plans and fits, the lattice front's method and fits."""
     lattice = seeding.get("lattice") or {}
-    return {"tries": seeding["tries"], "classes": seeding["classes_found"], "ompl_seeds_feasible": seeding["seeds_feasible"],
-            "seconds_planning": seeding["seconds_planning"], "seconds_fitting": seeding["seconds_fitting"],
-            "lattice_front": lattice.get("front"), "lattice_work": lattice.get("work"),
-            "lattice_seconds_front": lattice.get("seconds_front"), "lattice_seconds_fitting": lattice.get("seconds_fitting"),
-            "lattice_kept": lattice.get("kept"), "lattice_fitted": lattice.get("members_fitted")}
+    return {"tries": seeding["tries"], "classes": seeding["classes_found"],
+            "ompl_seeds_feasible": seeding["seeds_feasible"], "seconds_planning": seeding["seconds_planning"],
+            "seconds_fitting": seeding["seconds_fitting"], "lattice_front": lattice.get("front"),
+            "lattice_work": lattice.get("work"), "lattice_seconds_front": lattice.get("seconds_front"),
+            "lattice_seconds_fitting": lattice.get("seconds_fitting"), "lattice_kept": lattice.get("kept"),
+            "lattice_fitted": lattice.get("members_fitted")}
 
 
 def main() -> None:

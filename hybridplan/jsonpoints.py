@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+
 @njit(cache=True, nogil=True)
 def _write_number(buf, pos, q, digits, scale):
     """Write the integer q / 10^digits (scale = 10^digits) as a decimal at buf[pos:]; returns the new

@@ -8,10 +8,9 @@ import sqlite3
 
 import numpy as np
 import pytest
+from helpers import distance_to_polyline, scipy_curve
 from pypdf import PdfReader
 from scipy.stats import mannwhitneyu
-
-from helpers import distance_to_polyline, scipy_curve
 
 from hybridplan.ablation import AblationOptions, parse_arms, run_ablation
 from hybridplan.cli import main

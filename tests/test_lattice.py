@@ -185,8 +185,8 @@ def test_the_lattices_moves_are_the_sampled_moves_and_the_objective_modules(seed
     expected = {k: v for k, v in _brute_moves(occ, _potential(occ)).items()
                 if not (monotone and k[1] % w < k[0] % w)}
     assert set(zip(src.tolist(), dst.tolist())) == set(expected)
-    for a, b, l, c in zip(src, dst, length, cost):
-        np.testing.assert_allclose((l, c), expected[(a, b)], atol=1e-3)
+    for a, b, move_length, move_cost in zip(src, dst, length, cost):
+        np.testing.assert_allclose((move_length, move_cost), expected[(a, b)], atol=1e-3)
     segments = np.stack([np.column_stack([src % w, src // w]), np.column_stack([dst % w, dst // w])], axis=1) + 0.5
     walk_length, walk_cost, free = integrate_field(occ, grid.potential, segments.astype(np.float64))
     assert free.all()

@@ -30,7 +30,8 @@ def test_paths_past_an_obstacle_on_different_sides_differ_and_same_side_agree():
     assert len(centres) == 2
     labels, _ = BLOCK.obstacle_components
     assert [labels[int(y), int(x)] for x, y in centres.points] == [1, 2]  # each inside its own component
-    assert tuple(centres.points[0]) == (4.5, 4.5) or tuple(centres.points[1]) == (4.5, 4.5)  # the middle block's centre cell
+    # the middle block's centre cell
+    assert tuple(centres.points[0]) == (4.5, 4.5) or tuple(centres.points[1]) == (4.5, 4.5)
     start, goal = (0.5, 4.5), (8.5, 4.5)
     above = np.array([start, (4.5, 7.0), goal])
     above_other = np.array([start, (2.0, 6.5), (6.0, 7.2), goal])

@@ -5,8 +5,8 @@ Hindrance and visibility are not sums along a path, so their front is searched o
 per-cell proxy, as its supported points (dichotomic weighted sums): hindrance by the obstacle cells
 in each cell's neighbourhood, visibility by how far each cell's visibility falls short of the best
 cell's. The same supported search stands in for the exact one when that would need more than
-MAX_LABELS labels, and on maps of more than EXACT_MAX_CELLS cells. Either way every path found is then scored exactly in the
-scenario's own objectives, and only the non-dominated ones are kept.
+MAX_LABELS labels, and on maps of more than EXACT_MAX_CELLS cells. Either way every path found is
+then scored exactly in the scenario's own objectives, and only the non-dominated ones are kept.
 
 With monotone decoding the lattice has only the moves that do not go left, so every plan is a path
 the representation can follow.

@@ -22,8 +22,8 @@ from hybridplan.seeding.planners import plan_once
 # feasible before the last two; these give more feasible seeds and better fronts (benchmarks/README.md,
 # seeding: `benchmarks/seed_margins.py`).
 FIT_MARGINS = (0.45, 0.6, 0.75, 0.9)
-DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0
-FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a long route  # fit_seed's residuals: distance from the plan, clearance hinge
+DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
+FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a long route (fit_sample_counts)
 
 
 @dataclass(frozen=True)
