@@ -16,8 +16,8 @@ searched here, both in numba:
   goal, which for two objectives is exactly Pareto dominance. For the potential this is the exact
   front of the contract's objectives over lattice paths.
 - `supported_front`: the supported points only (those on the lower convex hull), by the dichotomic
-  weighted-sum search of Aneja and Nair (1979): one Dijkstra per weight, each weight the normal of the
-  hull edge between two points already found, each an A* search towards the goal. This is the stand-in
+  weighted-sum search of Aneja and Nair (1979): one A* search towards the goal per weight, each weight
+  the normal of the hull edge between two points already found. This is the stand-in
   for measures that are not sums along a path (hindrance, visibility), searched over an additive per-cell
   proxy, and for maps where an exact front would need too many labels.
 """
@@ -46,7 +46,7 @@ def _move_stencils() -> dict[str, np.ndarray]:
     Per move m: the offsets of the cells it visits with the length inside each (the start cell's
     included), and for the diagonal steps the corner point they pass through (a pinch there blocks them)."""
     count = len(MOVES)
-    most = 8
+    most = 8  # cells a move may visit: 2 for the short steps, 4 for the knight steps
     cell_di, cell_dj = np.zeros((count, most), np.int64), np.zeros((count, most), np.int64)
     cell_length = np.zeros((count, most))
     cells = np.zeros(count, np.int64)
@@ -214,8 +214,7 @@ def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000) -> L
     reach the front."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     back = lattice.reversed_allowed
-    # Costs alone: length weighted by 0 (a weight on length, not cost, is what _search takes).
-    to_goal_length = _search(lattice, g, -1, 0.0, back, False)[0]
+    to_goal_length = _search(lattice, g, -1, 0.0, back, False)[0]  # length + 0 x cost
     to_goal_cost = _cost_to_go(lattice, g, back)
     if not np.isfinite(to_goal_length[s]):
         return LatticeFront(np.zeros((0, 2)), (), "exact", 0)
@@ -239,7 +238,7 @@ def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000) -> L
 
 
 def _cost_to_go(lattice: Lattice, goal: int, back: np.ndarray) -> np.ndarray:
-    """(N,) the smallest lattice cost from each cell to `goal`, ties broken by nothing (BOA*'s h2)."""
+    """(N,) the smallest lattice cost from each cell to `goal` (BOA*'s second heuristic)."""
     return _shortest(lattice.occupancy, lattice.pinches, lattice.cost_field, back, np.inf, goal, -1, False,
                      *_tables())[0]
 
