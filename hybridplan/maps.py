@@ -144,12 +144,13 @@ def _read_image(path: Path) -> np.ndarray:
 
 
 def _split_channels(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-    """Gray level (mean of colour channels, as map_server does) and alpha (or None)."""
+    """Gray level (mean of colour channels, as map_server does; a grey image's one channel stands for
+    red, green and blue alike) and alpha as floats (or None)."""
     if pixels.ndim == 2:
         return pixels.astype(np.float64), None
     channels = pixels.shape[2]
     if channels in (2, 4):
-        return pixels[..., :-1].astype(np.float64).mean(axis=2), pixels[..., -1]
+        return pixels[..., :-1].astype(np.float64).mean(axis=2), pixels[..., -1].astype(np.float64)
     return pixels.astype(np.float64).mean(axis=2), None
 
 
@@ -189,21 +190,32 @@ ROS_MODES = ("trinary", "scale", "raw")
 
 def ros_occupancy_values(pixels: np.ndarray, mode: str, negate: bool, occupied_thresh: float,
                          free_thresh: float) -> np.ndarray:
-    """map_server's occupancy values (100 occupied, 0 free, -1 unknown, 1..99 scaled), top row first."""
-    gray, alpha = _split_channels(pixels)
+    """Occupancy values (100 occupied, 0 free, -1 unknown, 0..100 scaled) exactly as nav2's map_server
+    computes them (nav2_map_server map_io.cpp, loadMapFromFile), top row first.
+
+    shade = the mean of the pixel's colour channels / 255, and in trinary mode of its alpha too (nav2
+    averages alpha in, "to preserve existing behavior"); occ = shade with negate, else 1 - shade.
+    - trinary: 100 if occ > occupied_thresh, 0 if occ < free_thresh, else -1;
+    - scale: -1 if the pixel is not opaque, else as trinary but in between
+      rint((occ - free_thresh) / (occupied_thresh - free_thresh) x 100);
+    - raw: round(shade x 255) (colour channels only, negate ignored) if it is 0..100, else -1.
+    """
+    colour, alpha = _split_channels(pixels)
     if mode == "raw":
-        values = np.round(gray).astype(np.int64)
+        values = np.floor(colour + 0.5).astype(np.int64)  # std::round: halves away from zero
         return np.where(values > 100, -1, values)
-    p = gray / 255.0 if negate else (255.0 - gray) / 255.0
-    values = np.full(gray.shape, -1, dtype=np.int64)
-    values[p > occupied_thresh] = 100
-    values[p < free_thresh] = 0
+    level = colour if not (mode == "trinary" and alpha is not None) else (3.0 * colour + alpha) / 4.0
+    shade = level / 255.0
+    occ = shade if negate else 1.0 - shade
+    values = np.full(shade.shape, -1, dtype=np.int64)
+    values[occ > occupied_thresh] = 100
+    values[occ < free_thresh] = 0
     if mode == "scale":
-        between = (p >= free_thresh) & (p <= occupied_thresh)
-        ratio = (p - free_thresh) / (occupied_thresh - free_thresh)
-        values[between] = np.clip(np.rint(99.0 * ratio[between]), 1, 99).astype(np.int64)
-    if alpha is not None:
-        values[alpha == 0] = -1
+        between = (occ >= free_thresh) & (occ <= occupied_thresh)
+        ratio = (occ - free_thresh) / (occupied_thresh - free_thresh)
+        values[between] = np.rint(100.0 * ratio[between]).astype(np.int64)  # std::rint: halves to even
+        if alpha is not None:
+            values[alpha != 255] = -1
     return values
 
 

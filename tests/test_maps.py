@@ -145,14 +145,41 @@ def test_bare_image_dark_is_obstacle(tmp_path):
     assert occ.tolist() == [[False, False], [True, False]]  # the dark pixel is top-left: j = 1
 
 
-def test_ros_negate_and_scale_modes_by_hand():
-    pixels = np.array([[0, 100, 200, 255]], dtype=np.uint8)
-    # negate 0: p = (255 - v) / 255 -> 1.0, 0.61, 0.22, 0.0
-    assert ros_occupancy_values(pixels, "trinary", False, 0.65, 0.196).tolist() == [[100, -1, -1, 0]]
-    # negate 1: p = v / 255 -> 0.0, 0.39, 0.78, 1.0
-    assert ros_occupancy_values(pixels, "trinary", True, 0.65, 0.196).tolist() == [[0, -1, 100, 100]]
-    # scale: in-between values become 1..99 in proportion: p = 0.608 -> 99 (0.608 - 0.196) / 0.454 = 89.8 -> 90,
-    # p = 0.2157 -> 99 (0.2157 - 0.196) / 0.454 = 4.3 -> 4
-    assert ros_occupancy_values(pixels, "scale", False, 0.65, 0.196).tolist() == [[100, 90, 4, 0]]
-    assert ros_occupancy_values(np.array([[0, 50, 100, 255]], dtype=np.uint8), "raw", False, 0.65, 0.196).tolist() == \
-        [[0, 50, 100, -1]]
+def _nav2_fixture(tmp_path, pixels: np.ndarray, name: str) -> np.ndarray:
+    """`pixels` written as an image file (PGM for grey, PNG with alpha for grey + alpha) and read back
+    the way load_ros_map reads its image."""
+    from PIL import Image
+
+    from hybridplan.maps import _read_image
+
+    path = tmp_path / name
+    Image.fromarray(pixels, mode="L" if pixels.ndim == 2 else "LA").save(path)
+    return _read_image(path)
+
+
+def test_ros_modes_match_nav2_map_io_on_fixtures(tmp_path):
+    """Expected values worked by hand from nav2_map_server's map_io.cpp (loadMapFromFile):
+    shade = mean channel / 255 (trinary averages alpha in), occ = negate ? shade : 1 - shade."""
+    grey = _nav2_fixture(tmp_path, np.array([[0, 100, 200, 255]], dtype=np.uint8), "grey.pgm")
+    # negate 0: occ = 1.0, 155/255 = 0.608, 55/255 = 0.216, 0.0
+    assert ros_occupancy_values(grey, "trinary", False, 0.65, 0.196).tolist() == [[100, -1, -1, 0]]
+    # negate 1: occ = 0.0, 0.392, 0.784, 1.0
+    assert ros_occupancy_values(grey, "trinary", True, 0.65, 0.196).tolist() == [[0, -1, 100, 100]]
+    # scale: rint((occ - 0.196) / 0.454 x 100): 0.608 -> 90.71 -> 91; 0.216 -> 4.34 -> 4 (not 99 x ratio,
+    # which gave 90, nor ROS 1's 1 + 98 x ratio)
+    assert ros_occupancy_values(grey, "scale", False, 0.65, 0.196).tolist() == [[100, 91, 4, 0]]
+    # raw: the value itself when 0..100, else unknown; negate plays no part
+    raw = _nav2_fixture(tmp_path, np.array([[0, 50, 100, 101, 255]], dtype=np.uint8), "raw.pgm")
+    assert ros_occupancy_values(raw, "raw", False, 0.65, 0.196).tolist() == [[0, 50, 100, -1, -1]]
+    assert ros_occupancy_values(raw, "raw", True, 0.65, 0.196).tolist() == [[0, 50, 100, -1, -1]]
+    # Grey + alpha (L, A): trinary averages alpha in with the three colour channels, (3 L + A) / 4:
+    # (0, 255) -> 63.75, occ 0.75 -> 100; (0, 0) -> 0, occ 1 -> 100; (254, 0) -> 190.5, occ 0.253 -> -1;
+    # (254, 255) -> 254.25, occ 0.003 -> 0; (100, 255) -> 138.75, occ 0.456 -> -1; (100, 128) -> 107,
+    # occ 0.58 -> -1. Scale uses the colour alone and makes every pixel that is not opaque unknown:
+    # (0, 255) -> 100, (0, 0) -> -1, (254, 0) -> -1, (254, 255) -> 0, (100, 255) -> 91, (100, 128) -> -1.
+    pairs = np.array([[[0, 255], [0, 0], [254, 0], [254, 255], [100, 255], [100, 128]]], dtype=np.uint8)
+    alpha = _nav2_fixture(tmp_path, pairs, "alpha.png")
+    assert ros_occupancy_values(alpha, "trinary", False, 0.65, 0.196).tolist() == [[100, 100, -1, 0, -1, -1]]
+    assert ros_occupancy_values(alpha, "scale", False, 0.65, 0.196).tolist() == [[100, -1, -1, 0, 91, -1]]
+
+
