@@ -169,6 +169,16 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from hybridplan.export import export_run
+
+    folder = Path(args.folder)
+    if (folder / "front.json").is_file():
+        _writable_folder(folder, "export")
+    print(f"wrote {export_run(folder, args.format, args.spacing)}")
+    return 0
+
+
 def _check_report_folder(folder: Path) -> None:
     if (folder / "summary.json").exists() or (folder / "front.json").exists():
         _writable_folder(folder, "report")
@@ -229,6 +239,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("list", help="built-in scenarios, one a line")
     p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("export", help="a run's paths in map-frame metres: nav_msgs/Path YAML or CSV")
+    p.add_argument("folder", help="a pipeline output folder or an ablation's runs/<arm>/<k>")
+    p.add_argument("--format", choices=["nav_path", "csv"], required=True)
+    p.add_argument("--spacing", type=_positive_float, default=None, metavar="METRES",
+                   help="metres between poses along each path (default: the map's resolution)")
+    p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("pipeline", help="plan one front: seed -> NSGA-II -> refine -> front files")
     p.add_argument("scenario", help="a built-in name (see 'hybridplan list') or a scenario .toml file")

@@ -169,6 +169,18 @@ class Representation:
         c = self.coefficients(ctrl)[:, s]  # (B, M, 4, 2)
         return c[:, :, 0] + t * (c[:, :, 1] + t * (c[:, :, 2] + t * c[:, :, 3]))
 
+    def headings(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(M,) the direction (radians, from +x) of the curve with control points `ctrl (N, 2)` at
+        parameters `u (M,)`, from the span polynomials' derivative (the parameter runs from start to
+        goal, so dC/dt points along the path)."""
+        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
+        breaks = self.breaks
+        s = np.clip(np.searchsorted(breaks, u, side="right") - 1, 0, len(breaks) - 2)
+        t = ((u - breaks[s]) / (breaks[s + 1] - breaks[s]))[:, None]
+        c = self.coefficients(np.asarray(ctrl, dtype=np.float64)[None])[0, s]  # (M, 4, 2)
+        d = c[:, 1] + t * (2.0 * c[:, 2] + 3.0 * t * c[:, 3])
+        return np.arctan2(d[:, 1], d[:, 0])
+
     def genes_of(self, free: np.ndarray) -> np.ndarray:
         """(2n,) genes that decode to the free control points `free (n, 2)` (given in decoded order)."""
         return np.asarray(free, dtype=np.float64).reshape(-1)

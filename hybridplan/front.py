@@ -18,6 +18,7 @@ import numpy as np
 from hybridplan import __version__
 from hybridplan.atomic import write_text_atomic
 from hybridplan.errors import InputError
+from hybridplan.frames import MapFrame
 from hybridplan.jsonpoints import points_json
 from hybridplan.maps import occupancy_to_rows
 from hybridplan.optimize import GenerationRecord
@@ -79,6 +80,7 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
         "constants": asdict(scenario.grid.constants),
         "max_curvature": scenario.max_curvature,
         "resolution": scenario.resolution,  # world units per cell: every point here is in cells
+        **({"map_frame": scenario.map_frame.as_dict()} if scenario.map_frame is not None else {}),
         "description": scenario.description,
     }
 
@@ -135,6 +137,15 @@ def front_to_csv(front: Front) -> str:
     return out.getvalue()
 
 
+def _paths_json(path: np.ndarray, frame: MapFrame | None) -> str:
+    """The "path" member, and "path_map" (the same points in map-frame metres, to 1e-6 m) for maps with
+    a resolution."""
+    text = f'"path": {points_json(path, PATH_DIGITS)}'
+    if frame is not None:
+        text += f', "path_map": {points_json(frame.to_map(path), 6)}'
+    return text
+
+
 def front_json(front: Front, paths: bool = True) -> str:
     """front.json text: the C JSON encoder (indent= would use the slow Python one on ~10^5 points) and
     `points_json` for the paths, with a line per top-level key and per solution so the file is still
@@ -144,7 +155,9 @@ def front_json(front: Front, paths: bool = True) -> str:
     parts = []
     for key, value in data.items():
         if key == "solutions":
-            inner = ",\n  ".join((f'{json.dumps(sol)[:-1]}, "path": {points_json(s.path, PATH_DIGITS)}}}' if paths
+            frame = front.scenario.get("map_frame")
+            frame = MapFrame.from_dict(frame) if frame else None
+            inner = ",\n  ".join((f'{json.dumps(sol)[:-1]}, {_paths_json(s.path, frame)}}}' if paths
                                    else json.dumps(sol)) for sol, s in zip(value, front.solutions))
             parts.append(f' "solutions": [\n  {inner}\n ]')
         else:

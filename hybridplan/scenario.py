@@ -19,6 +19,7 @@ import numpy as np
 from hybridplan.budget import check_fits
 from hybridplan.curves import KINDS, Representation
 from hybridplan.errors import InputError
+from hybridplan.frames import MapFrame
 from hybridplan.grid import FieldConstants, Grid
 from hybridplan.maps import load_map, read_input_bytes, rows_to_occupancy
 from hybridplan.objectives import PENALTY_MODES, SAFETY_MEASURES, ObjectiveModel
@@ -82,6 +83,7 @@ class Scenario:
     resolution: float = 1.0  # world units per cell ([map] resolution); everything here is in cells
     shapes: Any = None  # shapely geometry of the [[obstacles]] (their union), rasterised into the grid
     representation_choice: dict | None = None  # how "auto" control points were chosen (seeding/sizing.py)
+    map_frame: MapFrame | None = None  # metres of a map with a resolution (ROS maps; [map] resolution)
 
     @property
     def safety(self) -> str:
@@ -258,8 +260,12 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     to_cells = 1.0 / resolution if resolution is not None else 1.0
     if width is not None:
         width, height = math.ceil(width * to_cells - 1e-9), math.ceil(height * to_cells - 1e-9)
+    map_frame = MapFrame(resolution, (0.0, 0.0, 0.0)) if resolution is not None else None
     if file is not None:
-        occupancy = load_map(base / file, unknown_is_free=(unknown == "free")).occupancy
+        map_data = load_map(base / file, unknown_is_free=(unknown == "free"))
+        occupancy = map_data.occupancy
+        if map_data.resolution is not None:
+            map_frame = MapFrame(map_data.resolution, map_data.origin)
     elif rows is not None:
         occupancy = rows_to_occupancy(rows, f"{where}: key 'map.rows'")
     else:
@@ -321,14 +327,30 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     t = tables["task"]
     start = t.get("start", _REQUIRED, "[x, y], a world point in cell units", _is_point)
     goal = t.get("goal", _REQUIRED, "[x, y], a world point in cell units", _is_point)
+    frame = t.get("frame", "cells", "'cells' or 'map' (metres in the map frame, for maps with a resolution)",
+                  _one_of(("cells", "map")))
     t.finish()
+    if frame == "map" and map_frame is None:
+        raise InputError(f"{where}: key 'task.frame' = \"map\" needs a map with a resolution (a ROS map_server "
+                         ".yaml, or [map] resolution); this map has none, so give start and goal in cells")
 
     # Before any field of the map is computed (the population is checked when a run starts: --pop-size).
     check_fits(where, occupancy.size, 2 + (AUTO_LADDER_TOP if control_points == AUTO else control_points))
     grid = Grid(occupancy, constants)
-    start_pt = (float(start[0]) * to_cells, float(start[1]) * to_cells)
-    goal_pt = (float(goal[0]) * to_cells, float(goal[1]) * to_cells)
-    check_task(grid, start_pt, goal_pt, where, f" ({to_cells:g} cells per world unit)" if to_cells != 1.0 else "")
+    if frame == "map":
+        start_pt, goal_pt = (tuple(float(v) for v in map_frame.to_cells(p)) for p in (start, goal))
+        for key, metres, cells in (("task.start", start, start_pt), ("task.goal", goal, goal_pt)):
+            if not grid.inside(cells):
+                raise InputError(f"{where}: key '{key}' = {list(metres)} m in the map frame is cell point "
+                                 f"[{cells[0]:.4g}, {cells[1]:.4g}], outside the map [0, {grid.width}] x "
+                                 f"[0, {grid.height}] (resolution {map_frame.resolution:g} m, origin "
+                                 f"{list(map_frame.origin)})")
+        units = f" (from metres in the map frame: resolution {map_frame.resolution:g} m)"
+    else:
+        start_pt = (float(start[0]) * to_cells, float(start[1]) * to_cells)
+        goal_pt = (float(goal[0]) * to_cells, float(goal[1]) * to_cells)
+        units = f" ({to_cells:g} cells per world unit)" if to_cells != 1.0 else ""
+    check_task(grid, start_pt, goal_pt, where, units)
     return Scenario(
         name=name, description=description, source=where, grid=grid, start=start_pt, goal=goal_pt,
         measures=measures, kind=kind, control_points=control_points, monotone=monotone,
@@ -337,7 +359,7 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         reference_point=None if reference is None else tuple(float(v) for v in reference),
         unknown_is_free=(unknown == "free"),
         max_curvature=None if max_curvature is None else float(max_curvature) / to_cells,
-        resolution=1.0 / to_cells,
+        resolution=1.0 / to_cells, map_frame=map_frame,
         shapes=shapes,
     )
 

@@ -1,0 +1,99 @@
+"""`hybridplan export`: a run's paths in map-frame metres, as ROS nav_msgs/Path YAML files or one CSV.
+
+Poses are placed along each curve every `spacing` metres of arc length (start and goal included), at
+points of the curve itself, rebuilt from the control points in front.json; each pose's yaw is the
+curve's tangent there, from the spline's derivative, turned into the map frame. No ROS install is
+needed: the YAML is written here, in the layout of a nav_msgs/Path message.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from hybridplan.atomic import write_text_atomic
+from hybridplan.curves import Representation
+from hybridplan.errors import InputError
+from hybridplan.frames import MapFrame
+from hybridplan.front import Front, read_front
+
+FORMATS = ("nav_path", "csv")
+
+
+def poses(front: Front, spacing_m: float | None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per solution, (points (M, 2) in map-frame metres, yaw (M,) in the map frame)."""
+    scen = front.scenario
+    frame = MapFrame.from_dict(scen["map_frame"])
+    step = (spacing_m or frame.resolution) / frame.resolution  # in cells
+    out = []
+    for sol in front.solutions:
+        ctrl = np.asarray(sol.control_points, dtype=np.float64)
+        rep = Representation(scen["representation"]["kind"], len(ctrl) - 2, tuple(scen["start"]), tuple(scen["goal"]),
+                             scen["width"], scen["height"], scen["representation"]["monotone"])
+        # Arc length against the parameter, on a sample much finer than the spacing; then the parameters
+        # of points `step` apart along it.
+        length = float(np.linalg.norm(np.diff(sol.path, axis=0), axis=1).sum())
+        u_fine = np.linspace(0.0, 1.0, max(2001, int(length / min(step, 1.0) * 20)))
+        fine = rep.evaluate(ctrl, u_fine)
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(fine, axis=0), axis=1))])
+        targets = np.append(np.arange(0.0, arc[-1], step), arc[-1])
+        u = np.interp(targets, arc, u_fine)
+        points = rep.evaluate(ctrl, u)
+        points[0], points[-1] = ctrl[0], ctrl[-1]
+        out.append((frame.to_map(points), frame.yaw_to_map(rep.headings(ctrl, u))))
+    return out
+
+
+def _nav_path_yaml(points: np.ndarray, yaw: np.ndarray) -> str:
+    """A nav_msgs/Path message as YAML: header, then poses (geometry_msgs/PoseStamped), each heading
+    along the path as a unit quaternion about z."""
+    stamp = "{sec: 0, nanosec: 0}"
+    lines = ["header:", f"  stamp: {stamp}", "  frame_id: map", "poses:"]
+    for (x, y), a in zip(points, yaw):
+        lines += [f"  - header: {{stamp: {stamp}, frame_id: map}}",
+                  "    pose:",
+                  f"      position: {{x: {x:.6f}, y: {y:.6f}, z: 0.0}}",
+                  f"      orientation: {{x: 0.0, y: 0.0, z: {np.sin(a / 2):.9f}, w: {np.cos(a / 2):.9f}}}"]
+    return "\n".join(lines) + "\n"
+
+
+def export_run(folder: Path, fmt: str, spacing_m: float | None = None) -> Path:
+    """Write a run folder's paths in metres (`fmt` nav_path or csv); returns what was written."""
+    if fmt not in FORMATS:
+        raise InputError(f"--format {fmt}: unknown (allowed: {', '.join(FORMATS)})")
+    if spacing_m is not None and not spacing_m > 0:
+        raise InputError(f"--spacing {spacing_m}: must be a number of metres > 0")
+    if not (folder / "front.json").is_file():
+        raise InputError(f"{folder}: not a run folder (no front.json: a pipeline's output folder or an "
+                         "ablation's runs/<arm>/<k>)")
+    front = read_front(folder / "front.json")
+    if "map_frame" not in front.scenario:
+        raise InputError(f"{folder / 'front.json'}: the map has no resolution, so there are no map-frame metres to "
+                         "export (a ROS map_server .yaml, or [map] resolution, gives one)")
+    sampled = poses(front, spacing_m)
+    if fmt == "csv":
+        text = io.StringIO()
+        writer = csv.writer(text, lineterminator="\n")
+        writer.writerow(["solution", "x", "y", "yaw"])
+        for k, (points, yaw) in enumerate(sampled):
+            writer.writerows([k, f"{x:.6f}", f"{y:.6f}", f"{a:.6f}"] for (x, y), a in zip(points, yaw))
+        write_text_atomic(folder / "paths_map.csv", text.getvalue())
+        return folder / "paths_map.csv"
+    # All files of one export, or none: written into a new folder, which then replaces the old one.
+    staging = Path(tempfile.mkdtemp(prefix=".nav_path-", dir=folder))
+    for k, (points, yaw) in enumerate(sampled):
+        (staging / f"{k}.yaml").write_text(_nav_path_yaml(points, yaw))
+    target = folder / "nav_path"
+    if target.exists():
+        old = folder / f".nav_path-old-{staging.name}"
+        target.rename(old)
+        staging.rename(target)
+        shutil.rmtree(old)
+    else:
+        staging.rename(target)
+    return target

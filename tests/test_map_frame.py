@@ -1,0 +1,127 @@
+"""Map-frame metres in and out (CONTRACT sections 1, 3-5): a ROS map task in metres, path_map, and the
+nav_msgs/Path and CSV exports, with the frame worked by hand and bad input refused."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from hybridplan.cli import main
+from hybridplan.frames import MapFrame
+from hybridplan.front import front_json, read_front
+
+TURTLEBOT = Path(__file__).resolve().parents[2] / "shared" / "benchmarks" / "ros" / "turtlebot3" / "map.yaml"
+START_M, GOAL_M = [-1.0, -0.5], [1.5, 1.2]  # metres in the map frame (origin [-10, -10, 0], 0.05 m a cell)
+
+
+@pytest.fixture(scope="module")
+def turtlebot_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("tb")
+    scenario = folder / "tb.toml"
+    scenario.write_text(f'[map]\nfile = "{TURTLEBOT}"\n[task]\nframe = "map"\nstart = {START_M}\ngoal = {GOAL_M}\n'
+                        '[representation]\ncontrol_points = 6\n[nsga2]\npop_size = 40\ngenerations = 30\n')
+    out = folder / "out"
+    assert main(["pipeline", str(scenario), "--seed-with", "rrt", "--out", str(out), "--quiet", "--no-report"]) == 0
+    return out, json.loads((out / "front.json").read_text())
+
+
+def test_a_task_in_metres_plans_and_every_path_map_is_the_path_in_metres(turtlebot_run):
+    _, data = turtlebot_run
+    scen = data["scenario"]
+    assert scen["map_frame"] == {"resolution": 0.05, "origin": [-10.0, -10.0, 0.0]}
+    # (-1, -0.5) m is (-1 + 10) / 0.05 = 180, (-0.5 + 10) / 0.05 = 190 cells; (1.5, 1.2) m is (230, 224)
+    assert scen["start"] == pytest.approx([180.0, 190.0]) and scen["goal"] == pytest.approx([230.0, 224.0])
+    assert data["solutions"] and all(s["feasible"] for s in data["solutions"])
+    for s in data["solutions"]:
+        path, path_map = np.array(s["path"]), np.array(s["path_map"])
+        np.testing.assert_allclose(path_map, np.array([-10.0, -10.0]) + 0.05 * path, atol=1e-6, rtol=0)
+        np.testing.assert_allclose(path_map[[0, -1]], [START_M, GOAL_M], atol=1e-6, rtol=0)
+
+
+def test_nav_path_export_has_a_message_per_solution_heading_along_the_path(turtlebot_run):
+    out, data = turtlebot_run
+    assert main(["export", str(out), "--format", "nav_path"]) == 0
+    files = sorted((out / "nav_path").glob("*.yaml"), key=lambda p: int(p.stem))
+    assert [p.stem for p in files] == [str(k) for k in range(len(data["solutions"]))]
+    for path_file, sol in zip(files, data["solutions"]):
+        msg = yaml.safe_load(path_file.read_text())
+        assert msg["header"]["frame_id"] == "map"
+        xy = np.array([[p["pose"]["position"]["x"], p["pose"]["position"]["y"]] for p in msg["poses"]])
+        q = np.array([[p["pose"]["orientation"][k] for k in "xyzw"] for p in msg["poses"]])
+        assert all(p["header"]["frame_id"] == "map" and p["pose"]["position"]["z"] == 0.0 for p in msg["poses"])
+        np.testing.assert_allclose(xy[[0, -1]], [START_M, GOAL_M], atol=1e-6)
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-8)
+        assert np.all(q[:, :2] == 0.0)  # a rotation about z alone
+        # poses about one resolution apart, each heading towards the next (the tangent of a smooth curve
+        # and the chord to a point 0.05 m on agree closely)
+        steps = np.diff(xy, axis=0)
+        assert np.linalg.norm(steps, axis=1).max() <= 0.05 * 1.001  # arc length, found on a fine sample
+        yaw = 2.0 * np.arctan2(q[:, 2], q[:, 3])
+        heading = np.column_stack([np.cos(yaw[:-1]), np.sin(yaw[:-1])])
+        long = np.linalg.norm(steps, axis=1) > 0.01
+        cosine = (heading * steps).sum(axis=1)[long] / np.linalg.norm(steps, axis=1)[long]
+        assert cosine.min() > 0.9
+        # and the poses lie on the written path (within its 0.001-cell tolerance, 0.05 mm here)
+        from helpers import distance_to_polyline
+
+        assert distance_to_polyline(xy, np.array(sol["path_map"])).max() <= 0.001 * 0.05 + 1e-6
+
+
+def test_csv_export_lists_every_pose_and_takes_a_spacing(turtlebot_run):
+    out, data = turtlebot_run
+    assert main(["export", str(out), "--format", "csv", "--spacing", "0.2"]) == 0
+    rows = list(csv.DictReader((out / "paths_map.csv").open()))
+    assert {int(r["solution"]) for r in rows} == set(range(len(data["solutions"])))
+    first = [r for r in rows if r["solution"] == "0"]
+    xy = np.array([[float(r["x"]), float(r["y"])] for r in first])
+    np.testing.assert_allclose(xy[[0, -1]], [START_M, GOAL_M], atol=1e-6)
+    assert np.linalg.norm(np.diff(xy, axis=0), axis=1).max() <= 0.2 * 1.001
+
+
+def test_a_stored_run_without_paths_exports_from_its_control_points(turtlebot_run, tmp_path):
+    out, _ = turtlebot_run
+    front = read_front(out / "front.json")
+    (tmp_path / "front.json").write_text(front_json(front, paths=False))  # as an ablation stores a run
+    assert main(["export", str(tmp_path), "--format", "nav_path"]) == 0
+    assert len(list((tmp_path / "nav_path").glob("*.yaml"))) == len(front.solutions)
+
+
+def test_the_frame_by_hand_with_a_rotated_origin():
+    frame = MapFrame(0.5, (1.0, 2.0, math.pi / 2))
+    # cell point (2, 0): 1 m along the map's x axis, which points along the world's y: (1, 2 + 1)
+    np.testing.assert_allclose(frame.to_map([2.0, 0.0]), [1.0, 3.0], atol=1e-12)
+    np.testing.assert_allclose(frame.to_map([0.0, 4.0]), [-1.0, 2.0], atol=1e-12)
+    pts = np.random.default_rng(0).random((10, 2)) * 50
+    np.testing.assert_allclose(frame.to_cells(frame.to_map(pts)), pts, atol=1e-9)
+
+
+def _error(argv, capsys) -> str:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "Traceback" not in err[0]
+    return err[0]
+
+
+def test_bad_map_frame_input_is_refused_with_one_line(tmp_path, capsys):
+    rows = tmp_path / "rows.toml"
+    rows.write_text('[map]\nrows = ["....", "...."]\n[task]\nframe = "map"\nstart = [0.5, 0.5]\ngoal = [3.5, 1.5]\n')
+    line = _error(["pipeline", str(rows), "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert "task.frame" in line and "resolution" in line
+    outside = tmp_path / "outside.toml"
+    outside.write_text(f'[map]\nfile = "{TURTLEBOT}"\n[task]\nframe = "map"\nstart = [-1.0, -0.5]\n'
+                       'goal = [20.0, 1.2]\n')
+    line = _error(["pipeline", str(outside), "--out", str(tmp_path / "o"), "--quiet"], capsys)
+    assert "task.goal" in line and "[20.0, 1.2] m" in line and "cell point [600, 224]" in line
+    line = _error(["export", str(tmp_path), "--format", "csv"], capsys)
+    assert "not a run folder" in line
+    assert main(["pipeline", "case_a", "--generations", "2", "--pop-size", "8", "--out", str(tmp_path / "a"),
+                 "--quiet", "--no-report"]) == 0
+    line = _error(["export", str(tmp_path / "a"), "--format", "nav_path"], capsys)
+    assert "no resolution" in line
+    assert _error(["export", str(tmp_path / "a"), "--format", "kml"], capsys)
