@@ -57,6 +57,14 @@ def _writable_folder(folder: Path, flag: str = "--out") -> Path:
     return folder
 
 
+def _point(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not X,Y (two numbers and a comma)") from None
+    return x, y
+
+
 def _positive_float(text: str) -> float:
     try:
         value = float(text)
@@ -112,13 +120,12 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
     from hybridplan.pipeline import PipelineOptions, run_pipeline
     from hybridplan.refine import RefineOptions
     from hybridplan.report.figures import write_front_png
-    from hybridplan.scenario import load_scenario
     from hybridplan.seeding.stage import SeedOptions
 
     defaults = _pipeline_defaults(args.pipeline)
     seed_with = args.seed_with or defaults.get("seed_with", "random")
     refine = args.refine if args.refine is not None else bool(defaults.get("refine", False))
-    scenario = load_scenario(args.scenario)
+    scenario = _pipeline_scenario(args)
     seeding = SeedOptions(classes=args.seed_classes, seconds=args.seed_time, fraction=args.seed_fraction,
                           lattice_members=args.lattice_members)
     refinement = RefineOptions(select=args.refine_select, seconds=args.refine_time, verbose=args.verbose)
@@ -147,6 +154,22 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         written = ["front.json", "front.csv", "front.png"] + (["report.pdf"] if args.report else [])
         print("wrote " + ", ".join(str(out / name) for name in written))
     return 0
+
+
+def _pipeline_scenario(args: argparse.Namespace):
+    """The scenario of `hybridplan pipeline`: a built-in name or TOML file, or a map file with its task
+    on the command line."""
+    from hybridplan.scenario import MAP_SUFFIXES, load_scenario, map_task
+
+    task_flags = [f for f, v in (("--start", args.start), ("--goal", args.goal), ("--scen", args.scen),
+                                 ("--query", args.query)) if v is not None]
+    if Path(args.scenario).suffix.lower() in MAP_SUFFIXES:
+        if args.scen is not None and (args.start is not None or args.goal is not None):
+            raise InputError("--scen and --start/--goal both give the task; keep one")
+        return map_task(args.scenario, args.start, args.goal, args.frame, args.scen, args.query)
+    if task_flags:
+        raise InputError(f"{task_flags[0]}: is for a map file as the task; {args.scenario} holds its own [task]")
+    return load_scenario(args.scenario)
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -248,7 +271,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_export)
 
     p = sub.add_parser("pipeline", help="plan one front: seed -> NSGA-II -> refine -> front files")
-    p.add_argument("scenario", help="a built-in name (see 'hybridplan list') or a scenario .toml file")
+    p.add_argument("scenario", help="a built-in name (see 'hybridplan list'), a scenario .toml file, or a map "
+                   "file (.map, .yaml, .pgm, .png, .txt) with --start/--goal or --scen")
+    p.add_argument("--start", type=_point, help="X,Y: the start, for a map file as the task")
+    p.add_argument("--goal", type=_point, help="X,Y: the goal, for a map file as the task")
+    p.add_argument("--frame", choices=["cells", "map"], default="cells",
+                   help="units of --start and --goal: cells, or metres in the map frame")
+    p.add_argument("--scen", help="a Moving AI .scen file: the task from its line --query (a map file as the task)")
+    p.add_argument("--query", type=_whole_number(0), help="the .scen query (0 = the first after the version line)")
     p.add_argument("--pipeline", help="a named configuration from pipelines/ (paper, hybrid)")
     p.add_argument("--seed-with", choices=SEED_WITH, default=None,
                    help="random; lattice (Pareto grid paths alone); an OMPL planner with the lattice (rrt, ...); "

@@ -59,6 +59,17 @@ class Front:
         return tuple(self.objectives.values())
 
     @property
+    def paths(self) -> tuple[np.ndarray, ...]:
+        """Every solution's path (M, 2), in cells, in front order."""
+        return tuple(s.path for s in self.solutions)
+
+    def write(self, folder: str | Path, report: bool = True) -> Path:
+        """Write this front's files into `folder` (front.json, front.csv, front.png, report.pdf)."""
+        from hybridplan.api import write_front_files
+
+        return write_front_files(self, folder, report)
+
+    @property
     def values(self) -> np.ndarray:
         """(K, M) natural objective values of the solutions, M = len(names)."""
         return np.array([s.objectives for s in self.solutions], dtype=np.float64).reshape(-1, len(self.objectives))
@@ -81,6 +92,7 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
         "max_curvature": scenario.max_curvature,
         "resolution": scenario.resolution,  # world units per cell: every point here is in cells
         **({"map_frame": scenario.map_frame.as_dict()} if scenario.map_frame is not None else {}),
+        **({"octile_optimum": scenario.octile_optimum} if scenario.octile_optimum is not None else {}),
         "description": scenario.description,
     }
 

@@ -285,6 +285,7 @@ class ScenQuery:
     start_cell: tuple[int, int]  # (i, j), j from the bottom
     goal_cell: tuple[int, int]
     optimal_length: float  # 8-connected, no corner cutting
+    map_name: str = ""  # the map file the line names
 
     @property
     def start(self) -> tuple[float, float]:
@@ -314,5 +315,5 @@ def load_scen(path: str | Path) -> list[ScenQuery]:
             optimal = float(parts[8])
         except ValueError:
             raise InputError(f"{path}: line {n}: a field is not a number") from None
-        queries.append(ScenQuery((sx, height - 1 - sy), (gx, height - 1 - gy), optimal))
+        queries.append(ScenQuery((sx, height - 1 - sy), (gx, height - 1 - gy), optimal, parts[1]))
     return queries

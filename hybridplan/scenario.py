@@ -21,7 +21,7 @@ from hybridplan.curves import KINDS, Representation
 from hybridplan.errors import InputError
 from hybridplan.frames import MapFrame
 from hybridplan.grid import FieldConstants, Grid
-from hybridplan.maps import load_map, read_input_bytes, rows_to_occupancy
+from hybridplan.maps import load_map, load_scen, read_input_bytes, rows_to_occupancy
 from hybridplan.objectives import PENALTY_MODES, SAFETY_MEASURES, ObjectiveModel
 
 ALGORITHMS = ("nsga2", "nsga3")
@@ -84,6 +84,7 @@ class Scenario:
     shapes: Any = None  # shapely geometry of the [[obstacles]] (their union), rasterised into the grid
     representation_choice: dict | None = None  # how "auto" control points were chosen (seeding/sizing.py)
     map_frame: MapFrame | None = None  # metres of a map with a resolution (ROS maps; [map] resolution)
+    octile_optimum: float | None = None  # a .scen task's optimal 8-connected length (its line's last field)
 
     @property
     def safety(self) -> str:
@@ -213,6 +214,26 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return _load_file(path)
 
 
+MAP_SUFFIXES = (".map", ".yaml", ".yml", ".pgm", ".png", ".txt")
+
+
+def map_task(map_path: str | Path, start=None, goal=None, frame: str = "cells", scen: str | Path | None = None,
+             query: int | None = None) -> Scenario:
+    """A scenario from a map file alone: the task from `start` and `goal` (in `frame`), or from line
+    `query` of a Moving AI `scen` file; every other setting at the scenario file's default."""
+    map_path = Path(map_path)
+    task: dict[str, Any] = {}
+    if scen is not None:
+        task = {"scen": str(Path(scen).resolve()), **({"query": query} if query is not None else {})}
+    else:
+        if start is None or goal is None:
+            raise InputError(f"{map_path}: a map file as the task needs --start X,Y and --goal X,Y, or --scen FILE "
+                             "[--query K]")
+        task = {"start": list(start), "goal": list(goal), "frame": frame}
+    return scenario_from_dict({"name": map_path.stem, "map": {"file": map_path.name}, "task": task}, str(map_path),
+                              map_path.parent)
+
+
 def _load_file(path: Path) -> Scenario:
     where = str(path)
     raw = read_input_bytes(path, "scenario file")
@@ -325,8 +346,17 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     v.finish()
 
     t = tables["task"]
-    start = t.get("start", _REQUIRED, "[x, y], a world point in cell units", _is_point)
-    goal = t.get("goal", _REQUIRED, "[x, y], a world point in cell units", _is_point)
+    scen = t.get("scen", None, "a path to a Moving AI .scen file (relative to this file)", _is_str)
+    query = t.get("query", None, "a whole number >= 0: the query's line after the version line (0 = the first)",
+                  _int_at_least(0))
+    octile_optimum = None
+    if scen is not None:
+        start, goal, octile_optimum = _scen_task(base / scen, 0 if query is None else query, file, t, where)
+    else:
+        if query is not None:
+            raise InputError(f"{where}: key 'task.query' needs 'task.scen' (the .scen file it indexes)")
+        start = t.get("start", _REQUIRED, "[x, y], a world point in cell units", _is_point)
+        goal = t.get("goal", _REQUIRED, "[x, y], a world point in cell units", _is_point)
     frame = t.get("frame", "cells", "'cells' or 'map' (metres in the map frame, for maps with a resolution)",
                   _one_of(("cells", "map")))
     t.finish()
@@ -359,9 +389,26 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         reference_point=None if reference is None else tuple(float(v) for v in reference),
         unknown_is_free=(unknown == "free"),
         max_curvature=None if max_curvature is None else float(max_curvature) / to_cells,
-        resolution=1.0 / to_cells, map_frame=map_frame,
+        resolution=1.0 / to_cells, map_frame=map_frame, octile_optimum=octile_optimum,
         shapes=shapes,
     )
+
+
+def _scen_task(path: Path, query: int, map_file: str | None, task: _Table, where: str):
+    """(start, goal, optimal length) from line `query` of a Moving AI .scen file, in cells (CONTRACT
+    section 1); the map the line names must be the scenario's [map] file."""
+    for key in ("start", "goal"):
+        if task.get(key, None, "", lambda v: True) is not None:
+            raise InputError(f"{where}: key 'task.{key}' and 'task.scen' both give the task; keep one")
+    queries = load_scen(path)
+    if query >= len(queries):
+        raise InputError(f"{where}: key 'task.query' = {query} is out of range: {path} has {len(queries)} "
+                         f"queries (0 to {len(queries) - 1})")
+    q = queries[query]
+    if map_file is None or Path(q.map_name).name != Path(map_file).name:
+        raise InputError(f"{where}: {path} query {query} is for map '{q.map_name}', but [map] file is "
+                         f"{map_file!r}")
+    return list(q.start), list(q.goal), q.optimal_length
 
 
 def check_task(grid: Grid, start: tuple[float, float], goal: tuple[float, float], where: str,

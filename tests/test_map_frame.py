@@ -125,3 +125,53 @@ def test_bad_map_frame_input_is_refused_with_one_line(tmp_path, capsys):
     line = _error(["export", str(tmp_path / "a"), "--format", "nav_path"], capsys)
     assert "no resolution" in line
     assert _error(["export", str(tmp_path / "a"), "--format", "kml"], capsys)
+
+
+MOVINGAI = TURTLEBOT.parents[2] / "movingai"
+
+
+def test_a_scen_task_is_the_converted_line_and_records_its_optimum(tmp_path, capsys):
+    from pypdf import PdfReader
+
+    scenario = tmp_path / "room.toml"
+    # Line 1 of the .scen (query 1): "2 room-32-32-4.map 32 32 1 29 5 25 8.00000000": (sx, sy) = (1, 29) is
+    # cell (1, 32 - 1 - 29) = (1, 2), centre (1.5, 2.5); (5, 25) is cell (5, 6), centre (5.5, 6.5).
+    scenario.write_text(f'[map]\nfile = "{MOVINGAI / "room-32-32-4.map"}"\n[task]\n'
+                        f'scen = "{MOVINGAI / "room-32-32-4-even-10.scen"}"\nquery = 1\n'
+                        '[representation]\ncontrol_points = 4\n[nsga2]\npop_size = 20\ngenerations = 10\n')
+    out = tmp_path / "out"
+    assert main(["pipeline", str(scenario), "--seed-with", "rrt", "--out", str(out), "--quiet"]) == 0
+    data = json.loads((out / "front.json").read_text())
+    assert data["scenario"]["start"] == [1.5, 2.5] and data["scenario"]["goal"] == [5.5, 6.5]
+    assert data["scenario"]["octile_optimum"] == 8.0
+    shortest = min(s["objectives"]["length"] for s in data["solutions"] if s["feasible"])
+    first_page = PdfReader(out / "report.pdf").pages[0].extract_text()
+    assert "optimum" in first_page and "8.000" in first_page and f"{shortest:.3f}" in first_page
+    # a line out of range, and a .scen of another map
+    scenario.write_text(scenario.read_text().replace("query = 1", "query = 5000"))
+    line = _error(["pipeline", str(scenario), "--out", str(out), "--quiet"], capsys)
+    assert "task.query" in line and "5000" in line and "out of range" in line
+    other = tmp_path / "other.toml"
+    other.write_text(f'[map]\nfile = "{MOVINGAI / "maze-32-32-2.map"}"\n[task]\n'
+                     f'scen = "{MOVINGAI / "room-32-32-4-even-10.scen"}"\n')
+    line = _error(["pipeline", str(other), "--out", str(out), "--quiet"], capsys)
+    assert "room-32-32-4.map" in line and "maze-32-32-2.map" in line
+
+
+def test_a_map_file_is_a_task_with_its_start_and_goal_on_the_command_line(tmp_path, capsys):
+    out = tmp_path / "tb"
+    assert main(["pipeline", str(TURTLEBOT), "--start=-1,-0.5", "--goal", "1.5,1.2", "--frame", "map",
+                 "--pop-size", "20", "--generations", "10", "--seed-with", "rrt", "--out", str(out), "--quiet",
+                 "--no-report"]) == 0
+    data = json.loads((out / "front.json").read_text())
+    assert data["scenario"]["start"] == pytest.approx([180.0, 190.0]) and data["scenario"]["name"] == "map"
+    assert data["scenario"]["representation"]["control_points"] != "auto"  # the defaults: "auto", sized
+    out = tmp_path / "room"
+    assert main(["pipeline", str(MOVINGAI / "room-32-32-4.map"), "--scen", str(MOVINGAI / "room-32-32-4-even-10.scen"),
+                 "--query", "1", "--pop-size", "20", "--generations", "10", "--out", str(out), "--quiet",
+                 "--no-report"]) == 0
+    data = json.loads((out / "front.json").read_text())
+    assert (data["scenario"]["start"], data["scenario"]["goal"]) == ([1.5, 2.5], [5.5, 6.5])
+    assert "needs --start" in _error(["pipeline", str(TURTLEBOT), "--out", str(out), "--quiet"], capsys)
+    assert "--start" in _error(["pipeline", "case_a", "--start", "1,1", "--out", str(out), "--quiet"], capsys)
+    assert "X,Y" in _error(["pipeline", str(TURTLEBOT), "--start", "1;1", "--goal", "2,2"], capsys)

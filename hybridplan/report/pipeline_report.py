@@ -89,6 +89,23 @@ def draw_convergence(ax, data: ConvergenceData):
     return ax
 
 
+def _frame_text(scen: dict) -> str:
+    frame = scen.get("map_frame")
+    if not frame:
+        return ""
+    return f"   (cells; map frame: {frame['resolution']:g} m a cell, origin {frame['origin']})"
+
+
+def _optimum_lines(front: Front) -> list[str]:
+    """For a .scen task: the front's shortest feasible length beside the line's optimal 8-connected one."""
+    optimum = front.scenario.get("octile_optimum")
+    if optimum is None:
+        return []
+    lengths = [s.objectives[0] for s in front.solutions if s.feasible]
+    shortest = f"{min(lengths):.3f}" if lengths else "none feasible"
+    return [f"Moving AI .scen optimum (8-connected, no corner cutting): {optimum:.3f}   front's shortest: {shortest}"]
+
+
 def summary_lines(front: Front) -> list[str]:
     """The first page's text: scenario, options, seeding, timings."""
     scen, run = front.scenario, front.run
@@ -97,7 +114,8 @@ def summary_lines(front: Front) -> list[str]:
     seconds = run.get("seconds", {})
     lines = [
         f"scenario: {scen['name']}   map {scen['width']} x {scen['height']} cells, {obstacles} obstacle cells",
-        f"start {tuple(scen['start'])}   goal {tuple(scen['goal'])}",
+        f"start {tuple(scen['start'])}   goal {tuple(scen['goal'])}" + _frame_text(scen),
+        *_optimum_lines(front),
         "objectives: " + ", ".join(f"{n} ({sense})" for n, sense in front.objectives.items()),
         f"representation: {rep.get('kind', '?')} with {rep.get('control_points', '?')} free points, "
         f"{'x-monotone' if rep.get('monotone') else 'non-monotone'}"

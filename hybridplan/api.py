@@ -1,0 +1,68 @@
+"""The public Python API (re-exported by `hybridplan/__init__.py`; only those names are public).
+
+    import numpy as np
+    import hybridplan
+
+    occupancy = np.zeros((40, 60), dtype=bool)    # occupancy[j, i], row j = 0 at the BOTTOM
+    occupancy[10:30, 25:35] = True
+    scenario = hybridplan.scenario_from_array(occupancy, start=(0.5, 0.5), goal=(59.5, 39.5),
+                                              representation={"monotone": False})
+    front = hybridplan.plan(scenario, seed_with="rrt", seed=1)
+    front.values        # (K, 2): length and potential of every front path
+    front.paths         # K arrays (M, 2), cell coordinates
+    front.write("out")  # front.json, front.csv, front.png and report.pdf
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridplan.front import Front
+from hybridplan.maps import occupancy_to_rows
+from hybridplan.pipeline import PipelineOptions, run_pipeline
+from hybridplan.scenario import Scenario, load_scenario, map_task, scenario_from_dict
+
+__all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "scenario_from_array",
+           "write_front_files"]
+
+
+def scenario_from_array(occupancy: np.ndarray, start: tuple[float, float], goal: tuple[float, float],
+                        name: str = "array", **tables: dict[str, Any]) -> Scenario:
+    """A scenario from an occupancy array `occupancy (H, W)` (True = obstacle, indexed [j, i] with j
+    from the bottom, CONTRACT section 1) and start and goal in cells. `tables` are the scenario file's
+    other tables by name (objectives, representation, nsga2, vehicle), validated as a file's are."""
+    occ = np.asarray(occupancy, dtype=bool)
+    if occ.ndim != 2 or occ.size == 0:
+        from hybridplan.errors import InputError
+
+        raise InputError(f"occupancy: expected a non-empty 2-D array, got shape {occ.shape}")
+    data = {"name": name, "map": {"rows": occupancy_to_rows(occ)},
+            "task": {"start": [float(v) for v in start], "goal": [float(v) for v in goal]}, **tables}
+    return scenario_from_dict(data, f"scenario {name!r}", Path.cwd())
+
+
+def plan(scenario: Scenario | str, **options: Any) -> Front:
+    """Plan a front: `options` are PipelineOptions' fields (seed_with, refine, seed, pop_size,
+    generations, ...). `scenario` may also be a built-in name or a scenario file's path."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    return run_pipeline(scenario, PipelineOptions(**options))
+
+
+def write_front_files(front: Front, folder: str | Path, report: bool = True) -> Path:
+    """front.json, front.csv, front.png and (with `report`) report.pdf in `folder`, as the command writes."""
+    from hybridplan.front import write_front
+    from hybridplan.report.figures import write_front_png
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_front(front, folder)
+    write_front_png(front, folder / "front.png")
+    if report:
+        from hybridplan.report.pipeline_report import write_pipeline_report
+
+        write_pipeline_report(folder)
+    return folder
