@@ -142,10 +142,15 @@ def front_to_csv(front: Front) -> str:
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     names = front.names
-    writer.writerow(["index", *names, "feasible", "crossings", "overshoot", "source", "homotopy"])
+    frame = front.scenario.get("map_frame")
+    frame = MapFrame.from_dict(frame) if frame else None
+    # For maps with a resolution, each path's start and goal in map-frame metres too.
+    metres = ["start_x_m", "start_y_m", "goal_x_m", "goal_y_m"] if frame is not None else []
+    writer.writerow(["index", *names, "feasible", "crossings", "overshoot", "source", "homotopy", *metres])
     for k, s in enumerate(front.solutions):
+        ends = [f"{v:.6f}" for v in frame.to_map(s.path[[0, -1]]).ravel()] if frame is not None else []
         writer.writerow([k, *(f"{v:.6f}" for v in s.objectives), int(s.feasible), s.crossings,
-                         f"{s.overshoot:.6f}", s.source, s.homotopy or ""])
+                         f"{s.overshoot:.6f}", s.source, s.homotopy or "", *ends])
     return out.getvalue()
 
 

@@ -42,6 +42,11 @@ def test_a_task_in_metres_plans_and_every_path_map_is_the_path_in_metres(turtleb
         path, path_map = np.array(s["path"]), np.array(s["path_map"])
         np.testing.assert_allclose(path_map, np.array([-10.0, -10.0]) + 0.05 * path, atol=1e-6, rtol=0)
         np.testing.assert_allclose(path_map[[0, -1]], [START_M, GOAL_M], atol=1e-6, rtol=0)
+    rows = list(csv.DictReader((turtlebot_run[0] / "front.csv").open()))
+    assert len(rows) == len(data["solutions"])
+    for row in rows:  # the shortest (row 0), the safest (the last) and all between: endpoints in metres
+        ends = [float(row[k]) for k in ("start_x_m", "start_y_m", "goal_x_m", "goal_y_m")]
+        np.testing.assert_allclose(ends, [*START_M, *GOAL_M], atol=1e-6)
 
 
 def test_nav_path_export_has_a_message_per_solution_heading_along_the_path(turtlebot_run):
@@ -175,3 +180,43 @@ def test_a_map_file_is_a_task_with_its_start_and_goal_on_the_command_line(tmp_pa
     assert "needs --start" in _error(["pipeline", str(TURTLEBOT), "--out", str(out), "--quiet"], capsys)
     assert "--start" in _error(["pipeline", "case_a", "--start", "1,1", "--out", str(out), "--quiet"], capsys)
     assert "X,Y" in _error(["pipeline", str(TURTLEBOT), "--start", "1;1", "--goal", "2,2"], capsys)
+
+
+def test_the_report_shows_a_ros_map_cropped_to_its_free_area_in_metres(turtlebot_run):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hybridplan.report.figures import CROP_MARGIN, draw_map, map_data
+
+    out, _ = turtlebot_run
+    data = map_data(read_front(out / "front.json"))
+    x0, x1, y0, y1 = data.view
+    jj, ii = np.nonzero(~data.occupancy)
+    # every free cell shown, with the margin, and no more: the 384-cell image is mostly unknown space
+    assert (x0, x1, y0, y1) == (ii.min() - CROP_MARGIN, ii.max() + 1 + CROP_MARGIN,
+                                jj.min() - CROP_MARGIN, jj.max() + 1 + CROP_MARGIN)
+    assert x1 - x0 < 0.6 * data.occupancy.shape[1] and y1 - y0 < 0.6 * data.occupancy.shape[0]
+    fig, ax = plt.subplots()
+    draw_map(ax, data)
+    assert ax.get_xlim() == (x0, x1) and "m, map frame" in ax.get_xlabel()
+    # tick labels in metres: cell 180 is -10 + 0.05 x 180 = -1 m
+    assert ax.xaxis.get_major_formatter()(180.0, 0) == "-1"
+    plt.close(fig)
+    assert main(["report", str(out)]) == 0
+
+
+def test_a_rotated_origin_turns_the_task_about_the_origin(tmp_path):
+    from PIL import Image
+
+    from hybridplan.scenario import scenario_from_dict
+
+    Image.fromarray(np.full((10, 20), 254, dtype=np.uint8)).save(tmp_path / "m.pgm")  # 20 x 10 cells, free
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.1\norigin: [5.0, 1.0, 1.5707963267948966]\n")
+    data = {"map": {"file": "m.yaml"}, "task": {"frame": "map", "start": [5.0, 1.05], "goal": [4.05, 2.5]}}
+    scen = scenario_from_dict(data, "rotated", tmp_path)
+    # The map's x axis points along the world's y: (5, 1.05) m is 0.05 m along it from the origin, cell
+    # point (0.5, 0); (4.05, 2.5) is 1.5 m along x and 0.95 m along y (the world's -x): (15, 9.5).
+    np.testing.assert_allclose(scen.start, (0.5, 0.0), atol=1e-9)
+    np.testing.assert_allclose(scen.goal, (15.0, 9.5), atol=1e-9)

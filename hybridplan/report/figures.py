@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from hybridplan.atomic import atomic_path
+from hybridplan.frames import MapFrame
 from hybridplan.front import Front
 from hybridplan.grid import FieldConstants, Grid
 from hybridplan.maps import rows_to_occupancy
@@ -32,6 +33,23 @@ class MapData:
     field_label: str
     start: tuple[float, float]
     goal: tuple[float, float]
+    view: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # x0, x1, y0, y1 shown, in cells
+    frame: MapFrame | None = None  # labels the axes in metres (maps with a resolution, origin yaw 0)
+
+
+CROP_MARGIN = 10  # cells around a map's free cells that its figures show
+
+
+def map_view(occupancy: np.ndarray, cropped: bool) -> tuple[float, float, float, float]:
+    """The part of the map a figure shows, in cells: the whole map, or (`cropped`, for ROS maps, whose
+    SLAM images are mostly unknown space around the building) the free cells' bounding box and a
+    margin of CROP_MARGIN cells."""
+    h, w = occupancy.shape
+    jj, ii = np.nonzero(~occupancy)
+    if not cropped or len(ii) == 0:
+        return 0.0, float(w), 0.0, float(h)
+    return (float(max(0, ii.min() - CROP_MARGIN)), float(min(w, ii.max() + 1 + CROP_MARGIN)),
+            float(max(0, jj.min() - CROP_MARGIN)), float(min(h, jj.max() + 1 + CROP_MARGIN)))
 
 
 def map_data(front: Front) -> MapData:
@@ -45,7 +63,11 @@ def map_data(front: Front) -> MapData:
     else:
         values, label = grid.obstacle_neighbours.astype(np.float64), "obstacle neighbours per cell"
     values[grid.occupancy] = np.nan
-    return MapData(grid.occupancy, values, label, tuple(front.scenario["start"]), tuple(front.scenario["goal"]))
+    frame = front.scenario.get("map_frame")
+    frame = MapFrame.from_dict(frame) if frame else None
+    metres = frame if frame is not None and frame.origin[2] == 0.0 else None  # a rotated frame: cells
+    return MapData(grid.occupancy, values, label, tuple(front.scenario["start"]), tuple(front.scenario["goal"]),
+                   map_view(grid.occupancy, cropped=frame is not None), metres)
 
 
 def draw_map(ax, data: MapData, colorbar: bool = True):
@@ -57,11 +79,21 @@ def draw_map(ax, data: MapData, colorbar: bool = True):
               interpolation="nearest")
     ax.plot(*data.start, marker="o", color="white", markeredgecolor="black", markersize=8, linestyle="none")
     ax.plot(*data.goal, marker="*", color="white", markeredgecolor="black", markersize=12, linestyle="none")
-    ax.set_xlim(0, w)
-    ax.set_ylim(0, h)
+    x0, x1, y0, y1 = data.view if data.view[1] > data.view[0] else (0.0, w, 0.0, h)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
-    ax.set_xlabel("x (cells)")
-    ax.set_ylabel("y (cells)")
+    if data.frame is None:
+        ax.set_xlabel("x (cells)")
+        ax.set_ylabel("y (cells)")
+    else:  # drawn in cells, labelled in map-frame metres: origin + resolution x cell point
+        from matplotlib.ticker import FuncFormatter
+
+        frame = data.frame
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{frame.origin[0] + frame.resolution * v:g}"))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{frame.origin[1] + frame.resolution * v:g}"))
+        ax.set_xlabel("x (m, map frame)")
+        ax.set_ylabel("y (m, map frame)")
     if colorbar:
         ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label=data.field_label)
     return ax
