@@ -222,7 +222,7 @@ def map_task(map_path: str | Path, start=None, goal=None, frame: str = "cells", 
     """A scenario from a map file alone: the task from `start` and `goal` (in `frame`), or from line
     `query` of a Moving AI `scen` file; every other setting at the scenario file's default."""
     map_path = Path(map_path)
-    task: dict[str, Any] = {}
+    task: dict[str, Any]
     if scen is not None:
         task = {"scen": str(Path(scen).resolve()), **({"query": query} if query is not None else {})}
     else:
@@ -360,6 +360,8 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     frame = t.get("frame", "cells", "'cells' or 'map' (metres in the map frame, for maps with a resolution)",
                   _one_of(("cells", "map")))
     t.finish()
+    if frame == "map" and scen is not None:
+        raise InputError(f"{where}: key 'task.frame' = \"map\" does not apply to a .scen task (its lines are cells)")
     if frame == "map" and map_frame is None:
         raise InputError(f"{where}: key 'task.frame' = \"map\" needs a map with a resolution (a ROS map_server "
                          ".yaml, or [map] resolution); this map has none, so give start and goal in cells")

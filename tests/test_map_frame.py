@@ -161,6 +161,8 @@ def test_a_scen_task_is_the_converted_line_and_records_its_optimum(tmp_path, cap
                      f'scen = "{MOVINGAI / "room-32-32-4-even-10.scen"}"\n')
     line = _error(["pipeline", str(other), "--out", str(out), "--quiet"], capsys)
     assert "room-32-32-4.map" in line and "maze-32-32-2.map" in line
+    other.write_text(scenario.read_text().replace("query = 5000", 'query = 1\nframe = "map"'))
+    assert "task.frame" in _error(["pipeline", str(other), "--out", str(out), "--quiet"], capsys)
 
 
 def test_a_map_file_is_a_task_with_its_start_and_goal_on_the_command_line(tmp_path, capsys):
