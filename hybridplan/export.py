@@ -17,10 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from hybridplan.atomic import write_text_atomic
-from hybridplan.curves import Representation
 from hybridplan.errors import InputError
 from hybridplan.frames import MapFrame
-from hybridplan.front import Front, read_front
+from hybridplan.front import Front, read_front, representation_of
 
 FORMATS = ("nav_path", "csv")
 
@@ -33,8 +32,7 @@ def poses(front: Front, spacing_m: float | None) -> list[tuple[np.ndarray, np.nd
     out = []
     for sol in front.solutions:
         ctrl = np.asarray(sol.control_points, dtype=np.float64)
-        rep = Representation(scen["representation"]["kind"], len(ctrl) - 2, tuple(scen["start"]), tuple(scen["goal"]),
-                             scen["width"], scen["height"], scen["representation"]["monotone"])
+        rep = representation_of(scen, ctrl)
         # Arc length against the parameter, on a sample much finer than the spacing; then the parameters
         # of points `step` apart along it.
         length = float(np.linalg.norm(np.diff(sol.path, axis=0), axis=1).sum())

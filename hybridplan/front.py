@@ -189,14 +189,19 @@ def write_front(front: Front, folder: str | Path) -> None:
     write_text_atomic(folder / "front.csv", front_to_csv(front))
 
 
-def rebuilt_path(scenario: dict[str, Any], control_points: np.ndarray) -> np.ndarray:
-    """The path of a curve from its control points (N, 2) and front.json's `scenario` (representation,
-    start, goal, size): what a front written without paths draws."""
+def representation_of(scenario: dict[str, Any], control_points: np.ndarray):
+    """The Representation of a curve with `control_points (N, 2)` under front.json's `scenario`
+    (representation kind and monotone, start, goal, size)."""
     from hybridplan.curves import Representation
 
     rep_info = scenario["representation"]
-    rep = Representation(rep_info["kind"], len(control_points) - 2, tuple(scenario["start"]), tuple(scenario["goal"]),
-                         scenario["width"], scenario["height"], rep_info["monotone"])
+    return Representation(rep_info["kind"], len(control_points) - 2, tuple(scenario["start"]),
+                          tuple(scenario["goal"]), scenario["width"], scenario["height"], rep_info["monotone"])
+
+
+def rebuilt_path(scenario: dict[str, Any], control_points: np.ndarray) -> np.ndarray:
+    """The path of a curve from its control points (N, 2): what a front written without paths draws."""
+    rep = representation_of(scenario, control_points)
     return rep.polyline(rep.genes_of(control_points[1:-1]))
 
 
