@@ -177,5 +177,12 @@ def test_the_written_path_stays_within_its_tolerance_of_the_curve_both_ways(n, s
     ctrl = rep.control_points(genes)[0]
     curve = scipy_curve(kind, monotone, ctrl, samples=50_001)
     assert distance_to_polyline(curve, path).max() <= 0.0009 + 1e-9
-    assert distance_to_polyline(path, curve).max() <= 1e-5  # on the curve, to the fine sample's own chords
+    if kind == "ppspline" and monotone:  # y(x): each point's y is the spline's at its x, exactly
+        from scipy.interpolate import CubicSpline
+
+        direction = 1.0 if ctrl[-1, 0] >= ctrl[0, 0] else -1.0
+        y_of_x = CubicSpline(direction * ctrl[:, 0], ctrl[:, 1], bc_type="natural")
+        np.testing.assert_allclose(path[:, 1], y_of_x(direction * path[:, 0]), atol=1e-9)
+    else:  # on the curve, to the fine sample's own chords (a steep y(x) makes those too long to tell)
+        assert distance_to_polyline(path, curve).max() <= 1e-5
     assert np.array_equal(path[0], ctrl[0]) and np.array_equal(path[-1], ctrl[-1])
