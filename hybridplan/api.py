@@ -52,8 +52,11 @@ def plan(scenario: Scenario | str, **options: Any) -> Front:
     return run_pipeline(scenario, PipelineOptions(**options))
 
 
-def write_front_files(front: Front, folder: str | Path, report: bool = True) -> Path:
-    """front.json, front.csv, front.png and (with `report`) report.pdf in `folder`, as the command writes."""
+def write_front_files(front: Front, folder: str | Path, report: bool = True, quiet: bool = True) -> Path:
+    """front.json, front.csv, front.png and (with `report`) report.pdf in `folder`: what `hybridplan
+    pipeline` writes (it calls this). Unless `quiet`, says on stderr when the report starts."""
+    import sys
+
     from hybridplan.front import write_front
     from hybridplan.report.figures import write_front_png
 
@@ -64,5 +67,7 @@ def write_front_files(front: Front, folder: str | Path, report: bool = True) -> 
     if report:
         from hybridplan.report.pipeline_report import write_pipeline_report
 
+        if not quiet:
+            print("writing the PDF report", file=sys.stderr)
         write_pipeline_report(folder)
     return folder

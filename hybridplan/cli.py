@@ -116,10 +116,9 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def cmd_pipeline(args: argparse.Namespace) -> int:
-    from hybridplan.front import write_front
+    from hybridplan.api import write_front_files
     from hybridplan.pipeline import PipelineOptions, run_pipeline
     from hybridplan.refine import RefineOptions
-    from hybridplan.report.figures import write_front_png
     from hybridplan.seeding.stage import SeedOptions
 
     defaults = _pipeline_defaults(args.pipeline)
@@ -134,14 +133,7 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
                               quiet=args.quiet, pipeline=args.pipeline, operators=defaults.get("operators", {}))
     out = _writable_folder(Path(args.out) if args.out else Path("reports") / scenario.name)
     front = run_pipeline(scenario, options)
-    write_front(front, out)
-    write_front_png(front, out / "front.png")
-    if args.report:
-        from hybridplan.report.pipeline_report import write_pipeline_report
-
-        if not args.quiet:
-            print("writing the PDF report", file=sys.stderr)
-        write_pipeline_report(out)
+    write_front_files(front, out, args.report, quiet=args.quiet)
     if not args.quiet:
         values = front.values
         feasible = sum(s.feasible for s in front.solutions)

@@ -160,12 +160,17 @@ class Representation:
         coef[:, :, 3, 1] = h2 * (m[:, 1:] - m[:, :-1]) / 6.0
         return coef
 
-    def points(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """(B, M, 2) the curves with control points `ctrl (B, N, 2)` at parameters `u (M,)`."""
+    def _span_at(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(span index, parameter t in [0, 1] within it) of each of the parameters `u (M,)`."""
         u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
         breaks = self.breaks
         s = np.clip(np.searchsorted(breaks, u, side="right") - 1, 0, len(breaks) - 2)
-        t = ((u - breaks[s]) / (breaks[s + 1] - breaks[s]))[None, :, None]
+        return s, (u - breaks[s]) / (breaks[s + 1] - breaks[s])
+
+    def points(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """(B, M, 2) the curves with control points `ctrl (B, N, 2)` at parameters `u (M,)`."""
+        s, t = self._span_at(u)
+        t = t[None, :, None]
         c = self.coefficients(ctrl)[:, s]  # (B, M, 4, 2)
         return c[:, :, 0] + t * (c[:, :, 1] + t * (c[:, :, 2] + t * c[:, :, 3]))
 
@@ -173,10 +178,8 @@ class Representation:
         """(M,) the direction (radians, from +x) of the curve with control points `ctrl (N, 2)` at
         parameters `u (M,)`, from the span polynomials' derivative (the parameter runs from start to
         goal, so dC/dt points along the path)."""
-        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
-        breaks = self.breaks
-        s = np.clip(np.searchsorted(breaks, u, side="right") - 1, 0, len(breaks) - 2)
-        t = ((u - breaks[s]) / (breaks[s + 1] - breaks[s]))[:, None]
+        s, t = self._span_at(u)
+        t = t[:, None]
         c = self.coefficients(np.asarray(ctrl, dtype=np.float64)[None])[0, s]  # (M, 4, 2)
         d = c[:, 1] + t * (2.0 * c[:, 2] + 3.0 * t * c[:, 3])
         return np.arctan2(d[:, 1], d[:, 0])

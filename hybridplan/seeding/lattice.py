@@ -89,18 +89,20 @@ def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS) -> LatticePl
     grid = scenario.grid
     field, proxy = proxy_field(scenario)
     lattice = build_lattice(grid, field, monotone=scenario.monotone)
+    large = grid.width * grid.height > EXACT_MAX_CELLS
     front = None
     if scenario.measures[0] != "potential":
         why = "supported front over an additive proxy (the measure is not a sum along the path)"
-    elif grid.width * grid.height > EXACT_MAX_CELLS:
-        why = f"supported front, at most {LARGE_MAP_SEARCHES} searches (the map has more than {EXACT_MAX_CELLS} cells)"
+    elif large:
+        why = f"supported front (the map has more than {EXACT_MAX_CELLS} cells)"
     else:
         front = exact_front(lattice, scenario.start, scenario.goal, max_labels)
         why = "exact front (BOA*)" if front is not None else \
             f"supported front (the exact one would need more than {max_labels} labels)"
     if front is None:
-        large = grid.width * grid.height > EXACT_MAX_CELLS
         front = supported_front(lattice, scenario.start, scenario.goal, LARGE_MAP_SEARCHES if large else 64)
+        if large:
+            why += f", at most {LARGE_MAP_SEARCHES} searches"
     paths = list(front.paths)
     if paths:
         model = scenario.objective_model()
