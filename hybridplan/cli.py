@@ -123,11 +123,12 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
 
     defaults = _pipeline_defaults(args.pipeline)
     seed_with = args.seed_with or defaults.get("seed_with", "random")
-    refine = args.refine if args.refine is not None else bool(defaults.get("refine", False))
+    refine = args.refine if args.refine is not None else bool(defaults.get("refine", True))
     scenario = _pipeline_scenario(args)
     seeding = SeedOptions(classes=args.seed_classes, seconds=args.seed_time, fraction=args.seed_fraction,
                           lattice_members=args.lattice_members)
-    refinement = RefineOptions(select=args.refine_select, seconds=args.refine_time, verbose=args.verbose)
+    refinement = RefineOptions(method=args.refine_method, select=args.refine_select, seconds=args.refine_time,
+                               verbose=args.verbose)
     options = PipelineOptions(seed_with=seed_with, refine=refine, seed=args.seed, pop_size=args.pop_size,
                               generations=args.generations, seeding=seeding, refinement=refinement,
                               quiet=args.quiet, pipeline=args.pipeline, operators=defaults.get("operators", {}))
@@ -275,10 +276,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed-with", choices=SEED_WITH, default=None,
                    help="random; lattice (Pareto grid paths alone); an OMPL planner with the lattice (rrt, ...); "
                         "an OMPL planner alone (rrt-only, ...)")
-    p.add_argument("--refine", dest="refine", action="store_true", default=None)
+    p.add_argument("--refine", dest="refine", action="store_true", default=None,
+                   help="refine the front (the default, but for --pipeline paper)")
     p.add_argument("--no-refine", dest="refine", action="store_false")
+    p.add_argument("--refine-method", choices=["descent", "nlp"], default="descent",  # refine.REFINE_METHODS
+                   help="descent: every member on the exact objectives (default); nlp: CasADi/IPOPT "
+                        "epsilon-constraint steps for the --refine-select members")
     p.add_argument("--refine-select", type=_refine_select, default="knee,extremes",
-                   help="members to refine: knee,extremes (default), all, or a number spread along the front")
+                   help="with --refine-method nlp, the members to refine: knee,extremes (default), all, or a "
+                        "number spread along the front")
     p.add_argument("--refine-time", type=_positive_float, default=30.0, metavar="S",
                    help="seconds for the whole refinement stage (default 30)")
     p.add_argument("--verbose", action="store_true", help="show IPOPT's own output")

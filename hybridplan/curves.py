@@ -17,7 +17,7 @@ control_points (N, 2)`, with one basis matrix per M computed once and cached.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
@@ -146,7 +146,10 @@ class Representation:
         `ctrl (B, N, 2)`: on span s, C(t) = sum_r coef[b, s, r] t^r for t in [0, 1]."""
         ctrl = np.asarray(ctrl, dtype=np.float64)
         if self.linear:
-            return np.matmul(self.spans[None], ctrl[:, None])  # (1, S, 4, N) @ (B, 1, N, 2)
+            band = self._span_band
+            if band is None:
+                return np.matmul(self.spans[None], ctrl[:, None])  # (1, S, 4, N) @ (B, 1, N, 2)
+            return _banded_coefficients(band[0], band[1], ctrl)
         x, y = ctrl[:, :, 0], ctrl[:, :, 1]
         h = np.diff(x, axis=1)  # (B, S), signed: the spans' widths in x
         m = _natural_second_derivatives(self._x_direction * x, y)  # d^2 y / dx^2 at the waypoints
@@ -253,20 +256,25 @@ class Representation:
         spans.setflags(write=False)
         return spans
 
+    @cached_property
+    def _span_band(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(columns (S, w), matrices (S, 4, w)): the control points each span depends on, when there are
+        fewer of them than all (w = 4 for a cubic B-spline); None for a natural spline (every span
+        depends on every waypoint)."""
+        spans = self.spans
+        used = np.abs(spans).max(axis=1) > 0.0  # (S, N)
+        width = int(used.sum(axis=1).max())
+        if width >= self.n_points:
+            return None
+        first = np.clip(np.argmax(used, axis=1), 0, self.n_points - width)
+        columns = first[:, None] + np.arange(width)[None]
+        return columns, np.take_along_axis(spans, columns[:, None, :], axis=2)
+
     def max_curvature(self, genes: np.ndarray, samples_per_span: int = 65) -> np.ndarray:
         """(B,) the largest curvature |x'y'' - y'x''| / |C'|^3 (1/cell) of each curve, from the exact
         span polynomials sampled `samples_per_span` times per span; a cusp (|C'| = 0) counts as infinite."""
-        ctrl = self.control_points(genes)
-        coef = self.coefficients(ctrl)  # (B, S, 4, 2): a0 .. a3 per span
-        t = np.linspace(0.0, 1.0, samples_per_span)[:, None]
-        a1, a2, a3 = coef[:, :, None, 1], coef[:, :, None, 2], coef[:, :, None, 3]
-        d1 = a1 + 2.0 * a2 * t + 3.0 * a3 * t**2  # (B, S, T, 2)
-        d2 = 2.0 * a2 + 6.0 * a3 * t
-        cross = np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
-        speed = np.sqrt((d1**2).sum(axis=-1))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            kappa = np.where(speed > 1e-9, cross / speed**3, np.inf)
-        return kappa.reshape(len(ctrl), -1).max(axis=1)
+        coef = self.coefficients(self.control_points(genes))  # (B, S, 4, 2): a0 .. a3 per span
+        return _max_curvature(coef, np.linspace(0.0, 1.0, samples_per_span))
 
     def derivative_basis(self, m: int, order: int) -> np.ndarray:
         """(m, N): d^order C / du^order at m evenly spaced parameters = this matrix @ control points."""
@@ -294,6 +302,22 @@ class Representation:
         polynomials: a dense (m, N) basis would take m x N x 8 bytes (100 MB for a 3000-cell route sampled
         at 0.025 with 96 control points)."""
         return self.points(ctrl, np.linspace(0.0, 1.0, m))
+
+    def subdivided(self) -> tuple[Representation, np.ndarray]:
+        """(the B-spline with every span split at its middle, `matrix (2n + 3, n + 2)`): 2n - 1 free
+        points, and its control points = matrix @ these control points for the same curve.
+
+        Knot insertion: the curves with half the knot spacing include every curve of this one, so a
+        least-squares fit at more parameters than points reproduces a curve exactly (to rounding).
+        Each new point is an average of neighbouring old ones, so x-sorted free points stay sorted.
+        """
+        if self.kind != "bspline":
+            raise ValueError("only a B-spline subdivides into the same curve")
+        finer = replace(self, n_free=2 * self.n_free - 1, _bases={})
+        u = np.linspace(0.0, 1.0, 8 * finer.n_points)
+        matrix, *_ = np.linalg.lstsq(finer.basis_at(u), self.basis_at(u), rcond=None)
+        matrix[np.abs(matrix) < 1e-12] = 0.0
+        return finer, matrix
 
     def _speed_bound(self, ctrl: np.ndarray) -> np.ndarray:
         """(B,) an upper bound of |dC/du| over u in [0, 1] for B-spline control points (B, N, 2)."""
@@ -482,6 +506,45 @@ class Representation:
         steps = lsq_linear(inner @ cumulative, target, bounds=(0.0, max(span, 1e-12)), method="bvls").x
         x = self.start[0] + d * np.minimum(cumulative @ steps, span)
         return np.column_stack([x, y])
+
+
+@njit(cache=True)
+def _max_curvature(coef: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(B,) max over spans and parameters `t` of |x'y'' - y'x''| / |C'|^3 for span coefficients
+    `coef (B, S, 4, 2)`; infinite where |C'| <= 1e-9 (a cusp). A loop: the vectorised form made
+    (B, S, T, 2) temporaries, a sixth of a refinement's time at 190 curves of 93 spans."""
+    out = np.zeros(coef.shape[0])
+    for b in range(coef.shape[0]):
+        worst = 0.0
+        for s in range(coef.shape[1]):
+            for tk in t:
+                dx = coef[b, s, 1, 0] + 2.0 * coef[b, s, 2, 0] * tk + 3.0 * coef[b, s, 3, 0] * tk * tk
+                dy = coef[b, s, 1, 1] + 2.0 * coef[b, s, 2, 1] * tk + 3.0 * coef[b, s, 3, 1] * tk * tk
+                ddx = 2.0 * coef[b, s, 2, 0] + 6.0 * coef[b, s, 3, 0] * tk
+                ddy = 2.0 * coef[b, s, 2, 1] + 6.0 * coef[b, s, 3, 1] * tk
+                speed = np.sqrt(dx * dx + dy * dy)
+                kappa = np.inf if speed <= 1e-9 else abs(dx * ddy - dy * ddx) / speed**3
+                worst = max(worst, kappa)
+        out[b] = worst
+    return out
+
+
+@njit(cache=True)
+def _banded_coefficients(columns: np.ndarray, matrices: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+    """(B, S, 4, 2): span s of curve b is matrices[s] @ ctrl[b, columns[s]] (a B-spline's spans each
+    depend on a few consecutive control points; numpy's batched matmul of 4 x 4 blocks is several
+    times slower than this loop)."""
+    b, (s, r, w) = ctrl.shape[0], matrices.shape
+    out = np.zeros((b, s, r, ctrl.shape[2]))
+    for i in range(b):
+        for j in range(s):
+            for q in range(w):
+                c = columns[j, q]
+                for k in range(r):
+                    m = matrices[j, k, q]
+                    for d in range(ctrl.shape[2]):
+                        out[i, j, k, d] += m * ctrl[i, c, d]
+    return out
 
 
 def _natural_second_derivatives(x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -34,6 +34,39 @@ def non_dominated(f: np.ndarray) -> np.ndarray:
     return np.array(sorted(kept), dtype=np.int64)
 
 
+def thin_front(f: np.ndarray, cap: int, reference: Sequence[float] | np.ndarray) -> np.ndarray:
+    """Indices of at most `cap` rows of the non-dominated `f (B, M)` (minimised), sorted.
+
+    Two objectives: the row whose own share of the hypervolume (the rectangle only it dominates,
+    bounded by its neighbours and `reference`) is smallest goes, again and again, so what is lost is
+    as little as a greedy choice can make it. More objectives: the most crowded row goes (the smallest
+    sum of gaps to its neighbours along each objective, in objectives scaled to the front's range).
+    """
+    f = np.asarray(f, dtype=np.float64)
+    keep = np.arange(len(f))
+    if len(f) <= cap:
+        return keep
+    if f.shape[1] == 2:
+        ref = np.asarray(reference, dtype=np.float64)
+        keep = keep[np.lexsort((f[:, 1], f[:, 0]))]
+        while len(keep) > cap:
+            x, y = f[keep, 0], f[keep, 1]
+            share = (np.append(x[1:], ref[0]) - x) * (np.insert(y[:-1], 0, ref[1]) - y)
+            keep = np.delete(keep, int(np.argmin(share)))
+        return np.sort(keep)
+    scaled = (f - f.min(axis=0)) / np.maximum(np.ptp(f, axis=0), 1e-12)
+    while len(keep) > cap:
+        crowding = np.zeros(len(keep))
+        for m in range(f.shape[1]):
+            order = np.argsort(scaled[keep, m], kind="stable")
+            v = scaled[keep[order], m]
+            gaps = np.full(len(keep), np.inf)
+            gaps[1:-1] = v[2:] - v[:-2]  # the extremes along any objective are never removed
+            crowding[order] += gaps
+        keep = np.delete(keep, int(np.argmin(crowding)))
+    return np.sort(keep)
+
+
 def _hypervolume_2d_sorted(front: np.ndarray, ref: np.ndarray) -> float:
     widths = np.diff(np.append(front[:, 0], ref[0]))
     return float((widths * (ref[1] - front[:, 1])).sum())

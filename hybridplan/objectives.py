@@ -484,16 +484,24 @@ class ObjectiveModel:
         At the contract's 0.05 these are the exact values. The search may sample more coarsely:
         segments are still cut exactly at cell boundaries, only the chord's distance from the curve grows.
         """
-        coefs = np.ascontiguousarray(rep.coefficients(rep.control_points(genes)))
-        length, safety, crossings, overshoot = self._outputs(len(coefs))
-        _score_spans(coefs, float(spacing), self._occ, self._potential, self._visibility,
-                     self._codes, self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
+        length, safety, crossings, overshoot = self.measure_coefficients(
+            rep.coefficients(rep.control_points(genes)), spacing)
         excess = None
         if self.max_curvature is not None:
             # Relative excess, so that it weighs like a fraction of a crossed cell; a cusp counts as 1000.
             ratio = np.minimum(rep.max_curvature(genes) / self.max_curvature, 1001.0)
             excess = np.maximum(ratio - 1.0, 0.0)
         return Metrics(length, safety, crossings, overshoot, excess)
+
+    def measure_coefficients(self, coefs: np.ndarray, spacing: float = SAMPLE_SPACING
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(length, safeties, crossings, overshoot) of the piecewise-cubic curves `coefs (B, S, 4, 2)`
+        (`Representation.coefficients`), sampled at most `spacing` apart; no curvature check."""
+        coefs = np.ascontiguousarray(coefs, dtype=np.float64)
+        length, safety, crossings, overshoot = self._outputs(len(coefs))
+        _score_spans(coefs, float(spacing), self._occ, self._potential, self._visibility,
+                     self._codes, self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
+        return length, safety, crossings, overshoot
 
     def minimised(self, metrics: Metrics) -> np.ndarray:
         """(B, 1 + K) objectives as the optimiser minimises them, without penalties."""

@@ -9,6 +9,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hybridplan.budget import check_fits
+from hybridplan.descent import FINE_SPACING, MAX_SUBDIVISIONS, descend
 from hybridplan.errors import InputError
 from hybridplan.front import PATH_DIGITS, Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
@@ -47,7 +48,7 @@ def seed_sources(seed_with: str) -> tuple[str | None, bool]:
 @dataclass(frozen=True)
 class PipelineOptions:
     seed_with: str = "random"
-    refine: bool = False
+    refine: bool = True  # the refinement stage (RefineOptions); off in the paper's method
     seed: int = 1
     pop_size: int | None = None  # None = the scenario's
     generations: int | None = None
@@ -136,10 +137,58 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 
 
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
-                 options: RefineOptions) -> tuple[tuple[Solution, ...], dict]:
+                 options: RefineOptions, search_evaluations: int) -> tuple[Scenario, tuple[Solution, ...], dict]:
+    """Refine the front: (the scenario whose representation the new front's control points use, the
+    new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
+    bounds the descent's own evaluations."""
+    if options.method == "nlp":
+        return (scenario, *_refine_by_nlp(scenario, solutions, classes, options))
+    return _refine_by_descent(scenario, solutions, classes, options, search_evaluations)
+
+
+def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
+                       options: RefineOptions, search_evaluations: int) -> tuple[Scenario, tuple[Solution, ...], dict]:
+    """Every member descends on the exact objectives (descent.py), in a representation with free points
+    about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves."""
+    t0 = time.perf_counter()
+    summary = {"method": "descent", "members": len(solutions), "accepted": 0, "refined_on_front": 0}
+    if not solutions or not all(s.feasible for s in solutions):
+        return scenario, solutions, {**summary, "skipped": "the front has no feasible path"}
+    ctrl = np.array([s.control_points for s in solutions])
+    fine = scenario
+    if scenario.kind == "bspline":
+        route = float(np.median([s.objectives[0] for s in solutions]))
+        rep = scenario.representation()
+        for _ in range(MAX_SUBDIVISIONS):
+            if route / (rep.n_free + 1) <= FINE_SPACING:
+                break
+            rep, matrix = rep.subdivided()
+            ctrl = matrix[None] @ ctrl
+        fine = replace(scenario, control_points=rep.n_free)
+    rep, model = fine.representation(), fine.objective_model()
+    genes = ctrl[:, 1:-1].reshape(len(ctrl), -1)
+    reference = to_minimised(np.array([scenario.hv_reference()]), model.senses)[0]
+    result = descend(rep, model, genes, options.iterations, options.evaluation_share * search_evaluations,
+                     reference, deadline=t0 + options.seconds)
+    rows, parent, changed = result.genes, result.parent, result.changed
+    metrics = model.measure_genes(rep, rows)
+    sources = ["refined" if c else solutions[p].source for p, c in zip(parent, changed)]
+    refined_from = [solutions[p].objectives if c else None for p, c in zip(parent, changed)]
+    order = np.argsort(metrics.length, kind="stable")
+    new = _solutions(fine, rows[order], metrics.rows(order), [sources[k] for k in order], classes,
+                     [refined_from[k] for k in order])
+    summary.update({
+        "control_points": {"search": scenario.control_points, "front": fine.control_points},
+        "iterations": result.iterations, "evaluations": round(result.evaluations),
+        "moves": result.moves, "accepted": int(changed.sum()), "refined_on_front": int(changed.sum())})
+    return fine, new, summary
+
+
+def _refine_by_nlp(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
+                   options: RefineOptions) -> tuple[tuple[Solution, ...], dict]:
     """Polish chosen members with CasADi; the new front is the non-dominated set of old and refined."""
     if not solutions:
-        return solutions, {"members": [], "accepted": 0}
+        return solutions, {"method": "nlp", "members": [], "accepted": 0}
     genes = np.array([s.control_points[1:-1].reshape(-1) for s in solutions])
     values = np.array([s.objectives for s in solutions])
     senses = scenario.objective_model().senses
@@ -155,8 +204,8 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
         pool = [s for s in solutions + refined if s.feasible]  # every accepted step is feasible
         keep = non_dominated(to_minimised(np.array([s.objectives for s in pool]), senses))
         new = tuple(sorted((pool[k] for k in keep), key=lambda s: s.objectives[0]))
-    summary = {"select": options.select, "members": [r.as_dict() for r in records], "accepted": len(accepted),
-               "refined_on_front": sum(s.source == "refined" for s in new)}
+    summary = {"method": "nlp", "select": options.select, "members": [r.as_dict() for r in records],
+               "accepted": len(accepted), "refined_on_front": sum(s.source == "refined" for s in new)}
     return new, summary
 
 
@@ -198,9 +247,11 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     refinement = None
     if options.refine:
         t0 = time.perf_counter()
-        Progress("refine", 1, quiet=options.quiet).message(
-            f"refining front members ({options.refinement.select}) with CasADi/IPOPT")
-        solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement)
+        how = ("every member by exact-gradient descent" if options.refinement.method == "descent"
+               else f"front members ({options.refinement.select}) with CasADi/IPOPT")
+        Progress("refine", 1, quiet=options.quiet).message(f"refining {how}")
+        scenario, solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement,
+                                                       result.evaluations)
         seconds["refine"] = time.perf_counter() - t0
 
     classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))

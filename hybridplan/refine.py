@@ -1,4 +1,5 @@
-"""CasADi/IPOPT refinement of chosen front members (epsilon-constraint steps), re-scored exactly.
+"""The refinement stage's options, and its CasADi/IPOPT method (`method = "nlp"`): epsilon-constraint
+steps for chosen front members, re-scored exactly. The default method is descent.py.
 
 For a member with free control points P0, one nonlinear program over the free points P per objective:
 - shorten: minimise the curve's length with the smooth safety at most its value at P0;
@@ -34,12 +35,25 @@ LBFGS_HISTORY = 3  # IPOPT's quasi-Newton pairs (its default 6): each costs more
 BACKTRACK = (1.0, 0.5, 0.25, 0.125)  # fractions of IPOPT's step tried, in order, under the exact objectives
 
 
+REFINE_METHODS = ("descent", "nlp")
+
+
 @dataclass(frozen=True)
 class RefineOptions:
+    method: str = "descent"  # descent: every member on the exact objectives (descent.py) | nlp: this module
+    seconds: float = 30.0  # for the whole stage: a guard, not a budget (the same seed gives the same front
+    # unless it is hit)
+    # descent: at most `iterations`, and at most `evaluation_share` x NSGA-II's evaluations
+    iterations: int = 5
+    evaluation_share: float = 0.1
+    # nlp: which members, and IPOPT's iterations per step
     select: str = "knee,extremes"  # knee,extremes | all | a number spread evenly along the front
-    seconds: float = 30.0  # for the whole stage
     max_iter: int = 20
     verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if self.method not in REFINE_METHODS:
+            raise ValueError(f"refinement method {self.method!r}: allowed {', '.join(REFINE_METHODS)}")
 
 
 @dataclass(frozen=True)

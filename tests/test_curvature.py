@@ -10,6 +10,7 @@ import pytest
 from hybridplan.curves import Representation
 from hybridplan.errors import InputError
 from hybridplan.pipeline import PipelineOptions, run_pipeline
+from hybridplan.refine import RefineOptions
 from hybridplan.scenario import load_scenario, scenario_from_dict
 
 
@@ -56,9 +57,11 @@ def test_a_tight_bound_is_respected_by_every_feasible_front_path():
     scen = with_bound("case_b", bound)
     free = run_pipeline(with_bound("case_b", None), PipelineOptions(seed_with="rrt", seed=2))
     assert max(s.max_curvature for s in free.solutions) > bound  # the bound binds
-    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=2, refine=True))
+    # the descent gets three times the short search's evaluations, so that it moves members here
+    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=2, refinement=RefineOptions(evaluation_share=3.0)))
+    assert front.run["refinement"]["moves"] > 0
     feasible = [s for s in front.solutions if s.feasible]
-    assert feasible
+    assert feasible and any(s.source == "refined" for s in feasible)
     for sol in feasible:
         assert sol.max_curvature <= bound + 1e-9
         assert menger_curvature(sol.path).max() <= bound * 1.01

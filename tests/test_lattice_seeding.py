@@ -112,7 +112,7 @@ def test_seeding_names_choose_the_sources():
 
 def test_pipeline_records_the_lattice_stage_and_the_auto_choice(tmp_path):
     scen = replace(load_scenario("case_b"), control_points="auto")
-    front = run_pipeline(scen, PipelineOptions(seed_with="lattice", pop_size=40, generations=20))
+    front = run_pipeline(scen, PipelineOptions(seed_with="lattice", refine=False, pop_size=40, generations=20))
     rep = front.scenario["representation"]
     assert rep["control_points"] == rep["auto"]["chosen"] in sizing.AUTO_LADDER
     assert front.run["seeding"]["lattice"]["front"] == "exact"

@@ -30,7 +30,7 @@ def test_front_json_has_the_contract_fields(case_a_front):
     assert (scen["name"], scen["width"], scen["height"], scen["safety"]) == ("case_a", 16, 16, "potential")
     assert len(scen["rows"]) == 16 and sum(r.count("@") for r in scen["rows"]) == 88
     run = data["run"]
-    assert run["seed"] == 3 and run["seed_with"] == "random" and run["refine"] is False
+    assert run["seed"] == 3 and run["seed_with"] == "random" and run["refine"] is True  # the defaults
     assert run["pop_size"] == 60 and run["generations"] == 60 and run["evaluations"] >= 60 * 60 * 0.9
     assert set(run["seconds"]) >= {"seeding", "nsga2"}
     assert (out / "front.csv").read_text().count("\n") == len(data["solutions"]) + 1

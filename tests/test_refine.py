@@ -42,12 +42,13 @@ def test_choose_members():
     assert choose_members(values, ("min", "min"), "3") == [0, 2, 4]
 
 
-@pytest.fixture(scope="module")
-def case_b_pair():
+@pytest.fixture(scope="module", params=["descent", "nlp"])
+def case_b_pair(request):
     s = load_scenario("case_b")
-    base = PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=25)
-    plain = run_pipeline(s, base)
-    refined = run_pipeline(s, PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=25, refine=True))
+    plain = run_pipeline(s, PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=25, refine=False))
+    # a search this short leaves the descent a budget under one iteration: give it three times the search's
+    options = RefineOptions(method=request.param, evaluation_share=3.0)
+    refined = run_pipeline(s, PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=25, refinement=options))
     return s, plain, refined
 
 
@@ -55,6 +56,11 @@ def test_refinement_keeps_feasibility_never_loses_hypervolume_and_accepts_only_i
     s, plain, refined = case_b_pair
     summary = refined.run["refinement"]
     assert summary["members"] and summary["accepted"] >= 1
+    if summary["method"] == "descent":  # within its budget, and on the front's own (subdivided) representation
+        assert summary["evaluations"] <= 3.0 * plain.run["evaluations"]
+        n = refined.scenario["representation"]["control_points"]
+        assert n == summary["control_points"]["front"] > summary["control_points"]["search"] == s.control_points
+        assert all(len(sol.control_points) == n + 2 for sol in refined.solutions)
     ref = plain.reference_point
     hv = lambda f: hypervolume_2d(to_minimised(f.values, ("min", "min")), ref)  # noqa: E731
     assert hv(refined) >= hv(plain) - 1e-12

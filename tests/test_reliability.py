@@ -22,6 +22,7 @@ from hybridplan.cli import main
 from hybridplan.errors import InputError
 from hybridplan.maps import load_map, load_scen
 from hybridplan.pipeline import PipelineOptions, run_pipeline
+from hybridplan.refine import RefineOptions
 from hybridplan.scenario import load_scenario, scenario_from_dict
 
 FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -137,13 +138,24 @@ def test_the_command_turns_fuzzed_files_into_exit_2(tmp_path, capsys):
 
 def test_same_seed_same_result_with_ompl_seeding_and_casadi_refinement():
     scen = load_scenario("case_c")
-    opts = PipelineOptions(seed_with="rrt", refine=True, seed=9, pop_size=24, generations=8)
+    opts = PipelineOptions(seed_with="rrt", refine=True, seed=9, pop_size=24, generations=8,
+                           refinement=RefineOptions(method="nlp"))
     a, b = run_pipeline(scen, opts), run_pipeline(scen, opts)
     assert np.array_equal(a.values, b.values)
     assert [s.source for s in a.solutions] == [s.source for s in b.solutions]
     same = lambda f: [(m["accepted"], m["after"], m["ipopt_status"], m["iterations"])  # noqa: E731
                       for m in f.run["refinement"]["members"]]
     assert same(a) == same(b) and len(same(a)) >= 1
+
+
+def test_same_seed_same_result_with_descent_refinement():
+    scen = load_scenario("case_b")
+    opts = PipelineOptions(seed_with="rrt", seed=4, pop_size=30, generations=20,
+                           refinement=RefineOptions(evaluation_share=2.0))
+    a, b = run_pipeline(scen, opts), run_pipeline(scen, opts)
+    assert a.run["refinement"]["moves"] > 0  # the descent did something to compare
+    assert np.array_equal(a.values, b.values)
+    assert all(np.array_equal(x.control_points, y.control_points) for x, y in zip(a.solutions, b.solutions))
 
 
 def edge(rows, start, goal, **extra):

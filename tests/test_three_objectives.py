@@ -116,12 +116,11 @@ def test_the_front_is_non_dominated_and_rescores_exactly_in_three_objectives(thr
         for k, measure in enumerate(MEASURES):  # each measure alone, from the written (differently sampled) path
             alone = ObjectiveModel(scen.grid, measure).measure_paths(path[None]).safety[0]
             assert v[1 + k] == pytest.approx(alone, rel=1e-3)
-    refinement = data["run"]["refinement"]
-    assert {m["step"] for m in refinement["members"]} <= {"-", "shorten", "safer:potential", "safer:visibility"}
-    for member in refinement["members"]:
-        if member["accepted"]:  # never worse in all three, strictly better in one
-            before, after = np.array(member["before"]) * sign, np.array(member["after"]) * sign
-            assert not dominates(before, after) and np.any(after < before)
+    assert data["run"]["refinement"]["method"] == "descent"
+    for sol, v in zip(data["solutions"], values):
+        if sol["source"] == "refined":  # the member it came from does not dominate it
+            before = np.array([sol["refined_from"][n] for n in data["objectives"]]) * sign
+            assert not dominates(before, v * sign) and np.any(v * sign < before)
 
 
 def test_the_report_draws_every_pairwise_projection(three_objective_run):

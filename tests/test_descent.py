@@ -1,0 +1,135 @@
+"""The refinement's default method: exact-gradient descent of the whole front (hybridplan/descent.py)."""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+from hybridplan.cli import main
+from hybridplan.curves import Representation
+from hybridplan.descent import COARSE_SPACING, FD_STEP, FrontDescent, descend
+from hybridplan.metrics import hypervolume, thin_front
+from hybridplan.pipeline import PipelineOptions, run_pipeline
+from hybridplan.scenario import load_scenario, scenario_from_dict
+
+
+def _random_genes(rep: Representation, count: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return rep.lower + rng.random((count, rep.n_var)) * (rep.upper - rep.lower)
+
+
+@pytest.mark.parametrize("kind,monotone", [("bspline", False), ("bspline", True), ("ppspline", False),
+                                           ("ppspline", True)])
+def test_span_local_gradients_equal_whole_path_differences(kind, monotone):
+    """A control point shapes only the spans it touches: the gradient from perturbed spans alone equals
+    forward differences of whole paths, scored here at the same spacing (monotone PP-splines, whose spans
+    move with every waypoint, take whole paths in the descent too)."""
+    from dataclasses import replace
+
+    scen = replace(load_scenario("case_b"), kind=kind, monotone=monotone, control_points=6)
+    rep, model = scen.representation(), scen.objective_model()
+    genes = _random_genes(rep, 3, seed=7)
+    grad = FrontDescent(rep, model).gradients(genes)
+    base = model.minimised(model.measure_genes(rep, genes, COARSE_SPACING))
+    for b in range(len(genes)):
+        shifted = genes[b] + FD_STEP * np.eye(rep.n_var)
+        whole = (model.minimised(model.measure_genes(rep, shifted, COARSE_SPACING)) - base[b]) / FD_STEP
+        np.testing.assert_allclose(grad[b], whole.T, atol=1e-6 * max(1.0, np.abs(whole).max()))
+    assert np.abs(grad[:, 1]).max() > 0  # potential varies on case_b: the check compares something
+
+
+@pytest.mark.parametrize("monotone", [False, True])
+def test_subdivision_keeps_the_curve(monotone):
+    """The subdivided B-spline, built here with scipy from its own knots, is the same curve."""
+    rep = Representation("bspline", 7, (0.5, 0.5), (40.5, 30.5), 48, 48, monotone)
+    finer, matrix = rep.subdivided()
+    assert finer.n_free == 13
+    genes = _random_genes(rep, 4, seed=3)
+    ctrl = rep.control_points(genes)
+    fine_ctrl = matrix[None] @ ctrl
+    u = np.linspace(0.0, 1.0, 2001)
+
+    def scipy_curve(points):
+        n = len(points)
+        knots = np.concatenate([[0.0] * 3, np.linspace(0.0, 1.0, n - 2), [1.0] * 3])
+        return BSpline(knots, points, 3)(u)
+
+    for coarse, fine in zip(ctrl, fine_ctrl):
+        np.testing.assert_allclose(scipy_curve(fine), scipy_curve(coarse), atol=1e-9)
+    # decoding the fine points as genes keeps them as they are (x order kept under monotone decoding)
+    np.testing.assert_allclose(finer.control_points(fine_ctrl[:, 1:-1].reshape(4, -1)), fine_ctrl, atol=1e-12)
+    with pytest.raises(ValueError, match="B-spline"):
+        Representation("ppspline", 7, (0.5, 0.5), (40.5, 30.5), 48, 48, monotone).subdivided()
+
+
+def test_thin_front_drops_the_smallest_share_first():
+    # hand-worked shares at reference (5, 5): 1, 0.2, 0.095, 3.9 -> the third point goes
+    f = np.array([[0.0, 4.0], [1.0, 2.0], [1.1, 1.95], [3.0, 0.0]])
+    assert thin_front(f, 3, (5.0, 5.0)).tolist() == [0, 1, 3]
+    assert thin_front(f, 4, (5.0, 5.0)).tolist() == [0, 1, 2, 3]
+
+
+def test_thin_front_by_one_is_the_best_single_removal():
+    """Removing one point loses exactly its own share, so dropping the smallest is optimal: brute force
+    over every single removal of random fronts agrees."""
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        x = np.sort(rng.random(9))
+        f = np.column_stack([x, 1.0 - np.sqrt(x) + 0.05 * rng.random(9)])
+        f = f[np.argsort(f[:, 0])]
+        f = f[np.r_[True, np.diff(f[:, 1]) < 0]]  # non-dominated
+        ref = (1.2, 1.2)
+        best = max(hypervolume(np.delete(f, k, axis=0), ref) for k in range(len(f)))
+        assert hypervolume(f[thin_front(f, len(f) - 1, ref)], ref) == pytest.approx(best, rel=1e-12)
+
+
+def test_thin_front_in_three_objectives_keeps_every_extreme():
+    rng = np.random.default_rng(2)
+    w = rng.dirichlet(np.ones(3), 40)
+    f = 1.0 - np.sqrt(w)  # a non-dominated front
+    keep = thin_front(f, 12, (2.0, 2.0, 2.0))
+    assert len(keep) == 12
+    for m in range(3):
+        assert f[:, m].argmin() in keep and f[:, m].argmax() in keep
+
+
+def test_descent_straightens_a_wiggly_curve_on_an_empty_map():
+    data = {"map": {"rows": ["." * 32] * 32}, "task": {"start": [0.5, 0.5], "goal": [31.5, 20.5]},
+            "representation": {"kind": "bspline", "control_points": 5, "monotone": False}}
+    scen = scenario_from_dict(data, "empty", None)
+    rep, model = scen.representation(), scen.objective_model()
+    wiggly = np.column_stack([np.linspace(5, 27, 5), [14, 3, 20, 5, 25]]).reshape(1, -1)
+    straight = np.hypot(31.0, 20.0)
+    before = model.measure_genes(rep, wiggly).length[0]
+    result = descend(rep, model, wiggly, max_iterations=60, max_evaluations=1e6, reference=np.array([200.0, 60.0]))
+    assert len(result.genes) == 1 and result.changed[0] and result.moves >= 10
+    after = model.measure_genes(rep, result.genes)
+    assert after.feasible[0] and before > 1.2 * straight
+    assert after.length[0] <= 1.01 * straight
+
+
+def test_descent_keeps_to_its_evaluation_budget_and_front_size():
+    scen = load_scenario("case_a")
+    rep, model = scen.representation(), scen.objective_model()
+    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=2, pop_size=20, generations=10, refine=False))
+    genes = np.array([s.control_points[1:-1].reshape(-1) for s in front.solutions])
+    assert len(genes) >= 4
+    reference = np.array(scen.hv_reference())
+    before = model.minimised(model.measure_genes(rep, genes))
+    result = descend(rep, model, genes, max_iterations=50, max_evaluations=900.0, reference=reference)
+    assert result.evaluations <= 900.0 and result.iterations < 50
+    assert len(result.genes) <= len(genes)
+    after = model.measure_genes(rep, result.genes)
+    assert after.feasible.all()
+    np.testing.assert_allclose(model.minimised(after), result.values)
+    for a, b in combinations(result.values, 2):  # non-dominated
+        assert not (np.all(a <= b) and np.any(a < b)) and not (np.all(b <= a) and np.any(b < a))
+    assert hypervolume(result.values, reference) >= hypervolume(before, reference)
+
+
+def test_a_bad_refine_method_is_a_usage_error(capsys):
+    assert main(["pipeline", "case_a", "--refine-method", "newton", "--quiet"]) == 2
+    assert "--refine-method" in capsys.readouterr().err
