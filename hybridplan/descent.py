@@ -2,16 +2,15 @@
 
 Each iteration takes, for every row of the front still moving, forward-difference gradients of the
 objectives and tries steps along directions built from them:
-- each objective's own descent with the others' projected out (shorten at equal safety, safer at
-  equal length, to first order), and the common descent (the sum of the unit gradients): moves that
-  should dominate the row;
-- each objective's plain descent: trade-offs, better in one and maybe worse in another.
-Each dominating direction is tried at the row's own step length and a quarter of it, a trade-off at
-the full step. The row moves to the
-candidate that dominates it most; its step then doubles (after a full step), and when nothing
-dominates it, shrinks fourfold, until it falls below `MIN_STEP` (converged). The other feasible
-candidates may join the front as rows of their own: the front keeps its non-dominated rows, thinned
-to its first size by hypervolume contribution, so trade-offs fill its gaps and extend its ends.
+- the common descent (the sum of the unit gradients), at the row's own step length and a quarter of it:
+  a move that should dominate the row;
+- each objective's descent with the others' projected out (shorter at equal safety, safer at equal
+  length, to first order) and each safety's plain descent, at the full step: mostly trade-offs.
+The row moves to the candidate that dominates it most; its step then doubles (after a full step),
+and when nothing dominates it, shrinks fourfold, until it falls below `MIN_STEP` (converged). The
+other feasible candidates may join the front as rows of their own: the front keeps its non-dominated
+rows, thinned to its first size by hypervolume contribution, so trade-offs fill its gaps and extend
+its ends.
 
 Cost: length and potential are sums over the curve's spans, and a B-spline control point shapes at
 most four spans, so the gradient of one gene costs four span walks, not a whole path. Candidates are
@@ -42,7 +41,7 @@ COARSE_SPACING = SEARCH_SPACING
 FIRST_STEP = 0.1  # cells: a row's first step length (the L2 norm of the move of all its free points)
 MIN_STEP = 1e-3  # cells: a row whose step length falls below this has converged
 MAX_STEP = 2.0
-STEP_FRACTIONS = (1.0, 0.25)  # of the row's step length, tried along each dominating direction
+STEP_FRACTIONS = (1.0, 0.25)  # of the row's step length, tried along the common descent
 ADDITIVE = ("potential",)  # measures that are a sum over the curve's spans (length is too)
 # A B-spline front is subdivided (the same curves, about twice the free points each time) until its free
 # points are at most FINE_SPACING apart along the route, at most MAX_SUBDIVISIONS times (8 free points
@@ -52,14 +51,29 @@ FINE_SPACING = 1.5  # cells
 MAX_SUBDIVISIONS = 3
 
 
+def path_cost(route: float, spans: int, spacing: float) -> float:
+    """The work of scoring one path of length `route` (cells) with `spans` spans at `spacing`, in
+    microseconds as measured on this project's machine (benchmarks/README.md, "Refinement that pays":
+    case_e's route, 8 to 113 free points): a part that grows with the route, larger for the exact 0.05
+    spacing, and a part per span. Only ratios of it are used, so that the descent's budget follows the
+    work the search did and not the evaluations it counted: an exact evaluation of a subdivided curve
+    costs two to four of the search's."""
+    per_cell = 0.13 if spacing < COARSE_SPACING else 0.05
+    return per_cell * route + 0.15 * spans
+
+
+SEARCH_OVERHEAD = 3.0  # microseconds of NSGA-II's own work per evaluation (sorting, operators), measured
+SPAN_WALK_OVERHEAD = 1.4  # a path walked as separate spans costs this many times the path walked whole
+
+
 @dataclass(frozen=True)
 class DescentResult:
-    genes: np.ndarray  # (P, 2n), P <= K: the new front, feasible and non-dominated
+    genes: np.ndarray  # (P, 2n): the new front, feasible and non-dominated (K rows, and any kept for coverage)
     values: np.ndarray  # (P, M): its exact minimised objectives
     parent: np.ndarray  # (P,): the front member each row descends from
     changed: np.ndarray  # (P,) bool: the row is not that member itself, unchanged
     iterations: int
-    evaluations: float  # path evaluations (a span counts 1 / S of a path)
+    work: float  # in path_cost's units
     moves: int  # steps taken by rows
 
 
@@ -67,11 +81,14 @@ class FrontDescent:
     """Objectives and their span-local gradients for one representation and objective model, with a
     count of the work done."""
 
-    def __init__(self, rep: Representation, model: ObjectiveModel):
+    def __init__(self, rep: Representation, model: ObjectiveModel, route: float):
         self.rep, self.model = rep, model
         self.minimised_sign = np.array([1.0 if s == "min" else -1.0 for s in model.senses])
         self.graded = np.array([True, *(m in ADDITIVE for m in model.measures)])
-        self.evaluations = 0.0
+        spans = len(rep.breaks) - 1
+        self.exact_cost = path_cost(route, spans, 0.0)
+        self.coarse_cost = path_cost(route, spans, COARSE_SPACING)
+        self.work = 0.0
         if rep.linear:
             spans = rep.spans  # (S, 4, N)
             self.n_spans = len(spans)
@@ -86,21 +103,21 @@ class FrontDescent:
                 self.shift[row, :, gene % 2] = FD_STEP * spans[sp, :, gene // 2 + 1]
             self.to_gene = np.zeros((len(pairs), rep.n_var))
             self.to_gene[np.arange(len(pairs)), [gene for gene, _ in pairs]] = 1.0 / FD_STEP
-            self.gradient_cost = len(pairs) / self.n_spans + 1  # path evaluations
+            self.gradient_cost = (len(pairs) / self.n_spans + 1) * SPAN_WALK_OVERHEAD * self.coarse_cost
         else:
-            self.gradient_cost = rep.n_var + 1
+            self.gradient_cost = (rep.n_var + 1) * self.coarse_cost
 
     def score(self, genes: np.ndarray, spacing: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(minimised objectives (B, M), feasible (B,)) of `genes (B, 2n)`: exact unless `spacing`."""
         metrics = (self.model.measure_genes(self.rep, genes) if spacing is None
                    else self.model.measure_genes(self.rep, genes, spacing))
-        self.evaluations += len(genes)  # about the same work at any spacing: cell crossings dominate
+        self.work += len(genes) * (self.exact_cost if spacing is None else self.coarse_cost)
         return self.model.minimised(metrics), metrics.feasible
 
     def _span_values(self, coefs: np.ndarray) -> np.ndarray:
         """(B, M) minimised length and safeties of single spans `coefs (B, 4, 2)`, sampled coarsely."""
         length, safeties, _, _ = self.model.measure_coefficients(coefs[:, None], COARSE_SPACING)
-        self.evaluations += len(coefs) / self.n_spans
+        self.work += len(coefs) / self.n_spans * SPAN_WALK_OVERHEAD * self.coarse_cost
         return np.column_stack([length, safeties]) * self.minimised_sign
 
     def gradients(self, genes: np.ndarray) -> np.ndarray:
@@ -140,9 +157,9 @@ def _to_genes(rep: Representation, genes: np.ndarray, grad_free: np.ndarray) -> 
 
 def directions(grad: np.ndarray) -> np.ndarray:
     """(B, 2M + 1, D) unit directions from gradients `grad (B, M, D)` (minimised objectives): each
-    objective's descent with the other gradients projected out (dominating moves, to first order),
-    the common descent, then each objective's own descent (a trade-off: better in it, maybe worse in
-    the others, for the front's gaps and ends). A direction that vanishes is all zero."""
+    objective's descent with the other gradients projected out (better in it at equal others, to first
+    order), the common descent, then each objective's own descent (better in it, maybe worse in the
+    others). A direction that vanishes is all zero."""
     b, m, d = grad.shape
     norms = np.linalg.norm(grad, axis=2, keepdims=True)
     unit = np.divide(grad, norms, out=np.zeros_like(grad), where=norms > 0)
@@ -160,26 +177,32 @@ def directions(grad: np.ndarray) -> np.ndarray:
 
 
 def descend(rep: Representation, model: ObjectiveModel, genes: np.ndarray, max_iterations: int,
-            max_evaluations: float, reference: np.ndarray, deadline: float = np.inf) -> DescentResult:
+            max_work: float, reference: np.ndarray, deadline: float = np.inf) -> DescentResult:
     """Descend the feasible front `genes (K, 2n)` (every row feasible) for at most `max_iterations`;
-    stop before an iteration that could take the evaluations (exact path evaluations) past
-    `max_evaluations`, or once `time.perf_counter()` passes `deadline`. The front never holds more
-    than K rows: `thin_front` at the minimised `reference` keeps the K that lose least hypervolume."""
-    engine = FrontDescent(rep, model)
+    stop before an iteration that could take the work (`path_cost`'s units) past `max_work`, or once
+    `time.perf_counter()` passes `deadline`. `thin_front` at the minimised `reference` keeps the K rows
+    that lose least hypervolume, plus any row needed so that every member of the front as it came is
+    still weakly dominated: the hypervolume cannot fall at any reference point."""
     cap = len(genes)
     x = np.array(genes, dtype=np.float64)
+    route = float(np.median(model.measure_genes(rep, x).length))
+    engine = FrontDescent(rep, model, route)
     f, _ = engine.score(x)
+    first = f.copy()  # the front as it came: every one of its members stays weakly dominated
     step = np.full(cap, FIRST_STEP)
     origin, changed = np.arange(cap), np.zeros(cap, dtype=bool)  # the front member each row comes from
     iterations = moves = 0
-    # the candidates: (direction, fraction of the step) pairs; trade-offs only at the full step
+    # the candidates, (direction, fraction of the step): the common descent at the full step and a quarter
+    # of it (nearly every move a row takes), each projected descent and each safety's plain descent at
+    # the full step (they mostly make newcomers; benchmarks/README.md compares candidate sets)
     m = model.n_obj
-    pairs = [(j, fr) for j in range(m + 1) for fr in STEP_FRACTIONS] + [(j, 1.0) for j in range(m + 1, 2 * m + 1)]
+    safeties_plain = range(m + 2, 2 * m + 1)  # directions() order: projected (m), common, plain (m)
+    pairs = [(m, fr) for fr in STEP_FRACTIONS] + [(j, 1.0) for j in range(m)] + [(j, 1.0) for j in safeties_plain]
     along, fraction = np.array([j for j, _ in pairs]), np.array([fr for _, fr in pairs])
-    per_row = engine.gradient_cost + len(pairs)  # one iteration's evaluations
+    per_row = engine.gradient_cost + len(pairs) * engine.exact_cost  # one iteration's work
     while iterations < max_iterations and time.perf_counter() < deadline:
         active = np.flatnonzero(step >= MIN_STEP)
-        if len(active) == 0 or engine.evaluations + len(active) * per_row > max_evaluations:
+        if len(active) == 0 or engine.work + len(active) * per_row > max_work:
             break
         iterations += 1
         dirs = directions(engine.gradients(x[active]))  # (A, J, D)
@@ -210,9 +233,23 @@ def descend(rep: Representation, model: ObjectiveModel, genes: np.ndarray, max_i
         grown = (np.vstack([x, cand[a_idx, c_idx]]), np.vstack([f, cf[a_idx, c_idx]]),
                  np.concatenate([step, cand_step[a_idx, c_idx]]), np.concatenate([origin, origin[active[a_idx]]]),
                  np.concatenate([changed, np.ones(len(a_idx), dtype=bool)]))
-        keep = non_dominated(grown[1])
-        keep = keep[thin_front(grown[1][keep], cap, reference)]
+        front = non_dominated(grown[1])
+        keep = front[thin_front(grown[1][front], cap, reference)]
+        keep = _covering(grown[1], front, keep, first)
         # greedy thinning could in principle end below the rows it started from: then keep those
         if hypervolume(grown[1][keep], reference) >= hypervolume(f, reference):
             x, f, step, origin, changed = (a[keep] for a in grown)
-    return DescentResult(x, f, origin, changed, iterations, engine.evaluations, moves)
+    return DescentResult(x, f, origin, changed, iterations, engine.work, moves)
+
+
+def _covering(values: np.ndarray, front: np.ndarray, keep: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """`keep` (rows of `values`), with rows of the non-dominated `front` added until every row of
+    `first` is weakly dominated by a kept row (each uncovered one gets the front row that dominates it
+    with the largest summed margin)."""
+    kept = values[keep]
+    covered = np.all(kept[None, :, :] <= first[:, None, :], axis=2).any(axis=1)
+    extra = []
+    for member in first[~covered]:
+        dominators = front[np.all(values[front] <= member, axis=1)]  # never empty: the front covers `first`
+        extra.append(int(dominators[np.argmax((member - values[dominators]).sum(axis=1))]))
+    return np.union1d(keep, extra).astype(np.int64) if extra else keep

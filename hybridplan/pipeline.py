@@ -9,12 +9,12 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hybridplan.budget import check_fits
-from hybridplan.descent import FINE_SPACING, MAX_SUBDIVISIONS, descend
+from hybridplan.descent import FINE_SPACING, MAX_SUBDIVISIONS, SEARCH_OVERHEAD, descend, path_cost
 from hybridplan.errors import InputError
 from hybridplan.front import PATH_DIGITS, Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
 from hybridplan.objectives import Metrics
-from hybridplan.optimize import distribution_indices, run_nsga2
+from hybridplan.optimize import SEARCH_SPACING, distribution_indices, run_nsga2
 from hybridplan.progress import Progress
 from hybridplan.refine import RefineOptions, choose_members, refine_members
 from hybridplan.scenario import AUTO, AUTO_LADDER_TOP, Scenario
@@ -156,8 +156,8 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
         return scenario, solutions, {**summary, "skipped": "the front has no feasible path"}
     ctrl = np.array([s.control_points for s in solutions])
     fine = scenario
+    route = float(np.median([s.objectives[0] for s in solutions]))
     if scenario.kind == "bspline":
-        route = float(np.median([s.objectives[0] for s in solutions]))
         rep = scenario.representation()
         for _ in range(MAX_SUBDIVISIONS):
             if route / (rep.n_free + 1) <= FINE_SPACING:
@@ -168,8 +168,11 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     rep, model = fine.representation(), fine.objective_model()
     genes = ctrl[:, 1:-1].reshape(len(ctrl), -1)
     reference = to_minimised(np.array([scenario.hv_reference()]), model.senses)[0]
-    result = descend(rep, model, genes, options.iterations, options.evaluation_share * search_evaluations,
-                     reference, deadline=t0 + options.seconds)
+    # the budget: a share of the search's work, each of its evaluations a coarse path of the search's spans
+    search_spans = len(scenario.representation().breaks) - 1
+    search_work = search_evaluations * (path_cost(route, search_spans, SEARCH_SPACING) + SEARCH_OVERHEAD)
+    result = descend(rep, model, genes, options.iterations, options.work_share * search_work, reference,
+                     deadline=t0 + options.seconds)
     rows, parent, changed = result.genes, result.parent, result.changed
     metrics = model.measure_genes(rep, rows)
     sources = ["refined" if c else solutions[p].source for p, c in zip(parent, changed)]
@@ -179,7 +182,7 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
                      [refined_from[k] for k in order])
     summary.update({
         "control_points": {"search": scenario.control_points, "front": fine.control_points},
-        "iterations": result.iterations, "evaluations": round(result.evaluations),
+        "iterations": result.iterations, "work": round(result.work), "search_work": round(search_work),
         "moves": result.moves, "accepted": int(changed.sum()), "refined_on_front": int(changed.sum())})
     return fine, new, summary
 

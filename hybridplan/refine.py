@@ -43,9 +43,10 @@ class RefineOptions:
     method: str = "descent"  # descent: every member on the exact objectives (descent.py) | nlp: this module
     seconds: float = 30.0  # for the whole stage: a guard, not a budget (the same seed gives the same front
     # unless it is hit)
-    # descent: at most `iterations`, and at most `evaluation_share` x NSGA-II's evaluations
+    # descent: at most `iterations`, and at most `work_share` x the work of NSGA-II's evaluations
+    # (descent.path_cost: what scoring a path costs, by its length, spans and sampling)
     iterations: int = 5
-    evaluation_share: float = 0.1
+    work_share: float = 0.3
     # nlp: which members, and IPOPT's iterations per step
     select: str = "knee,extremes"  # knee,extremes | all | a number spread evenly along the front
     max_iter: int = 20

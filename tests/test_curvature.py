@@ -58,7 +58,7 @@ def test_a_tight_bound_is_respected_by_every_feasible_front_path():
     free = run_pipeline(with_bound("case_b", None), PipelineOptions(seed_with="rrt", seed=2))
     assert max(s.max_curvature for s in free.solutions) > bound  # the bound binds
     # the descent gets three times the short search's evaluations, so that it moves members here
-    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=2, refinement=RefineOptions(evaluation_share=3.0)))
+    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=2, refinement=RefineOptions(work_share=3.0)))
     assert front.run["refinement"]["moves"] > 0
     feasible = [s for s in front.solutions if s.feasible]
     assert feasible and any(s.source == "refined" for s in feasible)

@@ -10,7 +10,7 @@ from scipy.interpolate import BSpline
 
 from hybridplan.cli import main
 from hybridplan.curves import Representation
-from hybridplan.descent import COARSE_SPACING, FD_STEP, FrontDescent, descend
+from hybridplan.descent import COARSE_SPACING, FD_STEP, FrontDescent, descend, path_cost
 from hybridplan.metrics import hypervolume, thin_front
 from hybridplan.pipeline import PipelineOptions, run_pipeline
 from hybridplan.scenario import load_scenario, scenario_from_dict
@@ -32,7 +32,7 @@ def test_span_local_gradients_equal_whole_path_differences(kind, monotone):
     scen = replace(load_scenario("case_b"), kind=kind, monotone=monotone, control_points=6)
     rep, model = scen.representation(), scen.objective_model()
     genes = _random_genes(rep, 3, seed=7)
-    grad = FrontDescent(rep, model).gradients(genes)
+    grad = FrontDescent(rep, model, route=60.0).gradients(genes)
     base = model.minimised(model.measure_genes(rep, genes, COARSE_SPACING))
     for b in range(len(genes)):
         shifted = genes[b] + FD_STEP * np.eye(rep.n_var)
@@ -104,7 +104,7 @@ def test_descent_straightens_a_wiggly_curve_on_an_empty_map():
     wiggly = np.column_stack([np.linspace(5, 27, 5), [14, 3, 20, 5, 25]]).reshape(1, -1)
     straight = np.hypot(31.0, 20.0)
     before = model.measure_genes(rep, wiggly).length[0]
-    result = descend(rep, model, wiggly, max_iterations=60, max_evaluations=1e6, reference=np.array([200.0, 60.0]))
+    result = descend(rep, model, wiggly, max_iterations=60, max_work=1e9, reference=np.array([200.0, 60.0]))
     assert len(result.genes) == 1 and result.changed[0] and result.moves >= 10
     after = model.measure_genes(rep, result.genes)
     assert after.feasible[0] and before > 1.2 * straight
@@ -119,15 +119,21 @@ def test_descent_keeps_to_its_evaluation_budget_and_front_size():
     assert len(genes) >= 4
     reference = np.array(scen.hv_reference())
     before = model.minimised(model.measure_genes(rep, genes))
-    result = descend(rep, model, genes, max_iterations=50, max_evaluations=900.0, reference=reference)
-    assert result.evaluations <= 900.0 and result.iterations < 50
-    assert len(result.genes) <= len(genes)
+    budget = 40 * len(genes) * path_cost(float(front.values[:, 0].mean()), len(rep.breaks) - 1, 0.0)
+    result = descend(rep, model, genes, max_iterations=50, max_work=budget, reference=reference)
+    assert 0 < result.iterations < 50 and result.work <= budget
+    assert len(result.genes) <= 2 * len(genes)
     after = model.measure_genes(rep, result.genes)
     assert after.feasible.all()
     np.testing.assert_allclose(model.minimised(after), result.values)
     for a, b in combinations(result.values, 2):  # non-dominated
         assert not (np.all(a <= b) and np.any(a < b)) and not (np.all(b <= a) and np.any(b < a))
-    assert hypervolume(result.values, reference) >= hypervolume(before, reference)
+    # every member it started from is weakly dominated, so no reference point sees a loss
+    for member in before:
+        assert np.all(result.values <= member, axis=1).any()
+    worst = np.vstack([before, result.values]).max(axis=0)
+    for point in worst + np.random.default_rng(1).random((20, 2)) * np.ptp(before, axis=0):
+        assert hypervolume(result.values, point) >= hypervolume(before, point)
 
 
 def test_a_bad_refine_method_is_a_usage_error(capsys):

@@ -47,7 +47,7 @@ def case_b_pair(request):
     s = load_scenario("case_b")
     plain = run_pipeline(s, PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=25, refine=False))
     # a search this short leaves the descent a budget under one iteration: give it three times the search's
-    options = RefineOptions(method=request.param, evaluation_share=3.0)
+    options = RefineOptions(method=request.param, work_share=3.0)
     refined = run_pipeline(s, PipelineOptions(seed_with="rrt", seed=3, pop_size=40, generations=25, refinement=options))
     return s, plain, refined
 
@@ -57,7 +57,7 @@ def test_refinement_keeps_feasibility_never_loses_hypervolume_and_accepts_only_i
     summary = refined.run["refinement"]
     assert summary["members"] and summary["accepted"] >= 1
     if summary["method"] == "descent":  # within its budget, and on the front's own (subdivided) representation
-        assert summary["evaluations"] <= 3.0 * plain.run["evaluations"]
+        assert summary["work"] <= 3.0 * summary["search_work"]
         n = refined.scenario["representation"]["control_points"]
         assert n == summary["control_points"]["front"] > summary["control_points"]["search"] == s.control_points
         assert all(len(sol.control_points) == n + 2 for sol in refined.solutions)

@@ -151,7 +151,7 @@ def test_same_seed_same_result_with_ompl_seeding_and_casadi_refinement():
 def test_same_seed_same_result_with_descent_refinement():
     scen = load_scenario("case_b")
     opts = PipelineOptions(seed_with="rrt", seed=4, pop_size=30, generations=20,
-                           refinement=RefineOptions(evaluation_share=2.0))
+                           refinement=RefineOptions(work_share=2.0))
     a, b = run_pipeline(scen, opts), run_pipeline(scen, opts)
     assert a.run["refinement"]["moves"] > 0  # the descent did something to compare
     assert np.array_equal(a.values, b.values)

@@ -130,6 +130,14 @@ def summary_lines(front: Front) -> list[str]:
         lines.append(f"seeding ({seeding['planner']}): {seeding['classes_found']} homotopy classes in "
                      f"{seeding['tries']} plans; {seeding['seeds_feasible']} of {seeding['seeds']} fitted seeds "
                      f"feasible, {seeding['seeds_kept_class']} kept their class")
+    refinement = run.get("refinement") or {}
+    if refinement.get("method") == "descent" and refinement.get("control_points"):
+        counts = refinement["control_points"]
+        lines.append(f"refinement (exact-gradient descent): {refinement['iterations']} iterations, "
+                     f"{refinement['evaluations']} evaluations, {refinement['refined_on_front']} refined members "
+                     f"on the front" + ("" if counts["search"] == counts["front"] else
+                                         f"; the search's {counts['search']} free points subdivided into "
+                                         f"{counts['front']} (the same curves)"))
     lattice = (seeding or {}).get("lattice")
     if lattice:
         lines.append(f"seeding (lattice): {lattice['front']} front of {lattice['front_size']} grid paths "
