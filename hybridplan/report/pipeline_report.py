@@ -133,8 +133,9 @@ def summary_lines(front: Front) -> list[str]:
     refinement = run.get("refinement") or {}
     if refinement.get("method") == "descent" and refinement.get("control_points"):
         counts = refinement["control_points"]
+        share = refinement["work"] / max(refinement["search_work"], 1)
         lines.append(f"refinement (exact-gradient descent): {refinement['iterations']} iterations, "
-                     f"{refinement['evaluations']} evaluations, {refinement['refined_on_front']} refined members "
+                     f"{share:.0%} of the search's work, {refinement['refined_on_front']} refined members "
                      f"on the front" + ("" if counts["search"] == counts["front"] else
                                          f"; the search's {counts['search']} free points subdivided into "
                                          f"{counts['front']} (the same curves)"))
