@@ -239,7 +239,10 @@ def cmd_ablation(args: argparse.Namespace) -> int:
             print(f"{arm.name}: median final hypervolume {hv['median']:.4g} (IQR {hv['iqr']:.3g}), "
                   f"success {entry['success_rate']:.0%}"
                   + (f", p = {entry['vs_first']['mann_whitney_p']:.3g}, A12 = {entry['vs_first']['a12']:.2f} "
-                     f"vs {arms[0].name}" if "vs_first" in entry else ""))
+                     f"vs {arms[0].name}" if "vs_first" in entry else "")
+                  + (f"; paired (run k against run k): Wilcoxon p = {entry['vs_first']['wilcoxon_p']:.3g}, "
+                     f"better in {entry['vs_first']['larger_in']} of {entry['vs_first']['pairs']}"
+                     if entry.get("vs_first", {}).get("pairs") else ""))
         print("wrote " + ", ".join(str(out / name) for name in written))
     if failed:
         print(f"hybridplan ablation: {len(failed)} run(s) failed ({', '.join(failed)}) and are stored as failed; "

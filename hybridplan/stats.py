@@ -3,7 +3,8 @@
 Per arm: median and IQR of the final hypervolume (every arm at the scenario's one reference point),
 success rate (a feasible path found), median hypervolume against evaluations with quartiles,
 evaluations to reach a target (95% of the best arm's median final hypervolume) and their ratio to the
-first arm's; each arm against the first: Mann-Whitney U (two-sided) and Vargha-Delaney A12; and, for
+first arm's; each arm against the first: Mann-Whitney U (two-sided) and Vargha-Delaney A12, and, run k
+against run k (the same seed), Wilcoxon's signed-rank test, the median ratio and the wins; and, for
 potential scenarios, every arm's hypervolume as a fraction of the exact reference front's.
 """
 
@@ -19,6 +20,23 @@ from hybridplan.metrics import natural_hypervolume
 from hybridplan.store import Store
 
 TARGET_FRACTION = 0.95
+
+
+def _paired(mine: dict[int, float], first: dict[int, float]) -> dict:
+    """Run k against run k of the first arm (the same seed): Wilcoxon's signed-rank test (two-sided), the
+    median ratio of the hypervolumes, and in how many pairs this arm's is larger. Empty without pairs."""
+    from scipy.stats import wilcoxon
+
+    ks = sorted(set(mine) & set(first))
+    if not ks:
+        return {}
+    a, b = np.array([mine[k] for k in ks]), np.array([first[k] for k in ks])
+    differ = a != b
+    p = float(wilcoxon(a[differ], b[differ]).pvalue) if differ.sum() >= 1 else 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(b > 0, a / b, np.nan)
+    return {"pairs": len(ks), "wilcoxon_p": p, "larger_in": int((a > b).sum()),
+            "median_ratio": float(np.nanmedian(ratio)) if np.isfinite(ratio).any() else None}
 
 
 def vargha_delaney_a12(a: list[float], b: list[float]) -> float:
@@ -49,6 +67,7 @@ def summarise(folder: str | Path, arms: list[str], scenario) -> dict:
     out: dict = {"scenario": scenario.name, "reference_point": list(reference), "arms": {},
                  "target_fraction": TARGET_FRACTION}
     finals: dict[str, list[float]] = {}
+    by_run: dict[str, dict[int, float]] = {}  # run k -> final hypervolume: run k of every arm has one seed
     curves: dict[str, list[tuple[list[int], list[float]]]] = {}
     for arm in arms:
         mine = [r for r in runs if r["arm"] == arm]
@@ -60,6 +79,7 @@ def summarise(folder: str | Path, arms: list[str], scenario) -> dict:
             front = json.loads((folder / r["front_path"]).read_text())
             feasible = [[s["objectives"][n] for n in front["objectives"]] for s in front["solutions"] if s["feasible"]]
             finals[arm].append(natural_hypervolume(feasible, senses, reference))
+            by_run.setdefault(arm, {})[r["k"]] = finals[arm][-1]
             prog = store.progress(arm, r["k"])
             curves[arm].append(([p[1] for p in prog], [p[2] for p in prog]))
         out["arms"][arm] = {
@@ -107,6 +127,7 @@ def summarise(folder: str | Path, arms: list[str], scenario) -> dict:
                 "mann_whitney_p": 1.0 if same else float(mannwhitneyu(finals[arm], finals[first],
                                                                       alternative="two-sided").pvalue),
                 "a12": vargha_delaney_a12(finals[arm], finals[first]),
+                **_paired(by_run.get(arm, {}), by_run.get(first, {})),
             }
     if scenario.measures == ("potential",):  # the exact front is known for length against potential only
         from hybridplan.reference import reference_front

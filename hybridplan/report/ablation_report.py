@@ -75,6 +75,14 @@ def ratio_text(arm: dict) -> str:
     return "-"
 
 
+def _paired_text(vs: dict) -> str:
+    """Run k against run k of the first arm: Wilcoxon's p, the median ratio, the pairs this arm wins."""
+    if not vs.get("pairs"):
+        return "-"
+    ratio = "-" if vs["median_ratio"] is None else f"{vs['median_ratio']:.4f}"
+    return f"{vs['wilcoxon_p']:.3g} / {ratio} / {vs['larger_in']} of {vs['pairs']}"
+
+
 def stats_rows(summary: dict) -> list[list[str]]:
     def fmt(v, spec=".4g"):
         return "-" if v is None else format(v, spec)
@@ -87,7 +95,7 @@ def stats_rows(summary: dict) -> list[list[str]]:
         rows.append([arm, str(s["runs"]), fmt(hv.get("median")), fmt(hv.get("iqr")),
                      fmt(s.get("success_rate"), ".2f"), fmt(s.get("median_evaluations_to_target"), ".0f"),
                      ratio_text(s), fmt(vs.get("mann_whitney_p"), ".3g"),
-                     fmt(vs.get("a12"), ".2f"), fmt(frac.get("median"), ".3f")])
+                     fmt(vs.get("a12"), ".2f"), _paired_text(vs), fmt(frac.get("median"), ".3f")])
     return rows
 
 
@@ -110,13 +118,15 @@ def write_ablation_report(folder: str | Path) -> Path:
         intro = (f"arms {', '.join(arms)}; runs per arm {max(s['runs'] for s in data['arms'].values())}; "
                  f"reference point {data['reference_point']}; target = {data['target_fraction']:.0%} of the best "
                  f"arm's median final hypervolume = {data['target_hypervolume']:.4g}. p and A12 compare each arm "
-                 "with the first (Mann-Whitney U two-sided; A12 > 0.5: the arm's runs tend to be better).")
+                 "with the first (Mann-Whitney U two-sided; A12 > 0.5: the arm's runs tend to be better); "
+                 "paired: run k against the first arm's run k, the same seed (Wilcoxon signed-rank p / median "
+                 "HV ratio / pairs where the arm is better).")
         for k, line in enumerate(textwrap.wrap(intro, 150)):
             fig.text(0.05, 0.88 - 0.03 * k, line, fontsize=9)
         ax = fig.add_axes([0.05, 0.1, 0.9, 0.65])
         ax.axis("off")
         header = ["arm", "runs", "median HV", "IQR", "success", "evals to target", "ratio vs first", "p", "A12",
-                  "fraction of exact ref"]
+                  "paired", "fraction of exact ref"]
         table = ax.table(cellText=stats_rows(data), colLabels=header, loc="upper center", cellLoc="right")
         table.auto_set_font_size(False)
         table.set_fontsize(9)
