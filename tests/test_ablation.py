@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from helpers import distance_to_polyline, scipy_curve
 from pypdf import PdfReader
-from scipy.stats import mannwhitneyu
+from scipy.stats import mannwhitneyu, wilcoxon
 
 from hybridplan.ablation import AblationOptions, parse_arms, run_ablation
 from hybridplan.cli import main
@@ -96,6 +96,13 @@ def test_summary_is_recomputed_from_the_stored_fronts(small):
     assert vs["mann_whitney_p"] == pytest.approx(mannwhitneyu(finals["rrt"], finals["random"]).pvalue)
     wins = sum((a > b) + 0.5 * (a == b) for a in finals["rrt"] for b in finals["random"]) / 9
     assert vs["a12"] == pytest.approx(wins)
+    # paired: run k of each arm has the same seed
+    mine, theirs = np.array(finals["rrt"]), np.array(finals["random"])
+    differ = mine != theirs
+    assert vs["pairs"] == 3 and vs["larger_in"] == int((mine > theirs).sum())
+    assert vs["wilcoxon_p"] == pytest.approx(wilcoxon(mine[differ], theirs[differ]).pvalue if differ.any() else 1.0)
+    ratios = [a / b for a, b in zip(mine, theirs) if b > 0]
+    assert vs["median_ratio"] == (pytest.approx(np.median(ratios)) if ratios else None)
     best = max(np.median(finals["random"]), np.median(finals["rrt"]))
     assert summary["target_hypervolume"] == pytest.approx(0.95 * best)
     exact = hypervolume_2d(reference_front(load_scenario("case_a")).values, ref)

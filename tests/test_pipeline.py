@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -55,13 +56,13 @@ def test_front_solutions_are_feasible_near_their_curves_and_non_dominated(case_a
         assert path.min() >= 0.0 and path.max() <= 16.0
         length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
         assert s["objectives"]["length"] == pytest.approx(length, rel=1e-4)
-        assert s["source"] in ("nsga2", "random")
+        assert s["source"] in ("nsga2", "random", "refined")  # the default run refines
         assert np.allclose(s["control_points"][0], [0.5, 0.5])
     for k, v in enumerate(values):
         others = np.delete(values, k, axis=0)
         assert not np.any(np.all(others <= v, axis=1) & np.any(others < v, axis=1))
     # the control points are written in full: scored again, they give the very objectives claimed
-    scenario = load_scenario("case_a")
+    scenario = replace(load_scenario("case_a"), control_points=rep["control_points"])  # the front's own count
     genes = np.array([np.array(s["control_points"])[1:-1].ravel() for s in sols])
     model = scenario.objective_model()
     np.testing.assert_allclose(model.natural(model.measure_genes(scenario.representation(), genes)), values,
@@ -79,7 +80,9 @@ def test_history_records_feasible_count_and_a_non_decreasing_hypervolume(case_a_
     ref = data["reference_point"]
     values = np.array([[s["objectives"]["length"], s["objectives"]["potential"]] for s in data["solutions"]])
     final = hypervolume_2d(to_minimised(values, ("min", "min")), (ref["length"], ref["potential"]))
-    assert final == pytest.approx(hv[-1], rel=0.02)  # rescored at 0.05 vs the search's sampling
+    # the history is NSGA-II's; the written front is rescored at 0.05 (vs the search's sampling) and refined,
+    # which only adds
+    assert final >= 0.98 * hv[-1]
 
 
 def test_same_seed_gives_the_same_front():
