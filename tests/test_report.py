@@ -61,3 +61,40 @@ def test_report_command_rebuilds_from_the_folder_alone(seeded_folder, tmp_path, 
     assert (seeded_folder / "report.pdf").stat().st_size > 10_000
     assert main(["report", str(tmp_path)]) == 2
     assert "nothing to report" in capsys.readouterr().err
+
+
+def test_a_refined_front_draws_where_its_members_came_from():
+    """Few refined members get an arrow each from their original; a whole refined front gets the
+    originals as points instead, exactly the distinct `refined_from` values."""
+    from dataclasses import replace
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hybridplan.pipeline import PipelineOptions, run_pipeline
+    from hybridplan.refine import RefineOptions
+    from hybridplan.report.figures import MAX_ARROWS, draw_front
+    from hybridplan.scenario import load_scenario
+
+    front = run_pipeline(load_scenario("case_b"), PipelineOptions(seed_with="rrt", seed=2, pop_size=60, generations=15,
+                                                                  refinement=RefineOptions(work_share=3.0)))
+    originals = {s.refined_from for s in front.solutions if s.refined_from is not None}
+    assert len(originals) > 0
+    fig, ax = plt.subplots()
+    draw_front(ax, front_data(front))
+    arrows = [t for t in ax.texts if getattr(t, "arrow_patch", None) is not None]
+    refined = sum(s.refined_from is not None for s in front.solutions)
+    assert refined > MAX_ARROWS and not arrows
+    points = next(c for c in ax.collections if c.get_label() == "refined from").get_offsets()
+    assert sorted(map(tuple, np.asarray(points))) == sorted(originals)
+    plt.close(fig)
+    # a handful of refined members: one arrow each
+    few = replace(front, solutions=tuple(s if k < 3 else replace(s, refined_from=None)
+                                         for k, s in enumerate(front.solutions)))
+    fig, ax = plt.subplots()
+    draw_front(ax, front_data(few))
+    expected = sum(s.refined_from is not None for s in few.solutions)
+    assert len([t for t in ax.texts if getattr(t, "arrow_patch", None) is not None]) == expected
+    plt.close(fig)

@@ -16,6 +16,7 @@ from hybridplan.maps import rows_to_occupancy
 
 # Okabe-Ito: distinguishable with the common colour-vision deficiencies.
 PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000"]
+MAX_ARROWS = 12  # more refined members than this are drawn as the points they came from, not arrows
 SOURCE_MARKERS = {"random": "s", "nsga2": "o", "refined": "*", "seed": "^", "perturbed": "v"}
 
 
@@ -167,10 +168,15 @@ def draw_front(ax, data: FrontData, pair: tuple[int, int] = (0, 1), legend: bool
                 ax.scatter(v[mask, 0], v[mask, 1], color=colour, s=26, zorder=2,
                            marker=SOURCE_MARKERS.get(source, "o"), edgecolors="black", linewidths=0.4,
                            label=f"{cls} / {source}")
-    for value, original in zip(v, data.refined_from):
-        if original is not None:  # refinement moved this member: an arrow from where it was
+    moved = [(value, original) for value, original in zip(v, data.refined_from) if original is not None]
+    if 0 < len(moved) <= MAX_ARROWS:  # a few refined members: an arrow from where each was
+        for value, original in moved:
             ax.annotate("", xy=value, xytext=(original[i], original[j]), zorder=3,
                         arrowprops={"arrowstyle": "->", "color": "#D55E00", "linewidth": 1.0})
+    elif moved:  # a refined front: the members it came from, as small points behind it
+        before = np.unique(np.array([[o[i], o[j]] for _, o in moved]), axis=0)
+        ax.scatter(before[:, 0], before[:, 1], s=6, color="#D55E00", alpha=0.6, zorder=1,
+                   label="refined from")
     ax.set_xlabel(f"{data.names[i]} ({data.senses[i]}imise)")
     ax.set_ylabel(f"{data.names[j]} ({data.senses[j]}imise)")
     ax.grid(True, linewidth=0.3)
