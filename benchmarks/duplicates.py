@@ -36,7 +36,7 @@ def main() -> None:
         by_flag = {}
         for flag in (True, False):
             ops = replace(scen.operators, eliminate_duplicates=flag)
-            runs = [run_pipeline(replace(scen, operators=ops), PipelineOptions(seed_with="rrt", seed=s))
+            runs = [run_pipeline(replace(scen, operators=ops), PipelineOptions(seed_with="rrt", seed=s, refine=False))
                     for s in args.seeds]
             hv = [r.history[-1].hypervolume for r in runs]
             size = [sum(s.feasible for s in r.solutions) for r in runs]  # the final front, distinct paths

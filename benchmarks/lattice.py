@@ -116,7 +116,7 @@ def one_run(job: tuple[str, str, str, int]) -> dict:
     name, rep, arm, seed = job
     scen = scenario(name, rep)
     t0 = time.perf_counter()
-    front = run_pipeline(scen, PipelineOptions(seed_with=arm, seed=seed))
+    front = run_pipeline(scen, PipelineOptions(seed_with=arm, seed=seed, refine=False))
     seconds = time.perf_counter() - t0
     feasible = [s.objectives for s in front.solutions if s.feasible]
     hv = natural_hypervolume(feasible, scen.objective_model().senses, front.reference_point)

@@ -61,7 +61,7 @@ def one_run(task: tuple[str, str, int]) -> dict:
     seed_with, operators = CONFIGS[label]
     scen = load_scenario(case)
     t0 = time.perf_counter()
-    front = run_pipeline(scen, PipelineOptions(seed_with=seed_with, seed=seed, operators=operators))
+    front = run_pipeline(scen, PipelineOptions(seed_with=seed_with, seed=seed, operators=operators, refine=False))
     seconds = time.perf_counter() - t0
     feasible = [k for k, s in enumerate(front.solutions) if s.feasible]
     senses = ("min", front.objectives[scen.safety])

@@ -40,7 +40,7 @@ def main() -> None:
             "representation": {"kind": "bspline", "control_points": 8, "monotone": False}}
     scen = scenario_from_dict(data, str(MAP), MAP.parent)
     load_seconds = time.perf_counter() - t0
-    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=1))
+    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=1, refine=False))
     wall = time.perf_counter() - t0
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     result = {"map": "384x384 turtlebot3", "start": data["task"]["start"], "goal": data["task"]["goal"],

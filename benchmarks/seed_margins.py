@@ -37,7 +37,7 @@ def main() -> None:
         hv, feasible, seconds = [], [], []
         for seed in range(1, args.seeds + 1):
             t0 = time.perf_counter()
-            front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=seed))
+            front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=seed, refine=False))
             seconds.append(time.perf_counter() - t0)
             hv.append(natural_hypervolume(front.values, front.senses, front.reference_point))
             feasible.append(front.run["seeding"]["seeds_feasible"])

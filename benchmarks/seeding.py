@@ -67,7 +67,7 @@ def main() -> None:
                 row[planner] = {**report.as_dict(), "seconds": time.perf_counter() - t0,
                                 "initial_feasible": int(model.measure_genes(rep, genes).feasible.sum())}
             for seed_with in ("random", "rrt"):
-                front = run_pipeline(scen, PipelineOptions(seed_with=seed_with, seed=seed))
+                front = run_pipeline(scen, PipelineOptions(seed_with=seed_with, seed=seed, refine=False))
                 row[f"final_{seed_with}"] = {
                     "hv": front.history[-1].hypervolume, "feasible": sum(s.feasible for s in front.solutions),
                     "classes": front.run["homotopy_classes_on_front"], "seconds": front.run["seconds"]}

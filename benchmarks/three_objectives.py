@@ -41,7 +41,7 @@ def main() -> None:
     for seed in args.seeds:  # the two algorithms alternate, so machine noise hits both alike
         for algorithm in ("nsga2", "nsga3"):
             s = replace(scen, operators=replace(scen.operators, algorithm=algorithm))
-            front = run_pipeline(s, PipelineOptions(seed_with="rrt", seed=seed))
+            front = run_pipeline(s, PipelineOptions(seed_with="rrt", seed=seed, refine=False))
             feasible = [sol.objectives for sol in front.solutions if sol.feasible]
             hv = natural_hypervolume(feasible, s.objective_model().senses, reference)
             run = {"algorithm": algorithm, "seed": seed, "hv": hv, "front": len(feasible),

@@ -45,10 +45,12 @@ STEP_FRACTIONS = (1.0, 0.25)  # of the row's step length, tried along the common
 ADDITIVE = ("potential",)  # measures that are a sum over the curve's spans (length is too)
 # A B-spline front is subdivided (the same curves, about twice the free points each time) until its free
 # points are at most FINE_SPACING apart along the route, at most MAX_SUBDIVISIONS times (8 free points
-# become 57): more freedom is what a front that NSGA-II has converged still lacks, and each point more
-# costs time (benchmarks/README.md, issue 19).
+# become 57) and to at most MAX_FINE_POINTS: more freedom is what a front that NSGA-II has converged still
+# lacks, and each point more costs time; past a few hundred, the fixed costs (the representation's span
+# matrices, the paths written) outgrow what the budget counts (benchmarks/README.md, issue 19).
 FINE_SPACING = 1.5  # cells
 MAX_SUBDIVISIONS = 3
+MAX_FINE_POINTS = 256
 
 
 def path_cost(route: float, spans: int, spacing: float) -> float:

@@ -9,7 +9,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hybridplan.budget import check_fits
-from hybridplan.descent import FINE_SPACING, MAX_SUBDIVISIONS, SEARCH_OVERHEAD, descend, path_cost
+from hybridplan.descent import FINE_SPACING, MAX_FINE_POINTS, MAX_SUBDIVISIONS, SEARCH_OVERHEAD, descend, path_cost
 from hybridplan.errors import InputError
 from hybridplan.front import PATH_DIGITS, Front, Solution, scenario_summary
 from hybridplan.metrics import non_dominated, to_minimised
@@ -160,7 +160,7 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     if scenario.kind == "bspline":
         rep = scenario.representation()
         for _ in range(MAX_SUBDIVISIONS):
-            if route / (rep.n_free + 1) <= FINE_SPACING:
+            if route / (rep.n_free + 1) <= FINE_SPACING or 2 * rep.n_free - 1 > MAX_FINE_POINTS:
                 break
             rep, matrix = rep.subdivided()
             ctrl = matrix[None] @ ctrl
