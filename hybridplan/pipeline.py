@@ -151,20 +151,11 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     """Every member descends on the exact objectives (descent.py), in a representation with free points
     about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves."""
     t0 = time.perf_counter()
-    summary = {"method": "descent", "members": len(solutions), "accepted": 0, "refined_on_front": 0}
+    summary = {"method": "descent", "front_members": len(solutions), "accepted": 0, "refined_on_front": 0}
     if not solutions or not all(s.feasible for s in solutions):
         return scenario, solutions, {**summary, "skipped": "the front has no feasible path"}
-    ctrl = np.array([s.control_points for s in solutions])
-    fine = scenario
     route = float(np.median([s.objectives[0] for s in solutions]))
-    if scenario.kind == "bspline":
-        rep = scenario.representation()
-        for _ in range(MAX_SUBDIVISIONS):
-            if route / (rep.n_free + 1) <= FINE_SPACING or 2 * rep.n_free - 1 > MAX_FINE_POINTS:
-                break
-            rep, matrix = rep.subdivided()
-            ctrl = matrix[None] @ ctrl
-        fine = replace(scenario, control_points=rep.n_free)
+    fine, ctrl = _subdivided(scenario, np.array([s.control_points for s in solutions]), route)
     rep, model = fine.representation(), fine.objective_model()
     genes = ctrl[:, 1:-1].reshape(len(ctrl), -1)
     reference = to_minimised(np.array([scenario.hv_reference()]), model.senses)[0]
@@ -173,6 +164,11 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     search_work = search_evaluations * (path_cost(route, search_spans, SEARCH_SPACING) + SEARCH_OVERHEAD)
     result = descend(rep, model, genes, options.iterations, options.work_share * search_work, reference,
                      deadline=t0 + options.seconds)
+    summary.update({"iterations": result.iterations, "work": round(result.work), "search_work": round(search_work),
+                    "moves": result.moves})
+    if not result.changed.any():  # nothing moved (a budget under one iteration): the front as it was
+        counts = {"search": scenario.control_points, "front": scenario.control_points}
+        return scenario, solutions, {**summary, "control_points": counts}
     rows, parent, changed = result.genes, result.parent, result.changed
     metrics = model.measure_genes(rep, rows)
     sources = ["refined" if c else solutions[p].source for p, c in zip(parent, changed)]
@@ -180,11 +176,24 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     order = np.argsort(metrics.length, kind="stable")
     new = _solutions(fine, rows[order], metrics.rows(order), [sources[k] for k in order], classes,
                      [refined_from[k] for k in order])
-    summary.update({
-        "control_points": {"search": scenario.control_points, "front": fine.control_points},
-        "iterations": result.iterations, "work": round(result.work), "search_work": round(search_work),
-        "moves": result.moves, "accepted": int(changed.sum()), "refined_on_front": int(changed.sum())})
+    summary.update({"control_points": {"search": scenario.control_points, "front": fine.control_points},
+                    "accepted": int(changed.sum()), "refined_on_front": int(changed.sum())})
     return fine, new, summary
+
+
+def _subdivided(scenario: Scenario, ctrl: np.ndarray, route: float) -> tuple[Scenario, np.ndarray]:
+    """(the scenario with the finer count, the same curves' control points): a B-spline front `ctrl (K, N, 2)`
+    subdivided until its free points are at most FINE_SPACING apart along `route`, at most MAX_SUBDIVISIONS
+    times and to at most MAX_FINE_POINTS; other representations as they are."""
+    if scenario.kind != "bspline":
+        return scenario, ctrl
+    rep = scenario.representation()
+    for _ in range(MAX_SUBDIVISIONS):
+        if route / (rep.n_free + 1) <= FINE_SPACING or 2 * rep.n_free - 1 > MAX_FINE_POINTS:
+            break
+        rep, matrix = rep.subdivided()
+        ctrl = matrix[None] @ ctrl
+    return replace(scenario, control_points=rep.n_free), ctrl
 
 
 def _refine_by_nlp(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,

@@ -139,3 +139,13 @@ def test_descent_keeps_to_its_evaluation_budget_and_front_size():
 def test_a_bad_refine_method_is_a_usage_error(capsys):
     assert main(["pipeline", "case_a", "--refine-method", "newton", "--quiet"]) == 2
     assert "--refine-method" in capsys.readouterr().err
+
+
+def test_a_budget_under_one_iteration_leaves_the_front_as_it_was():
+    scen = load_scenario("case_b")
+    plain = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=1, pop_size=20, generations=5, refine=False))
+    refined = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=1, pop_size=20, generations=5))
+    summary = refined.run["refinement"]
+    assert summary["iterations"] == 0 and summary["work"] < summary["search_work"]
+    assert refined.scenario["representation"]["control_points"] == scen.control_points  # not subdivided
+    assert np.array_equal(refined.values, plain.values)

@@ -55,7 +55,7 @@ def case_b_pair(request):
 def test_refinement_keeps_feasibility_never_loses_hypervolume_and_accepts_only_improvements(case_b_pair):
     s, plain, refined = case_b_pair
     summary = refined.run["refinement"]
-    assert summary["members"] and summary["accepted"] >= 1
+    assert summary.get("members", summary.get("front_members")) and summary["accepted"] >= 1
     if summary["method"] == "descent":  # within its budget, and on the front's own (subdivided) representation
         assert summary["work"] <= 3.0 * summary["search_work"]
         n = refined.scenario["representation"]["control_points"]
