@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridplan.curves import Representation
+from hybridplan.curves import SAMPLE_SPACING, Representation
 from hybridplan.metrics import hypervolume, non_dominated, thin_front
 from hybridplan.objectives import ObjectiveModel
 from hybridplan.optimize import SEARCH_SPACING
@@ -87,13 +87,12 @@ class FrontDescent:
         self.rep, self.model = rep, model
         self.minimised_sign = np.array([1.0 if s == "min" else -1.0 for s in model.senses])
         self.graded = np.array([True, *(m in ADDITIVE for m in model.measures)])
-        spans = len(rep.breaks) - 1
-        self.exact_cost = path_cost(route, spans, 0.0)
-        self.coarse_cost = path_cost(route, spans, COARSE_SPACING)
+        self.n_spans = len(rep.breaks) - 1
+        self.exact_cost = path_cost(route, self.n_spans, SAMPLE_SPACING)
+        self.coarse_cost = path_cost(route, self.n_spans, COARSE_SPACING)
         self.work = 0.0
         if rep.linear:
             spans = rep.spans  # (S, 4, N)
-            self.n_spans = len(spans)
             # the spans each free point shapes (four for a B-spline; all for a natural spline)
             touched = [np.flatnonzero(np.abs(spans[:, :, k]).max(axis=1) > 0.0) for k in range(1, rep.n_points - 1)]
             # one perturbed span per (gene, span it shapes): the span, its coefficients' shift, and a
