@@ -289,7 +289,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --refine-method nlp, the members to refine: knee,extremes (default), all, or a "
                         "number spread along the front")
     p.add_argument("--refine-time", type=_positive_float, default=30.0, metavar="S",
-                   help="seconds for the whole refinement stage (default 30)")
+                   help="a guard: the refinement stage stops after S seconds (default 30); the same seed "
+                        "gives the same front unless it is hit")
     p.add_argument("--verbose", action="store_true", help="show IPOPT's own output")
     p.add_argument("--seed", type=_seed, default=1)
     p.add_argument("--seed-classes", type=_positive_int, default=8, metavar="K",

@@ -257,6 +257,7 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     solutions = final_front(scenario, result.genes, _sources(result.genes, initial), initial.classes)
     seconds["scoring"] = time.perf_counter() - t0
     refinement = None
+    searched = scenario  # refinement may subdivide the representation; the search's operators are this one's
     if options.refine:
         t0 = time.perf_counter()
         how = ("every member by exact-gradient descent" if options.refinement.method == "descent"
@@ -275,7 +276,7 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
                       "mutation_rate": scenario.operators.mutation_rate,
                       "eliminate_duplicates": scenario.operators.eliminate_duplicates,
                       "distribution_indices": dict(zip(("sbx", "pm"),
-                                                       distribution_indices(2 * scenario.control_points)))},
+                                                       distribution_indices(2 * searched.control_points)))},
         "algorithm": scenario.operators.algorithm,
         "penalty_mode": scenario.penalty_mode,
         "seconds": {k: round(v, 4) for k, v in seconds.items()},

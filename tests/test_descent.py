@@ -13,6 +13,7 @@ from hybridplan.curves import Representation
 from hybridplan.descent import COARSE_SPACING, FD_STEP, FrontDescent, descend, path_cost
 from hybridplan.metrics import hypervolume, thin_front
 from hybridplan.pipeline import PipelineOptions, run_pipeline
+from hybridplan.refine import RefineOptions
 from hybridplan.scenario import load_scenario, scenario_from_dict
 
 
@@ -149,3 +150,15 @@ def test_a_budget_under_one_iteration_leaves_the_front_as_it_was():
     assert summary["iterations"] == 0 and summary["work"] < summary["search_work"]
     assert refined.scenario["representation"]["control_points"] == scen.control_points  # not subdivided
     assert np.array_equal(refined.values, plain.values)
+
+
+def test_a_refined_front_records_the_search_as_it_ran():
+    """The front's representation is the subdivided one; the operators' record stays the search's."""
+    from hybridplan.optimize import distribution_indices
+
+    scen = load_scenario("case_b")
+    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=1, pop_size=30, generations=20,
+                                               refinement=RefineOptions(work_share=3.0)))
+    assert front.scenario["representation"]["control_points"] > scen.control_points
+    indices = front.run["operators"]["distribution_indices"]
+    assert (indices["sbx"], indices["pm"]) == distribution_indices(2 * scen.control_points)
