@@ -112,8 +112,7 @@ class Representation:
         genes = np.atleast_2d(np.asarray(genes, dtype=np.float64))
         free = genes.reshape(len(genes), self.n_free, 2)
         if self.monotone:
-            order = np.argsort(free[:, :, 0] * self._x_direction, axis=1, kind="stable")
-            free = np.take_along_axis(free, order[:, :, None], axis=1)
+            free = np.take_along_axis(free, self.decoded_order(genes)[:, :, None], axis=1)
             lo, hi = sorted((self.start[0], self.goal[0]))
             free = np.concatenate([np.clip(free[:, :, :1], lo, hi), free[:, :, 1:]], axis=2)
         b = len(genes)
@@ -123,6 +122,12 @@ class Representation:
         if self.y_of_x:
             ctrl[:, :, 0] = self._spread_knots(ctrl[:, :, 0])
         return ctrl
+
+    def decoded_order(self, genes: np.ndarray) -> np.ndarray:
+        """(B, n): the free points of `genes (B, 2n)` in the order monotone decoding puts them, by x in
+        the direction from start to goal (stable)."""
+        free_x = np.atleast_2d(np.asarray(genes, dtype=np.float64)).reshape(-1, self.n_free, 2)[:, :, 0]
+        return np.argsort(free_x * self._x_direction, axis=1, kind="stable")
 
     def _spread_knots(self, x: np.ndarray) -> np.ndarray:
         """(B, N) sorted waypoint x -> strictly monotone x from start to goal, consecutive ones at least

@@ -147,8 +147,7 @@ def _to_genes(rep: Representation, genes: np.ndarray, grad_free: np.ndarray) -> 
     free points by x; the sort is locally constant)."""
     if not rep.monotone:
         return grad_free
-    free = genes.reshape(len(genes), rep.n_free, 2)
-    order = np.argsort(free[:, :, 0] * (1.0 if rep.goal[0] >= rep.start[0] else -1.0), axis=1, kind="stable")
+    order = rep.decoded_order(genes)
     out = np.empty_like(grad_free)
     gf = grad_free.reshape(len(genes), rep.n_free, 2, -1)
     o = out.reshape(len(genes), rep.n_free, 2, -1)
@@ -186,9 +185,10 @@ def descend(rep: Representation, model: ObjectiveModel, genes: np.ndarray, max_i
     still weakly dominated: the hypervolume cannot fall at any reference point."""
     cap = len(genes)
     x = np.array(genes, dtype=np.float64)
-    route = float(np.median(model.measure_genes(rep, x).length))
-    engine = FrontDescent(rep, model, route)
-    f, _ = engine.score(x)
+    metrics = model.measure_genes(rep, x)  # scored once: the route the work is priced by, and the rows' values
+    engine = FrontDescent(rep, model, float(np.median(metrics.length)))
+    f = model.minimised(metrics)
+    engine.work += cap * engine.exact_cost
     first = f.copy()  # the front as it came: every one of its members stays weakly dominated
     step = np.full(cap, FIRST_STEP)
     origin, changed = np.arange(cap), np.zeros(cap, dtype=bool)  # the front member each row comes from
