@@ -1,7 +1,8 @@
-"""How often `Representation.fit` misses the bound its property test states (tests/test_curves.py): the
-refitted curve within 4% (max) and 1% (mean) of the curve's length from the original, measured both ways
-(each curve's points from the other curve: the symmetric Hausdorff distance and both mean distances),
-over every seed the test can draw (0-1000) and both representations.
+"""How well `Representation.fit` refits the curves its property test draws (tests/test_curves.py): the
+refitted curve's distance from the original, measured both ways (each curve's points from the other
+curve: the symmetric Hausdorff distance and the larger of the two mean distances), as fractions of the
+curve's length, over every seed the test can draw (0-1000) and both representations. Prints, per
+representation, the worst and 99th percentile of each, the curves past 1% / 0.25%, and the time per fit.
 
     python benchmarks/fit_property.py [--seeds 1001]
 """
@@ -9,6 +10,7 @@ over every seed the test can draw (0-1000) and both representations.
 from __future__ import annotations
 
 import argparse
+import time
 
 import numpy as np
 
@@ -27,22 +29,28 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=1001)
     args = ap.parse_args()
-    fails = []
+    print("| kind | worst max | 99th pct max | worst mean | past 1% / 0.25% (seeds) | ms per fit |")
+    print("|---|---|---|---|---|---|")
     for kind in ("bspline", "ppspline"):
         rep = Representation(kind, 5, (0.5, 0.5), (60.5, 40.5), 64, 64, monotone=True)
+        worst, mean, past, seconds = [], [], [], 0.0
         for seed in range(args.seeds):
             along = np.linspace(0.5, 60.5, 7)[1:-1]  # the same curves as the property test
             noise = np.random.default_rng(seed).normal(0.0, 6.0, (5, 2))
             genes = np.clip(np.column_stack([along, along * 40 / 60]) + noise, 0, 64).reshape(-1)
             path = rep.dense_path(genes)
-            again = rep.dense_path(rep.fit(path))
-            worst, mean = two_way(path, again)
+            started = time.perf_counter()
+            fitted = rep.fit(path)
+            seconds += time.perf_counter() - started
             length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
-            if not (worst < 0.04 * length and mean < 0.01 * length):
-                fails.append((kind, seed, worst / length, mean / length))
-    print(f"{len(fails)} of {2 * args.seeds} curves miss the bound")
-    for kind, seed, worst, mean in fails:
-        print(f"| {kind} | {seed} | {100 * worst:.2f}% | {100 * mean:.2f}% |")
+            w, m = (v / length for v in two_way(path, rep.dense_path(fitted)))
+            worst.append(w)
+            mean.append(m)
+            if w > 0.01 or m > 0.0025:
+                past.append(seed)
+        name = "ppspline (y of x)" if rep.y_of_x else kind
+        print(f"| {name} | {100 * max(worst):.2f}% | {100 * np.quantile(worst, 0.99):.2f}% | {100 * max(mean):.2f}% "
+              f"| {len(past)}: {', '.join(map(str, past))} | {1000 * seconds / args.seeds:.0f} |")
 
 
 if __name__ == "__main__":

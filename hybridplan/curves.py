@@ -23,7 +23,7 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 from scipy.interpolate import BSpline, CubicSpline
-from scipy.optimize import lsq_linear
+from scipy.optimize import least_squares, lsq_linear
 from scipy.spatial import cKDTree
 
 KINDS = ("bspline", "ppspline")
@@ -39,6 +39,19 @@ _MAX_SAMPLES = 1 << 22
 # to sample); with 0.1 the longest of 2000 random 12-waypoint curves on a 30 x 24 map, all waypoints at
 # one x, was 3000 cells.
 _MIN_KNOT_GAP = 0.1
+# fit(): the weight of a sample's distance along the curve against its distance across it in each round,
+# and the Newton steps that find its foot point. Over the 1001 curves the property test draws, 12 rounds
+# left the worst refit 4.4% of the length off with weight 1 (refitting to the foot points), 3.2% with
+# 0.1 and 1.7% with 0.01 (benchmarks/README.md, "The fit's own property bound").
+FIT_TANGENT_WEIGHT = 0.01
+FIT_NEWTON_STEPS = 3
+# The monotone PP-spline's fit tries a third, slower start when its first two leave the curve more than
+# this fraction of its length from the samples, and it has at most GREEDY_START_MAX_FREE waypoints: over
+# the property test's curves (5 waypoints) it took the worst from 6.4% to 1.5% (28 of 1001 above 1% to
+# 2), at 2.8x the time where it runs. Its cost grows with the square of the waypoints, and on lattice
+# paths at 8-24 waypoints it fitted no closer than the first two starts.
+GREEDY_START_ABOVE = 0.01
+GREEDY_START_MAX_FREE = 8
 
 
 def _uniform_clamped_knots(n_points: int, degree: int) -> np.ndarray:
@@ -415,102 +428,186 @@ class Representation:
 
         The polyline is resampled evenly by arc length (`samples` points; by default 150, or one a cell
         on a longer route, and at least four per control point, so that a long route's every turn is
-        seen and every control point is determined); start and goal stay fixed. The curve's
-        parameter is not its arc length, so each round moves every sample's parameter to where the
-        fitted curve passes closest (searching near its current parameter, so as not to jump to
-        another stretch of the curve) and fits again; the round with the smallest geometric error wins.
-        With monotone decoding the result is returned in x order, as decoding would use it.
+        seen and every control point is determined); start and goal stay fixed. The first fit pairs each
+        sample with the curve point at the same fraction of the parameter. The curve's parameter is not
+        its arc length, so each of `rounds` rounds then projects every sample onto the fitted curve (its
+        foot point: the nearest curve point near its current parameter, so as not to jump to another
+        stretch of the curve, refined by Newton steps) and fits again, minimising each sample's distance
+        from its foot point across the curve and, weighted by FIT_TANGENT_WEIGHT, along it
+        (tangent-distance minimisation: a Gauss-Newton step on the distances from the samples to the
+        curve, where refitting to the foot points alone converges slowly). The round with the smallest
+        two-way geometric error wins. With monotone decoding the result is returned in x order, as
+        decoding would use it.
         """
         polyline = np.asarray(polyline, dtype=np.float64)
+        length = float(np.linalg.norm(np.diff(polyline, axis=0), axis=1).sum())
         if samples is None:
-            length = float(np.linalg.norm(np.diff(polyline, axis=0), axis=1).sum())
             samples = max(150, 4 * self.n_points, int(np.ceil(length)))
         pts = resample_polyline(polyline, samples)
         if self.y_of_x:
             return self._fit_y_of_x(pts)
+        # The error is measured against the polyline sampled 4x as densely as the fit's samples, so that
+        # a curve point between two samples is not counted off by half their spacing.
+        check = cKDTree(resample_polyline(polyline, 4 * samples))
         u = np.linspace(0.0, 1.0, samples)
         probe_u = np.linspace(0.0, 1.0, max(512, 2 * samples))
         probe_basis = self.basis_at(probe_u)
-        best, best_error = None, np.inf
-        for _ in range(rounds):
-            free = self._least_squares(self.basis_at(u), pts)
-            probe = probe_basis @ np.vstack([self.start, free, self.goal])
-            error = _two_way_error(pts, probe)
+        free = self._least_squares(self.basis_at(u), pts)
+        best, best_error = free, np.inf
+        for round_ in range(rounds + 1):
+            ctrl = np.vstack([self.start, free, self.goal])
+            probe = probe_basis @ ctrl
+            error = max(check.query(probe)[0].max(), cKDTree(probe).query(pts)[0].max())
             if error < best_error:
                 best, best_error = free, error
+            if round_ == rounds:
+                break
             u = np.maximum.accumulate(probe_u[_nearest_within(pts, probe, u, probe_u, 0.1)])
-            u[0], u[-1] = 0.0, 1.0
+            u, tangents = self._foot_points(ctrl, pts, u)
+            free = self._least_squares(self.basis_at(u), pts, tangents)
         return best.reshape(-1)
+
+    def _foot_points(self, ctrl: np.ndarray, pts: np.ndarray, u: np.ndarray,
+                     steps: int = FIT_NEWTON_STEPS) -> tuple[np.ndarray, np.ndarray]:
+        """(parameters (S,), unit tangents (S, 2)) of the points of the curve with control points `ctrl`
+        nearest the samples `pts (S, 2)`, by Newton steps on the squared distance from parameters `u`
+        (kept in [0, 1] and non-decreasing along the samples, start and goal at the ends)."""
+        coef = self.coefficients(ctrl[None])[0]  # (spans, 4, 2) in each span's own t
+        width = np.diff(self.breaks)
+        for step in range(steps + 1):
+            s, t = self._span_at(u)
+            c, t = coef[s], t[:, None]
+            h = width[s][:, None]
+            du = (c[:, 1] + t * (2.0 * c[:, 2] + 3.0 * t * c[:, 3])) / h  # dC/du
+            if step == steps:
+                break
+            e = c[:, 0] + t * (c[:, 1] + t * (c[:, 2] + t * c[:, 3])) - pts
+            d2u = (2.0 * c[:, 2] + 6.0 * t * c[:, 3]) / h ** 2
+            speed2 = (du * du).sum(axis=1)
+            curvature_term = speed2 + (e * d2u).sum(axis=1)
+            # Past the curve's centre of curvature the Newton step points uphill: take the Gauss-Newton one.
+            hessian = np.where(curvature_term > 1e-12, curvature_term, np.maximum(speed2, 1e-12))
+            u = np.maximum.accumulate(np.clip(u - (e * du).sum(axis=1) / hessian, 0.0, 1.0))
+            u[0], u[-1] = 0.0, 1.0
+        norm = np.linalg.norm(du, axis=1, keepdims=True)
+        return u, np.where(norm > 1e-12, du / np.maximum(norm, 1e-300), np.array([1.0, 0.0]))
 
     def _fit_y_of_x(self, pts: np.ndarray) -> np.ndarray:
         """fit() for the monotone PP-spline. For given waypoint x, the best y are a linear least-squares
         problem (y(x) at the samples is linear in the waypoints' y), so only the x are searched, by
         nonlinear least squares on the vertical distances with the y solved inside (variable
-        projection). It starts from the x the polyline `pts (S, 2)` has at evenly spaced arc lengths
-        (taken x-monotone) and from evenly spaced x; the better fit, two-way, wins."""
-        from scipy.optimize import least_squares
-
+        projection). Free-knot fits have many local minima, so it starts from the x the polyline `pts
+        (S, 2)` has at evenly spaced arc lengths (taken x-monotone) and from evenly spaced x; when
+        neither fits within GREEDY_START_ABOVE of the length, also from waypoints inserted one at a time
+        where the fit so far is worst. The best fit, two-way, wins."""
         d = self._x_direction
         lo, hi = min(self.start[0], self.goal[0]), max(self.start[0], self.goal[0])
         xs = d * np.maximum.accumulate(d * np.clip(pts[:, 0], lo, hi))
-
-        def waypoints(free_x: np.ndarray, bounded: bool) -> tuple[np.ndarray, np.ndarray]:
-            """(free points (n, 2), vertical residuals at the samples) for waypoint x `free_x`."""
-            knots = self.control_points(np.column_stack([free_x, np.zeros(self.n_free)]).reshape(1, -1))[0, :, 0]
-            a = CubicSpline(d * knots, np.eye(self.n_points), bc_type="natural")(d * xs)
-            rhs = pts[:, 1] - a[:, 0] * self.start[1] - a[:, -1] * self.goal[1]
-            if bounded:
-                y = lsq_linear(a[:, 1:-1], rhs, bounds=(0.0, self.height), method="bvls").x
-            else:
-                y = np.linalg.lstsq(a[:, 1:-1], rhs, rcond=None)[0]
-            return np.column_stack([knots[1:-1], y]), a[:, 1:-1] @ y - rhs
-
         inner = np.linspace(0.0, 1.0, self.n_points)[1:-1]
         starts = [np.interp(inner * (len(xs) - 1), np.arange(len(xs)), xs),
                   self.start[0] + inner * (self.goal[0] - self.start[0])]
-        # The search runs over the steps between consecutive waypoints, each at least the minimum gap, so
-        # that decoding never has to push waypoints apart (where it does, the residual stops changing and
-        # the search stalls with waypoints bunched at the gap).
-        gap = _MIN_KNOT_GAP * (hi - lo) / (self.n_points - 1)
-
-        def from_steps(steps: np.ndarray) -> np.ndarray:
-            return self.start[0] + d * np.cumsum(steps)
-
         probe_u = np.linspace(0.0, 1.0, 512)
         best, best_error = None, np.inf
-        for free_x in starts:
-            if lo < hi:  # (a vertical task leaves no x to search)
-                steps = np.maximum(np.diff(np.concatenate([[self.start[0]], free_x])) * d, gap)
-                steps = least_squares(lambda st: waypoints(from_steps(st), False)[1], steps,
-                                      bounds=(gap, hi - lo), max_nfev=20 * self.n_free, xtol=1e-4, ftol=1e-6).x
-                free_x = from_steps(steps)
-            free, _ = waypoints(free_x, True)
+        for free_x in starts + [None]:  # None: the greedy start, when the others fit poorly
+            if free_x is None:
+                length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+                if best_error <= GREEDY_START_ABOVE * length or self.n_free > GREEDY_START_MAX_FREE:
+                    break
+                free_x = self._greedy_waypoint_x(pts, xs)
+            else:
+                free_x = self._search_waypoint_x(pts, xs, free_x)
+            free, _ = self._y_of_x_waypoints(pts, xs, free_x, True)
             probe = self.evaluate(np.vstack([self.start, free, self.goal]), probe_u)
             error = _two_way_error(pts, probe)
             if error < best_error:
                 best, best_error = free, error
         return self.genes_of(best)
 
-    def _least_squares(self, a: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """Free points (n, 2) minimising |a @ [start; free; goal] - pts| within the map's bounds.
+    def _y_of_x_waypoints(self, pts: np.ndarray, xs: np.ndarray, free_x: np.ndarray,
+                          bounded: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(free points (n, 2), vertical residuals at the samples `pts` with monotone x `xs`) of the best
+        y(x) through waypoints at x `free_x`, the y within the map (`bounded`) or not."""
+        d = self._x_direction
+        knots = self.control_points(np.column_stack([free_x, np.zeros(self.n_free)]).reshape(1, -1))[0, :, 0]
+        a = CubicSpline(d * knots, np.eye(self.n_points), bc_type="natural")(d * xs)
+        rhs = pts[:, 1] - a[:, 0] * self.start[1] - a[:, -1] * self.goal[1]
+        if bounded:
+            y = lsq_linear(a[:, 1:-1], rhs, bounds=(0.0, self.height), method="bvls").x
+        else:
+            y = np.linalg.lstsq(a[:, 1:-1], rhs, rcond=None)[0]
+        return np.column_stack([knots[1:-1], y]), a[:, 1:-1] @ y - rhs
+
+    def _search_waypoint_x(self, pts: np.ndarray, xs: np.ndarray, free_x: np.ndarray) -> np.ndarray:
+        """The waypoint x, from `free_x`, whose y(x) fits the samples best (vertically).
+
+        The search runs over the steps between consecutive waypoints, each at least the minimum gap, so
+        that decoding never has to push waypoints apart (where it does, the residual stops changing and
+        the search stalls with waypoints bunched at the gap)."""
+        d = self._x_direction
+        lo, hi = min(self.start[0], self.goal[0]), max(self.start[0], self.goal[0])
+        if lo == hi:  # a vertical task leaves no x to search
+            return free_x
+        gap = _MIN_KNOT_GAP * (hi - lo) / (self.n_points - 1)
+
+        def from_steps(steps: np.ndarray) -> np.ndarray:
+            return self.start[0] + d * np.cumsum(steps)
+
+        steps = np.maximum(np.diff(np.concatenate([[self.start[0]], free_x])) * d, gap)
+        steps = least_squares(lambda st: self._y_of_x_waypoints(pts, xs, from_steps(st), False)[1], steps,
+                              bounds=(gap, hi - lo), max_nfev=20 * self.n_free, xtol=1e-4, ftol=1e-6).x
+        return from_steps(steps)
+
+    def _greedy_waypoint_x(self, pts: np.ndarray, xs: np.ndarray) -> np.ndarray:
+        """Waypoint x found one waypoint at a time: each goes where the vertical residual of the fit with
+        the waypoints so far is largest (the first where the straight line from start to goal is
+        furthest), then all of them are searched again."""
+        d = self._x_direction
+        ends = d * np.array([self.start[0], self.goal[0]])
+        residual = pts[:, 1] - np.interp(d * xs, ends, [self.start[1], self.goal[1]])
+        free_x = np.zeros(0)
+        for k in range(1, self.n_free + 1):
+            free_x = d * np.sort(d * np.append(free_x, xs[np.argmax(np.abs(residual))]))
+            fewer = replace(self, n_free=k, _bases={})
+            free_x = fewer._search_waypoint_x(pts, xs, free_x)
+            residual = fewer._y_of_x_waypoints(pts, xs, free_x, False)[1]
+        return free_x
+
+    def _least_squares(self, a: np.ndarray, pts: np.ndarray, tangents: np.ndarray | None = None) -> np.ndarray:
+        """Free points (n, 2) minimising the distances between the curve points `a @ [start; free; goal]`
+        and the samples `pts (S, 2)` within the map's bounds: the plain squared distances, or with unit
+        `tangents (S, 2)` the squared distance across the tangent plus FIT_TANGENT_WEIGHT times the
+        squared distance along it.
 
         With monotone decoding, x is solved as the start's x plus increments towards the goal's x, so
         the points come out in x order between them and decoding keeps exactly the fitted curve.
         """
-        rhs = pts - np.outer(a[:, 0], self.start) - np.outer(a[:, -1], self.goal)
+        n = self.n_free
+        offset = pts - np.outer(a[:, 0], self.start) - np.outer(a[:, -1], self.goal)  # what the free points fit
         inner = a[:, 1:-1]
-        y = lsq_linear(inner, rhs[:, 1], bounds=(0.0, self.height), method="bvls").x
-        if not self.monotone:
-            x = lsq_linear(inner, rhs[:, 0], bounds=(0.0, self.width), method="bvls").x
-            return np.column_stack([x, y])
-        # x = start x + d (cumulative sum of non-negative steps), in the direction d from start to goal
-        d = self._x_direction
-        cumulative = np.tril(np.ones((self.n_free, self.n_free)))
-        span = abs(self.goal[0] - self.start[0])
-        target = d * (rhs[:, 0] - inner.sum(axis=1) * self.start[0])
-        steps = lsq_linear(inner @ cumulative, target, bounds=(0.0, max(span, 1e-12)), method="bvls").x
-        x = self.start[0] + d * np.minimum(cumulative @ steps, span)
-        return np.column_stack([x, y])
+        if self.monotone:  # x = start x + d (cumulative sum of non-negative steps), d the direction to the goal
+            d = self._x_direction
+            cumulative = np.tril(np.ones((n, n)))
+            span = max(abs(self.goal[0] - self.start[0]), 1e-12)
+            x_of = inner @ (d * cumulative)
+            offset = offset - np.column_stack([inner.sum(axis=1) * self.start[0], np.zeros(len(a))])
+            x_upper = span
+        else:
+            x_of, x_upper = inner, self.width
+        if tangents is None:
+            directions = [(np.array([1.0, 0.0]), 1.0), (np.array([0.0, 1.0]), 1.0)]
+        else:
+            normals = np.column_stack([-tangents[:, 1], tangents[:, 0]])
+            directions = [(normals, 1.0), (tangents, np.sqrt(FIT_TANGENT_WEIGHT))]
+        rows, rhs = [], []
+        for v, weight in directions:
+            v = np.broadcast_to(v, (len(a), 2))
+            rows.append(weight * np.hstack([v[:, :1] * x_of, v[:, 1:] * inner]))
+            rhs.append(weight * (v * offset).sum(axis=1))
+        upper = np.concatenate([np.full(n, x_upper), np.full(n, self.height)])
+        z = lsq_linear(*_reduced(np.vstack(rows), np.concatenate(rhs)), bounds=(np.zeros(2 * n), upper),
+                       method="bvls").x
+        x = self.start[0] + d * np.minimum(cumulative @ z[:n], span) if self.monotone else z[:n]
+        return np.column_stack([x, z[n:]])
 
 
 @njit(cache=True)
@@ -575,6 +672,18 @@ def _natural_second_derivatives(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     for k in range(n - 2, -1, -1):
         second[:, k + 1] = r[:, k] - c[:, k] * second[:, k + 2]
     return second
+
+
+def _reduced(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R, c) with |a z - b|^2 = |R z - c|^2 + a constant and R square (R'R = a'a, by Cholesky; QR if
+    a'a is singular to working precision). The bounded solver's every step is a least-squares solve: on R's
+    2n rows instead of a's 2S a fit at 32 free points took 40% less time."""
+    try:
+        r = np.linalg.cholesky(a.T @ a).T
+        return r, np.linalg.solve(r.T, a.T @ b)
+    except np.linalg.LinAlgError:
+        q, r = np.linalg.qr(a)
+        return r, q.T @ b
 
 
 def _two_way_error(pts: np.ndarray, probe: np.ndarray) -> float:

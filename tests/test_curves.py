@@ -45,12 +45,13 @@ def test_monotone_decoding_sorts_free_points_by_x():
     assert free.control_points(np.array([[7.0, 1.0, 2.0, 8.0, 5.0, 5.0]]))[0][1, 0] == 7.0
 
 
-FIT_WORST, FIT_MEAN = 0.07, 0.0125  # fractions of the curve's length (see the test)
+FIT_WORST, FIT_MEAN = 0.02, 0.005  # fractions of the curve's length (see the test)
 
 
+@pytest.mark.parametrize("kind", ["bspline", "ppspline"])
 @settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 1000), kind=st.sampled_from(["bspline", "ppspline"]))
-def test_fit_recovers_a_curve_of_the_same_representation(seed, kind):
+@given(seed=st.integers(0, 1000))
+def test_fit_recovers_a_curve_of_the_same_representation(kind, seed):
     rep = Representation(kind, 5, (0.5, 0.5), (60.5, 40.5), 64, 64, monotone=True)
     # Control points near the start-goal line with noise: curves like the ones planners hand over.
     along = np.linspace(0.5, 60.5, 7)[1:-1]
@@ -65,12 +66,76 @@ def test_fit_recovers_a_curve_of_the_same_representation(seed, kind):
 
     there, back = cKDTree(path).query(again)[0], cKDTree(again).query(path)[0]
     length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
-    # The bound is narrowed to just above the worst of every curve this test can draw, both ways
-    # (benchmarks/fit_property.py, benchmarks/README.md "The fit's own property bound"): most curves refit
-    # exactly, but in about 1 in 250 the parameter-correction rounds (B-spline) or the waypoint search
-    # (y of x) settle in a wrong basin, up to 6.4% of the length at the worst point and 1.2% on average.
+    # The bound is just above the worst of every curve this test can draw, both ways (benchmarks/
+    # fit_property.py, benchmarks/README.md "The fit's own property bound"): 991 of 1001 B-splines and 999
+    # of 1001 y(x) curves refit within 1% (max) and 0.25% (mean) of the length; the rest, the wildest
+    # control polygons, settle in another local minimum of the distance, up to 1.7% off (40 rounds instead
+    # of 12 do not move them). Refitting to the foot points alone, the fit before tangent-distance rounds,
+    # misses this bound on one B-spline in five.
     assert max(there.max(), back.max()) < FIT_WORST * length
     assert max(there.mean(), back.mean()) < FIT_MEAN * length
+
+
+@pytest.mark.parametrize("kind,monotone", [("bspline", True), ("bspline", False), ("ppspline", False)])
+def test_foot_points_are_the_nearest_curve_points_found_by_dense_search(kind, monotone):
+    """The fit's foot points: Newton steps from a coarse guess land on the curve point nearest each sample,
+    as a search over 200 001 curve points finds it along the sample's stretch (never further, nor closer
+    by more than that search's step), and the tangent there is perpendicular to the offset."""
+    rep = Representation(kind, 6, (0.5, 0.5), (40.5, 30.5), 48, 48, monotone=monotone)
+    rng = np.random.default_rng(7)
+    genes = rep.lower + rng.random(rep.n_var) * (rep.upper - rep.lower)
+    ctrl = rep.control_points(genes[None])[0]
+    fine_u = np.linspace(0.0, 1.0, 200_001)
+    fine = rep.evaluate(ctrl, fine_u)
+    u_true = np.sort(rng.uniform(0.05, 0.95, 40))
+    on = rep.evaluate(ctrl, u_true)
+    normal = np.column_stack([-np.gradient(on[:, 1]), np.gradient(on[:, 0])])
+    pts = on + 0.05 * normal / np.linalg.norm(normal, axis=1, keepdims=True)  # just off the curve
+    guess = np.clip(u_true + rng.normal(0.0, 0.003, len(u_true)), 0.0, 1.0)
+    # (10 Newton steps: the fit takes 3 per round, from the last round's foot points)
+    u, tangents = rep._foot_points(ctrl, np.vstack([ctrl[0], pts, ctrl[-1]]),
+                                   np.concatenate([[0.0], guess, [1.0]]), steps=10)
+    u, tangents = u[1:-1], tangents[1:-1]
+    near = np.sqrt(((pts - rep.evaluate(ctrl, u)) ** 2).sum(axis=1))
+    # Nearest along the stretch each sample came from (a random curve may pass close to itself elsewhere,
+    # and the fit's foot points are local by design).
+    best = np.array([np.sqrt(((fine[(fine_u > t - 0.02) & (fine_u < t + 0.02)] - p) ** 2).sum(axis=1)).min()
+                     for t, p in zip(u_true, pts)])
+    step = np.linalg.norm(np.diff(fine, axis=0), axis=1).max()  # the dense search is this coarse
+    assert (near <= best + 1e-9).all() and (near >= best - step).all()
+    offset = rep.evaluate(ctrl, u) - pts
+    assert np.abs((offset * tangents).sum(axis=1)).max() < 1e-9
+    np.testing.assert_allclose(np.linalg.norm(tangents, axis=1), 1.0)
+
+
+@pytest.mark.parametrize("monotone", [True, False])
+def test_a_fit_round_minimises_the_tangent_weighted_distance(monotone):
+    """One round of the fit solves: free points minimising, over the samples, the squared distance across
+    the given tangent plus FIT_TANGENT_WEIGHT times the squared distance along it, within bounds. Checked
+    against scipy's general least squares on the decoded curve (no matrices of the fit's own)."""
+    from scipy.optimize import least_squares
+
+    from hybridplan.curves import FIT_TANGENT_WEIGHT
+
+    rep = Representation("bspline", 5, (0.5, 0.5), (30.5, 20.5), 32, 32, monotone=monotone)
+    rng = np.random.default_rng(3)
+    u = np.sort(rng.random(60))
+    pts = np.column_stack([0.5 + 30 * u, 0.5 + 20 * u + 6 * np.sin(5 * u)]) + rng.normal(0, 0.3, (60, 2))
+    angle = rng.uniform(0, 2 * np.pi, 60)
+    tangents = np.column_stack([np.cos(angle), np.sin(angle)])
+    free = rep._least_squares(rep.basis_at(u), pts, tangents)
+
+    def residuals(genes):
+        offset = rep.evaluate(rep.control_points(genes[None])[0], u) - pts
+        along = (offset * tangents).sum(axis=1)
+        across = offset[:, 1] * tangents[:, 0] - offset[:, 0] * tangents[:, 1]
+        return np.concatenate([across, np.sqrt(FIT_TANGENT_WEIGHT) * along])
+
+    start = (rep.lower + rep.upper) / 2
+    direct = least_squares(residuals, start, bounds=(rep.lower, rep.upper), xtol=1e-12, ftol=1e-12).x
+    assert (residuals(free.reshape(-1)) ** 2).sum() <= (residuals(direct) ** 2).sum() + 1e-6
+    np.testing.assert_allclose(rep.control_points(free.reshape(1, -1)), rep.control_points(direct[None]),
+                               atol=1e-3)
 
 
 @settings(max_examples=60, deadline=None)

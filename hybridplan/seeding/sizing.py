@@ -5,10 +5,11 @@ the front: the least-squares fits of SIZING_PLANS lattice paths spread along it 
 safest among them) each stay within DEVIATION of their path, and the path within DEVIATION of the fit
 (two-way, on samples 0.05 cell apart). A curve within half a cell of a path through free cell centres
 keeps to the cells that path uses, so the seeding stage's obstacle-aware fit has the room to make it
-feasible. Fewer genes make a smaller search space, so the smallest such count is the one wanted; a
-count too small to follow the routes the front needs cannot reach them however long the search runs
-(benchmarks/README.md, lattice seeding). When no count on the ladder passes, the last one is used and
-the reason says so.
+feasible; DEVIATION is tighter than that, since the search needs room to move past the lattice paths
+as well as to follow them (below). Fewer genes make a smaller search space, so the smallest such count
+is the one wanted; a count too small to follow the routes the front needs cannot reach them however
+long the search runs (benchmarks/README.md, lattice seeding). When no count on the ladder passes, the
+last one is used and the reason says so.
 """
 
 from __future__ import annotations
@@ -26,7 +27,11 @@ from hybridplan.seeding.stage import polyline_length
 
 AUTO_LADDER = (4, 6, 8, 12, 16, 20, 24, 32, 48, 64, AUTO_LADDER_TOP)
 SIZING_PLANS = 5
-DEVIATION = 0.5  # cells
+# Cells. It was 0.5 with a fit that stopped 40-50% further from the plans than today's (tangent-distance
+# rounds, session 8): at 0.5 the closer fit chose fewer points (case_b 16, random-32-32-20 8: 0.78 against
+# 1.00 of the lattice front). 0.3 keeps the counts 0.5 chose before on case_b, case_e and clutter-64-s20
+# and gives random-32-32-20, which gains from more, 16 (benchmarks/README.md, "The fit").
+DEVIATION = 0.3
 FALLBACK = 8  # with no lattice path to size from (no x-monotone route, say)
 _STEP = 0.05
 
