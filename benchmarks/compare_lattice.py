@@ -24,8 +24,8 @@ def main() -> None:
     runs = [{(r["scenario"], r["rep"], r["arm"], r["seed"]): r for r in json.load(open(p))["runs"]}
             for p in (args.before, args.after)]
     before, after = runs
-    groups = sorted({k[:3] for k in before if k in after}, key=lambda g: (g[1], list(before).index(next(
-        k for k in before if k[:3] == g))))
+    # (scenario, rep, arm) in the before run's order, grouped by representation (a stable sort)
+    groups = sorted(dict.fromkeys(k[:3] for k in before if k in after), key=lambda g: g[1])
     print("| scenario | rep | arm | n before / after | before | after | after / before | fitting s, before / after |")
     print("|---|---|---|---|---|---|---|---|")
     ratios: dict[tuple[str, bool], list[float]] = {}

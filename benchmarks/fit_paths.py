@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,8 +42,6 @@ def plans(name: str):
 
 
 def main() -> None:
-    from dataclasses import replace
-
     print("| map | free points | mean two-way distance (cells) | largest | ms per fit |")
     print("|---|---|---|---|---|")
     for name in MAPS:

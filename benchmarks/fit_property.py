@@ -2,7 +2,8 @@
 refitted curve's distance from the original, measured both ways (each curve's points from the other
 curve: the symmetric Hausdorff distance and the larger of the two mean distances), as fractions of the
 curve's length, over every seed the test can draw (0-1000) and both representations. Prints, per
-representation, the worst and 99th percentile of each, the curves past 1% / 0.25%, and the time per fit.
+representation, the worst and 99th percentile of the largest distance, the worst mean distance, the
+curves past 1% / 0.25%, and the time per fit.
 
     python benchmarks/fit_property.py [--seeds 1001]
 """

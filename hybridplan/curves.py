@@ -42,7 +42,7 @@ _MIN_KNOT_GAP = 0.1
 # fit(): the weight of a sample's distance along the curve against its distance across it in each round,
 # and the Newton steps that find its foot point. Over the 1001 curves the property test draws, 12 rounds
 # left the worst refit 4.4% of the length off with weight 1 (refitting to the foot points), 3.2% with
-# 0.1 and 1.7% with 0.01 (benchmarks/README.md, "The fit's own property bound").
+# 0.1 and 1.7% with 0.01 (benchmarks/README.md, "The fit").
 FIT_TANGENT_WEIGHT = 0.01
 FIT_NEWTON_STEPS = 3
 # The monotone PP-spline's fit tries a third, slower start when its first two leave the curve more than
@@ -440,8 +440,8 @@ class Representation:
         decoding would use it.
         """
         polyline = np.asarray(polyline, dtype=np.float64)
-        length = float(np.linalg.norm(np.diff(polyline, axis=0), axis=1).sum())
         if samples is None:
+            length = float(np.linalg.norm(np.diff(polyline, axis=0), axis=1).sum())
             samples = max(150, 4 * self.n_points, int(np.ceil(length)))
         pts = resample_polyline(polyline, samples)
         if self.y_of_x:

@@ -28,9 +28,9 @@ from hybridplan.seeding.stage import polyline_length
 AUTO_LADDER = (4, 6, 8, 12, 16, 20, 24, 32, 48, 64, AUTO_LADDER_TOP)
 SIZING_PLANS = 5
 # Cells. It was 0.5 with a fit that stopped 40-50% further from the plans than today's (tangent-distance
-# rounds, session 8): at 0.5 the closer fit chose fewer points (case_b 16, random-32-32-20 8: 0.78 against
-# 1.00 of the lattice front). 0.3 keeps the counts 0.5 chose before on case_b, case_e and clutter-64-s20
-# and gives random-32-32-20, which gains from more, 16 (benchmarks/README.md, "The fit").
+# rounds, session 8): at 0.5 the closer fit chose fewer points (random-32-32-20 8 instead of 12: 0.78-0.89
+# of the lattice front against 1.00-1.04). 0.3 keeps the counts 0.5 chose before on case_b, case_e and
+# clutter-64-s20 and gives random-32-32-20, which gains from more, 16 (benchmarks/README.md, "The fit").
 DEVIATION = 0.3
 FALLBACK = 8  # with no lattice path to size from (no x-monotone route, say)
 _STEP = 0.05
