@@ -206,7 +206,10 @@ def _start_ablation(out: Path, runs: int, wait_for_done: int) -> tuple[list[str]
     command = [str(Path(sys.executable).parent / "hybridplan"), "ablation", "case_a", "--arms", "random",
                "--runs", str(runs), "--pop-size", "24", "--generations", "150", "--jobs", "1", "--out", str(out),
                "--quiet", "--no-report"]
-    proc = subprocess.Popen(command, cwd=out.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # SIGINT back to its default in the child: a shell starts background jobs with it ignored, and Python
+    # then installs no KeyboardInterrupt for it (the suite run as `.ci/run &` saw the ablation finish).
+    proc = subprocess.Popen(command, cwd=out.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.time() + 240
     while _count_done(out / "runs.sqlite") < wait_for_done and time.time() < deadline and proc.poll() is None:
         time.sleep(0.02)
