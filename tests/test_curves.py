@@ -67,7 +67,7 @@ def test_fit_recovers_a_curve_of_the_same_representation(kind, seed):
     there, back = cKDTree(path).query(again)[0], cKDTree(again).query(path)[0]
     length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
     # The bound is just above the worst of every curve this test can draw, both ways (benchmarks/
-    # fit_property.py, benchmarks/README.md "The fit's own property bound"): 991 of 1001 B-splines and 999
+    # fit_property.py, benchmarks/README.md "The fit"): 991 of 1001 B-splines and 999
     # of 1001 y(x) curves refit within 1% (max) and 0.25% (mean) of the length; the rest, the wildest
     # control polygons, settle in another local minimum of the distance, up to 1.7% off (40 rounds instead
     # of 12 do not move them). Refitting to the foot points alone, the fit before tangent-distance rounds,

@@ -114,7 +114,8 @@ def test_the_front_is_non_dominated_and_rescores_exactly_in_three_objectives(thr
         path = np.array(sol["path"])
         assert v[0] == pytest.approx(np.linalg.norm(np.diff(path, axis=0), axis=1).sum(), rel=1e-4)  # chords
         # Each measure alone, from the written path: sampled otherwise than the curve, so cell-constant
-        # measures may differ by up to 0.05 cell of their value at each cell edge crossed (within 0.2%).
+        # measures may differ by up to 0.05 cell of their value at each cell edge crossed (the largest
+        # difference seen was 0.11%; within 0.2%).
         for k, measure in enumerate(MEASURES):
             alone = ObjectiveModel(scen.grid, measure).measure_paths(path[None]).safety[0]
             assert v[1 + k] == pytest.approx(alone, rel=2e-3)
