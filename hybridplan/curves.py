@@ -531,8 +531,8 @@ class Representation:
         knots = self.control_points(np.column_stack([free_x, np.zeros(self.n_free)]).reshape(1, -1))[0, :, 0]
         a = CubicSpline(d * knots, np.eye(self.n_points), bc_type="natural")(d * xs)
         rhs = pts[:, 1] - a[:, 0] * self.start[1] - a[:, -1] * self.goal[1]
-        if bounded:
-            y = lsq_linear(a[:, 1:-1], rhs, bounds=(0.0, self.height), method="bvls").x
+        if bounded:  # (BVLS may end a rounding error outside its bounds; least_squares refuses such a start)
+            y = np.clip(lsq_linear(a[:, 1:-1], rhs, bounds=(0.0, self.height), method="bvls").x, 0.0, self.height)
         else:
             y = np.linalg.lstsq(a[:, 1:-1], rhs, rcond=None)[0]
         return np.column_stack([knots[1:-1], y]), a[:, 1:-1] @ y - rhs
@@ -606,6 +606,7 @@ class Representation:
         upper = np.concatenate([np.full(n, x_upper), np.full(n, self.height)])
         z = lsq_linear(*_reduced(np.vstack(rows), np.concatenate(rhs)), bounds=(np.zeros(2 * n), upper),
                        method="bvls").x
+        z = np.clip(z, 0.0, upper)  # (BVLS may end a rounding error outside its bounds)
         x = self.start[0] + d * np.minimum(cumulative @ z[:n], span) if self.monotone else z[:n]
         return np.column_stack([x, z[n:]])
 

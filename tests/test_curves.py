@@ -76,6 +76,24 @@ def test_fit_recovers_a_curve_of_the_same_representation(kind, seed):
     assert max(there.mean(), back.mean()) < FIT_MEAN * length
 
 
+@pytest.mark.parametrize("kind", ["ppspline", "bspline"])
+def test_fitted_genes_lie_within_the_bounds_on_corner_to_corner_paths(kind):
+    """The seeding stage hands fitted genes to least_squares, which refuses a start outside the bounds, even
+    by a rounding error: on case_a's lattice front at 16 waypoints the y(x) fit's bounded solve once ended
+    2.7e-15 below y = 0 (the `auto` pipeline stopped with a traceback). Its paths run from corner to
+    corner of the map, where a fit's overshoot meets the bounds."""
+    from dataclasses import replace
+
+    from hybridplan.scenario import load_scenario
+    from hybridplan.seeding.lattice import lattice_plans
+
+    scen = replace(load_scenario("case_a"), kind=kind)
+    rep = replace(scen, control_points=16).representation()
+    for polyline in lattice_plans(scen).polylines:
+        genes = rep.fit(polyline)
+        assert (genes >= rep.lower).all() and (genes <= rep.upper).all()
+
+
 @pytest.mark.parametrize("kind,monotone", [("bspline", True), ("bspline", False), ("ppspline", False)])
 def test_foot_points_are_the_nearest_curve_points_found_by_dense_search(kind, monotone):
     """The fit's foot points: Newton steps from a coarse guess land on the curve point nearest each sample,
