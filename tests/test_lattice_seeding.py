@@ -102,6 +102,23 @@ def test_auto_says_when_the_cap_binds(monkeypatch):
     assert sized.control_points == 4 and sized.representation_choice["reason"].startswith("the cap")
 
 
+def test_auto_for_a_y_of_x_curve_stops_at_one_waypoint_per_cell_of_x():
+    """case_a's y(x) curve cannot follow its lattice paths' vertical moves within DEVIATION at any count, so
+    its ladder ends at the largest count no greater than the task's x extent (15 cells: 12), and says so."""
+    scen = replace(load_scenario("case_a"), control_points="auto")
+    assert scen.kind == "ppspline" and scen.monotone
+    sized = size_representation(scen, lattice_plans(scen))
+    extent = abs(scen.goal[0] - scen.start[0])
+    below = [c for c in sizing.AUTO_LADDER if c <= extent]
+    choice = sized.representation_choice
+    assert sized.control_points == below[-1] == 12
+    assert [t["control_points"] for t in choice["tried"]] == below
+    assert all(t["deviation"] > sizing.DEVIATION for t in choice["tried"])
+    assert choice["reason"].startswith("the cap for a y(x) curve")
+    # a parametric curve on the same map keeps the whole ladder
+    assert sizing._ladder(replace(scen, kind="bspline"))[0] == sizing.AUTO_LADDER
+
+
 def test_seeding_names_choose_the_sources():
     assert seed_sources("rrt") == ("rrt", True)
     assert seed_sources("rrt-only") == ("rrt", False)

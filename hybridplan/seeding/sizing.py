@@ -48,6 +48,22 @@ def deviation(rep: Representation, genes, path: np.ndarray, tree: cKDTree) -> fl
     return float(max(tree.query(curve)[0].max(), cKDTree(curve).query(path)[0].max()))
 
 
+def _ladder(scenario: Scenario) -> tuple[tuple[int, ...], str]:
+    """(the counts to try, what caps them, for the reason). A y(x) curve (the monotone PP-spline) spreads
+    its waypoints along x, and it cannot follow a lattice path's vertical moves closely at any count: on
+    case_a (16 x 16) its deviation was 0.32-0.44 at 12, 16, 20, 24 and 48 waypoints (3.9, 1.6 and 6.1 at
+    32, 64 and 96; a fit at 96 took 13 s), so the ladder climbed to the cap and seeding took 4 minutes.
+    Waypoints closer than a cell in x follow nothing a grid map holds, so its ladder stops at one per cell
+    of the x extent."""
+    if not (scenario.kind == "ppspline" and scenario.monotone):
+        return AUTO_LADDER, ""
+    extent = abs(scenario.goal[0] - scenario.start[0])
+    within = tuple(c for c in AUTO_LADDER if c <= extent) or AUTO_LADDER[:1]
+    if within == AUTO_LADDER:
+        return AUTO_LADDER, ""
+    return within, f" for a y(x) curve (one waypoint per cell of the task's x extent, {extent:g})"
+
+
 def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
     """The scenario with `control_points` chosen on AUTO_LADDER and the choice recorded in
     `representation_choice` (chosen, reason, the largest deviation at each count tried, seconds)."""
@@ -57,8 +73,9 @@ def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
             "control_points": "auto", "chosen": FALLBACK, "tried": [],
             "reason": f"no lattice path to size from; the fallback {FALLBACK}", "seconds": 0.0})
     tests = [(plans.polylines[k], *_sampled(plans.polylines[k])) for k in plans.spread(SIZING_PLANS)]
+    ladder, cap = _ladder(scenario)
     tried = []
-    for count in AUTO_LADDER:
+    for count in ladder:
         rep = replace(scenario, control_points=count).representation()
         worst = 0.0
         for plan, path, tree in tests:  # the first plan it cannot follow settles this count
@@ -71,7 +88,7 @@ def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
                       f"spread along the front stay within {DEVIATION} cell of them (largest {worst:.2f})")
             break
     else:
-        reason = (f"the cap: at {count} free points a fit of a lattice path still strays {worst:.2f} cell "
+        reason = (f"the cap{cap}: at {count} free points a fit of a lattice path still strays {worst:.2f} cell "
                   f"from it (wanted {DEVIATION})")
     return replace(scenario, control_points=count, representation_choice={
         "control_points": "auto", "chosen": count, "tried": tried, "reason": reason,
