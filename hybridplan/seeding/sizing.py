@@ -55,7 +55,7 @@ def _ladder(scenario: Scenario) -> tuple[tuple[int, ...], str]:
     32, 64 and 96; a fit at 96 took 13 s), so the ladder climbed to the cap and seeding took 4 minutes.
     Waypoints closer than a cell in x follow nothing a grid map holds, so its ladder stops at one per cell
     of the x extent."""
-    if not (scenario.kind == "ppspline" and scenario.monotone):
+    if not replace(scenario, control_points=AUTO_LADDER[0]).representation().y_of_x:
         return AUTO_LADDER, ""
     extent = abs(scenario.goal[0] - scenario.start[0])
     within = tuple(c for c in AUTO_LADDER if c <= extent) or AUTO_LADDER[:1]
