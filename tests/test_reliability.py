@@ -200,16 +200,22 @@ def _count_done(db_path: Path) -> int:
         return 0
 
 
+def _interruptible() -> None:
+    """In the child before it runs: SIGINT at its default and not blocked. A shell starts background jobs
+    with SIGINT ignored, and Python then installs no KeyboardInterrupt for it (the suite run as `.ci/run &`
+    saw the ablation finish instead of stop); a blocked mask, which exec keeps, would hold it back too."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, [signal.SIGINT])
+
+
 def _start_ablation(out: Path, runs: int, wait_for_done: int) -> tuple[list[str], subprocess.Popen]:
     """Start the installed command on an ablation and return once `wait_for_done` runs are stored.
     Each run is long enough (a few tenths of a second) that the poll sees the count before all finish."""
     command = [str(Path(sys.executable).parent / "hybridplan"), "ablation", "case_a", "--arms", "random",
                "--runs", str(runs), "--pop-size", "24", "--generations", "150", "--jobs", "1", "--out", str(out),
                "--quiet", "--no-report"]
-    # SIGINT back to its default in the child: a shell starts background jobs with it ignored, and Python
-    # then installs no KeyboardInterrupt for it (the suite run as `.ci/run &` saw the ablation finish).
     proc = subprocess.Popen(command, cwd=out.parent, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                            preexec_fn=_interruptible)
     deadline = time.time() + 240
     while _count_done(out / "runs.sqlite") < wait_for_done and time.time() < deadline and proc.poll() is None:
         time.sleep(0.02)
