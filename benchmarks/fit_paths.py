@@ -16,16 +16,14 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).parent))
 import refinement as maps  # noqa: E402  (the maps of benchmarks/refinement.py)
 
-from hybridplan.curves import resample_polyline  # noqa: E402
+from hybridplan.seeding import sizing  # noqa: E402  (its two-way deviation, 0.05 cell samples)
 from hybridplan.seeding.lattice import lattice_plans  # noqa: E402
 from hybridplan.seeding.planners import plan_once  # noqa: E402
-from hybridplan.seeding.stage import polyline_length  # noqa: E402
 
 MAPS = ("clutter-48-b18", "random-32-32-20", "room-32-32-4", "maze-32-32-2", "case_e", "case_b", "den312d",
         "heldout-56-b16", "rooms-48")
@@ -54,9 +52,7 @@ def main() -> None:
                     started = time.perf_counter()
                     genes = rep.fit(polyline)
                     seconds += time.perf_counter() - started
-                path = resample_polyline(polyline, max(int(polyline_length(polyline) / 0.05) + 1, 2))
-                curve = rep.dense_path(genes, 0.05)
-                distances.append(max(cKDTree(curve).query(path)[0].max(), cKDTree(path).query(curve)[0].max()))
+                distances.append(sizing.deviation(rep, genes, *sizing._sampled(polyline)))
             print(f"| {name} | {count} | {np.mean(distances):.3f} | {np.max(distances):.3f} "
                   f"| {1000 * seconds / len(polylines):.0f} |", flush=True)
 

@@ -457,7 +457,7 @@ class Representation:
         for round_ in range(rounds + 1):
             ctrl = np.vstack([self.start, free, self.goal])
             probe = probe_basis @ ctrl
-            error = max(check.query(probe)[0].max(), cKDTree(probe).query(pts)[0].max())
+            error = _two_way_error(pts, probe, check)
             if error < best_error:
                 best, best_error = free, error
             if round_ == rounds:
@@ -687,10 +687,12 @@ def _reduced(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return r, q.T @ b
 
 
-def _two_way_error(pts: np.ndarray, probe: np.ndarray) -> float:
+def _two_way_error(pts: np.ndarray, probe: np.ndarray, path: cKDTree | None = None) -> float:
     """The largest distance of a sample `pts (S, 2)` from the curve points `probe (P, 2)`, or of a curve
-    point from the samples (nearest-neighbour trees: a long route's thousands of samples stay cheap)."""
-    return float(max(cKDTree(probe).query(pts)[0].max(), cKDTree(pts).query(probe)[0].max()))
+    point from the path: `path`, a nearest-point tree of it sampled more densely than `pts`, or else the
+    samples themselves (trees: a long route's thousands of samples stay cheap)."""
+    path = cKDTree(pts) if path is None else path
+    return float(max(cKDTree(probe).query(pts)[0].max(), path.query(probe)[0].max()))
 
 
 def _nearest_within(pts: np.ndarray, probe: np.ndarray, u: np.ndarray, probe_u: np.ndarray,
