@@ -10,7 +10,7 @@
     front = hybridplan.plan(scenario, seed_with="rrt", seed=1)
     front.values        # (K, 2): length and potential of every front path
     front.paths         # K arrays (M, 2), cell coordinates
-    front.write("out")  # front.json, front.csv, front.png and report.pdf
+    front.write("out")  # front.json, front.csv, front.png, front.html and report.pdf
 """
 
 from __future__ import annotations
@@ -55,17 +55,19 @@ def plan(scenario: Scenario | str, **options: Any) -> Front:
 
 
 def write_front_files(front: Front, folder: str | Path, report: bool = True, quiet: bool = True) -> Path:
-    """front.json, front.csv, front.png and (with `report`) report.pdf in `folder`: what `hybridplan
+    """front.json, front.csv, front.png, front.html and (with `report`) report.pdf in `folder`: what `hybridplan
     pipeline` writes (it calls this). Unless `quiet`, says on stderr when the report starts."""
     import sys
 
     from hybridplan.front import write_front
+    from hybridplan.report.explorer import write_front_html
     from hybridplan.report.figures import write_front_png
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     write_front(front, folder)
     write_front_png(front, folder / "front.png")
+    write_front_html(folder)
     if report:
         from hybridplan.report.pipeline_report import write_pipeline_report
 

@@ -134,7 +134,7 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         ranges = ", ".join(f"{n} {values[:, k].min():.3f}..{values[:, k].max():.3f}" for k, n in enumerate(front.names))
         print(f"{scenario.name}: {len(front.solutions)} front solutions ({feasible} feasible), {ranges}")
         print(f"homotopy classes on the front: {', '.join(front.run['homotopy_classes_on_front'])}")
-        written = ["front.json", "front.csv", "front.png"] + (["report.pdf"] if args.report else [])
+        written = ["front.json", "front.csv", "front.png", "front.html"] + (["report.pdf"] if args.report else [])
         print("wrote " + ", ".join(str(out / name) for name in written))
     if not feasible:  # a distinct outcome, said even with --quiet: scripts tell "planned" from "found nothing"
         least = min(s.crossings for s in front.solutions)
@@ -166,15 +166,19 @@ def cmd_report(args: argparse.Namespace) -> int:
     _check_report_folder(folder)
     if (folder / "summary.json").exists():
         from hybridplan.report.ablation_report import write_ablation_report
+        from hybridplan.report.explorer import write_ablation_html
 
         try:
+            print(f"wrote {write_ablation_html(folder)}")
             print(f"wrote {write_ablation_report(folder)}")
         except (ValueError, KeyError, TypeError, OSError) as e:
             raise InputError(f"{folder}: summary.json or a run's front.json is not readable "
                              f"({type(e).__name__}: {e})") from None
     elif (folder / "front.json").exists():
+        from hybridplan.report.explorer import write_front_html
         from hybridplan.report.pipeline_report import write_pipeline_report
 
+        print(f"wrote {write_front_html(folder)}")
         print(f"wrote {write_pipeline_report(folder)}")
     else:
         raise InputError(f"{folder}: nothing to report (no front.json or summary.json here)")
@@ -182,13 +186,20 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from hybridplan.export import export_run
+    from hybridplan.export import cells_note, export_run
+    from hybridplan.front import read_front
 
     folder = Path(args.folder)
     if (folder / "front.json").is_file():
         _writable_folder(folder, "export")
     print(f"wrote {export_run(folder, args.format, args.spacing)}")
+    _say_cells(cells_note(read_front(folder / "front.json")))
     return 0
+
+
+def _say_cells(note: str | None) -> None:
+    if note:
+        print(f"hybridplan: {note}", file=sys.stderr)
 
 
 def cmd_pick(args: argparse.Namespace) -> int:
@@ -204,10 +215,11 @@ def cmd_pick(args: argparse.Namespace) -> int:
     k = pick(front, rule, args.weights, bounds)
     print(describe(front, k))
     if args.export:
-        from hybridplan.export import export_solution
+        from hybridplan.export import cells_note, export_solution
 
         _writable_folder(folder, "pick")
         print(f"wrote {export_solution(folder, k, args.export, args.spacing)}")
+        _say_cells(cells_note(front))
     return 0
 
 
@@ -254,7 +266,10 @@ def cmd_ablation(args: argparse.Namespace) -> int:
     store.close()
     summary = summarise(out, [a.name for a in arms], scenario)
     write_text_atomic(out / "summary.json", json.dumps(summary, indent=1) + "\n")
-    written = ["runs.sqlite", "runs/", "summary.json"]
+    from hybridplan.report.explorer import write_ablation_html
+
+    write_ablation_html(out)
+    written = ["runs.sqlite", "runs/", "summary.json", "ablation.html"]
     if args.report:
         from hybridplan.report.ablation_report import write_ablation_report
 

@@ -1,4 +1,5 @@
-"""`hybridplan export`: a run's paths in map-frame metres, as ROS nav_msgs/Path YAML files or one CSV.
+"""`hybridplan export`: a run's paths in map-frame metres, as ROS nav_msgs/Path YAML files or one CSV (a map
+without a resolution: in its cells, origin at its lower-left corner).
 
 Poses are placed along each curve every `spacing` metres of arc length (start and goal included), at
 points of the curve itself, rebuilt from the control points in front.json; each pose's yaw is the
@@ -25,10 +26,27 @@ from hybridplan.front import Front, read_front, representation_of
 FORMATS = ("nav_path", "csv")
 
 
+CELL_FRAME = MapFrame(1.0, (0.0, 0.0, 0.0))
+
+
+def export_frame(scenario: dict) -> MapFrame:
+    """The frame poses are written in: the map's, or for a map without a resolution (the paper's cases)
+    its own cells, origin 0, so that one cell is one unit of the file."""
+    return MapFrame.from_dict(scenario["map_frame"]) if "map_frame" in scenario else CELL_FRAME
+
+
+def cells_note(front: Front) -> str | None:
+    """The line that says a map without a resolution was exported in cells (None where it has one)."""
+    if "map_frame" in front.scenario:
+        return None
+    return (f"{front.scenario.get('name', 'the map')} has no resolution: poses written in cells "
+            "(1 cell = 1 unit, origin at the map's lower-left corner)")
+
+
 def poses(front: Front, spacing_m: float | None) -> list[tuple[np.ndarray, np.ndarray]]:
     """Per solution, (points (M, 2) in map-frame metres, yaw (M,) in the map frame)."""
     scen = front.scenario
-    frame = MapFrame.from_dict(scen["map_frame"])
+    frame = export_frame(scen)
     step = (spacing_m or frame.resolution) / frame.resolution  # in cells
     out = []
     for sol in front.solutions:
@@ -48,26 +66,33 @@ def poses(front: Front, spacing_m: float | None) -> list[tuple[np.ndarray, np.nd
     return out
 
 
-def _nav_path_yaml(points: np.ndarray, yaw: np.ndarray) -> str:
+def pose_fields(points: np.ndarray, yaw: np.ndarray) -> list[tuple[str, str, str, str, str]]:
+    """Each pose's numbers as written: x, y and yaw to 1e-6, the quaternion's z and w to 1e-9. The YAML,
+    the CSV and front.html's downloads (which build the same files in the browser) are made of these."""
+    return [(f"{x:.6f}", f"{y:.6f}", f"{a:.6f}", f"{np.sin(a / 2):.9f}", f"{np.cos(a / 2):.9f}")
+            for (x, y), a in zip(points, yaw)]
+
+
+def nav_path_yaml(fields: list[tuple[str, str, str, str, str]]) -> str:
     """A nav_msgs/Path message as YAML: header, then poses (geometry_msgs/PoseStamped), each heading
     along the path as a unit quaternion about z."""
     stamp = "{sec: 0, nanosec: 0}"
     lines = ["header:", f"  stamp: {stamp}", "  frame_id: map", "poses:"]
-    for (x, y), a in zip(points, yaw):
+    for x, y, _, qz, qw in fields:
         lines += [f"  - header: {{stamp: {stamp}, frame_id: map}}",
                   "    pose:",
-                  f"      position: {{x: {x:.6f}, y: {y:.6f}, z: 0.0}}",
-                  f"      orientation: {{x: 0.0, y: 0.0, z: {np.sin(a / 2):.9f}, w: {np.cos(a / 2):.9f}}}"]
+                  f"      position: {{x: {x}, y: {y}, z: 0.0}}",
+                  f"      orientation: {{x: 0.0, y: 0.0, z: {qz}, w: {qw}}}"]
     return "\n".join(lines) + "\n"
 
 
-def _csv(sampled: list[tuple[int, np.ndarray, np.ndarray]]) -> str:
-    """The CSV of (solution index, points, yaw) per solution: solution, x, y, yaw rows."""
+def poses_csv(sampled: list[tuple[int, list[tuple[str, str, str, str, str]]]]) -> str:
+    """The CSV of (solution index, pose fields) per solution: solution, x, y, yaw rows."""
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
     writer.writerow(["solution", "x", "y", "yaw"])
-    for k, points, yaw in sampled:
-        writer.writerows([k, f"{x:.6f}", f"{y:.6f}", f"{a:.6f}"] for (x, y), a in zip(points, yaw))
+    for k, fields in sampled:
+        writer.writerows([k, x, y, a] for x, y, a, _, _ in fields)
     return text.getvalue()
 
 
@@ -81,11 +106,7 @@ def exportable_front(folder: Path, fmt: str, spacing_m: float | None = None) -> 
     if not (folder / "front.json").is_file():
         raise InputError(f"{folder}: not a run folder (no front.json: a pipeline's output folder or an "
                          "ablation's runs/<arm>/<k>)")
-    front = read_front(folder / "front.json")
-    if "map_frame" not in front.scenario:
-        raise InputError(f"{folder / 'front.json'}: the map has no resolution, so there are no map-frame metres to "
-                         "export (a ROS map_server .yaml, or [map] resolution, gives one)")
-    return front
+    return read_front(folder / "front.json")
 
 
 def export_solution(folder: Path, k: int, fmt: str, spacing_m: float | None = None) -> Path:
@@ -94,7 +115,8 @@ def export_solution(folder: Path, k: int, fmt: str, spacing_m: float | None = No
     front = exportable_front(folder, fmt, spacing_m)
     ((points, yaw),) = poses(replace(front, solutions=(front.solutions[k],)), spacing_m)
     target = folder / ("pick.csv" if fmt == "csv" else "pick.yaml")
-    write_text_atomic(target, _csv([(k, points, yaw)]) if fmt == "csv" else _nav_path_yaml(points, yaw))
+    fields = pose_fields(points, yaw)
+    write_text_atomic(target, poses_csv([(k, fields)]) if fmt == "csv" else nav_path_yaml(fields))
     return target
 
 
@@ -103,12 +125,13 @@ def export_run(folder: Path, fmt: str, spacing_m: float | None = None) -> Path:
     front = exportable_front(folder, fmt, spacing_m)
     sampled = poses(front, spacing_m)
     if fmt == "csv":
-        write_text_atomic(folder / "paths_map.csv", _csv([(k, p, y) for k, (p, y) in enumerate(sampled)]))
+        rows = poses_csv([(k, pose_fields(points, yaw)) for k, (points, yaw) in enumerate(sampled)])
+        write_text_atomic(folder / "paths_map.csv", rows)
         return folder / "paths_map.csv"
     # All files of one export, or none: written into a new folder, which then replaces the old one.
     staging = Path(tempfile.mkdtemp(prefix=".nav_path-", dir=folder))
     for k, (points, yaw) in enumerate(sampled):
-        (staging / f"{k}.yaml").write_text(_nav_path_yaml(points, yaw))
+        (staging / f"{k}.yaml").write_text(nav_path_yaml(pose_fields(points, yaw)))
     target = folder / "nav_path"
     if target.exists():
         old = folder / f".nav_path-old-{staging.name}"

@@ -65,7 +65,7 @@ class Front:
         return tuple(s.path for s in self.solutions)
 
     def write(self, folder: str | Path, report: bool = True) -> Path:
-        """Write this front's files into `folder` (front.json, front.csv, front.png, report.pdf)."""
+        """Write this front's files into `folder` (front.json, front.csv, front.png, front.html, report.pdf)."""
         from hybridplan.api import write_front_files
 
         return write_front_files(self, folder, report)

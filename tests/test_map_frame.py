@@ -127,8 +127,12 @@ def test_bad_map_frame_input_is_refused_with_one_line(tmp_path, capsys):
     assert "not a run folder" in line
     assert main(["pipeline", "case_a", "--generations", "2", "--pop-size", "8", "--out", str(tmp_path / "a"),
                  "--quiet", "--no-report"]) == 0
-    line = _error(["export", str(tmp_path / "a"), "--format", "nav_path"], capsys)
-    assert "no resolution" in line
+    # A map without a resolution is exported in its own cells (origin 0), and the command says so.
+    assert main(["export", str(tmp_path / "a"), "--format", "csv"]) == 0
+    assert "no resolution: poses written in cells" in capsys.readouterr().err
+    rows = (tmp_path / "a" / "paths_map.csv").read_text().splitlines()
+    start = json.loads((tmp_path / "a" / "front.json").read_text())["scenario"]["start"]
+    assert [float(v) for v in rows[1].split(",")[1:3]] == pytest.approx(start, abs=1e-6)
     assert _error(["export", str(tmp_path / "a"), "--format", "kml"], capsys)
 
 
