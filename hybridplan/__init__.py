@@ -6,8 +6,8 @@ first use, so that `import hybridplan` (and the command line's argument parsing)
 
 __version__ = "0.1.0"
 
-__all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "scenario_from_array",
-           "write_front_files"]
+__all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "replan",
+           "scenario_from_array", "write_front_files"]
 
 
 def __getattr__(name: str):

@@ -25,8 +25,8 @@ from hybridplan.maps import occupancy_to_rows
 from hybridplan.pipeline import PipelineOptions, pipeline_options, run_pipeline
 from hybridplan.scenario import Scenario, load_scenario, map_task, scenario_from_dict
 
-__all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "scenario_from_array",
-           "write_front_files"]
+__all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "replan",
+           "scenario_from_array", "write_front_files"]
 
 
 def scenario_from_array(occupancy: np.ndarray, start: tuple[float, float], goal: tuple[float, float],
@@ -52,6 +52,24 @@ def plan(scenario: Scenario | str, **options: Any) -> Front:
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     return run_pipeline(scenario, pipeline_options(**options))
+
+
+def replan(front: Front, scenario: Scenario | np.ndarray, **options: Any) -> Front:
+    """The front repaired after the map changed (hybridplan/replanning.py says how). `scenario` gives the new
+    map and task: a Scenario (its occupancy, start and goal; e.g. from `scenario_from_array`), or the new
+    occupancy array alone with the task unchanged. The representation, search settings, vehicle and
+    reference point stay the front's. `options` are ReplanOptions' fields (generations, seed, refine, quiet)."""
+    from hybridplan.errors import InputError
+    from hybridplan.replanning import ReplanOptions, changed_scenario, scenario_of
+    from hybridplan.replanning import replan as repair
+
+    before = scenario_of(front, f"front of {front.scenario.get('name', 'a run')}")
+    occupancy = np.asarray(scenario.grid.occupancy if isinstance(scenario, Scenario) else scenario, dtype=bool)
+    if occupancy.shape != before.grid.occupancy.shape:
+        raise InputError(f"replan: the new map is {occupancy.shape[1]} x {occupancy.shape[0]} cells, the front's "
+                         f"{before.grid.width} x {before.grid.height}: a replan needs the same map size")
+    task = (scenario.start, scenario.goal) if isinstance(scenario, Scenario) else (None, None)
+    return repair(front, changed_scenario(before, occupancy, *task), ReplanOptions(**options), before)
 
 
 def write_front_files(front: Front, folder: str | Path, report: bool = True, quiet: bool = True) -> Path:

@@ -223,6 +223,31 @@ def cmd_pick(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replan(args: argparse.Namespace) -> int:
+    from hybridplan.api import write_front_files
+    from hybridplan.replanning import ReplanOptions, replan_folder
+
+    folder = Path(args.folder)
+    out = _writable_folder(Path(args.out) if args.out else folder.with_name(folder.name + "-replan"))
+    options = ReplanOptions(generations=args.generations, seed=args.seed, refine=args.refine, quiet=args.quiet)
+    front = replan_folder(folder, args.map_file, args.obstacles_file, args.start, args.goal, options)
+    write_front_files(front, out, args.report, quiet=args.quiet)
+    feasible = sum(s.feasible for s in front.solutions)
+    if not args.quiet:
+        counts = front.run["replan"]["members"]
+        replanned = front.run["replan"]
+        print(f"{front.scenario['name']}: {len(front.solutions)} front solutions ({feasible} feasible); of the "
+              f"previous {replanned['previous']['members']}, {counts['kept']} still feasible, {counts['broken']} "
+              "broken; classes: " + ", ".join(f"{h} {what}" for h, what in replanned["classes"].items()))
+        print(f"wrote {out}")
+    if not feasible:
+        least = min(s.crossings for s in front.solutions)
+        print(f"hybridplan: no feasible path found on the changed map (the least infeasible path crosses {least} "
+              "obstacle cell(s)); try more --generations, or a fresh pipeline run", file=sys.stderr)
+        return NO_FEASIBLE_PATH
+    return 0
+
+
 def _weights(text: str) -> list[float]:
     try:
         return [float(v) for v in text.split(",")]
@@ -324,6 +349,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--spacing", type=_positive_float, default=None, metavar="METRES",
                    help="metres between poses, as for export")
     p.set_defaults(func=cmd_pick)
+
+    p = sub.add_parser("replan", help="a front repaired from a previous run's after the map changed")
+    p.add_argument("folder", help="the previous run's folder (front.json)")
+    change = p.add_mutually_exclusive_group(required=True)
+    change.add_argument("--map", dest="map_file", metavar="FILE", help="the new map: same size and frame")
+    change.add_argument("--add-obstacles", dest="obstacles_file", metavar="FILE",
+                        help="a TOML file: cells = [[x, y], ...] and/or [[obstacles]] shapes; frame = \"map\" "
+                        "for metres")
+    p.add_argument("--start", metavar="X,Y", help="a new start (a robot that has driven part of the way)")
+    p.add_argument("--goal", metavar="X,Y", help="a new goal")
+    p.add_argument("--generations", type=_positive_int, default=None,
+                   help="NSGA-II generations (default: 0.2 x the previous run's, at least 20)")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--no-refine", dest="refine", action="store_false", help="skip refining the new members")
+    p.add_argument("--out", default=None, help="output folder (default: DIR-replan beside DIR)")
+    p.add_argument("--no-report", dest="report", action="store_false")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_replan)
 
     p = sub.add_parser("pipeline", help="plan one front: seed -> NSGA-II -> refine -> front files")
     p.add_argument("scenario", help="a built-in name (see 'hybridplan list'), a scenario .toml file, or a map "

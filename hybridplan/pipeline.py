@@ -191,25 +191,30 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 
 
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
-                 options: RefineOptions, search_evaluations: int) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                 options: RefineOptions, search_evaluations: int,
+                 subdivide: bool = True) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Refine the front: (the scenario whose representation the new front's control points use, the
     new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
-    bounds the descent's own evaluations."""
+    bounds the descent's own evaluations. Without `subdivide`, descent keeps the front's control points
+    (a replan, whose kept members are at that count)."""
     if options.method == "nlp":
         return (scenario, *_refine_by_nlp(scenario, solutions, classes, options))
-    return _refine_by_descent(scenario, solutions, classes, options, search_evaluations)
+    return _refine_by_descent(scenario, solutions, classes, options, search_evaluations, subdivide)
 
 
 def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
-                       options: RefineOptions, search_evaluations: int) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                       options: RefineOptions, search_evaluations: int,
+                       subdivide: bool = True) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Every member descends on the exact objectives (descent.py), in a representation with free points
-    about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves."""
+    about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves
+    (and `subdivide`)."""
     t0 = time.perf_counter()
     summary = {"method": "descent", "front_members": len(solutions), "accepted": 0, "refined_on_front": 0}
     if not solutions or not all(s.feasible for s in solutions):
         return scenario, solutions, {**summary, "skipped": "the front has no feasible path"}
     route = float(np.median([s.objectives[0] for s in solutions]))
-    fine, ctrl = _subdivided(scenario, np.array([s.control_points for s in solutions]), route)
+    ctrl = np.array([s.control_points for s in solutions])
+    fine, ctrl = _subdivided(scenario, ctrl, route) if subdivide else (scenario, ctrl)
     rep, model = fine.representation(), fine.objective_model(search=True)
     genes = ctrl[:, 1:-1].reshape(len(ctrl), -1)
     reference = to_minimised(np.array([scenario.hv_reference()]), model.senses)[0]

@@ -106,6 +106,15 @@ def _trace(page, div: str, name: str) -> dict:
                          " return {x: t.x, y: t.y, customdata: t.customdata}; }", [div, name])
 
 
+def _highlighted(page, name: str) -> np.ndarray | None:
+    """The vertices of the map's highlighted path `name` (hovered, selected): a layout shape "M x,y L x,y ..."."""
+    path = page.evaluate("name => { const s = (document.getElementById('map').layout.shapes || [])"
+                         ".find(s => s.name === name); return s ? s.path : null; }", name)
+    if path is None:
+        return None
+    return np.array([[float(v) for v in p.split(",")] for p in path[1:].split("L")])
+
+
 def _pixel(page, div: str, x: float, y: float) -> tuple[float, float]:
     """Where data point (x, y) of a plot is on the screen."""
     return tuple(page.evaluate(
@@ -176,9 +185,8 @@ def test_clicking_a_point_highlights_its_written_path_and_hovering_a_path_its_po
             page.wait_for_timeout(400)  # two clicks within plotly's 300 ms are a double-click (zoom reset)
             page.mouse.click(*_pixel(page, "front", *values[k, :2]))
             page.wait_for_function(f"window.hybridplan.state.selected === {k}", timeout=5000)
-            selected = _trace(page, "map", "selected")
             expected, rounding = _drawn_path(data, k)
-            drawn = np.column_stack([selected["x"], selected["y"]])
+            drawn = _highlighted(page, "selected")
             assert drawn.shape == expected.shape and np.abs(drawn - expected).max() <= rounding
             panel = dict(line.split("\t") for line in page.inner_text("#details").splitlines())
             assert panel["solution"].split()[0] == str(k)
@@ -200,6 +208,8 @@ def test_clicking_a_point_highlights_its_written_path_and_hovering_a_path_its_po
         assert np.linalg.norm(near - _pixel(page, "map", *vertex), axis=1).min() < 12
         ring = _trace(page, "front", "hovered")
         assert (ring["x"][0], ring["y"][0]) == (values[hovered, 0], values[hovered, 1])
+        if hovered != page.evaluate("window.hybridplan.state.selected"):  # the selected one is drawn over it
+            assert np.abs(_highlighted(page, "hovered") - other).max() <= _drawn_path(data, hovered)[1]
     finally:
         page.close()
 

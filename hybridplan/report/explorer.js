@@ -116,9 +116,9 @@
     }
 
     // The map: the image (obstacles over the faint field), one line trace per class holding its visible
-    // paths (separated by gaps; each vertex carries its solution's index), then the hovered and the
-    // selected path, then start and goal.
-    const C = D.classes.length, HOVER = C, SELECTED = C + 1;
+    // paths (separated by gaps; each vertex carries its solution's index), then start and goal. The
+    // hovered and the selected path are layout shapes: redrawing a shape leaves the traces alone, where a
+    // restyle would redraw every path (a second or more with 200 paths of 2,000 points).
     function classTraces() {
       const visible = visibleSolutions();
       return D.classes.map(c => {
@@ -133,10 +133,17 @@
                 hovertemplate: `solution %{customdata}<extra>class ${html(c)}</extra>`};
       });
     }
-    function pathTrace(name, k, colour, width) {
-      const path = k === null ? [] : S[k].path;
-      return {type: "scatter", mode: "lines", name, x: path.map(p => p[0]), y: path.map(p => p[1]),
-              customdata: path.map(() => k), line: {color: colour, width}, hoverinfo: "skip"};
+    function pathShape(name, k, colour, width) {
+      return {type: "path", name, xref: "x", yref: "y", layer: "above", line: {color: colour, width},
+              path: "M" + S[k].path.map(p => `${p[0]},${p[1]}`).join("L")};
+    }
+    function highlightShapes() {
+      const shapes = [];
+      if (state.hovered !== null && state.hovered !== state.selected) {
+        shapes.push(pathShape("hovered", state.hovered, "#555555", 2.5));
+      }
+      if (state.selected !== null) shapes.push(pathShape("selected", state.selected, "#D55E00", 3.5));
+      return shapes;
     }
     const image = D.image;
     const mapLayout = {
@@ -149,8 +156,6 @@
     };
     function mapTraces() {
       return classTraces().concat([
-        pathTrace("hovered", state.hovered, "#555555", 2.5),
-        pathTrace("selected", state.selected, "#D55E00", 3.5),
         {type: "scatter", mode: "markers+text", name: "start and goal", x: [D.start[0], D.goal[0]],
          y: [D.start[1], D.goal[1]], text: ["start", "goal"], textposition: "top center", hoverinfo: "skip",
          marker: {symbol: ["circle", "star"], size: [11, 15], color: "white", line: {color: "black", width: 1.5}}},
@@ -234,9 +239,7 @@
     }
 
     function drawHighlights() {
-      const hov = pathTrace("hovered", state.hovered, "", 0), sel = pathTrace("selected", state.selected, "", 0);
-      Plotly.restyle(mapDiv, {x: [hov.x, sel.x], y: [hov.y, sel.y], customdata: [hov.customdata, sel.customdata]},
-                     [HOVER, SELECTED]);
+      Plotly.relayout(mapDiv, {shapes: highlightShapes()});
       const traces = frontTraces();
       Plotly.restyle(frontDiv, {x: [traces[2].x, traces[3].x], y: [traces[2].y, traces[3].y],
                                 customdata: [traces[2].customdata, traces[3].customdata]}, [2, 3]);
@@ -247,7 +250,7 @@
     function filtered() {
       if (state.selected !== null && !isVisible(state.selected)) state.selected = null;
       if (state.hovered !== null && !isVisible(state.hovered)) state.hovered = null;
-      Plotly.react(mapDiv, mapTraces(), mapLayout, CONFIG);
+      Plotly.react(mapDiv, mapTraces(), {...mapLayout, shapes: highlightShapes()}, CONFIG);
       drawFront();
       drawDetails();
     }

@@ -42,31 +42,33 @@ def _page_js() -> str:
 
 def _map_png(occupancy: np.ndarray, field: np.ndarray, view: tuple[float, float, float, float]) -> tuple[str, int]:
     """The shown part of the map as a PNG data URI (obstacles black over the faint field), and the
-    number of cells per pixel side it was reduced by (1 = every cell a block of pixels)."""
+    number of cells per pixel side it was reduced by (1 = every cell a block of pixels). The map is
+    reduced before it is coloured, so a 4096 x 4096 map costs a 2048 x 2048 image's memory."""
     from matplotlib import colormaps
     from PIL import Image
 
     x0, x1, y0, y1 = (int(round(v)) for v in view)
     occ = occupancy[y0:y1, x0:x1]
-    values = field[y0:y1, x0:x1]
+    values = np.where(occ, np.nan, field[y0:y1, x0:x1]).astype(np.float32)
+    reduce = max(1, math.ceil(max(occ.shape) / MAX_IMAGE_SIDE))
+    if reduce > 1:  # a block with any obstacle cell is drawn as obstacle; else its field's mean
+        h, w = (math.ceil(n / reduce) * reduce for n in occ.shape)
+        occ = np.pad(occ, ((0, h - occ.shape[0]), (0, w - occ.shape[1])), constant_values=True)
+        values = np.pad(values, ((0, h - values.shape[0]), (0, w - values.shape[1])), constant_values=np.nan)
+        occ = occ.reshape(h // reduce, reduce, w // reduce, reduce).any(axis=(1, 3))
+        values = values.reshape(h // reduce, reduce, w // reduce, reduce).mean(axis=(1, 3))  # NaN where occ
     finite = np.isfinite(values)
     lo, hi = (float(values[finite].min()), float(values[finite].max())) if finite.any() else (0.0, 1.0)
     scaled = np.where(finite, (values - lo) / (hi - lo if hi > lo else 1.0), 0.0)
-    rgb = 1.0 - FIELD_STRENGTH * (1.0 - colormaps["YlOrRd"](scaled)[..., :3])
-    reduce = max(1, math.ceil(max(occ.shape) / MAX_IMAGE_SIDE))
-    if reduce > 1:  # block mean of the colours, and a block with any obstacle cell is drawn as obstacle
-        h, w = (math.ceil(n / reduce) * reduce for n in occ.shape)
-        occ = np.pad(occ, ((0, h - occ.shape[0]), (0, w - occ.shape[1])), constant_values=True)
-        rgb = np.pad(rgb, ((0, h - rgb.shape[0]), (0, w - rgb.shape[1]), (0, 0)), mode="edge")
-        occ = occ.reshape(h // reduce, reduce, w // reduce, reduce).any(axis=(1, 3))
-        rgb = rgb.reshape(h // reduce, reduce, w // reduce, reduce, 3).mean(axis=(1, 3))
-    rgb[occ] = 0.0
-    pixels = (rgb * 255).round().astype(np.uint8)[::-1]  # row 0 of the map is its bottom; of a PNG, its top
+    colours = colormaps["YlOrRd"](scaled, bytes=True)[..., :3].astype(np.float32)
+    pixels = (255.0 - FIELD_STRENGTH * (255.0 - colours)).round().astype(np.uint8)
+    pixels[occ] = 0
+    pixels = pixels[::-1]  # row 0 of the map is its bottom; of a PNG, its top
     grow = max(1, MIN_IMAGE_SIDE // max(pixels.shape[:2]))
     if grow > 1:
         pixels = pixels.repeat(grow, axis=0).repeat(grow, axis=1)
     buffer = io.BytesIO()
-    Image.fromarray(pixels, "RGB").save(buffer, format="PNG", optimize=True)
+    Image.fromarray(np.ascontiguousarray(pixels), "RGB").save(buffer, format="PNG", optimize=True)
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii"), reduce
 
 
@@ -130,9 +132,11 @@ def _exports(front: Front) -> list | None:
     page builds the same YAML and CSV for the selected path; None above EXPORT_BUDGET."""
     if not front.solutions:
         return None
-    sampled = poses(front, None)
-    if sum(len(p) for p, _ in sampled) * 60 > EXPORT_BUDGET:  # about 60 bytes of JSON per pose
+    # export's poses are a cell apart (the map's resolution) along the path: counted before they are made
+    count = sum(float(np.linalg.norm(np.diff(s.path, axis=0), axis=1).sum()) + 2 for s in front.solutions)
+    if count * 60 > EXPORT_BUDGET:  # about 60 bytes of JSON per pose
         return None
+    sampled = poses(front, None)
     return [pose_fields(points, yaw) for points, yaw in sampled]
 
 

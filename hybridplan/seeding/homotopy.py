@@ -145,8 +145,12 @@ class ClassRegistry:
     """Names signatures H1, H2, ... in the order they are registered, so labels are stable in a run."""
 
     labels: dict[tuple[int, ...], str] = field(default_factory=dict)
+    # New labels are numbered after this and after every label held: a replan keeps the previous run's
+    # labels for the classes that survive, and a new class must not take a previous class's name.
+    numbered_after: int = 0
 
     def label(self, sig: tuple[int, ...]) -> str:
         if sig not in self.labels:
-            self.labels[sig] = f"H{len(self.labels) + 1}"
+            number = max([self.numbered_after, *(int(h[1:]) for h in self.labels.values())]) + 1
+            self.labels[sig] = f"H{number}"
         return self.labels[sig]

@@ -1,0 +1,323 @@
+"""`hybridplan replan`: a front repaired from the previous one after the map changed (the module is
+named replanning so that `hybridplan.replan` stays the API function).
+
+The previous run folder holds everything a run needs: the map, the task, the representation and the
+search's settings are in front.json's scenario and run. The repair, in order:
+
+1. rescore: every previous member, rebuilt from its control points, is scored on the new map. Those still
+   feasible as written are kept as they are (source `seed:previous`), with their homotopy labels.
+2. seed where a route changed: when a previous class has no member left (the change closed its route)
+   or cells were freed (it may have opened one), the seeding stage runs on the new map (OMPL RRT and the
+   lattice, as the default pipeline) and its seeds join; otherwise no seeding at all.
+3. search: NSGA-II from the kept members, the broken ones (the penalty grows with how far they cross the
+   new obstacles, so the search moves them out: the repair), the seeds, and perturbed copies of the kept
+   ones, for REPLAN_SHARE of the previous run's generations (at least MIN_GENERATIONS).
+4. refine: the members that are new (not kept unchanged) descend on the exact objectives, as in the
+   pipeline; a kept member was already refined on a map that, near it, has not changed.
+The final front is the non-dominated set of all of them, feasible on the new map as written.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from hybridplan.errors import InputError
+from hybridplan.frames import MapFrame
+from hybridplan.front import Front, read_front, scenario_summary
+from hybridplan.grid import FieldConstants, Grid
+from hybridplan.maps import load_map, rows_to_occupancy
+from hybridplan.metrics import non_dominated, to_minimised
+from hybridplan.optimize import run_nsga2
+from hybridplan.pipeline import PipelineOptions, _feasible_if_any, _solutions, initial_population, refine_front
+from hybridplan.progress import Progress
+from hybridplan.refine import RefineOptions
+from hybridplan.scenario import Operators, Scenario, check_radius, check_task
+from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
+from hybridplan.seeding.lattice import lattice_plans
+from hybridplan.seeding.stage import SeedOptions
+from hybridplan.shapes import parse_obstacles, rasterise
+
+REPLAN_SHARE = 0.2  # of the previous run's generations: the search starts from a front, not from nothing
+MIN_GENERATIONS = 20
+REPLAN_SEED_SECONDS, REPLAN_SEED_TRIES = 2.0, 12  # OMPL's share when a route changed: the lattice is exact
+PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
+
+
+@dataclass(frozen=True)
+class ReplanOptions:
+    generations: int | None = None  # None: REPLAN_SHARE of the previous run's
+    seed: int = 1
+    refine: bool = True
+    quiet: bool = True
+
+
+def scenario_of(front: Front, where: str) -> Scenario:
+    """The scenario a front was planned on, rebuilt from front.json alone (map, task, representation at the
+    front's own control-point count, search settings, reference point, vehicle)."""
+    s, run = front.scenario, front.run
+    grid = Grid(rows_to_occupancy(s["rows"], f"{where} scenario.rows"), FieldConstants(**s.get("constants", {})))
+    rep = s["representation"]
+    ops = run.get("operators", {})
+    operators = Operators(crossover=ops.get("crossover", "sbx"), mutation=ops.get("mutation", "pm"),
+                          mutation_rate=ops.get("mutation_rate"),
+                          eliminate_duplicates=ops.get("eliminate_duplicates", False),
+                          algorithm=run.get("algorithm", "nsga2"))
+    return Scenario(name=s["name"], description=s.get("description", ""), source=where, grid=grid,
+                    start=tuple(s["start"]), goal=tuple(s["goal"]), measures=tuple(front.names[1:]),
+                    kind=rep["kind"], control_points=int(rep["control_points"]), monotone=bool(rep["monotone"]),
+                    pop_size=int(run["pop_size"]), generations=int(run["generations"]), operators=operators,
+                    penalty_mode=run.get("penalty_mode", "penalty"), reference_point=tuple(front.reference_point),
+                    reference_source=s.get("hv_reference", {}).get("source", "the previous run"),
+                    max_curvature=s.get("max_curvature"), radius=float(s.get("vehicle", {}).get("radius", 0.0)),
+                    resolution=float(s.get("resolution", 1.0)),
+                    map_frame=MapFrame.from_dict(s["map_frame"]) if "map_frame" in s else None)
+
+
+def _point(text: str | None, frame: MapFrame | None, flag: str) -> tuple[float, float] | None:
+    """A --start/--goal value: cells, or map-frame metres on a map with a resolution (as the scenario's)."""
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise InputError(f"{flag} {text}: expected X,Y (two numbers)") from None
+    if frame is not None:
+        x, y = frame.to_cells(np.array([x, y]))
+    return float(x), float(y)
+
+
+def new_occupancy(previous: Scenario, map_file: str | None, obstacles_file: str | None) -> np.ndarray:
+    """The changed map: a whole new map file of the same size and frame, or the previous map plus the
+    obstacles of a TOML file (`cells = [[i, j], ...]` and/or `[[obstacles]]` shapes; `frame = "map"` for
+    map-frame metres on a map with a resolution, else cells)."""
+    occ = previous.grid.occupancy
+    if (map_file is None) == (obstacles_file is None):
+        raise InputError("replan: give exactly one of --map FILE and --add-obstacles FILE")
+    if map_file is not None:
+        data = load_map(map_file)
+        if data.occupancy.shape != occ.shape:
+            raise InputError(f"--map {map_file}: {data.occupancy.shape[1]} x {data.occupancy.shape[0]} cells, but the "
+                             f"previous map is {occ.shape[1]} x {occ.shape[0]}: a replan needs the same map size")
+        frame = previous.map_frame
+        if data.resolution is not None and (frame is None or not math.isclose(data.resolution, frame.resolution)
+                                            or not np.allclose(data.origin, frame.origin)):
+            raise InputError(f"--map {map_file}: its frame (resolution {data.resolution}, origin {list(data.origin)}) "
+                             "differs from the previous map's "
+                             f"({'none' if frame is None else f'{frame.resolution}, {list(frame.origin)}'})")
+        return data.occupancy.copy()
+    where = f"--add-obstacles {obstacles_file}"
+    try:
+        data = tomllib.loads(Path(obstacles_file).read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise InputError(f"{where}: not a readable TOML file ({e})") from None
+    unknown = sorted(set(data) - {"frame", "cells", "obstacles"})
+    if unknown:
+        raise InputError(f"{where}: unknown key '{unknown[0]}' (known: frame, cells, obstacles)")
+    frame_name = data.get("frame", "cells")
+    if frame_name not in ("cells", "map"):
+        raise InputError(f"{where}: key 'frame' = {frame_name!r} (allowed: cells, map)")
+    if frame_name == "map" and previous.map_frame is None:
+        raise InputError(f"{where}: frame = \"map\", but the map has no resolution; give cells")
+    new = occ.copy()
+    h, w = occ.shape
+    cells = data.get("cells", [])
+    if not isinstance(cells, list) or not all(isinstance(c, list) and len(c) == 2 for c in cells):
+        raise InputError(f"{where}: key 'cells' must be a list of [x, y] points")
+    for c in cells:
+        point = np.array(c, dtype=np.float64)
+        if frame_name == "map":
+            point = previous.map_frame.to_cells(point)
+        i, j = int(math.floor(point[0])), int(math.floor(point[1]))
+        if not (0 <= i < w and 0 <= j < h):
+            raise InputError(f"{where}: cell {c} is outside the map ({w} x {h} cells)")
+        new[j, i] = True
+    shapes = parse_obstacles(data.get("obstacles"), where)
+    if shapes is not None:
+        if frame_name == "map":  # map-frame metres to cells, the frame's affine map
+            import shapely
+
+            frame = previous.map_frame
+            shapes = shapely.transform(shapes, lambda xy: frame.to_cells(xy))
+        new |= rasterise(shapes, w, h)
+    return new
+
+
+def changed_scenario(previous: Scenario, occupancy: np.ndarray, start=None, goal=None) -> Scenario:
+    """The previous scenario on the new map (and task), checked as a scenario file is: a start or goal in an
+    obstacle, within the vehicle's radius of one, or a goal no route reaches is an InputError."""
+    grid = Grid(occupancy, previous.grid.constants)
+    start = previous.start if start is None else start
+    goal = previous.goal if goal is None else goal
+    check_task(grid, start, goal, "replan")
+    metres = previous.map_frame.resolution if previous.map_frame is not None else None
+    check_radius(grid, start, goal, previous.radius, "replan", "the vehicle's radius", metres)
+    return replace(previous, grid=grid, start=tuple(start), goal=tuple(goal))
+
+
+def _registry(previous: Front, scenario: Scenario, kept: list[int]) -> ClassRegistry:
+    """Homotopy labels that survive: each kept member's class on the new map takes its previous label, and
+    new classes are numbered after the previous ones."""
+    registry = ClassRegistry()
+    centres = representative_points(scenario.grid)
+    for k in kept:
+        sol = previous.solutions[k]
+        sig = signature(sol.path, centres)
+        if sol.homotopy and sig not in registry.labels and sol.homotopy not in registry.labels.values():
+            registry.labels[sig] = sol.homotopy
+    registry.numbered_after = max((int(s.homotopy[1:]) for s in previous.solutions if s.homotopy), default=0)
+    return registry
+
+
+def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanOptions(),
+           previous_scenario: Scenario | None = None) -> Front:
+    """The front repaired for `scenario` (the previous one's, on a changed map: `changed_scenario`) from the
+    `previous` front, as the module's docstring says."""
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    rep, model = scenario.representation(), scenario.objective_model()
+    ctrl = np.array([s.control_points for s in previous.solutions])
+    if ctrl.shape[1] != rep.n_free + 2:
+        raise InputError(f"replan: the previous front's members have {ctrl.shape[1] - 2} free control points, but "
+                         f"its scenario says {rep.n_free}")
+    genes = ctrl[:, 1:-1].reshape(len(ctrl), -1)
+    metrics = model.measure_genes(rep, genes)
+    moved_ends = not (np.allclose(scenario.start, ctrl[0, 0]) and np.allclose(scenario.goal, ctrl[0, -1]))
+    kept = [k for k in range(len(genes)) if metrics.feasible[k] and not moved_ends
+            and model.certify(previous.solutions[k].path)]
+    broken = [k for k in range(len(genes)) if k not in kept]
+    classes = _registry(previous, scenario, kept)
+    seconds["rescore"] = time.perf_counter() - t0
+
+    before = previous_scenario.grid.occupancy if previous_scenario is not None else None
+    added = int((scenario.grid.occupancy & ~before).sum()) if before is not None else None
+    removed = int((before & ~scenario.grid.occupancy).sum()) if before is not None else None
+    previous_classes = {s.homotopy for s in previous.solutions if s.homotopy}
+    kept_classes = {previous.solutions[k].homotopy for k in kept}
+    closed = sorted(previous_classes - kept_classes, key=lambda h: int(h[1:]))
+    reasons = ([f"class {', '.join(closed)} lost every member"] if closed else []) + (
+        [f"{removed} cell(s) freed"] if removed else []) + (["the start or goal moved"] if moved_ends else [])
+
+    pop_size = scenario.pop_size
+    rng = np.random.default_rng(options.seed)
+    t0 = time.perf_counter()
+    seeds = np.zeros((0, genes.shape[1]))
+    seed_sources: list[str] = []
+    seeding_report = None
+    if reasons:
+        Progress("seeding", 1, quiet=options.quiet).message(f"seeding the new map ({'; '.join(reasons)})")
+        with threadpool_limits(limits=1, user_api="blas"):
+            seeding = PipelineOptions(seed_with="rrt", seed=options.seed, quiet=options.quiet,
+                                      seeding=SeedOptions(seconds=REPLAN_SEED_SECONDS, tries=REPLAN_SEED_TRIES))
+            initial = initial_population(scenario, seeding, max(pop_size // 2, 1), rng, lattice_plans(scenario))
+        chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
+        seeds, seed_sources = initial.genes[chosen], [initial.sources[k] for k in chosen]
+        seeding_report = initial.report
+    seconds["seeding"] = time.perf_counter() - t0
+
+    # The initial population: kept members, broken ones, seeds, then perturbed copies of the kept ones.
+    span = PERTURBATION * max(scenario.width, scenario.height)
+    start_rows = [genes[kept], genes[broken], seeds]
+    start_sources = ["seed:previous"] * len(kept) + ["perturbed:previous"] * len(broken) + seed_sources
+    count = sum(len(r) for r in start_rows)
+    if count < pop_size:
+        parents = genes[kept] if kept else genes
+        extra = parents[rng.integers(0, len(parents), pop_size - count)]
+        extra = np.clip(extra + rng.normal(0, span, extra.shape), rep.lower, rep.upper)
+        start_rows.append(extra)
+        start_sources += ["perturbed:previous"] * len(extra)
+    population = np.vstack(start_rows)[:max(pop_size, count)]
+    start_sources = start_sources[:len(population)]
+    generations = options.generations or max(MIN_GENERATIONS, math.ceil(REPLAN_SHARE * previous.run["generations"]))
+    reference = scenario.hv_reference()
+    result = run_nsga2(rep, scenario.objective_model(search=True), scenario.operators, len(population), generations,
+                       options.seed, reference, initial=population, quiet=options.quiet)
+    seconds["nsga2"] = result.seconds
+
+    t0 = time.perf_counter()
+    pool = np.vstack([genes[kept], result.genes])
+    origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
+    pool_sources = ["seed:previous"] * len(kept) + [origin.get(row.tobytes(), "nsga2") for row in result.genes]
+    pool_metrics = model.measure_genes(rep, pool)
+    solutions = _front_of(scenario, pool, pool_metrics, pool_sources, classes)
+    seconds["scoring"] = time.perf_counter() - t0
+
+    refinement = None
+    if options.refine and solutions and all(s.feasible for s in solutions):
+        t0 = time.perf_counter()
+        fresh = tuple(s for s in solutions if s.source != "seed:previous")
+        if fresh:
+            Progress("refine", 1, quiet=options.quiet).message(f"refining the {len(fresh)} new members")
+            # at the front's own control-point count, which the kept members have
+            _, refined, refinement = refine_front(scenario, fresh, classes, RefineOptions(), result.evaluations,
+                                                  subdivide=False)
+            merged = [s for s in solutions if s.source == "seed:previous"] + [s for s in refined if s.feasible]
+            values = to_minimised(np.array([s.objectives for s in merged]), model.senses)
+            solutions = tuple(sorted((merged[k] for k in non_dominated(values)), key=lambda s: s.objectives[0]))
+        seconds["refine"] = time.perf_counter() - t0
+
+    on_front = {s.homotopy for s in solutions}
+    kept_on_front = sum(s.source == "seed:previous" for s in solutions)
+    run = {
+        **{k: v for k, v in previous.run.items() if k not in ("seeding", "refinement", "seconds", "replan")},
+        "seed": options.seed, "generations": generations, "evaluations": result.evaluations,
+        "seeding": seeding_report, "refinement": refinement,
+        "homotopy_classes_on_front": sorted(on_front, key=lambda h: int(h[1:])),
+        "seconds": {k: round(v, 4) for k, v in seconds.items()},
+        "replan": {
+            "change": {"cells_added": added, "cells_removed": removed, "start_moved": bool(moved_ends),
+                       "start": list(scenario.start), "goal": list(scenario.goal)},
+            "previous": {"members": len(previous.solutions), "classes": sorted(previous_classes,
+                                                                                key=lambda h: int(h[1:]))},
+            "members": {"kept": len(kept), "kept_on_front": kept_on_front, "broken": len(broken)},
+            "classes": {h: ("kept" if h in kept_classes else "repaired" if h in on_front else "dropped")
+                        for h in sorted(previous_classes, key=lambda h: int(h[1:]))},
+            "dropped_reason": {h: "no member of this class is feasible on the new map within the budget"
+                               for h in sorted(previous_classes - kept_classes - on_front, key=lambda h: int(h[1:]))},
+            "seeded_because": reasons,
+            "budget": {"generations": generations,
+                       "rule": f"{REPLAN_SHARE:g} x the previous run's generations ({previous.run['generations']}), "
+                               f"at least {MIN_GENERATIONS}"},
+        },
+    }
+    return Front(scenario_summary(scenario), dict(zip(model.names, model.senses)), solutions, run, reference,
+                 result.history)
+
+
+def _front_of(scenario: Scenario, genes: np.ndarray, metrics, sources: list[str], classes: ClassRegistry):
+    """The exactly scored non-dominated set of `genes` (feasible ones, when any is), sorted by length."""
+    model = scenario.objective_model()
+    natural = model.natural(metrics)
+    candidates = np.flatnonzero(metrics.feasible) if metrics.feasible.any() else np.arange(len(genes))
+    minimised = (to_minimised(natural[candidates], model.senses) if metrics.feasible.any()
+                 else model.penalised(metrics)[candidates])
+    chosen = candidates[non_dominated(minimised)]
+    # one of each identical row: a kept member is also in the search's final population
+    _, first = np.unique(genes[chosen], axis=0, return_index=True)
+    chosen = chosen[np.sort(first)]
+    chosen = chosen[np.argsort(metrics.length[chosen], kind="stable")]
+    return _feasible_if_any(_solutions(scenario, genes[chosen], metrics.rows(chosen), [sources[k] for k in chosen],
+                                       classes, [None] * len(chosen)))
+
+
+def replan_folder(folder: str | Path, map_file: str | None = None, obstacles_file: str | None = None,
+                  start: str | None = None, goal: str | None = None,
+                  options: ReplanOptions = ReplanOptions()) -> Front:
+    """`hybridplan replan DIR ...`: the previous folder's front repaired for the changed map and task."""
+    folder = Path(folder)
+    if not (folder / "front.json").is_file():
+        raise InputError(f"{folder}: not a run folder (no front.json)")
+    previous = read_front(folder / "front.json")
+    before = scenario_of(previous, str(folder / "front.json"))
+    occupancy = new_occupancy(before, map_file, obstacles_file)
+    scenario = changed_scenario(before, occupancy, _point(start, before.map_frame, "--start"),
+                                _point(goal, before.map_frame, "--goal"))
+    front = replan(previous, scenario, options, previous_scenario=before)
+    front.run["replan"]["previous"]["folder"] = str(folder)
+    return front

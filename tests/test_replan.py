@@ -1,0 +1,166 @@
+"""`hybridplan replan`: a front repaired after the map changed, checked against the new map independently
+(fine sampling of the written paths, tests/helpers.py) and against the previous front's own members."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from helpers import independent_crossings
+
+from hybridplan.cli import main
+from hybridplan.front import read_front
+from hybridplan.maps import rows_to_occupancy
+from hybridplan.replanning import scenario_of
+
+SCENARIO = """name = "hall"
+[map]
+width = 40
+height = 24
+[task]
+start = [1.5, 12.0]
+goal = [38.5, 12.0]
+[[obstacles]]
+type = "rectangle"
+min = [16.0, 8.0]
+max = [24.0, 16.0]
+[objectives]
+potential_model = "inflation"
+inflation_radius = 7.0
+cost_scaling_factor = 0.4
+[representation]
+control_points = 8
+[nsga2]
+pop_size = 40
+generations = 60
+"""
+
+
+@pytest.fixture(scope="module")
+def previous(tmp_path_factory):
+    """A front past a block (the default hybrid pipeline): its safer paths keep farther from the block."""
+    folder = tmp_path_factory.mktemp("replan")
+    (folder / "hall.toml").write_text(SCENARIO)
+    out = folder / "before"
+    assert main(["pipeline", str(folder / "hall.toml"), "--out", str(out), "--quiet", "--no-report"]) == 0
+    data = json.loads((out / "front.json").read_text())
+    assert len(data["solutions"]) >= 5
+    return folder, out, data
+
+
+def _cells_near(path: np.ndarray, cells: set[tuple[int, int]], margin: float) -> bool:
+    """Whether the polyline comes within `margin` of any of the unit squares `cells` (by fine sampling)."""
+    dense = np.vstack([a + np.linspace(0, 1, 50)[:, None] * (b - a) for a, b in zip(path[:-1], path[1:])])
+    for i, j in cells:
+        dx = np.maximum(np.maximum(i - dense[:, 0], 0), dense[:, 0] - (i + 1))
+        dy = np.maximum(np.maximum(j - dense[:, 1], 0), dense[:, 1] - (j + 1))
+        if (np.hypot(dx, dy) < margin).any():
+            return True
+    return False
+
+
+def test_an_obstacle_on_the_shortest_path_is_avoided_and_an_untouched_member_is_kept(previous, capsys):
+    folder, out, data = previous
+    shortest = min(data["solutions"], key=lambda s: s["objectives"]["length"])
+    path = np.array(shortest["path"])
+    x, y = path[np.argmin(np.abs(path[:, 0] - 20.0))]  # where the shortest path passes the block's middle
+    block = {(i, j) for i in range(int(x) - 1, int(x) + 2) for j in range(int(y) - 1, int(y) + 2)}
+    change = folder / "block.toml"
+    change.write_text("cells = " + json.dumps([[i + 0.5, j + 0.5] for i, j in sorted(block)]) + "\n")
+    after = folder / "after"
+    assert main(["replan", str(out), "--add-obstacles", str(change), "--out", str(after), "--quiet",
+                 "--no-report"]) == 0
+    new = json.loads((after / "front.json").read_text())
+    occ = rows_to_occupancy(new["scenario"]["rows"], "front.json")
+    assert all(occ[j, i] for i, j in block)  # the new map holds the block
+    feasible = [s for s in new["solutions"] if s["feasible"]]
+    assert len(feasible) >= 5
+    for s in feasible:  # no written path enters an obstacle cell of the new map, the block's above all
+        assert independent_crossings(np.array(s["path"]), occ) == 0
+    # Members the block does not touch (a cell and more away) are kept exactly, with their class's label,
+    # unless the new front dominates them; at least one is kept.
+    untouched = [s for s in data["solutions"] if not _cells_near(np.array(s["path"]), block, 1.0)]
+    assert untouched
+    new_ctrl = {np.array(s["control_points"]).tobytes(): s for s in feasible}
+    values = np.array([[s["objectives"]["length"], s["objectives"]["potential"]] for s in feasible])
+    scenario = scenario_of(read_front(after / "front.json"), "front.json")
+    kept = 0
+    for s in untouched:
+        same = new_ctrl.get(np.array(s["control_points"]).tobytes())
+        if same is not None:
+            kept += 1
+            assert same["source"] == "seed:previous" and same["homotopy"] == s["homotopy"]
+            assert same["objectives"]["length"] == pytest.approx(s["objectives"]["length"], rel=1e-9)
+        else:  # scored on the new map (whose field the block changed around it), the front dominates it
+            ctrl = np.array(s["control_points"])
+            metrics = scenario.objective_model().measure_genes(scenario.representation(),
+                                                               ctrl[None, 1:-1].reshape(1, -1))
+            v = scenario.objective_model().natural(metrics)[0]
+            assert ((values <= v).all(axis=1) & (values < v).any(axis=1)).any(), "an untouched member was lost"
+    assert kept >= 1
+    record = new["run"]["replan"]
+    assert record["change"]["cells_added"] == len(block - {(i, j) for i, j in zip(*np.nonzero(
+        rows_to_occupancy(data["scenario"]["rows"], "x").T))})
+    assert record["members"]["kept"] + record["members"]["broken"] == len(data["solutions"])
+    assert set(record["classes"]) == {s["homotopy"] for s in data["solutions"]}
+
+
+def test_a_wall_that_leaves_no_route_is_refused_in_one_line(previous, capsys):
+    folder, out, _ = previous
+    wall = folder / "wall.toml"
+    wall.write_text('[[obstacles]]\ntype = "rectangle"\nmin = [30.0, 0.0]\nmax = [31.0, 24.0]\n')
+    capsys.readouterr()
+    assert main(["replan", str(out), "--add-obstacles", str(wall), "--out", str(folder / "walled"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot be reached" in err[0]
+
+
+def test_closing_every_route_the_front_used_finds_another(previous):
+    """A wall across the hall closes every route the front used; a gap is left at the bottom edge."""
+    folder, out, data = previous
+    change = folder / "close.toml"
+    change.write_text('[[obstacles]]\ntype = "rectangle"\nmin = [20.0, 2.0]\nmax = [21.0, 24.0]\n')
+    after = folder / "closed"
+    assert main(["replan", str(out), "--add-obstacles", str(change), "--out", str(after), "--quiet",
+                 "--no-report"]) == 0
+    new = json.loads((after / "front.json").read_text())
+    occ = rows_to_occupancy(new["scenario"]["rows"], "front.json")
+    feasible = [s for s in new["solutions"] if s["feasible"]]
+    assert feasible and all(independent_crossings(np.array(s["path"]), occ) == 0 for s in feasible)
+    # every path goes through the gap, 0 <= y <= 2 at x = 20.5
+    for s in feasible:
+        p = np.array(s["path"])
+        at = p[np.argmin(np.abs(p[:, 0] - 20.5))]
+        assert 0.0 <= at[1] <= 2.0
+    assert new["run"]["replan"]["members"]["kept"] == 0 and new["run"]["replan"]["seeded_because"]
+
+
+def test_bad_replan_input_gets_one_line(previous, capsys, tmp_path):
+    _, out, _ = previous
+    small = tmp_path / "small.map"
+    small.write_text("type octile\nheight 2\nwidth 2\nmap\n..\n..\n")
+    ok = tmp_path / "ok.toml"
+    ok.write_text("cells = [[1.5, 12.5]]\n")  # the new start's cell: a start in an obstacle
+    for argv, words in ((["replan", str(out), "--map", str(small)], "same map size"),
+                        (["replan", str(tmp_path), "--map", str(small)], "not a run folder"),
+                        (["replan", str(out), "--add-obstacles", str(tmp_path / "none.toml")], "not a readable"),
+                        (["replan", str(out), "--add-obstacles", str(ok), "--start", "a,b"], "--start"),
+                        (["replan", str(out), "--add-obstacles", str(ok), "--start", "1.5,12.5"], "task.start")):
+        capsys.readouterr()
+        assert main(argv + ["--quiet", "--out", str(tmp_path / "o")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0], (argv, err)
+
+
+def test_the_api_replans_from_a_front_and_a_new_array(previous):
+    import hybridplan
+
+    _, out, data = previous
+    front = read_front(out / "front.json")
+    occ = rows_to_occupancy(data["scenario"]["rows"], "front.json").copy()
+    occ[0:3, 10] = True  # a few cells near the bottom edge, away from every path
+    new = hybridplan.replan(front, occ, generations=10, refine=False)
+    assert new.run["replan"]["change"]["cells_added"] == int(occ.sum() - rows_to_occupancy(
+        data["scenario"]["rows"], "x").sum())
+    assert new.run["generations"] == 10 and all(s.feasible for s in new.solutions)
