@@ -30,7 +30,7 @@ from threadpoolctl import threadpool_limits
 
 from hybridplan.errors import InputError
 from hybridplan.frames import MapFrame
-from hybridplan.front import Front, read_front, scenario_summary
+from hybridplan.front import Front, Solution, read_front, scenario_summary
 from hybridplan.grid import FieldConstants, Grid
 from hybridplan.maps import load_map, rows_to_occupancy
 from hybridplan.metrics import non_dominated, to_minimised
@@ -245,7 +245,8 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
     pool_sources = ["seed:previous"] * len(kept) + [origin.get(row.tobytes(), "nsga2") for row in result.genes]
     pool_metrics = model.measure_genes(rep, pool)
-    solutions = _front_of(scenario, pool, pool_metrics, pool_sources, classes)
+    solutions = _front_of(scenario, pool, pool_metrics, pool_sources, classes,
+                          {genes[k].tobytes(): previous.solutions[k] for k in kept})
     seconds["scoring"] = time.perf_counter() - t0
 
     refinement = None
@@ -290,8 +291,11 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
                  result.history)
 
 
-def _front_of(scenario: Scenario, genes: np.ndarray, metrics, sources: list[str], classes: ClassRegistry):
-    """The exactly scored non-dominated set of `genes` (feasible ones, when any is), sorted by length."""
+def _front_of(scenario: Scenario, genes: np.ndarray, metrics, sources: list[str], classes: ClassRegistry,
+              kept: dict[bytes, Solution]):
+    """The exactly scored non-dominated set of `genes` (feasible ones, when any is), sorted by length. A row
+    that is a kept member (`kept`, by its genes' bytes) reuses that member's written path, already certified
+    on the new map: only its objectives and clearance are new."""
     model = scenario.objective_model()
     natural = model.natural(metrics)
     candidates = np.flatnonzero(metrics.feasible) if metrics.feasible.any() else np.arange(len(genes))
@@ -301,9 +305,18 @@ def _front_of(scenario: Scenario, genes: np.ndarray, metrics, sources: list[str]
     # one of each identical row: a kept member is also in the search's final population
     _, first = np.unique(genes[chosen], axis=0, return_index=True)
     chosen = chosen[np.sort(first)]
-    chosen = chosen[np.argsort(metrics.length[chosen], kind="stable")]
-    return _feasible_if_any(_solutions(scenario, genes[chosen], metrics.rows(chosen), [sources[k] for k in chosen],
-                                       classes, [None] * len(chosen)))
+    reused = [k for k in chosen if genes[k].tobytes() in kept]
+    new = np.array([k for k in chosen if genes[k].tobytes() not in kept], dtype=np.int64)
+    centres = representative_points(scenario.grid)
+    solutions = [replace(kept[genes[k].tobytes()], objectives=tuple(float(v) for v in natural[k]),
+                         source="seed:previous", refined_from=None,
+                         clearance=model.clearance(kept[genes[k].tobytes()].path),
+                         homotopy=classes.label(signature(kept[genes[k].tobytes()].path, centres)))
+                 for k in reused]
+    if len(new):
+        solutions += _solutions(scenario, genes[new], metrics.rows(new), [sources[k] for k in new], classes,
+                                [None] * len(new))
+    return _feasible_if_any(tuple(sorted(solutions, key=lambda s: s.objectives[0])))
 
 
 def replan_folder(folder: str | Path, map_file: str | None = None, obstacles_file: str | None = None,
