@@ -16,9 +16,11 @@ fresh default pipeline run on the new map. The changes, placed on the current fr
      the straight line from start to goal: a corridor opened;
   5. an obstacle dropped on the safest path.
 Cells within the vehicle's radius plus two cells of the start and goal are never changed. Both runs are
-timed in-process (run_pipeline / replan; no files written); hypervolume at one common reference, the
-previous front's (every run of a map uses it). Reported per map and overall: median hypervolume ratio
-(replan / fresh), median wall-time ratio, and whether every replanned path is feasible on the new map.
+timed in-process (run_pipeline / replan; no files written); hypervolume of both at one common reference
+per change, the new map's own (10% beyond the worst of its lattice front, as a run derives it; the
+previous map's can lie inside every path of the new map once a wall closes its routes). Reported per map
+and overall: median hypervolume ratio (replan / fresh), median wall-time ratio, and whether every
+replanned path is feasible on the new map.
 """
 
 from __future__ import annotations
@@ -102,17 +104,31 @@ def changed_map(scen, front, change: int) -> np.ndarray:
     return occ
 
 
+def warm() -> None:
+    """Each worker loads (or compiles) the kernels before anything is timed: a tiny run of each kind."""
+    from hybridplan.pipeline import pipeline_options, run_pipeline
+    from hybridplan.replanning import ReplanOptions, changed_scenario, replan, scenario_of
+    from hybridplan.scenario import load_scenario
+
+    scen = load_scenario("case_e")
+    front = run_pipeline(scen, pipeline_options(seed=1, pop_size=12, generations=3))
+    before = scenario_of(front, "warm-up")
+    occ = before.grid.occupancy.copy()
+    occ[30:32, 5:7] = True
+    replan(front, changed_scenario(before, occ), ReplanOptions(generations=2), before)
+
+
 def fresh(job) -> dict:
     from hybridplan.metrics import natural_hypervolume
     from hybridplan.pipeline import pipeline_options, run_pipeline
 
-    scen, seed = job
+    scen, seed, *given = job
     t0 = time.perf_counter()
     front = run_pipeline(scen, pipeline_options(seed=seed))
     wall = time.perf_counter() - t0
     feasible = [s for s in front.solutions if s.feasible]
     return {"wall": wall, "hv": natural_hypervolume([s.objectives for s in feasible], front.senses,
-                                                    scen.reference_point),
+                                                    given[0] if given else scen.reference_point),
             "feasible": len(feasible), "solutions": len(front.solutions), "front": front}
 
 
@@ -133,6 +149,7 @@ def replanned(job) -> dict:
 
 def sequence(name: str, seed: int, pool: ProcessPoolExecutor) -> list[dict]:
     from hybridplan.grid import Grid
+    from hybridplan.pipeline import with_reference
     from hybridplan.scenario import check_task
 
     base = base_scenario(name)
@@ -146,8 +163,11 @@ def sequence(name: str, seed: int, pool: ProcessPoolExecutor) -> list[dict]:
             rows.append({"map": name, "seed": seed, "change": CHANGES[change], "skipped": str(e)})
             continue
         scen = replace(scen, grid=Grid(occ, scen.grid.constants))
-        a = pool.submit(replanned, (previous, occ, seed, base.reference_point))
-        b = pool.submit(fresh, (scen, seed))
+        # one reference for both fronts of this change: the new map's own (10% beyond its lattice front's
+        # worst): the previous map's can lie inside every path of the new map after a wall closes its routes
+        reference = with_reference(replace(scen, reference_point=None)).reference_point
+        a = pool.submit(replanned, (previous, occ, seed, reference))
+        b = pool.submit(fresh, (scen, seed, reference))
         r, f = a.result(), b.result()
         model = scen.objective_model()
         independent = all(bool(model.certify(s.path)) for s in r["front"].solutions if s.feasible)
@@ -223,7 +243,7 @@ def main() -> None:
         return
     rows = []
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(2) as pool:
+    with ProcessPoolExecutor(2, initializer=warm) as pool:
         for name in args.maps:
             for seed in args.seeds:
                 rows += sequence(name, seed, pool)

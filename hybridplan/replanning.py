@@ -6,12 +6,14 @@ search's settings are in front.json's scenario and run. The repair, in order:
 
 1. rescore: every previous member, rebuilt from its control points, is scored on the new map. Those still
    feasible as written are kept as they are (source `seed:previous`), with their homotopy labels.
-2. seed where a route changed: when a previous class has no member left (the change closed its route)
-   or cells were freed (it may have opened one), the seeding stage runs on the new map (OMPL RRT and the
-   lattice, as the default pipeline) and its seeds join; otherwise no seeding at all.
+2. seed where a route may have changed: when cells were freed (a corridor may have opened), the start or
+   goal moved, or members broke, the lattice's seeds on the new map join; when no previous member is
+   feasible any more, OMPL's too (on a short budget); when every member is kept, no seeding. Seeds are
+   fitted at the previous run's search count and subdivided exactly into the front's.
 3. search: NSGA-II from the kept members, the broken ones (the penalty grows with how far they cross the
    new obstacles, so the search moves them out: the repair), the seeds, and perturbed copies of the kept
-   ones, for REPLAN_SHARE of the previous run's generations (at least MIN_GENERATIONS).
+   ones, for REPLAN_SHARE of the full run's generations (at least MIN_GENERATIONS; after a chain of
+   replans, still of the run the chain started from).
 4. refine: the members that are new (not kept unchanged) descend on the exact objectives, as in the
    pipeline; a kept member was already refined on a map that, near it, has not changed.
 The final front is the non-dominated set of all of them, feasible on the new map as written.
@@ -200,46 +202,33 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     removed = int((before & ~scenario.grid.occupancy).sum()) if before is not None else None
     previous_classes = {s.homotopy for s in previous.solutions if s.homotopy}
     kept_classes = {previous.solutions[k].homotopy for k in kept}
-    closed = sorted(previous_classes - kept_classes, key=lambda h: int(h[1:]))
-    reasons = ([f"class {', '.join(closed)} lost every member"] if closed else []) + (
-        [f"{removed} cell(s) freed"] if removed else []) + (["the start or goal moved"] if moved_ends else [])
-
+    # Seeds only where a route may have changed: the lattice's (exact, and cheap at the search's count) when
+    # cells were freed (a corridor may have opened), the start or goal moved, or members broke (their route
+    # narrowed or closed); OMPL's too when no previous member is feasible any more. A kept member is
+    # feasible, so the new front has a feasible path whenever a member was kept.
+    reasons = ([f"{removed} cell(s) freed"] if removed else []) + (["the start or goal moved"] if moved_ends else [])
+    if broken:  # the routes those members used are narrowed or closed: another class may now be better
+        reasons.append(f"{len(broken)} previous member(s) not feasible on the new map")
     pop_size = scenario.pop_size
     rng = np.random.default_rng(options.seed)
+    # the share is of the full budget: the previous run's, or the full run's that a chain of replans started from
+    full = previous.run.get("replan", {}).get("budget", {}).get("full_generations", previous.run["generations"])
+    generations = options.generations or max(MIN_GENERATIONS, math.ceil(REPLAN_SHARE * full))
+    reference = scenario.hv_reference()
+    search_model = scenario.objective_model(search=True)
     t0 = time.perf_counter()
-    seeds = np.zeros((0, genes.shape[1]))
-    seed_sources: list[str] = []
-    seeding_report = None
-    if reasons:
-        Progress("seeding", 1, quiet=options.quiet).message(f"seeding the new map ({'; '.join(reasons)})")
-        with threadpool_limits(limits=1, user_api="blas"):
-            seeding = PipelineOptions(seed_with="rrt", seed=options.seed, quiet=options.quiet,
-                                      seeding=SeedOptions(seconds=REPLAN_SEED_SECONDS, tries=REPLAN_SEED_TRIES))
-            initial = initial_population(scenario, seeding, max(pop_size // 2, 1), rng, lattice_plans(scenario))
-        chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
-        seeds, seed_sources = initial.genes[chosen], [initial.sources[k] for k in chosen]
-        seeding_report = initial.report
+    coarse_count = search_count(previous, scenario)
+    seeds, seed_sources, seeding_report = (
+        _seeds(scenario, coarse_count, "rrt" if not kept else "lattice", pop_size, rng, options, reasons) if reasons
+        else (np.zeros((0, genes.shape[1])), [], None))
     seconds["seeding"] = time.perf_counter() - t0
 
     # The initial population: kept members, broken ones, seeds, then perturbed copies of the kept ones.
-    span = PERTURBATION * max(scenario.width, scenario.height)
-    start_rows = [genes[kept], genes[broken], seeds]
-    start_sources = ["seed:previous"] * len(kept) + ["perturbed:previous"] * len(broken) + seed_sources
-    count = sum(len(r) for r in start_rows)
-    if count < pop_size:
-        parents = genes[kept] if kept else genes
-        extra = parents[rng.integers(0, len(parents), pop_size - count)]
-        extra = np.clip(extra + rng.normal(0, span, extra.shape), rep.lower, rep.upper)
-        start_rows.append(extra)
-        start_sources += ["perturbed:previous"] * len(extra)
-    population = np.vstack(start_rows)[:max(pop_size, count)]
-    start_sources = start_sources[:len(population)]
-    generations = options.generations or max(MIN_GENERATIONS, math.ceil(REPLAN_SHARE * previous.run["generations"]))
-    reference = scenario.hv_reference()
-    result = run_nsga2(rep, scenario.objective_model(search=True), scenario.operators, len(population), generations,
-                       options.seed, reference, initial=population, quiet=options.quiet)
+    population, start_sources = _population(rep, genes, kept, broken, seeds, seed_sources, pop_size, rng,
+                                            PERTURBATION * max(scenario.width, scenario.height))
+    result = run_nsga2(rep, search_model, scenario.operators, len(population), generations, options.seed, reference,
+                       initial=population, quiet=options.quiet)
     seconds["nsga2"] = result.seconds
-
     t0 = time.perf_counter()
     pool = np.vstack([genes[kept], result.genes])
     origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
@@ -282,13 +271,73 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
             "dropped_reason": {h: "no member of this class is feasible on the new map within the budget"
                                for h in sorted(previous_classes - kept_classes - on_front, key=lambda h: int(h[1:]))},
             "seeded_because": reasons,
-            "budget": {"generations": generations,
-                       "rule": f"{REPLAN_SHARE:g} x the previous run's generations ({previous.run['generations']}), "
-                               f"at least {MIN_GENERATIONS}"},
+            "budget": {"generations": generations, "full_generations": full, "search_control_points": coarse_count,
+                       "rule": f"{REPLAN_SHARE:g} x the full run's generations ({full}), at least {MIN_GENERATIONS}"},
         },
     }
     return Front(scenario_summary(scenario), dict(zip(model.names, model.senses)), solutions, run, reference,
                  result.history)
+
+
+def search_count(previous: Front, scenario: Scenario) -> int:
+    """The control-point count the run behind `previous` searched at (front.json's run.refinement, or a
+    replan's record of it), where it subdivides into the front's own count; else the front's count."""
+    record = previous.run.get("replan", {}).get("budget", {}).get("search_control_points")
+    if record is None:
+        record = ((previous.run.get("refinement") or {}).get("control_points") or {}).get("search")
+    n = record if isinstance(record, int) and record > 0 else scenario.control_points
+    fine = n
+    while fine < scenario.control_points:
+        fine = 2 * fine - 1
+    return n if scenario.kind == "bspline" and fine == scenario.control_points else scenario.control_points
+
+
+def _seeds(scenario: Scenario, coarse_count: int, seed_with: str, pop_size: int, rng: np.random.Generator,
+           options: ReplanOptions, reasons: list[str]) -> tuple[np.ndarray, list[str], dict]:
+    """The seeding stage's seeds on the new map (`seed_with` lattice, or rrt: OMPL with the lattice, on a
+    short budget), without its perturbed copies and random fill. They are fitted at `coarse_count` (the
+    search's count: fits cost with the points they fit) and subdivided, exactly, into the front's count."""
+    Progress("seeding", 1, quiet=options.quiet).message(f"seeding the new map ({'; '.join(reasons)})")
+    coarse = replace(scenario, control_points=coarse_count)
+    with threadpool_limits(limits=1, user_api="blas"):
+        seeding = PipelineOptions(seed_with=seed_with, seed=options.seed, quiet=options.quiet,
+                                  seeding=SeedOptions(seconds=REPLAN_SEED_SECONDS, tries=REPLAN_SEED_TRIES))
+        initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, lattice_plans(scenario))
+    chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
+    rep = coarse.representation()
+    ctrl = rep.control_points(initial.genes[chosen])
+    while rep.n_free < scenario.control_points:  # knot insertion: the same curves at twice the points
+        rep, matrix = rep.subdivided()
+        ctrl = matrix[None] @ ctrl
+    return ctrl[:, 1:-1].reshape(len(ctrl), -1), [initial.sources[k] for k in chosen], initial.report
+
+
+def _population(rep, genes: np.ndarray, kept: list[int], broken: list[int], seeds: np.ndarray, seed_sources: list[str],
+                pop_size: int, rng: np.random.Generator, spread: float) -> tuple[np.ndarray, list[str]]:
+    """NSGA-II's start, `pop_size` rows: up to half of it kept members (spread along the front: every kept
+    member joins the final front's candidates anyway), the seeds, broken members (spread likewise), then
+    copies of the kept members (of all, if none is kept) perturbed by `spread` cells."""
+
+    def spread_out(members: list[int], room: int) -> list[int]:
+        if len(members) <= room:
+            return members
+        return [members[k] for k in np.linspace(0, len(members) - 1, max(room, 0)).round().astype(int)]
+
+    room = pop_size
+    kept_rows = spread_out(kept, pop_size // 2) if broken or len(seeds) else spread_out(kept, pop_size)
+    room -= len(kept_rows)
+    seeds, seed_sources = seeds[:room], seed_sources[:room]
+    room -= len(seeds)
+    broken_rows = spread_out(broken, room)
+    room -= len(broken_rows)
+    rows = [genes[kept_rows], seeds, genes[broken_rows]]
+    sources = ["seed:previous"] * len(kept_rows) + list(seed_sources) + ["perturbed:previous"] * len(broken_rows)
+    if room > 0:
+        parents = genes[kept] if kept else genes
+        extra = parents[rng.integers(0, len(parents), room)]
+        rows.append(np.clip(extra + rng.normal(0, spread, extra.shape), rep.lower, rep.upper))
+        sources += ["perturbed:previous"] * room
+    return np.vstack(rows), sources
 
 
 def _front_of(scenario: Scenario, genes: np.ndarray, metrics, sources: list[str], classes: ClassRegistry,

@@ -80,7 +80,7 @@ def explorer_data(front: Front) -> dict:
     """What front.html draws, in front order (point k is solution k of front.json): the map image and its
     extent, each path's drawn vertices (map-frame metres where the map has a resolution and an unrotated
     origin, else cells), the objectives and the details panel's values, the representatives, and per
-    solution the poses `hybridplan export` writes (None where the map has no metres)."""
+    solution the poses `hybridplan export` writes (None above EXPORT_BUDGET)."""
     scen = front.scenario
     shown = map_data(front)
     metres = shown.frame  # None: drawn in cells
