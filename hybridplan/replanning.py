@@ -46,15 +46,15 @@ from hybridplan.seeding.lattice import lattice_plans
 from hybridplan.seeding.stage import SeedOptions
 from hybridplan.shapes import parse_obstacles, rasterise
 
-REPLAN_SHARE = 0.2  # of the previous run's generations: the search starts from a front, not from nothing
+REPLAN_SHARE = 0.2  # of the full run's generations: the search starts from a front, not from nothing
 MIN_GENERATIONS = 20
-REPLAN_SEED_SECONDS, REPLAN_SEED_TRIES = 2.0, 12  # OMPL's share when a route changed: the lattice is exact
+REPLAN_SEED_SECONDS, REPLAN_SEED_TRIES = 2.0, 12  # OMPL's budget when nothing is kept (the lattice is exact)
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
 
 
 @dataclass(frozen=True)
 class ReplanOptions:
-    generations: int | None = None  # None: REPLAN_SHARE of the previous run's
+    generations: int | None = None  # None: REPLAN_SHARE of the full run's
     seed: int = 1
     refine: bool = True
     quiet: bool = True
