@@ -186,14 +186,14 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from hybridplan.export import cells_note, export_run
-    from hybridplan.front import read_front
+    from hybridplan.export import cells_note, export_run, exportable_front
 
     folder = Path(args.folder)
     if (folder / "front.json").is_file():
         _writable_folder(folder, "export")
-    print(f"wrote {export_run(folder, args.format, args.spacing)}")
-    _say_cells(cells_note(read_front(folder / "front.json")))
+    front = exportable_front(folder, args.format, args.spacing)
+    print(f"wrote {export_run(folder, args.format, args.spacing, front)}")
+    _say_cells(cells_note(front))
     return 0
 
 

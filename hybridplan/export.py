@@ -120,9 +120,10 @@ def export_solution(folder: Path, k: int, fmt: str, spacing_m: float | None = No
     return target
 
 
-def export_run(folder: Path, fmt: str, spacing_m: float | None = None) -> Path:
-    """Write a run folder's paths in metres (`fmt` nav_path or csv); returns what was written."""
-    front = exportable_front(folder, fmt, spacing_m)
+def export_run(folder: Path, fmt: str, spacing_m: float | None = None, front: Front | None = None) -> Path:
+    """Write a run folder's paths in metres (`fmt` nav_path or csv); returns what was written. `front`: the
+    folder's front when the caller has read it already (`exportable_front`)."""
+    front = exportable_front(folder, fmt, spacing_m) if front is None else front
     sampled = poses(front, spacing_m)
     if fmt == "csv":
         rows = poses_csv([(k, pose_fields(points, yaw)) for k, (points, yaw) in enumerate(sampled)])

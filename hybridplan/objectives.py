@@ -92,6 +92,16 @@ class Metrics:
         return v if self.intrusion is None else v + self.intrusion
 
 
+def stacked(first: Metrics, second: Metrics) -> Metrics:
+    """The metrics of two batches scored by the same model, one after the other."""
+    def both(a, b):
+        return None if a is None else np.concatenate([a, b])
+
+    return Metrics(both(first.length, second.length), both(first.safeties, second.safeties),
+                   both(first.crossings, second.crossings), both(first.overshoot, second.overshoot),
+                   both(first.curvature_excess, second.curvature_excess), both(first.intrusion, second.intrusion))
+
+
 @njit(cache=True, nogil=True, inline="always")
 def _first_crossing(x0, dx):
     """Segment parameter where x0 + t dx first meets a grid line, and the step between such lines."""

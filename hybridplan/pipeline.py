@@ -116,19 +116,24 @@ def final_front(scenario: Scenario, genes: np.ndarray, sources: list[str], class
     """Score candidate `genes (B, 2n)` exactly; keep the non-dominated ones (feasible only, when any is),
     sorted by length. `sources[k]` says where row k came from; `refined_from[k]`, the objectives of the
     member that row k was refined from."""
-    rep = scenario.representation()
     model = scenario.objective_model()
-    metrics = model.measure_genes(rep, genes)
-    natural = model.natural(metrics)
-    candidates = np.flatnonzero(metrics.feasible) if metrics.feasible.any() else np.arange(len(genes))
-    if metrics.feasible.any():
-        minimised = to_minimised(natural[candidates], model.senses)
-    else:  # rank infeasible fronts by violation too, as the search did
-        minimised = model.penalised(metrics)[candidates]
-    chosen = candidates[non_dominated(minimised)]
+    metrics = model.measure_genes(scenario.representation(), genes)
+    chosen = front_rows(model, metrics)
     chosen = chosen[np.argsort(metrics.length[chosen], kind="stable")]
     return _feasible_if_any(_solutions(scenario, genes[chosen], metrics.rows(chosen), [sources[k] for k in chosen],
                                        classes, [(refined_from or {}).get(int(k)) for k in chosen]))
+
+
+def front_rows(model: ObjectiveModel, metrics: Metrics) -> np.ndarray:
+    """The rows of a scored batch that make its front: the non-dominated feasible ones, or, when none is
+    feasible, the non-dominated ones by objectives and violation (as the search ranked them)."""
+    feasible = metrics.feasible
+    candidates = np.flatnonzero(feasible) if feasible.any() else np.arange(len(metrics.length))
+    if feasible.any():
+        minimised = to_minimised(model.natural(metrics)[candidates], model.senses)
+    else:
+        minimised = model.penalised(metrics)[candidates]
+    return candidates[non_dominated(minimised)]
 
 
 def _solutions(scenario: Scenario, genes: np.ndarray, metrics: Metrics, sources: list[str],

@@ -36,8 +36,16 @@ from hybridplan.front import Front, Solution, read_front, scenario_summary
 from hybridplan.grid import FieldConstants, Grid
 from hybridplan.maps import load_map, rows_to_occupancy
 from hybridplan.metrics import non_dominated, to_minimised
+from hybridplan.objectives import stacked
 from hybridplan.optimize import run_nsga2
-from hybridplan.pipeline import PipelineOptions, _feasible_if_any, _solutions, initial_population, refine_front
+from hybridplan.pipeline import (
+    PipelineOptions,
+    _feasible_if_any,
+    _solutions,
+    front_rows,
+    initial_population,
+    refine_front,
+)
 from hybridplan.progress import Progress
 from hybridplan.refine import RefineOptions
 from hybridplan.scenario import Operators, Scenario, check_radius, check_task
@@ -233,7 +241,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     pool = np.vstack([genes[kept], result.genes])
     origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
     pool_sources = ["seed:previous"] * len(kept) + [origin.get(row.tobytes(), "nsga2") for row in result.genes]
-    pool_metrics = model.measure_genes(rep, pool)
+    pool_metrics = stacked(metrics.rows(kept), model.measure_genes(rep, result.genes))  # kept: measured above
     solutions = _front_of(scenario, pool, pool_metrics, pool_sources, classes,
                           {genes[k].tobytes(): previous.solutions[k] for k in kept})
     seconds["scoring"] = time.perf_counter() - t0
@@ -347,10 +355,7 @@ def _front_of(scenario: Scenario, genes: np.ndarray, metrics, sources: list[str]
     on the new map: only its objectives and clearance are new."""
     model = scenario.objective_model()
     natural = model.natural(metrics)
-    candidates = np.flatnonzero(metrics.feasible) if metrics.feasible.any() else np.arange(len(genes))
-    minimised = (to_minimised(natural[candidates], model.senses) if metrics.feasible.any()
-                 else model.penalised(metrics)[candidates])
-    chosen = candidates[non_dominated(minimised)]
+    chosen = front_rows(model, metrics)
     # one of each identical row: a kept member is also in the search's final population
     _, first = np.unique(genes[chosen], axis=0, return_index=True)
     chosen = chosen[np.sort(first)]

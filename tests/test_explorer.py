@@ -106,6 +106,15 @@ def _trace(page, div: str, name: str) -> dict:
                          " return {x: t.x, y: t.y, customdata: t.customdata}; }", [div, name])
 
 
+def _on_map(page, data) -> dict[int, list[str]]:
+    """Per solution the map draws, the class traces it is drawn in (each vertex carries its solution)."""
+    drawn: dict[int, list[str]] = {}
+    for cls in sorted({s["homotopy"] or "?" for s in data["solutions"]}):
+        for k in {c for c in _trace(page, "map", f"class {cls}")["customdata"] if c is not None}:
+            drawn.setdefault(k, []).append(cls)
+    return drawn
+
+
 def _highlighted(page, name: str) -> np.ndarray | None:
     """The vertices of the map's highlighted path `name` (hovered, selected): a layout shape "M x,y L x,y ..."."""
     path = page.evaluate("name => { const s = (document.getElementById('map').layout.shapes || [])"
@@ -157,13 +166,7 @@ def test_the_page_loads_offline_with_no_errors_and_one_point_per_solution(browse
         assert points["customdata"] == list(range(len(values)))
         assert np.array_equal(points["x"], values[:, 0]) and np.array_equal(points["y"], values[:, 1])
         # every path is on the map once, in its class's trace
-        drawn = {}
-        for cls in {s["homotopy"] or "?" for s in data["solutions"]}:
-            trace = _trace(page, "map", f"class {cls}")
-            for k in {c for c in trace["customdata"] if c is not None}:
-                assert data["solutions"][k]["homotopy"] == cls
-                drawn[k] = drawn.get(k, 0) + 1
-        assert drawn == {k: 1 for k in range(len(values))}
+        assert _on_map(page, data) == {k: [s["homotopy"] or "?"] for k, s in enumerate(data["solutions"])}
         if data["scenario"].get("map_frame"):
             assert "m, map frame" in page.inner_text("#map")
         if SCREENSHOTS:
@@ -228,10 +231,7 @@ def test_a_filter_hides_exactly_the_solutions_outside_its_range(browser, run):
                 if ranges[0][0] <= v[0] <= ranges[0][1] and ranges[1][0] <= v[1] <= ranges[1][1]]
         assert 0 < len(keep) < len(values)
         assert _trace(page, "front", "solutions")["customdata"] == keep
-        on_map = set()
-        for cls in {s["homotopy"] or "?" for s in data["solutions"]}:
-            on_map |= {c for c in _trace(page, "map", f"class {cls}")["customdata"] if c is not None}
-        assert on_map == set(keep)
+        assert set(_on_map(page, data)) == set(keep)
         # A class toggled off leaves the front and the map; the ranges still hold.
         classes = sorted({data["solutions"][k]["homotopy"] for k in keep})
         page.uncheck(f".class-toggle[value='{classes[0]}']")
