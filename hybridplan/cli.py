@@ -260,6 +260,12 @@ def _check_report_folder(folder: Path) -> None:
         _writable_folder(folder, "report")
 
 
+def cmd_warm_up(args: argparse.Namespace) -> int:
+    from hybridplan.warmup import warm_up
+
+    return warm_up(quiet=args.quiet)
+
+
 def cmd_ablation(args: argparse.Namespace) -> int:
     import json
     import os
@@ -436,6 +442,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-report", dest="report", action="store_false")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_ablation)
+
+    p = sub.add_parser("warm-up", help="compile the numerical kernels once, after installing (about a minute)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_warm_up)
     return parser
 
 

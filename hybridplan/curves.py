@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from numba import njit
@@ -57,6 +57,38 @@ GREEDY_START_MAX_FREE = 8
 def _uniform_clamped_knots(n_points: int, degree: int) -> np.ndarray:
     inner = np.linspace(0.0, 1.0, n_points - degree + 1)
     return np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+
+
+# A front's solutions, the fits' candidates and the replan's kept members each build a Representation of
+# their own; the span matrices depend on the kind and the number of points alone, and computing them (one
+# scipy design matrix per span) cost 7 s of front.html's exports for 200 paths. So they are computed once.
+@lru_cache(maxsize=None)
+def _span_matrices(kind: str, n_points: int) -> np.ndarray:
+    """`Representation.spans` of a linear representation of `kind` with `n_points` control points."""
+    rep = Representation(kind, n_points - 2, (0.0, 0.0), (1.0, 0.0), 1.0, 1.0, monotone=False)
+    breaks = rep.breaks
+    t = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
+    power_inverse = np.linalg.inv(np.vander(t, 4, increasing=True))
+    mats = [power_inverse @ rep.basis_at(lo + t * (hi - lo)) for lo, hi in zip(breaks[:-1], breaks[1:])]
+    spans = np.ascontiguousarray(np.array(mats))
+    spans.setflags(write=False)
+    return spans
+
+
+@lru_cache(maxsize=None)
+def _span_band(kind: str, n_points: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """`Representation._span_band` of a linear representation of `kind` with `n_points` control points."""
+    spans = _span_matrices(kind, n_points)
+    used = np.abs(spans).max(axis=1) > 0.0  # (S, N)
+    width = int(used.sum(axis=1).max())
+    if width >= n_points:
+        return None
+    first = np.clip(np.argmax(used, axis=1), 0, n_points - width)
+    columns = first[:, None] + np.arange(width)[None]
+    band = np.take_along_axis(spans, columns[:, None, :], axis=2)
+    columns.setflags(write=False)
+    band.setflags(write=False)
+    return columns, band
 
 
 @dataclass(frozen=True, eq=False)
@@ -257,36 +289,24 @@ class Representation:
         span polynomials (for a linear representation the same curve as `basis_at(u) @ ctrl`)."""
         return self.points(np.asarray(ctrl, dtype=np.float64)[None], u)[0]
 
-    @cached_property
+    @property
     def spans(self) -> np.ndarray:
         """(S, 4, N) power-basis matrices: on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points.
 
         Both representations are piecewise cubic in their parameter (B-spline: between knots; PP-spline:
         between waypoints), so four samples per span determine each matrix exactly. Linear
-        representations only.
+        representations only. Shared by every representation of the same kind and size (`_span_matrices`).
         """
         self._require_linear()
-        breaks = self.breaks
-        t = np.array([0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0])
-        power_inverse = np.linalg.inv(np.vander(t, 4, increasing=True))
-        mats = [power_inverse @ self.basis_at(lo + t * (hi - lo)) for lo, hi in zip(breaks[:-1], breaks[1:])]
-        spans = np.ascontiguousarray(np.array(mats))
-        spans.setflags(write=False)
-        return spans
+        return _span_matrices(self.kind, self.n_points)
 
-    @cached_property
+    @property
     def _span_band(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(columns (S, w), matrices (S, 4, w)): the control points each span depends on, when there are
         fewer of them than all (w = 4 for a cubic B-spline); None for a natural spline (every span
         depends on every waypoint)."""
-        spans = self.spans
-        used = np.abs(spans).max(axis=1) > 0.0  # (S, N)
-        width = int(used.sum(axis=1).max())
-        if width >= self.n_points:
-            return None
-        first = np.clip(np.argmax(used, axis=1), 0, self.n_points - width)
-        columns = first[:, None] + np.arange(width)[None]
-        return columns, np.take_along_axis(spans, columns[:, None, :], axis=2)
+        self._require_linear()
+        return _span_band(self.kind, self.n_points)
 
     def max_curvature(self, genes: np.ndarray, samples_per_span: int = 65) -> np.ndarray:
         """(B,) the largest curvature |x'y'' - y'x''| / |C'|^3 (1/cell) of each curve, from the exact

@@ -16,6 +16,17 @@ from scipy import ndimage
 from hybridplan.clearance import near_obstacles
 
 
+def read_only(array: np.ndarray, dtype=np.float64) -> np.ndarray:
+    """A C-contiguous read-only view of `array` as `dtype` (a copy only if it is not one already).
+
+    Numba compiles a kernel once per argument type, and a read-only array is another type than a writable
+    one: the grid's fields are read-only, so every other array the kernels read is passed read-only too
+    (a writable stand-in field had cost two more compilations of the two scoring kernels, 40 s)."""
+    view = np.ascontiguousarray(array, dtype=dtype).view()
+    view.setflags(write=False)
+    return view
+
+
 @dataclass(frozen=True)
 class FieldConstants:
     """The paper's constants; scenario options with these defaults."""

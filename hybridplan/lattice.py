@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from hybridplan.clearance import SQRT2, segment_clearance
-from hybridplan.grid import Grid, ray_cells, ray_corners
+from hybridplan.grid import Grid, ray_cells, ray_corners, read_only
 from hybridplan.objectives import integrate_field
 
 MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
@@ -139,7 +139,7 @@ def build_lattice(grid: Grid, cost_field: np.ndarray, monotone: int = 0, radius:
     barred = np.zeros(0, dtype=np.uint16)
     if radius > 0.0:
         barred = _barred_moves(grid.occupancy, grid.centre_distance, float(radius), _STENCILS["di"], _STENCILS["dj"])
-    return Lattice(grid.occupancy, grid.pinches, np.ascontiguousarray(cost_field, dtype=np.float64), allowed, barred)
+    return Lattice(grid.occupancy, grid.pinches, read_only(cost_field), allowed, barred)
 
 
 @njit(cache=True)

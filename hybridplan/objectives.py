@@ -34,7 +34,7 @@ from hybridplan.clearance import (
     span_steps,
 )
 from hybridplan.curves import SAMPLE_SPACING, Representation
-from hybridplan.grid import Grid
+from hybridplan.grid import Grid, read_only
 from hybridplan.metrics import to_minimised
 
 SAFETY_MEASURES = ("potential", "hindrance", "visibility", "clearance")
@@ -480,7 +480,7 @@ class ObjectiveModel:
         self._near = grid.near_obstacles(self._search_radius) if self.radius > 0.0 else None
         self._codes = np.array([_MEASURE_CODE[m] for m in measures], dtype=np.int64)
         self._clearance_column = measures.index("clearance") if "clearance" in measures else None
-        unused = np.zeros((1, 1))  # stands in for a field the chosen measures never read
+        unused = read_only(np.zeros((1, 1)))  # stands in for a field the chosen measures never read
         self._potential = grid.potential if "potential" in measures else unused
         self._visibility = grid.visibility if "visibility" in measures else unused
 
@@ -604,8 +604,7 @@ def integrate_field(occupancy: np.ndarray, field: np.ndarray, paths: np.ndarray
     b = len(paths)
     length, integral = np.empty(b), np.empty((b, 1))
     crossings, overshoot = np.empty(b, dtype=np.int64), np.empty(b)
-    _score_paths(paths, np.ascontiguousarray(occupancy, dtype=np.bool_),
-                 np.ascontiguousarray(field, dtype=np.float64), np.zeros((1, 1)),
+    _score_paths(paths, read_only(occupancy, np.bool_), read_only(field), read_only(np.zeros((1, 1))),
                  np.array([_POTENTIAL_BIT], dtype=np.int64), 0, length, integral, crossings, overshoot)
     return length, integral[:, 0], (crossings == 0) & (overshoot <= 0.0)
 

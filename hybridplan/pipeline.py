@@ -175,8 +175,8 @@ def written_path(rep: Representation, model: ObjectiveModel, genes: np.ndarray) 
     the curve passes an obstacle corner closer than that, the chord can cut the corner the curve clears.
     Then the denser polyline the objectives scored (0.05 cell apart) is written instead, if it is feasible
     as written; if neither is, the solution is not feasible (the caller marks it so)."""
-    for candidate in (rep.polyline(genes), rep.dense_path(genes)):
-        path = np.round(candidate, PATH_DIGITS)
+    for candidate in (rep.polyline, rep.dense_path):  # the dense path only when it is needed (2 s a front)
+        path = np.round(candidate(genes), PATH_DIGITS)
         if model.certify(path):
             return path, True
     return path, False
