@@ -190,8 +190,10 @@ def _walk_segment(x0, y0, x1, y1, run, run_along_x, run_along_y, careful, b, occ
     Pieces along a grid line and points on a corner point (pinches) are rare, and testing for them
     in full made the walk 1.8 times slower. So with `careful` False the walk only notices them
     (`acc[_RARE]`), and the caller walks that path again with `careful` True, which gives such a
-    piece to its free side (`_edge_cell`) and counts pinches. Both passes are this code: inlined with
-    `careful` a constant, the fast pass compiles without the careful branches.
+    piece to its free side (`_edge_cell`) and counts pinches. Both passes are this code, inlined into the
+    walkers (`_walk_curve`, `_walk_polyline`). The walkers themselves are ordinary calls: numba's own
+    inlining copies a function's IR at every call site, and with the walkers inlined too the two scoring
+    kernels took 48 s to compile, against 32 s now, at the same speed (benchmarks/README, "Speed").
 
     A stamp `stamp_*[cell] == b` marks a cell already counted for path b, so a distinct cell costs
     O(1) and the work follows the path's length, not the map's area. `measures` holds one bit per
@@ -298,7 +300,7 @@ def _measure_bits(codes):
     return bits
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _walk_polyline(paths, b, stamp, careful, occ, potential, visibility, measures, radius,
                    stamp_visit, stamp_near, acc):
     """Walk polyline b of `paths (B, M, 2)` into `acc` (cells stamped with `stamp`)."""
@@ -343,7 +345,7 @@ def _score_paths(paths, occ, potential, visibility, codes, radius, length, safet
         _store(acc, b, codes, length, safety, crossings, overshoot)
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _walk_curve(coefs, b, stamp, careful, spacing, occ, potential, visibility, measures, radius,
                 stamp_visit, stamp_near, acc):
     """Walk curve b (span coefficients `coefs[b]`) into `acc`, sampled span by span (see `_score_spans`)."""

@@ -85,3 +85,30 @@ def test_after_warm_up_other_commands_compile_nothing(warm_cache, tmp_path, test
         out = _run(args, warm_cache)
         assert out["status"] in (0, 3), args
         assert out["compiled"] == {}, args
+
+
+_SIGNATURES = """
+import json
+import numpy as np
+from hybridplan.lattice import _shortest, build_lattice, supported_front
+from hybridplan.objectives import _score_paths, _score_spans
+from hybridplan.scenario import load_scenario
+for name in ("case_e", "case_c", "case_b_three"):  # potential; hindrance; potential and visibility
+    scenario = load_scenario(name)
+    rep, model = scenario.representation(), scenario.objective_model()
+    genes = np.random.default_rng(1).uniform(rep.lower, rep.upper, (4, rep.n_var))
+    model.measure_genes(rep, genes)
+    model.measure_paths(rep.curve(rep.control_points(genes), 200))
+    writable_costs = np.array(scenario.grid.potential)
+    supported_front(build_lattice(scenario.grid, writable_costs), scenario.start, scenario.goal, 3)
+print(json.dumps([len(k.signatures) for k in (_score_spans, _score_paths, _shortest)]))
+"""
+
+
+def test_every_safety_measure_is_scored_by_one_compilation_of_each_kernel():
+    """A kernel compiles once per argument types, and a read-only array is another type than a writable one:
+    the fields of each measure, the stand-in for an unused one and the lattice's costs all reach the scoring
+    kernels as the same types, so neither compiles a second time (each compilation costs 10-20 s)."""
+    done = subprocess.run([sys.executable, "-c", _SIGNATURES], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert json.loads(done.stdout.strip().splitlines()[-1]) == [1, 1, 1]
