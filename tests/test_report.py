@@ -55,6 +55,40 @@ def test_pipeline_report_pages_and_text(seeded_folder):
     assert f"{front.values[np.argsort(front.values[:, 0])][0, 0]:.3f}" in table
 
 
+def _fonts(reader: PdfReader) -> dict[str, bool]:
+    """Each font the PDF's pages use: its name, and whether the file embeds it."""
+    fonts = {}
+    for page in reader.pages:
+        for font in page["/Resources"].get("/Font", {}).values():
+            font = font.get_object()
+            descriptor = font.get("/FontDescriptor")
+            for part in font.get("/DescendantFonts", []):
+                descriptor = descriptor or part.get_object().get("/FontDescriptor")
+            embedded = descriptor is not None and any(k in descriptor.get_object()
+                                                      for k in ("/FontFile", "/FontFile2", "/FontFile3"))
+            fonts[str(font["/BaseFont"])] = embedded
+    return fonts
+
+
+def test_the_report_uses_pdf_core_fonts_unless_its_text_needs_others(seeded_folder, tmp_path):
+    """Core fonts (nothing embedded) for text they can show; a description in characters they lack makes the
+    report embed TrueType, and the text comes out whole."""
+    fonts = _fonts(PdfReader(seeded_folder / "report.pdf"))
+    assert {"/Helvetica", "/Courier"} <= set(fonts) and not any(fonts.values())
+    import json
+    import shutil
+
+    folder = tmp_path / "unicode"
+    shutil.copytree(seeded_folder, folder)
+    data = json.loads((folder / "front.json").read_text())
+    data["scenario"]["description"] = "Gänge → Lager, Breite ≤ 2 m"  # → and ≤: not in cp1252
+    (folder / "front.json").write_text(json.dumps(data))
+    assert main(["report", str(folder)]) == 0
+    reader = PdfReader(folder / "report.pdf")
+    assert all(_fonts(reader).values())
+    assert "Gänge → Lager, Breite ≤ 2 m" in reader.pages[0].extract_text()
+
+
 def test_report_command_rebuilds_from_the_folder_alone(seeded_folder, tmp_path, capsys):
     (seeded_folder / "report.pdf").unlink()
     assert main(["report", str(seeded_folder)]) == 0

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
+import logging
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
@@ -145,6 +147,33 @@ def summary_lines(front: Front) -> list[str]:
     return lines
 
 
+@contextlib.contextmanager
+def _pdf_text(front: Front):
+    """matplotlib's settings for the report's text, for the duration of one report.
+
+    PDF's own core fonts (Helvetica, Courier) are laid out from their metrics and nothing is embedded: the
+    case_e report (186 front rows) takes 2.5 s with them, 5.4 s with embedded TrueType. They cover cp1252
+    alone, so a report whose text needs another character (a scenario's description, say) embeds TrueType.
+    matplotlib warns that the core fonts have no "normal" weight and uses their "medium": it is the same."""
+    import matplotlib.pyplot as plt
+
+    texts = [*summary_lines(front), str(front.scenario.get("description") or ""), *front.names,
+             *(f"{s.source} {s.homotopy}" for s in front.solutions)]
+    try:
+        "\n".join(texts).encode("cp1252")
+        rc = {"font.size": 9, "pdf.use14corefonts": True}
+    except UnicodeEncodeError:
+        rc = {"font.size": 9, "pdf.fonttype": 42}
+    font_log = logging.getLogger("matplotlib.font_manager")
+    level = font_log.level
+    font_log.setLevel(logging.ERROR)
+    try:
+        with plt.rc_context(rc):
+            yield
+    finally:
+        font_log.setLevel(level)
+
+
 def write_pipeline_report(folder: str | Path) -> Path:
     """Build folder/report.pdf from folder/front.json; returns the report's path."""
     import matplotlib
@@ -159,8 +188,7 @@ def write_pipeline_report(folder: str | Path) -> Path:
     mdata = map_data(front)
     reps = representatives(data.values, data.senses)
     target = folder / "report.pdf"
-    plt.rcParams.update({"font.size": 9, "pdf.fonttype": 42})
-    with atomic_path(target) as tmp, PdfPages(tmp) as pdf:
+    with _pdf_text(front), atomic_path(target) as tmp, PdfPages(tmp) as pdf:
         fig = plt.figure(figsize=(8.27, 11.69))
         fig.text(0.08, 0.94, f"hybridplan report: {front.scenario['name']}", fontsize=16, weight="bold")
         lines = [part for line in summary_lines(front) for part in textwrap.wrap(line, 95)]
