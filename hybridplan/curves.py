@@ -23,6 +23,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 from numba import njit
 from scipy.interpolate import BSpline, CubicSpline
+from scipy.linalg import solve_triangular
 from scipy.optimize import least_squares, lsq_linear
 from scipy.spatial import cKDTree
 
@@ -624,8 +625,16 @@ class Representation:
             rows.append(weight * np.hstack([v[:, :1] * x_of, v[:, 1:] * inner]))
             rhs.append(weight * (v * offset).sum(axis=1))
         upper = np.concatenate([np.full(n, x_upper), np.full(n, self.height)])
-        z = lsq_linear(*_reduced(np.vstack(rows), np.concatenate(rhs)), bounds=(np.zeros(2 * n), upper),
-                       method="bvls").x
+        r, c = _reduced(np.vstack(rows), np.concatenate(rhs))
+        # The unbounded minimum, from the triangular R at once; most fits stay inside the map, and then it is
+        # the bounded one. BVLS starts from it too, by an SVD of R (9 ms at 96 free points: 5 s of a 256 x 256
+        # map's seeding, against 0.1 ms for this).
+        try:
+            z = solve_triangular(r, c)
+        except np.linalg.LinAlgError:  # R singular (a'a was): BVLS's SVD copes
+            z = np.full(2 * n, np.nan)
+        if not (np.isfinite(z).all() and (z >= 0.0).all() and (z <= upper).all()):
+            z = lsq_linear(r, c, bounds=(np.zeros(2 * n), upper), method="bvls").x
         z = np.clip(z, 0.0, upper)  # (BVLS may end a rounding error outside its bounds)
         x = self.start[0] + d * np.minimum(cumulative @ z[:n], span) if self.monotone else z[:n]
         return np.column_stack([x, z[n:]])
