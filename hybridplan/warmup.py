@@ -41,8 +41,9 @@ FOLLOW_UPS: tuple[tuple[str, ...], ...] = (
     ("replan", "{tmp}/case_e", "--add-obstacles", "{tmp}/obstacles.toml", "--generations", "2", "--no-report",
      "--quiet", "--out", "{tmp}/case_e_replan"),
 )
-# One obstacle cell on case_e's free diagonal, for the replan job.
-_OBSTACLES_TOML = 'frame = "cells"\ncells = [[32, 32]]\n'
+# Free cells on case_e's one route over the T-shaped block (cell (37, 44) lies on 164 of the 186 paths of a
+# full run's front), for the replan job: members break, and it repairs them.
+_OBSTACLES_TOML = 'frame = "cells"\ncells = [[36, 44], [37, 44], [38, 44]]\n'
 
 
 def _run(job: tuple[str, ...], tmp: str) -> tuple[str, int, float]:
