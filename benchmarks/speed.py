@@ -37,6 +37,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from performance import FLOOR_SCRIPT  # noqa: E402
 from scale import scattered_occupancy, write_ros_map  # noqa: E402
 
+from hybridplan.maps import load_scen, occupancy_to_rows  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data" / "movingai"
 MAIN_JOB = ["pipeline", "case_e", "--seed-with", "rrt"]
@@ -164,16 +166,14 @@ def room_map(side: int = 1024, room: int = 64, door: int = 6, seed: int = 3) -> 
 def write_movingai(occ: np.ndarray, path: Path) -> Path:
     """A Moving AI .map of `occ` (row 0 = y 0, the bottom: the file's last line)."""
     h, w = occ.shape
-    rows = ["".join("@" if v else "." for v in row) for row in occ[::-1]]
-    path.write_text("\n".join(["type octile", f"height {h}", f"width {w}", "map", *rows]) + "\n")
+    path.write_text("\n".join(["type octile", f"height {h}", f"width {w}", "map", *occupancy_to_rows(occ)]) + "\n")
     return path
 
 
 def longest_query(scen: Path) -> int:
-    """The .scen line (0 = the first after the version line), among the first ten, with the longest optimal
+    """The .scen query (0 = the first after the version line), among the first ten, with the longest optimal
     length; the pipeline refuses an unreachable one with exit 2, which the table shows."""
-    lines = [line.split("\t") for line in scen.read_text().splitlines()[1:11] if line.strip()]
-    return int(np.argmax([float(parts[8]) for parts in lines]))
+    return int(np.argmax([q.optimal_length for q in load_scen(scen)[:10]]))
 
 
 def map_tasks(work: Path, sides: list[int]) -> list[tuple[str, list[str]]]:
@@ -225,11 +225,10 @@ def markdown(results: dict) -> str:
     if "first_run" in results:
         r = results["first_run"]
         lines += ["| run | wall (s) | peak RSS (MiB) |", "|---|---|---|"]
-        lines += [f"| first run, no warm-up | {r['cold_first_run']['wall_seconds']} | {r['cold_first_run']['peak_rss_mib']} |",
-                  f"| `hybridplan warm-up` | {r['warm_up']['wall_seconds']} | {r['warm_up']['peak_rss_mib']} |",
-                  f"| first run after the warm-up | {r['first_run_after_warm_up']['wall_seconds']} | "
-                  f"{r['first_run_after_warm_up']['peak_rss_mib']} |"]
-        lines += [f"| warm run {k + 1} | {w['wall_seconds']} | {w['peak_rss_mib']} |" for k, w in enumerate(r["warm_runs"])]
+        named = [("first run, no warm-up", r["cold_first_run"]), ("`hybridplan warm-up`", r["warm_up"]),
+                 ("first run after the warm-up", r["first_run_after_warm_up"]),
+                 *((f"warm run {k + 1}", w) for k, w in enumerate(r["warm_runs"]))]
+        lines += [f"| {name} | {m['wall_seconds']} | {m['peak_rss_mib']} |" for name, m in named]
         lines += ["", f"first run after the warm-up / warm: **{r['first_after_warm_up_over_warm']}**; "
                       f"with no warm-up: {r['cold_first_over_warm']}; install {r['install_seconds']} s", ""]
     if "floor" in results:
@@ -239,20 +238,23 @@ def markdown(results: dict) -> str:
     if "maps" in results:
         r = results["maps"]
         lines += [f"floor {r['floor_seconds']} s", "",
-                  "| map | wall (s) | / floor | peak RSS (MiB) | seeding / nsga2 / scoring / refine (s) | seeding share | feasible / front |",
+                  "| map | wall (s) | / floor | peak RSS (MiB) | seeding / nsga2 / scoring / refine (s) "
+                  "| seeding share | feasible / front |",
                   "|---|---|---|---|---|---|---|"]
         for row in r["rows"]:
             st = row.get("stages", {})
             parts = " / ".join(str(st.get(k, "-")) for k in ("seeding", "nsga2", "scoring", "refine"))
+            failed = "" if row["exit"] in (0, 3) else f" exit {row['exit']}: {row['stderr_tail']}"
             lines.append(f"| {row['map']} | {row['wall_seconds']} | {row['over_floor']} | {row['peak_rss_mib']} | "
-                         f"{parts} | {row.get('seeding_share', '-')} | {row.get('feasible', '-')} / {row.get('front', '-')} |"
-                         + ("" if row["exit"] in (0, 3) else f" exit {row['exit']}: {row['stderr_tail']}"))
+                         f"{parts} | {row.get('seeding_share', '-')} | {row.get('feasible', '-')} / "
+                         f"{row.get('front', '-')} |{failed}")
     return "\n".join(lines)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--parts", nargs="+", choices=["first-run", "floor", "maps"], default=["first-run", "floor", "maps"])
+    parts = ["first-run", "floor", "maps"]
+    ap.add_argument("--parts", nargs="+", choices=parts, default=parts)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--sides", type=int, nargs="*", default=[512, 2048, 4096])
     ap.add_argument("--maps", nargs="*", help="only these maps of part C (names as in the table)")

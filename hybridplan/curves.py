@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
-from functools import cached_property, lru_cache
+from functools import cache, cached_property
 
 import numpy as np
 from numba import njit
@@ -63,7 +63,7 @@ def _uniform_clamped_knots(n_points: int, degree: int) -> np.ndarray:
 # A front's solutions, the fits' candidates and the replan's kept members each build a Representation of
 # their own; the span matrices depend on the kind and the number of points alone, and computing them (one
 # scipy design matrix per span) cost 7 s of front.html's exports for 200 paths. So they are computed once.
-@lru_cache(maxsize=None)
+@cache
 def _span_matrices(kind: str, n_points: int) -> np.ndarray:
     """`Representation.spans` of a linear representation of `kind` with `n_points` control points."""
     rep = Representation(kind, n_points - 2, (0.0, 0.0), (1.0, 0.0), 1.0, 1.0, monotone=False)
@@ -76,7 +76,7 @@ def _span_matrices(kind: str, n_points: int) -> np.ndarray:
     return spans
 
 
-@lru_cache(maxsize=None)
+@cache
 def _span_band(kind: str, n_points: int) -> tuple[np.ndarray, np.ndarray] | None:
     """`Representation._span_band` of a linear representation of `kind` with `n_points` control points."""
     spans = _span_matrices(kind, n_points)

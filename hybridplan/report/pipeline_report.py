@@ -148,7 +148,7 @@ def summary_lines(front: Front) -> list[str]:
 
 
 @contextlib.contextmanager
-def _pdf_text(front: Front):
+def _pdf_text(front: Front, summary: list[str]):
     """matplotlib's settings for the report's text, for the duration of one report.
 
     PDF's own core fonts (Helvetica, Courier) are laid out from their metrics and nothing is embedded: the
@@ -157,7 +157,7 @@ def _pdf_text(front: Front):
     matplotlib warns that the core fonts have no "normal" weight and uses their "medium": it is the same."""
     import matplotlib.pyplot as plt
 
-    texts = [*summary_lines(front), str(front.scenario.get("description") or ""), *front.names,
+    texts = [*summary, str(front.scenario.get("description") or ""), *front.names,
              *(f"{s.source} {s.homotopy}" for s in front.solutions)]
     try:
         "\n".join(texts).encode("cp1252")
@@ -188,10 +188,11 @@ def write_pipeline_report(folder: str | Path) -> Path:
     mdata = map_data(front)
     reps = representatives(data.values, data.senses)
     target = folder / "report.pdf"
-    with _pdf_text(front), atomic_path(target) as tmp, PdfPages(tmp) as pdf:
+    summary = summary_lines(front)
+    with _pdf_text(front, summary), atomic_path(target) as tmp, PdfPages(tmp) as pdf:
         fig = plt.figure(figsize=(8.27, 11.69))
         fig.text(0.08, 0.94, f"hybridplan report: {front.scenario['name']}", fontsize=16, weight="bold")
-        lines = [part for line in summary_lines(front) for part in textwrap.wrap(line, 95)]
+        lines = [part for line in summary for part in textwrap.wrap(line, 95)]
         if front.scenario.get("description"):
             lines += [""] + textwrap.wrap(front.scenario["description"], 95)
         for k, line in enumerate(lines):
