@@ -44,7 +44,7 @@ from scipy.sparse.csgraph import dijkstra
 sys.path.insert(0, str(Path(__file__).parent))
 import footprint  # noqa: E402  (the TurtleBot3 task)
 
-from hybridplan import __version__  # noqa: E402
+from hybridplan._version import __version__  # noqa: E402
 
 TASKS = (("turtlebot3", 0.105), ("turtlebot3", 0.22))
 ARC_STEPS = 8  # q: nodes every pi/16 across a corner's quarter

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import wilcoxon
 
+from hybridplan.io.scenario_file import load_scenario
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.scenario import load_scenario
 
 
 def main() -> None:

@@ -32,7 +32,7 @@ CHROMIUM = "/usr/bin/chromium"
 
 def synthetic_front(side: int, paths: int, points: int, folder: Path, seed: int = 1) -> Path:
     from hybridplan.front import Front, Solution, scenario_summary, write_front
-    from hybridplan.scenario import load_scenario
+    from hybridplan.io.scenario_file import load_scenario
 
     scale.write_ros_map(scale.scattered_occupancy(side, seed), folder)
     (folder / "explorer.toml").write_text(f"""name = "explorer_{side}"
@@ -75,12 +75,13 @@ control_points = 40
 def measure(side: int, paths: int, points: int, repeats: int) -> dict:
     from playwright.sync_api import sync_playwright
 
+    from hybridplan.front import read_front
     from hybridplan.report.explorer import write_front_html
 
     with tempfile.TemporaryDirectory() as tmp:
         folder = synthetic_front(side, paths, points, Path(tmp))
         t0 = time.perf_counter()
-        page_file = write_front_html(folder)
+        page_file = write_front_html(read_front(folder / "front.json"), folder)
         write_seconds = time.perf_counter() - t0
         size_mb = page_file.stat().st_size / 1e6
         exports = json.loads(page_file.read_text().split('id="page-data">')[1].split("</script>")[0])["exports"]

@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 import refinement as maps  # noqa: E402  (the maps of benchmarks/refinement.py)
 
 from hybridplan.seeding import sizing  # noqa: E402  (its two-way deviation, 0.05 cell samples)
-from hybridplan.seeding.lattice import lattice_plans  # noqa: E402
+from hybridplan.seeding.lattice_seeds import lattice_plans  # noqa: E402
 from hybridplan.seeding.planners import plan_once  # noqa: E402
 
 MAPS = ("clutter-48-b18", "random-32-32-20", "room-32-32-4", "maze-32-32-2", "case_e", "case_b", "den312d",

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from hybridplan.curves import Representation
+from hybridplan.model.curves import Representation
 
 
 def two_way(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:

@@ -14,7 +14,7 @@ core). Reported per task: the smallest exact clearance on the feasible front (so
 written path's distance to the nearest obstacle cell or the map's edge), feasible counts, wall time with
 the radius over wall time without, and hypervolume over the exact lattice front of the same disc: BOA*
 over the 16-connected lattice of cell centres whose moves (straight segments) keep R, exactly
-(`hybridplan/reference.py` with the radius), both at the scenario's derived reference point. Medians over
+(`hybridplan/seeding/lattice_seeds.py` with the radius), both at the scenario's derived reference point. Medians over
 seeds; writes the JSON and prints a Markdown table.
 """
 
@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridplan import __version__
+from hybridplan._version import __version__
 
 sys.path.insert(0, str(Path(__file__).parent))
 import lattice as lattice_benchmark  # noqa: E402  (the cluttered maps of benchmarks/lattice.py)
@@ -43,8 +43,9 @@ TASKS = (("turtlebot3", 0.105), ("turtlebot3", 0.22), ("heldout-64-s10", 0.3), (
 
 
 def scenario(task: str, radius: float):
+    from hybridplan.io.scenario import with_radius
+    from hybridplan.io.scenario_file import scenario_from_dict
     from hybridplan.pipeline import with_reference
-    from hybridplan.scenario import scenario_from_dict, with_radius
 
     if task == "turtlebot3":
         scen = scenario_from_dict({"name": task, "map": {"file": str(TURTLEBOT)},
@@ -68,7 +69,7 @@ def one_run(job: tuple[str, float, int]) -> dict:
     t0 = time.perf_counter()
     front = run_pipeline(scen, pipeline_options(seed=seed))
     wall = time.perf_counter() - t0
-    from hybridplan.metrics import natural_hypervolume
+    from hybridplan.model.metrics import natural_hypervolume
 
     feasible = [s for s in front.solutions if s.feasible]
     hv = natural_hypervolume([s.objectives for s in feasible], front.senses, front.reference_point)
@@ -81,8 +82,8 @@ def one_run(job: tuple[str, float, int]) -> dict:
 
 
 def lattice_hypervolume(job: tuple[str, float]) -> float:
-    from hybridplan.metrics import natural_hypervolume
-    from hybridplan.reference import reference_front
+    from hybridplan.model.metrics import natural_hypervolume
+    from hybridplan.seeding.lattice_seeds import reference_front
 
     scen = scenario(*job)
     values = reference_front(scen).values
@@ -98,8 +99,8 @@ def figure(path: Path, radius: float = 0.105, seed: int = 1) -> None:
     import matplotlib.pyplot as plt
     import shapely
 
-    from hybridplan.frames import MapFrame
-    from hybridplan.metrics import representatives
+    from hybridplan.io.frames import MapFrame
+    from hybridplan.model.metrics import representatives
     from hybridplan.pipeline import pipeline_options, run_pipeline
 
     scen = scenario("turtlebot3", radius)

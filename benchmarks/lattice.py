@@ -13,7 +13,7 @@ Scenarios:
 - heldout: four more made the same way (single cells, 2 x 2 and 3 x 3 blobs, 10-18%, 40 to 64 a side)
   after every choice was settled, to check them on maps nothing was tuned on.
 
-The denominator is the hypervolume of the exact lattice front (BOA*, `hybridplan/reference.py`) for
+The denominator is the hypervolume of the exact lattice front (BOA*, `hybridplan/seeding/lattice_seeds.py`) for
 potential scenarios; for hindrance and visibility (case_c, case_d) it is the lattice's supported front
 (the seeding stand-in), scored exactly, and the table marks it. Every front is scored exactly at the
 scenario's one reference point. Writes results/lattice.json and prints Markdown tables of medians.
@@ -31,10 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridplan import __version__
-from hybridplan.maps import load_map, load_scen, occupancy_to_rows
-from hybridplan.metrics import natural_hypervolume
-from hybridplan.scenario import load_scenario, scenario_from_dict
+from hybridplan._version import __version__
+from hybridplan.io.maps import load_map, load_scen, occupancy_to_rows
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
+from hybridplan.model.metrics import natural_hypervolume
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
 CASES = ("case_a", "case_b", "case_c", "case_d", "case_e")
@@ -55,7 +55,7 @@ def _base(name: str, rows: list[str], start, goal, control_points) -> dict:
 
 
 def movingai(name: str, control_points):
-    from hybridplan.grid import Grid
+    from hybridplan.model.grid import Grid
 
     occ = load_map(DATA / f"{name}.map").occupancy
     grid = Grid(occ)
@@ -71,7 +71,7 @@ def cluttered(name: str, side: int, fraction: float, blob: int, seed: int, contr
         i, j = rng.integers(0, side - blob + 1, size=2)
         occ[j:j + blob, i:i + blob] = True
     occ[:3, :3] = occ[-3:, -3:] = False  # start (lower left) and goal (upper right) free
-    from hybridplan.grid import Grid
+    from hybridplan.model.grid import Grid
 
     grid = Grid(occ)
     start, goal = (0.5, 0.5), (side - 0.5, side - 0.5)
@@ -96,8 +96,7 @@ def scenario(name: str, rep: str):
 
 def lattice_front(scen) -> tuple[np.ndarray, str]:
     """(the lattice front's natural values, "exact" or "supported") of a scenario."""
-    from hybridplan.reference import reference_front
-    from hybridplan.seeding.lattice import lattice_plans
+    from hybridplan.seeding.lattice_seeds import lattice_plans, reference_front
 
     if scen.measures == ("potential",):
         return reference_front(scen).values, "exact"

@@ -10,7 +10,7 @@ Configurations (each over the same seeds):
 
 Per run: whether any front path is feasible, the feasible share of the front, and for potential cases the
 hypervolume of the feasible front over that of the exact reference front (every Pareto-optimal path of
-16-connected moves between cell centres, `hybridplan/reference.py`). Hindrance and visibility (case_c,
+16-connected moves between cell centres, `hybridplan/seeding/lattice_seeds.py`). Hindrance and visibility (case_c,
 case_d) have no exact reference here: the HV itself is reported.
 
     python benchmarks/paper_cases.py [--seeds 1 ... 10] [--cases case_a ...] [--jobs 2] [--out benchmarks/results]
@@ -42,9 +42,9 @@ CONFIGS = {
 
 
 def reference_hv(case: str) -> float | None:
-    from hybridplan.metrics import natural_hypervolume
-    from hybridplan.reference import reference_front
-    from hybridplan.scenario import load_scenario
+    from hybridplan.io.scenario_file import load_scenario
+    from hybridplan.model.metrics import natural_hypervolume
+    from hybridplan.seeding.lattice_seeds import reference_front
 
     scen = load_scenario(case)
     if scen.safety != "potential":
@@ -53,9 +53,9 @@ def reference_hv(case: str) -> float | None:
 
 
 def one_run(task: tuple[str, str, int]) -> dict:
-    from hybridplan.metrics import natural_hypervolume
+    from hybridplan.io.scenario_file import load_scenario
+    from hybridplan.model.metrics import natural_hypervolume
     from hybridplan.pipeline import PipelineOptions, run_pipeline
-    from hybridplan.scenario import load_scenario
 
     case, label, seed = task
     seed_with, operators = CONFIGS[label]
@@ -72,7 +72,7 @@ def one_run(task: tuple[str, str, int]) -> dict:
 
 
 def main() -> None:
-    from hybridplan import __version__
+    from hybridplan._version import __version__
 
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=list(range(1, 11)))

@@ -33,11 +33,11 @@ from pathlib import Path
 import numpy as np
 
 import hybridplan
-from hybridplan.curves import Representation
-from hybridplan.grid import Grid
-from hybridplan.maps import load_map
-from hybridplan.objectives import ObjectiveModel
-from hybridplan.optimize import SEARCH_SPACING
+from hybridplan.io.maps import load_map
+from hybridplan.model.curves import Representation
+from hybridplan.model.grid import Grid
+from hybridplan.model.objectives import ObjectiveModel
+from hybridplan.search.optimize import SEARCH_SPACING
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 
@@ -61,9 +61,9 @@ def pymoo_floor(pop_size: int, generations: int, n_var: int, seed: int) -> float
 
 def hybrid_pipeline(seed: int) -> tuple[float, dict]:
     from hybridplan.front import write_front
+    from hybridplan.io.scenario_file import load_scenario
     from hybridplan.pipeline import PipelineOptions, run_pipeline
     from hybridplan.report.figures import write_front_png
-    from hybridplan.scenario import load_scenario
 
     t0 = time.perf_counter()
     scen = load_scenario("case_e")
@@ -161,7 +161,7 @@ def main() -> None:
     print(json.dumps(results["used_by_command_vs_floor"]), flush=True)
 
     # B: evaluation throughput and scaling.
-    from hybridplan.scenario import load_scenario
+    from hybridplan.io.scenario_file import load_scenario
 
     scen = load_scenario("case_e")
     rep, model = scen.representation(), scen.objective_model()
@@ -176,8 +176,8 @@ def main() -> None:
     }
     # The search's own populations: the seeded initial one and the final one of a case_e run (longer and
     # more curved than the front-like ones above: this is what the 100,000 evaluations really score).
-    from hybridplan.optimize import run_nsga2
     from hybridplan.pipeline import PipelineOptions, initial_population
+    from hybridplan.search.optimize import run_nsga2
 
     initial = initial_population(scen, PipelineOptions(seed_with="rrt", seed=1), 200, np.random.default_rng(1))
     final = run_nsga2(rep, model, scen.operators, 200, 500, 1, scen.hv_reference(), initial=initial.genes).genes

@@ -49,9 +49,9 @@ ROOMS = {"rooms-48": (48, 8, 41), "rooms-64": (64, 10, 42)}  # side, room size, 
 def rooms(name: str):
     """A side x side map of square rooms, walls one cell thick, one to three doors (2 cells wide) in each
     wall between two rooms; start and goal in opposite corner rooms."""
-    from hybridplan.grid import Grid
-    from hybridplan.maps import occupancy_to_rows
-    from hybridplan.scenario import scenario_from_dict
+    from hybridplan.io.maps import occupancy_to_rows
+    from hybridplan.io.scenario_file import scenario_from_dict
+    from hybridplan.model.grid import Grid
 
     side, room, seed = ROOMS[name]
     rng = np.random.default_rng(seed)
@@ -78,7 +78,7 @@ def rooms(name: str):
 def scenario(name: str, reference_point=None):
     """The map's scenario; outside the paper cases, with `reference_point` (computed once per map by
     `reference_point(name)`: the lattice front takes longer than a run)."""
-    from hybridplan.scenario import load_scenario
+    from hybridplan.io.scenario_file import load_scenario
 
     if name.split(":")[0] in CASES:
         scen = load_scenario(name.split(":")[0])
@@ -113,10 +113,11 @@ def parse_config(text: str):
 
 
 def one_map_seed(job) -> list[dict]:
-    from hybridplan import descent, pipeline
-    from hybridplan.metrics import natural_hypervolume
+    from hybridplan import pipeline
+    from hybridplan.model.metrics import natural_hypervolume
     from hybridplan.pipeline import PipelineOptions, refine_front, run_pipeline
-    from hybridplan.refine import RefineOptions
+    from hybridplan.refine import descent
+    from hybridplan.refine.options import RefineOptions
     from hybridplan.seeding.homotopy import ClassRegistry
 
     name, seed, configs, reference = job
@@ -174,7 +175,7 @@ def main() -> None:
                 rows.append(r)
                 print(json.dumps({k: r[k] for k in ("map", "seed", "config", "gain", "share", "refine_s",
                                                     "control_points")}), flush=True)
-    from hybridplan import __version__
+    from hybridplan._version import __version__
 
     meta = {"hybridplan": __version__, "python": platform.python_version(), "date": time.strftime("%Y-%m-%d %H:%M"),
             "command": "python benchmarks/refinement.py " + " ".join(sys.argv[1:])}

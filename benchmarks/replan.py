@@ -40,7 +40,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 import footprint  # noqa: E402
 import refinement  # noqa: E402
 
-from hybridplan import __version__  # noqa: E402
+from hybridplan._version import __version__  # noqa: E402
 
 MAPS = ("case_e", "heldout-64-s10", "heldout-56-b16", "rooms-48", "turtlebot3")
 CHANGES = ("drop on the shortest", "drop on the knee", "wall across the shortest", "open a corridor",
@@ -75,7 +75,7 @@ def _at_fraction(path: np.ndarray, fraction: float) -> tuple[np.ndarray, np.ndar
 
 def changed_map(scen, front, change: int) -> np.ndarray:
     """The occupancy after change `change` (0-based, CHANGES) to `scen`'s map, placed on `front`'s paths."""
-    from hybridplan.metrics import representatives
+    from hybridplan.model.metrics import representatives
 
     occ = scen.grid.occupancy.copy()
     side = max(scen.width, scen.height)
@@ -106,9 +106,9 @@ def changed_map(scen, front, change: int) -> np.ndarray:
 
 def warm() -> None:
     """Each worker loads (or compiles) the kernels before anything is timed: a tiny run of each kind."""
+    from hybridplan.io.scenario_file import load_scenario
     from hybridplan.pipeline import pipeline_options, run_pipeline
     from hybridplan.replanning import ReplanOptions, changed_scenario, replan, scenario_of
-    from hybridplan.scenario import load_scenario
 
     scen = load_scenario("case_e")
     front = run_pipeline(scen, pipeline_options(seed=1, pop_size=12, generations=3))
@@ -119,7 +119,7 @@ def warm() -> None:
 
 
 def fresh(job) -> dict:
-    from hybridplan.metrics import natural_hypervolume
+    from hybridplan.model.metrics import natural_hypervolume
     from hybridplan.pipeline import pipeline_options, run_pipeline
 
     scen, seed, *given = job
@@ -133,7 +133,7 @@ def fresh(job) -> dict:
 
 
 def replanned(job) -> dict:
-    from hybridplan.metrics import natural_hypervolume
+    from hybridplan.model.metrics import natural_hypervolume
     from hybridplan.replanning import ReplanOptions, changed_scenario, replan, scenario_of
 
     previous, occupancy, seed, reference = job
@@ -148,9 +148,9 @@ def replanned(job) -> dict:
 
 
 def sequence(name: str, seed: int, pool: ProcessPoolExecutor) -> list[dict]:
-    from hybridplan.grid import Grid
+    from hybridplan.io.scenario import check_task
+    from hybridplan.model.grid import Grid
     from hybridplan.pipeline import with_reference
-    from hybridplan.scenario import check_task
 
     base = base_scenario(name)
     previous = fresh((base, seed))["front"]

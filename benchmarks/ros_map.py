@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
-from hybridplan.maps import load_map
+from hybridplan.io.maps import load_map
+from hybridplan.io.scenario_file import scenario_from_dict
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.scenario import scenario_from_dict
 
 MAP = Path(__file__).resolve().parents[1] / "tests" / "data" / "ros" / "turtlebot3" / "map.yaml"
 

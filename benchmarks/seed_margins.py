@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import mannwhitneyu, wilcoxon
 
-from hybridplan.metrics import natural_hypervolume
+from hybridplan.io.scenario_file import load_scenario
+from hybridplan.model.metrics import natural_hypervolume
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.scenario import load_scenario
 from hybridplan.seeding import stage
 
 

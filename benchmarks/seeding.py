@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridplan.maps import load_map, load_scen, occupancy_to_rows
+from hybridplan.io.maps import load_map, load_scen, occupancy_to_rows
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
 from hybridplan.pipeline import PipelineOptions, random_population, run_pipeline
-from hybridplan.scenario import load_scenario, scenario_from_dict
 from hybridplan.seeding.planners import PLANNERS
 from hybridplan.seeding.stage import SeedOptions, seeded_population
 
@@ -28,7 +28,7 @@ DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "movingai"
 
 def movingai_scenario(name: str):
     occ = load_map(DATA / f"{name}.map").occupancy
-    from hybridplan.grid import Grid
+    from hybridplan.model.grid import Grid
 
     grid = Grid(occ)
     queries = [q for q in load_scen(next(DATA.glob(f"{name}-*.scen")))[:10] if grid.connected(q.start, q.goal)]

@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from performance import FLOOR_SCRIPT  # noqa: E402
 from scale import scattered_occupancy, write_ros_map  # noqa: E402
 
-from hybridplan.maps import load_scen, occupancy_to_rows  # noqa: E402
+from hybridplan.io.maps import load_scen, occupancy_to_rows  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / "tests" / "data" / "movingai"

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import pymoo
 
-from hybridplan.metrics import natural_hypervolume
+from hybridplan.io.scenario_file import load_scenario
+from hybridplan.model.metrics import natural_hypervolume
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.scenario import load_scenario
 
 
 def main() -> None:

@@ -30,7 +30,7 @@ MAPS = ("case_e", *(name for name, *_ in lattice_benchmark.HELDOUT))
 def one_run(job: tuple[str, int]) -> dict:
     from hybridplan import pipeline
     from hybridplan.front import PATH_DIGITS
-    from hybridplan.scenario import load_scenario
+    from hybridplan.io.scenario_file import load_scenario
 
     name, seed = job
     dropped = [0]

@@ -4,7 +4,7 @@ The public Python API is the names in `__all__` (hybridplan/api.py has an exampl
 first use, so that `import hybridplan` (and the command line's argument parsing) loads no numerical code.
 """
 
-__version__ = "0.1.0"
+from hybridplan._version import __version__ as __version__  # (re-exported)
 
 __all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "replan",
            "scenario_from_array", "write_front_files"]

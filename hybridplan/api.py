@@ -20,10 +20,11 @@ from typing import Any
 
 import numpy as np
 
-from hybridplan.front import Front
-from hybridplan.maps import occupancy_to_rows
+from hybridplan.front import Front, write_front_files
+from hybridplan.io.maps import occupancy_to_rows
+from hybridplan.io.scenario import Scenario
+from hybridplan.io.scenario_file import load_scenario, map_task, scenario_from_dict
 from hybridplan.pipeline import PipelineOptions, pipeline_options, run_pipeline
-from hybridplan.scenario import Scenario, load_scenario, map_task, scenario_from_dict
 
 __all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "replan",
            "scenario_from_array", "write_front_files"]
@@ -72,24 +73,3 @@ def replan(front: Front, scenario: Scenario | np.ndarray, **options: Any) -> Fro
     return repair(front, changed_scenario(before, occupancy, *task), ReplanOptions(**options), before)
 
 
-def write_front_files(front: Front, folder: str | Path, report: bool = True, quiet: bool = True) -> Path:
-    """front.json, front.csv, front.png, front.html and (with `report`) report.pdf in `folder`: what `hybridplan
-    pipeline` writes (it calls this). Unless `quiet`, says on stderr when the report starts."""
-    import sys
-
-    from hybridplan.front import write_front
-    from hybridplan.report.explorer import write_front_html
-    from hybridplan.report.figures import write_front_png
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    write_front(front, folder)
-    write_front_png(front, folder / "front.png")
-    write_front_html(folder)
-    if report:
-        from hybridplan.report.pipeline_report import write_pipeline_report
-
-        if not quiet:
-            print("writing the PDF report", file=sys.stderr)
-        write_pipeline_report(folder)
-    return folder

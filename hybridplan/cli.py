@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from hybridplan import __version__
+from hybridplan._version import __version__
 from hybridplan.errors import InputError, interrupted
 
 NO_FEASIBLE_PATH = 3  # exit status: planned and wrote the files, but no path on the front is feasible
@@ -100,7 +100,7 @@ def _refine_select(text: str) -> str:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from hybridplan.scenario import builtin_names
+    from hybridplan.io.scenario import builtin_names
 
     for name in builtin_names():
         print(name)
@@ -110,13 +110,13 @@ def cmd_list(args: argparse.Namespace) -> int:
 def cmd_pipeline(args: argparse.Namespace) -> int:
     from hybridplan.api import write_front_files
     from hybridplan.pipeline import pipeline_options, run_pipeline
-    from hybridplan.refine import RefineOptions
+    from hybridplan.refine.options import RefineOptions
     from hybridplan.seeding.stage import SeedOptions
 
     given = {k: v for k, v in (("seed_with", args.seed_with), ("refine", args.refine)) if v is not None}
     scenario = _pipeline_scenario(args)
     if args.radius is not None:
-        from hybridplan.scenario import with_radius
+        from hybridplan.io.scenario import with_radius
 
         scenario = with_radius(scenario, args.radius)
     seeding = SeedOptions(classes=args.seed_classes, seconds=args.seed_time, fraction=args.seed_fraction,
@@ -148,7 +148,7 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
 def _pipeline_scenario(args: argparse.Namespace):
     """The scenario of `hybridplan pipeline`: a built-in name or TOML file, or a map file with its task
     on the command line."""
-    from hybridplan.scenario import MAP_SUFFIXES, load_scenario, map_task
+    from hybridplan.io.scenario_file import MAP_SUFFIXES, load_scenario, map_task
 
     task_flags = [f for f, v in (("--start", args.start), ("--goal", args.goal), ("--scen", args.scen),
                                  ("--query", args.query)) if v is not None]
@@ -175,24 +175,28 @@ def cmd_report(args: argparse.Namespace) -> int:
             raise InputError(f"{folder}: summary.json or a run's front.json is not readable "
                              f"({type(e).__name__}: {e})") from None
     elif (folder / "front.json").exists():
+        from hybridplan.front import read_front
         from hybridplan.report.explorer import write_front_html
         from hybridplan.report.pipeline_report import write_pipeline_report
 
-        print(f"wrote {write_front_html(folder)}")
-        print(f"wrote {write_pipeline_report(folder)}")
+        front = read_front(folder / "front.json")
+        print(f"wrote {write_front_html(front, folder)}")
+        print(f"wrote {write_pipeline_report(front, folder)}")
     else:
         raise InputError(f"{folder}: nothing to report (no front.json or summary.json here)")
     return 0
 
 
 def cmd_export(args: argparse.Namespace) -> int:
-    from hybridplan.export import cells_note, export_run, exportable_front
+    from hybridplan.front import read_front
+    from hybridplan.io.export import cells_note, check_export, export_run
 
     folder = Path(args.folder)
     if (folder / "front.json").is_file():
         _writable_folder(folder, "export")
-    front = exportable_front(folder, args.format, args.spacing)
-    print(f"wrote {export_run(folder, args.format, args.spacing, front)}")
+    check_export(folder, args.format, args.spacing)
+    front = read_front(folder / "front.json")
+    print(f"wrote {export_run(folder, front, args.format, args.spacing)}")
     _say_cells(cells_note(front))
     return 0
 
@@ -215,10 +219,10 @@ def cmd_pick(args: argparse.Namespace) -> int:
     k = pick(front, rule, args.weights, bounds)
     print(describe(front, k))
     if args.export:
-        from hybridplan.export import cells_note, export_solution
+        from hybridplan.io.export import cells_note, export_solution
 
         _writable_folder(folder, "pick")
-        print(f"wrote {export_solution(folder, k, args.export, args.spacing)}")
+        print(f"wrote {export_solution(folder, front, k, args.export, args.spacing)}")
         _say_cells(cells_note(front))
     return 0
 
@@ -263,20 +267,20 @@ def _check_report_folder(folder: Path) -> None:
 def cmd_warm_up(args: argparse.Namespace) -> int:
     from hybridplan.warmup import warm_up
 
-    return warm_up(quiet=args.quiet)
+    return warm_up(main, quiet=args.quiet)
 
 
 def cmd_ablation(args: argparse.Namespace) -> int:
     import json
     import os
 
-    from hybridplan.ablation import AblationOptions, parse_arms, run_ablation
-    from hybridplan.atomic import write_text_atomic
-    from hybridplan.budget import check_fits
+    from hybridplan.io.atomic import write_text_atomic
+    from hybridplan.io.budget import check_fits
+    from hybridplan.io.scenario_file import load_scenario
     from hybridplan.pipeline import check_monotone_route, largest_control_points, with_reference
-    from hybridplan.scenario import load_scenario
-    from hybridplan.seeding.lattice import lattice_plans
-    from hybridplan.stats import summarise
+    from hybridplan.seeding.lattice_seeds import lattice_plans
+    from hybridplan.study.ablation import AblationOptions, parse_arms, run_ablation
+    from hybridplan.study.stats import summarise
 
     scenario = load_scenario(args.scenario)  # bad input fails here, before any worker starts
     arms = parse_arms(args.arms)

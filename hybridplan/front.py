@@ -9,20 +9,22 @@ from __future__ import annotations
 import csv
 import io
 import json
+import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from hybridplan import __version__
-from hybridplan.atomic import write_text_atomic
+from hybridplan._version import __version__
 from hybridplan.errors import InputError
-from hybridplan.frames import MapFrame
-from hybridplan.jsonpoints import points_json
-from hybridplan.maps import occupancy_to_rows
-from hybridplan.optimize import GenerationRecord
-from hybridplan.scenario import Scenario
+from hybridplan.io.atomic import write_text_atomic
+from hybridplan.io.frames import MapFrame
+from hybridplan.io.jsonpoints import points_json
+from hybridplan.io.maps import occupancy_to_rows
+from hybridplan.io.scenario import Scenario
+from hybridplan.model.curves import representation_of
+from hybridplan.search.optimize import GenerationRecord
 
 
 @dataclass(frozen=True)
@@ -66,8 +68,6 @@ class Front:
 
     def write(self, folder: str | Path, report: bool = True) -> Path:
         """Write this front's files into `folder` (front.json, front.csv, front.png, front.html, report.pdf)."""
-        from hybridplan.api import write_front_files
-
         return write_front_files(self, folder, report)
 
     @property
@@ -200,14 +200,27 @@ def write_front(front: Front, folder: str | Path) -> None:
     write_text_atomic(folder / "front.csv", front_to_csv(front))
 
 
-def representation_of(scenario: dict[str, Any], control_points: np.ndarray):
-    """The Representation of a curve with `control_points (N, 2)` under front.json's `scenario`
-    (representation kind and monotone, start, goal, size)."""
-    from hybridplan.curves import Representation
+def write_front_files(front: Front, folder: str | Path, report: bool = True, quiet: bool = True) -> Path:
+    """front.json, front.csv, front.png, front.html and (with `report`) report.pdf in `folder`: what `hybridplan
+    pipeline` writes. front.html and the report are built from front.json as written (read back once).
+    Unless `quiet`, says on stderr when the report starts."""
+    # The figures' modules load matplotlib: imported here, when files are written, not with the front.
+    from hybridplan.report.explorer import write_front_html
+    from hybridplan.report.figures import write_front_png
 
-    rep_info = scenario["representation"]
-    return Representation(rep_info["kind"], len(control_points) - 2, tuple(scenario["start"]),
-                          tuple(scenario["goal"]), scenario["width"], scenario["height"], rep_info["monotone"])
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_front(front, folder)
+    write_front_png(front, folder / "front.png")
+    written = read_front(folder / "front.json")
+    write_front_html(written, folder)
+    if report:
+        from hybridplan.report.pipeline_report import write_pipeline_report
+
+        if not quiet:
+            print("writing the PDF report", file=sys.stderr)
+        write_pipeline_report(written, folder)
+    return folder
 
 
 def rebuilt_path(scenario: dict[str, Any], control_points: np.ndarray) -> np.ndarray:

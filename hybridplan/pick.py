@@ -21,7 +21,7 @@ import numpy as np
 
 from hybridplan.errors import InputError
 from hybridplan.front import Front
-from hybridplan.metrics import representatives, to_minimised
+from hybridplan.model.metrics import representatives, to_minimised
 
 RULES = ("knee", "shortest", "safest", "weights")
 

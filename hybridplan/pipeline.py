@@ -9,23 +9,31 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from hybridplan.budget import check_fits
-from hybridplan.curves import Representation
-from hybridplan.descent import FINE_SPACING, MAX_FINE_POINTS, MAX_SUBDIVISIONS, SEARCH_OVERHEAD, descend, path_cost
 from hybridplan.errors import InputError
 from hybridplan.front import PATH_DIGITS, Front, Solution, scenario_summary
-from hybridplan.metrics import non_dominated, reference_beyond, to_minimised
-from hybridplan.objectives import Metrics, ObjectiveModel
-from hybridplan.optimize import SEARCH_SPACING, distribution_indices, run_nsga2
+from hybridplan.io.budget import check_fits
+from hybridplan.io.scenario import AUTO, AUTO_LADDER_TOP, Scenario, builtin_folder
+from hybridplan.io.shapes import certify
+from hybridplan.model.curves import Representation
+from hybridplan.model.metrics import non_dominated, reference_beyond, to_minimised
+from hybridplan.model.objectives import Metrics, ObjectiveModel
 from hybridplan.progress import Progress
-from hybridplan.refine import RefineOptions, choose_members, refine_members
-from hybridplan.scenario import AUTO, AUTO_LADDER_TOP, Scenario, builtin_folder
+from hybridplan.refine.descent import (
+    FINE_SPACING,
+    MAX_FINE_POINTS,
+    MAX_SUBDIVISIONS,
+    SEARCH_OVERHEAD,
+    descend,
+    path_cost,
+)
+from hybridplan.refine.nlp import choose_members, refine_members
+from hybridplan.refine.options import RefineOptions
+from hybridplan.search.optimize import SEARCH_SPACING, distribution_indices, run_nsga2
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
-from hybridplan.seeding.lattice import LatticePlans, lattice_plans
+from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
 from hybridplan.seeding.planners import PLANNERS
 from hybridplan.seeding.sizing import size_representation
 from hybridplan.seeding.stage import SeedOptions, seeded_population
-from hybridplan.shapes import certify
 
 # random; lattice alone; an OMPL planner with the lattice (the default hybrid); an OMPL planner alone
 SEEDERS = ("random", "lattice", *PLANNERS, *(f"{p}-only" for p in PLANNERS))

@@ -31,13 +31,14 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from hybridplan.errors import InputError
-from hybridplan.frames import MapFrame
 from hybridplan.front import Front, Solution, read_front, scenario_summary
-from hybridplan.grid import FieldConstants, Grid
-from hybridplan.maps import load_map, rows_to_occupancy
-from hybridplan.metrics import non_dominated, to_minimised
-from hybridplan.objectives import stacked
-from hybridplan.optimize import run_nsga2
+from hybridplan.io.frames import MapFrame
+from hybridplan.io.maps import load_map, rows_to_occupancy
+from hybridplan.io.scenario import Operators, Scenario, check_radius, check_task
+from hybridplan.io.shapes import parse_obstacles, rasterise
+from hybridplan.model.grid import FieldConstants, Grid
+from hybridplan.model.metrics import non_dominated, to_minimised
+from hybridplan.model.objectives import stacked
 from hybridplan.pipeline import (
     PipelineOptions,
     _feasible_if_any,
@@ -47,12 +48,11 @@ from hybridplan.pipeline import (
     refine_front,
 )
 from hybridplan.progress import Progress
-from hybridplan.refine import RefineOptions
-from hybridplan.scenario import Operators, Scenario, check_radius, check_task
+from hybridplan.refine.options import RefineOptions
+from hybridplan.search.optimize import run_nsga2
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
-from hybridplan.seeding.lattice import lattice_plans
+from hybridplan.seeding.lattice_seeds import lattice_plans
 from hybridplan.seeding.stage import SeedOptions
-from hybridplan.shapes import parse_obstacles, rasterise
 
 REPLAN_SHARE = 0.2  # of the full run's generations: the search starts from a front, not from nothing
 MIN_GENERATIONS = 20

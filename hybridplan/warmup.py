@@ -9,9 +9,10 @@ would compile again). The jobs together reach every command's kernels: the seedi
 lattice), each safety measure, both representations and both decodings, a vehicle radius and shapes,
 the front files, export, pick and replan.
 
-The jobs run in two processes. Numba looks in its cache at a kernel's first call, so a kernel one process
-has compiled and written is loaded, not compiled, by the other: the first two jobs start on different
-kernels (one the seeding's, the other the search's).
+The command line (`hybridplan.cli.main`) is handed in by the `warm-up` command itself, so that this module
+does not import the command line that imports it. The jobs run in two processes. Numba looks in its
+cache at a kernel's first call, so a kernel one process has compiled and written is loaded, not compiled,
+by the other: the first two jobs start on different kernels (one the seeding's, the other the search's).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import multiprocessing
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 # Each job is a command line, with {tmp} the warm-up's scratch folder. Budgets are tiny: the types a kernel
@@ -46,12 +48,10 @@ FOLLOW_UPS: tuple[tuple[str, ...], ...] = (
 _OBSTACLES_TOML = 'frame = "cells"\ncells = [[36, 44], [37, 44], [38, 44]]\n'
 
 
-def _run(job: tuple[str, ...], tmp: str) -> tuple[str, int, float]:
-    """Run one command line in this (worker) process; (its text, exit status, seconds)."""
+def _run(main: Callable[[list[str]], int], job: tuple[str, ...], tmp: str) -> tuple[str, int, float]:
+    """Run one command line with `main` in this (worker) process; (its text, exit status, seconds)."""
     import contextlib
     import io
-
-    from hybridplan.cli import main
 
     argv = [part.format(tmp=tmp) for part in job]
     t0 = time.perf_counter()
@@ -60,8 +60,9 @@ def _run(job: tuple[str, ...], tmp: str) -> tuple[str, int, float]:
     return " ".join(job[:2]).replace("{tmp}/", ""), status, time.perf_counter() - t0
 
 
-def warm_up(quiet: bool = False, jobs: int = 2) -> int:
-    """Compile the kernels (run JOBS, then FOLLOW_UPS, `jobs` at a time); 0, or 1 if a job failed."""
+def warm_up(main: Callable[[list[str]], int], quiet: bool = False, jobs: int = 2) -> int:
+    """Compile the kernels: run JOBS, then FOLLOW_UPS, `jobs` at a time, each with `main` (the command line's
+    entry point; it reaches the workers by name); 0, or 1 if a job failed."""
     say = (lambda text: None) if quiet else (lambda text: print(text, file=sys.stderr, flush=True))
     t0 = time.perf_counter()
     failed = []
@@ -70,7 +71,7 @@ def warm_up(quiet: bool = False, jobs: int = 2) -> int:
         # spawn: a fresh interpreter per worker, as a command is (no state forked from this one).
         with multiprocessing.get_context("spawn").Pool(jobs) as pool:
             for batch in (JOBS, FOLLOW_UPS):
-                for text, status, seconds in pool.imap_unordered(_run_in_pool, [(job, tmp) for job in batch]):
+                for text, status, seconds in pool.imap_unordered(_run_in_pool, [(main, job, tmp) for job in batch]):
                     # Exit 3 (nothing feasible, at these budgets) still ran every stage and wrote the files.
                     if status not in (0, 3):
                         failed.append(text)
@@ -83,5 +84,5 @@ def warm_up(quiet: bool = False, jobs: int = 2) -> int:
     return 0
 
 
-def _run_in_pool(args: tuple[tuple[str, ...], str]) -> tuple[str, int, float]:
+def _run_in_pool(args: tuple[Callable[[list[str]], int], tuple[str, ...], str]) -> tuple[str, int, float]:
     return _run(*args)

@@ -12,16 +12,17 @@ from helpers import distance_to_polyline, scipy_curve
 from pypdf import PdfReader
 from scipy.stats import mannwhitneyu, wilcoxon
 
-from hybridplan.ablation import AblationOptions, parse_arms, run_ablation
 from hybridplan.cli import main
 from hybridplan.errors import InputError
 from hybridplan.front import read_front
-from hybridplan.metrics import hypervolume_2d
-from hybridplan.reference import reference_front
+from hybridplan.io.scenario import builtin_folder
+from hybridplan.io.scenario_file import load_scenario
+from hybridplan.model.metrics import hypervolume_2d
 from hybridplan.report.ablation_report import ablation_data, attainment_data, median_attainment
 from hybridplan.report.pipeline_report import ROWS_PER_TABLE_PAGE
-from hybridplan.scenario import builtin_folder, load_scenario
-from hybridplan.stats import vargha_delaney_a12
+from hybridplan.seeding.lattice_seeds import reference_front
+from hybridplan.study.ablation import AblationOptions, parse_arms, run_ablation
+from hybridplan.study.stats import vargha_delaney_a12
 
 ARGS = ["ablation", "case_a", "--arms", "random,rrt", "--runs", "3", "--pop-size", "20", "--generations", "6",
         "--jobs", "1", "--quiet"]
@@ -301,7 +302,7 @@ def test_the_command_says_which_runs_failed_and_exits_1(tmp_path, capsys, monkey
     out = tmp_path / "abl"
     # The parent loads the scenario; then the map file disappears before each run loads it (the real run
     # then fails in its own load_scenario).
-    import hybridplan.ablation as ablation
+    import hybridplan.study.ablation as ablation
 
     real = ablation.execute_run
 

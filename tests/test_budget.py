@@ -7,8 +7,8 @@ import resource
 
 import pytest
 
-from hybridplan.budget import available_bytes, job_bytes
 from hybridplan.cli import main
+from hybridplan.io.budget import available_bytes, job_bytes
 
 
 def _refused(argv: list[str], capsys) -> str:

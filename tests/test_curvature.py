@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from hybridplan.curves import Representation
 from hybridplan.errors import InputError
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
+from hybridplan.model.curves import Representation
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.refine import RefineOptions
-from hybridplan.scenario import load_scenario, scenario_from_dict
+from hybridplan.refine.options import RefineOptions
 
 
 def menger_curvature(path: np.ndarray) -> np.ndarray:
@@ -47,7 +47,7 @@ def with_bound(name: str, bound: float | None):
 
 
 def _rows(scen):
-    from hybridplan.maps import occupancy_to_rows
+    from hybridplan.io.maps import occupancy_to_rows
 
     return occupancy_to_rows(scen.grid.occupancy)
 

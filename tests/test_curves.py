@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridplan.curves import Representation, resample_polyline
+from hybridplan.model.curves import Representation, fitting, resample_polyline
 
 
 @pytest.mark.parametrize("kind", ["bspline", "ppspline"])
@@ -84,8 +84,8 @@ def test_fitted_genes_lie_within_the_bounds_on_corner_to_corner_paths(kind):
     corner of the map, where a fit's overshoot meets the bounds."""
     from dataclasses import replace
 
-    from hybridplan.scenario import load_scenario
-    from hybridplan.seeding.lattice import lattice_plans
+    from hybridplan.io.scenario_file import load_scenario
+    from hybridplan.seeding.lattice_seeds import lattice_plans
 
     scen = replace(load_scenario("case_a"), kind=kind)
     rep = replace(scen, control_points=16).representation()
@@ -111,7 +111,7 @@ def test_foot_points_are_the_nearest_curve_points_found_by_dense_search(kind, mo
     pts = on + 0.05 * normal / np.linalg.norm(normal, axis=1, keepdims=True)  # just off the curve
     guess = np.clip(u_true + rng.normal(0.0, 0.003, len(u_true)), 0.0, 1.0)
     # (10 Newton steps: the fit takes 3 per round, from the last round's foot points)
-    u, tangents = rep._foot_points(ctrl, np.vstack([ctrl[0], pts, ctrl[-1]]),
+    u, tangents = fitting.foot_points(rep, ctrl, np.vstack([ctrl[0], pts, ctrl[-1]]),
                                    np.concatenate([[0.0], guess, [1.0]]), steps=10)
     u, tangents = u[1:-1], tangents[1:-1]
     near = np.sqrt(((pts - rep.evaluate(ctrl, u)) ** 2).sum(axis=1))
@@ -133,7 +133,7 @@ def test_a_fit_round_minimises_the_tangent_weighted_distance(monotone):
     against scipy's general least squares on the decoded curve (no matrices of the fit's own)."""
     from scipy.optimize import least_squares
 
-    from hybridplan.curves import FIT_TANGENT_WEIGHT
+    from hybridplan.model.curves import FIT_TANGENT_WEIGHT
 
     rep = Representation("bspline", 5, (0.5, 0.5), (30.5, 20.5), 32, 32, monotone=monotone)
     rng = np.random.default_rng(3)
@@ -141,7 +141,7 @@ def test_a_fit_round_minimises_the_tangent_weighted_distance(monotone):
     pts = np.column_stack([0.5 + 30 * u, 0.5 + 20 * u + 6 * np.sin(5 * u)]) + rng.normal(0, 0.3, (60, 2))
     angle = rng.uniform(0, 2 * np.pi, 60)
     tangents = np.column_stack([np.cos(angle), np.sin(angle)])
-    free = rep._least_squares(rep.basis_at(u), pts, tangents)
+    free = fitting.least_squares_fit(rep, rep.basis_at(u), pts, tangents)
 
     def residuals(genes):
         offset = rep.evaluate(rep.control_points(genes[None])[0], u) - pts

@@ -14,10 +14,10 @@ from helpers import independent_crossings
 import hybridplan
 from hybridplan.cli import main
 from hybridplan.errors import InputError
-from hybridplan.metrics import natural_hypervolume, reference_beyond
+from hybridplan.io.scenario_file import map_task, scenario_from_dict
+from hybridplan.model.metrics import natural_hypervolume, reference_beyond
 from hybridplan.pipeline import pipeline_options, with_reference
-from hybridplan.scenario import map_task, scenario_from_dict
-from hybridplan.seeding.lattice import lattice_plans
+from hybridplan.seeding.lattice_seeds import lattice_plans
 
 MAZE_QUERY = 105  # a long query: its shortest path is longer than the old default reference's length
 

@@ -1,4 +1,4 @@
-"""The refinement's default method: exact-gradient descent of the whole front (hybridplan/descent.py)."""
+"""The refinement's default method: exact-gradient descent of the whole front (hybridplan/refine/descent.py)."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ import pytest
 from scipy.interpolate import BSpline
 
 from hybridplan.cli import main
-from hybridplan.curves import Representation
-from hybridplan.descent import COARSE_SPACING, FD_STEP, FrontDescent, descend, path_cost
-from hybridplan.metrics import hypervolume, thin_front
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
+from hybridplan.model.curves import Representation
+from hybridplan.model.metrics import hypervolume, thin_front
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.refine import RefineOptions
-from hybridplan.scenario import load_scenario, scenario_from_dict
+from hybridplan.refine.descent import COARSE_SPACING, FD_STEP, FrontDescent, descend, path_cost
+from hybridplan.refine.options import RefineOptions
 
 
 def _random_genes(rep: Representation, count: int, seed: int) -> np.ndarray:
@@ -154,7 +154,7 @@ def test_a_budget_under_one_iteration_leaves_the_front_as_it_was():
 
 def test_a_refined_front_records_the_search_as_it_ran():
     """The front's representation is the subdivided one; the operators' record stays the search's."""
-    from hybridplan.optimize import distribution_indices
+    from hybridplan.search.optimize import distribution_indices
 
     scen = load_scenario("case_b")
     front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=1, pop_size=30, generations=20,

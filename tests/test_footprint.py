@@ -15,13 +15,13 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, box
 
-from hybridplan.clearance import point_clearance, polyline_clearance, segment_clearance
 from hybridplan.cli import main
-from hybridplan.grid import FieldConstants, Grid
-from hybridplan.lattice import build_lattice
-from hybridplan.maps import load_map
-from hybridplan.objectives import ObjectiveModel
-from hybridplan.scenario import scenario_from_dict
+from hybridplan.io.maps import load_map
+from hybridplan.io.scenario_file import scenario_from_dict
+from hybridplan.model.clearance import point_clearance, polyline_clearance, segment_clearance
+from hybridplan.model.grid import FieldConstants, Grid
+from hybridplan.model.objectives import ObjectiveModel
+from hybridplan.seeding.lattice import build_lattice
 from hybridplan.seeding.planners import plan_once
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hybridplan.grid import FieldConstants, Grid, ray_cells
-from hybridplan.maps import rows_to_occupancy
+from hybridplan.io.maps import rows_to_occupancy
+from hybridplan.model.grid import FieldConstants, Grid, ray_cells
 
 
 def grid_of(*rows: str, **constants) -> Grid:
@@ -81,7 +81,7 @@ def test_connectivity_is_through_edges_not_corners():
 def test_clearance_interpolation_is_scipys_bilinear_with_edges_continued():
     from scipy import ndimage
 
-    from hybridplan.grid import _bilinear
+    from hybridplan.model.grid import _bilinear
 
     rng = np.random.default_rng(0)
     values = rng.normal(size=(7, 11))

@@ -8,10 +8,10 @@ import itertools
 import numpy as np
 import pytest
 
-from hybridplan.grid import Grid
-from hybridplan.lattice import MOVES, build_lattice, exact_front, supported_front
-from hybridplan.reference import reference_front
-from hybridplan.scenario import scenario_from_dict
+from hybridplan.io.scenario_file import scenario_from_dict
+from hybridplan.model.grid import Grid
+from hybridplan.seeding.lattice import MOVES, build_lattice, exact_front, supported_front
+from hybridplan.seeding.lattice_seeds import reference_front
 
 
 def _rows_to_occ(rows: list[str]) -> np.ndarray:
@@ -176,7 +176,7 @@ def test_the_lattices_moves_are_the_sampled_moves_and_the_objective_modules(seed
     """Moves are checked and costed from a stencil when a search reaches them: every one must be the
     move fine sampling allows (with its length and cost), and the objective module's walk of the same
     segment must agree to rounding."""
-    from hybridplan.objectives import integrate_field
+    from hybridplan.model.cell_walk import integrate_field
 
     occ = np.random.default_rng(seed).random((7, 8)) < 0.3
     grid = Grid(occ)

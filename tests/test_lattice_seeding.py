@@ -11,12 +11,12 @@ import pytest
 from helpers import independent_crossings
 
 from hybridplan import cli
-from hybridplan.metrics import non_dominated
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
+from hybridplan.model.metrics import non_dominated
 from hybridplan.pipeline import SEEDERS, PipelineOptions, run_pipeline, seed_sources
-from hybridplan.scenario import load_scenario, scenario_from_dict
 from hybridplan.seeding import sizing
 from hybridplan.seeding.homotopy import representative_points, signature
-from hybridplan.seeding.lattice import lattice_plans
+from hybridplan.seeding.lattice_seeds import lattice_plans
 from hybridplan.seeding.sizing import size_representation
 from hybridplan.seeding.stage import SeedOptions, seeded_population
 
@@ -146,7 +146,7 @@ def test_pipeline_records_the_lattice_stage_and_the_auto_choice(tmp_path):
 
 
 def test_ablation_arms_take_the_seeding_names():
-    from hybridplan.ablation import parse_arms
+    from hybridplan.study.ablation import parse_arms
 
     arms = parse_arms("random,rrt-only,lattice,rrt,rrt-only+refine")
     assert [(a.seed_with, a.refine) for a in arms] == [("random", False), ("rrt-only", False), ("lattice", False),

@@ -13,8 +13,8 @@ import pytest
 import yaml
 
 from hybridplan.cli import main
-from hybridplan.frames import MapFrame
 from hybridplan.front import front_json, read_front
+from hybridplan.io.frames import MapFrame
 
 TURTLEBOT = Path(__file__).resolve().parent / "data" / "ros" / "turtlebot3" / "map.yaml"
 START_M, GOAL_M = [-1.0, -0.5], [1.5, 1.2]  # metres in the map frame (origin [-10, -10, 0], 0.05 m a cell)
@@ -216,7 +216,7 @@ def test_the_report_shows_a_ros_map_cropped_to_its_free_area_in_metres(turtlebot
 def test_a_rotated_origin_turns_the_task_about_the_origin(tmp_path):
     from PIL import Image
 
-    from hybridplan.scenario import scenario_from_dict
+    from hybridplan.io.scenario_file import scenario_from_dict
 
     Image.fromarray(np.full((10, 20), 254, dtype=np.uint8)).save(tmp_path / "m.pgm")  # 20 x 10 cells, free
     (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.1\norigin: [5.0, 1.0, 1.5707963267948966]\n")

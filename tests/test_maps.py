@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hybridplan.errors import InputError
-from hybridplan.maps import (
+from hybridplan.io.maps import (
     load_map,
     load_scen,
     occupancy_to_rows,
@@ -150,7 +150,7 @@ def _nav2_fixture(tmp_path, pixels: np.ndarray, name: str) -> np.ndarray:
     the way load_ros_map reads its image."""
     from PIL import Image
 
-    from hybridplan.maps import _read_image
+    from hybridplan.io.maps import _read_image
 
     path = tmp_path / name
     Image.fromarray(pixels, mode="L" if pixels.ndim == 2 else "LA").save(path)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hybridplan.metrics import hypervolume_2d, non_dominated, to_minimised
+from hybridplan.model.metrics import hypervolume_2d, non_dominated, to_minimised
 
 
 def test_non_dominated_by_hand():
@@ -26,7 +26,7 @@ def test_maximised_objectives_are_negated():
 
 
 def test_natural_hypervolume_converts_values_and_reference_alike():
-    from hybridplan.metrics import natural_hypervolume
+    from hybridplan.model.metrics import natural_hypervolume
 
     # visibility is maximised: (length 1, vis 3) with reference (4, 0) covers 3 x 3.
     assert natural_hypervolume([[1.0, 3.0]], ("min", "max"), (4.0, 0.0)) == pytest.approx(9.0)
@@ -35,7 +35,7 @@ def test_natural_hypervolume_converts_values_and_reference_alike():
 
 
 def test_three_objective_hypervolume_by_hand():
-    from hybridplan.metrics import hypervolume
+    from hybridplan.model.metrics import hypervolume
 
     # One point: a box. Two points: the union of two boxes, by inclusion-exclusion.
     assert hypervolume(np.array([[1.0, 2.0, 3.0]]), (4, 4, 4)) == pytest.approx(3 * 2 * 1)
@@ -49,7 +49,7 @@ def test_three_objective_hypervolume_by_hand():
 def test_three_objective_hypervolume_agrees_with_pymoo():
     from pymoo.indicators.hv import HV
 
-    from hybridplan.metrics import hypervolume
+    from hybridplan.model.metrics import hypervolume
 
     rng = np.random.default_rng(3)
     for trial in range(20):

@@ -1,4 +1,4 @@
-"""NSGA-II on arrays (`hybridplan.nsga2_arrays`) against pymoo's NSGA2 object: for the same seed,
+"""NSGA-II on arrays (`hybridplan.search.nsga2_arrays`) against pymoo's NSGA2 object: for the same seed,
 the same population generation by generation, bit for bit, in every configuration the search uses."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from hybridplan.objectives import ObjectiveModel
-from hybridplan.optimize import run_nsga2
-from hybridplan.scenario import load_scenario
+from hybridplan.io.scenario_file import load_scenario
+from hybridplan.model.objectives import ObjectiveModel
+from hybridplan.search.optimize import run_nsga2
 
 
 def _both(scenario, model, operators, pop_size, generations, seed, initial=None):

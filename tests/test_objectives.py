@@ -8,11 +8,11 @@ from helpers import cells_touched_by_sampling, independent_crossings
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hybridplan.curves import Representation
-from hybridplan.grid import Grid
-from hybridplan.maps import rows_to_occupancy
-from hybridplan.objectives import ObjectiveModel
-from hybridplan.scenario import load_scenario
+from hybridplan.io.maps import rows_to_occupancy
+from hybridplan.io.scenario_file import load_scenario
+from hybridplan.model.curves import Representation
+from hybridplan.model.grid import Grid
+from hybridplan.model.objectives import ObjectiveModel
 
 TINY = Grid(rows_to_occupancy(["....", ".@..", "...."], "tiny"))  # one obstacle at cell (1, 1)
 
@@ -168,7 +168,7 @@ def test_hindrance_with_a_two_cell_neighbourhood_by_hand():
     # Obstacles at (1, 1) and (4, 1). A straight path along row 3 (y = 3.5) from x = 0.5 to 2.5 visits
     # cells (0, 3), (1, 3), (2, 3). With neighbourhood 2 (5 x 5 boxes), (1, 1) is within 2 of all three,
     # (4, 1) of (2, 3) alone: 2 distinct obstacles. With neighbourhood 1 none is near: 0.
-    from hybridplan.grid import FieldConstants
+    from hybridplan.model.grid import FieldConstants
 
     occ = rows_to_occupancy(["......", "......", "......", ".@..@.", "......"], "h2")
     assert occ[1, 1] and occ[1, 4] and occ.sum() == 2

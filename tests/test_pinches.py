@@ -7,11 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hybridplan.curves import Representation
-from hybridplan.grid import FieldConstants, Grid
-from hybridplan.lattice import build_lattice, exact_front
-from hybridplan.maps import rows_to_occupancy
-from hybridplan.objectives import ObjectiveModel, segment_is_free
+from hybridplan.io.maps import rows_to_occupancy
+from hybridplan.model.cell_walk import segment_is_free
+from hybridplan.model.curves import Representation
+from hybridplan.model.grid import FieldConstants, Grid
+from hybridplan.model.objectives import ObjectiveModel
+from hybridplan.seeding.lattice import build_lattice, exact_front
 from hybridplan.seeding.planners import plan_once
 
 # Obstacle cells (1, 0) and (0, 1): they meet only at the corner point (1, 1), a pinch.

@@ -10,9 +10,9 @@ import pytest
 from helpers import distance_to_polyline, independent_crossings, scipy_curve
 
 from hybridplan.cli import main
-from hybridplan.metrics import hypervolume_2d, to_minimised
+from hybridplan.io.scenario_file import load_scenario
+from hybridplan.model.metrics import hypervolume_2d, to_minimised
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.scenario import load_scenario
 
 
 @pytest.fixture(scope="module")

@@ -7,11 +7,11 @@ import pytest
 from helpers import independent_crossings
 from scipy.stats import spearmanr
 
-from hybridplan.metrics import hypervolume_2d, to_minimised
-from hybridplan.objectives import surrogate_field
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
+from hybridplan.model.metrics import hypervolume_2d, to_minimised
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.refine import RefineOptions, choose_members, refine_members
-from hybridplan.scenario import load_scenario, scenario_from_dict
+from hybridplan.refine.nlp import choose_members, refine_members, surrogate_field
+from hybridplan.refine.options import RefineOptions
 
 
 def empty_scenario():
@@ -111,7 +111,7 @@ def test_cell_interpolant_is_casadis_own_bspline_interpolant():
     interpolant of the cell-centre values (through them, and equal everywhere on and just off the map)."""
     import casadi
 
-    from hybridplan.objectives import casadi_cell_interpolant
+    from hybridplan.refine.nlp import casadi_cell_interpolant
 
     values = load_scenario("case_b").grid.signed_distance
     h, w = values.shape
@@ -127,7 +127,7 @@ def test_cell_interpolant_is_casadis_own_bspline_interpolant():
 def test_maps_under_four_cells_across_get_interpolants_and_refine():
     """A cubic needs four samples per axis: narrower maps repeat their edge cells outside the map, and
     the interpolant still passes through every cell centre; refinement on a three-row map runs."""
-    from hybridplan.objectives import casadi_cell_interpolant
+    from hybridplan.refine.nlp import casadi_cell_interpolant
 
     values = np.arange(6.0).reshape(3, 2)  # 3 rows, 2 columns
     f = casadi_cell_interpolant("tiny", values)

@@ -20,10 +20,10 @@ from hypothesis import strategies as st
 
 from hybridplan.cli import main
 from hybridplan.errors import InputError
-from hybridplan.maps import load_map, load_scen
+from hybridplan.io.maps import load_map, load_scen
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.refine import RefineOptions
-from hybridplan.scenario import load_scenario, scenario_from_dict
+from hybridplan.refine.options import RefineOptions
 
 FUZZ = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 

@@ -11,7 +11,7 @@ from helpers import independent_crossings
 
 from hybridplan.cli import main
 from hybridplan.front import read_front
-from hybridplan.maps import rows_to_occupancy
+from hybridplan.io.maps import rows_to_occupancy
 from hybridplan.replanning import scenario_of
 
 SCENARIO = """name = "hall"

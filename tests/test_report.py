@@ -107,10 +107,10 @@ def test_a_refined_front_draws_where_its_members_came_from():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from hybridplan.io.scenario_file import load_scenario
     from hybridplan.pipeline import PipelineOptions, run_pipeline
-    from hybridplan.refine import RefineOptions
+    from hybridplan.refine.options import RefineOptions
     from hybridplan.report.figures import MAX_ARROWS, draw_front
-    from hybridplan.scenario import load_scenario
 
     front = run_pipeline(load_scenario("case_b"), PipelineOptions(seed_with="rrt", seed=2, pop_size=60, generations=15,
                                                                   refinement=RefineOptions(work_share=3.0)))

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from hybridplan.errors import InputError
-from hybridplan.scenario import builtin_names, load_scenario
+from hybridplan.io.scenario import builtin_names
+from hybridplan.io.scenario_file import load_scenario
 
 GOOD = """
 name = "t"

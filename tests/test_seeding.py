@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from helpers import independent_crossings
 
-from hybridplan.grid import Grid
-from hybridplan.maps import load_map, load_scen, rows_to_occupancy
+from hybridplan.io.maps import load_map, load_scen, rows_to_occupancy
+from hybridplan.io.scenario_file import load_scenario
+from hybridplan.model.grid import Grid
 from hybridplan.pipeline import PipelineOptions, random_population, run_pipeline
-from hybridplan.scenario import load_scenario
 from hybridplan.seeding.homotopy import representative_points, signature, winding_numbers
 from hybridplan.seeding.planners import PLANNERS, plan_once
 from hybridplan.seeding.stage import SeedOptions, seeded_population

@@ -10,9 +10,9 @@ import shapely
 
 from hybridplan.cli import main
 from hybridplan.errors import InputError
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
+from hybridplan.io.shapes import parse_obstacles, rasterise
 from hybridplan.pipeline import PipelineOptions, run_pipeline
-from hybridplan.scenario import load_scenario, scenario_from_dict
-from hybridplan.shapes import parse_obstacles, rasterise
 
 
 def test_a_cell_is_an_obstacle_when_a_shape_covers_any_part_of_it():
@@ -73,7 +73,7 @@ def test_the_warehouse_front_is_certified_against_the_true_shapes(tmp_path):
 def _warehouse_data() -> dict:
     import tomllib
 
-    from hybridplan.scenario import builtin_folder
+    from hybridplan.io.scenario import builtin_folder
 
     return tomllib.loads((builtin_folder("scenarios") / "warehouse.toml").read_text())
 

@@ -14,9 +14,9 @@ from hypothesis.extra.numpy import arrays
 from pymoo.algorithms.moo.nsga2 import binary_tournament as pymoo_binary_tournament
 from pymoo.core.population import Population
 
-from hybridplan.curves import Representation
-from hybridplan.jsonpoints import points_json
-from hybridplan.optimize import binary_tournament
+from hybridplan.io.jsonpoints import points_json
+from hybridplan.model.curves import Representation
+from hybridplan.search.optimize import binary_tournament
 
 
 class _Algorithm:
@@ -67,7 +67,7 @@ def test_span_evaluation_is_the_basis_evaluation():
 
 
 def test_seed_fit_jacobian_matches_finite_differences_of_the_residuals():
-    from hybridplan.scenario import load_scenario
+    from hybridplan.io.scenario_file import load_scenario
     from hybridplan.seeding.stage import DEVIATION_WEIGHT, HINGE_WEIGHT, _fit_jacobian
 
     scen = load_scenario("case_e")
@@ -94,7 +94,7 @@ def test_span_kernel_scores_exactly_the_chords_it_samples(case):
     """The span kernel (open runs per cell, points by forward differences) against the plain polyline
     walk of the same chords: each span sampled at t = q / n with n from the kernel's own speed bound,
     the points by Horner's rule. Same values to rounding, every measure the case scores."""
-    from hybridplan.scenario import load_scenario
+    from hybridplan.io.scenario_file import load_scenario
 
     scen = load_scenario(case)
     rep, model = scen.representation(), scen.objective_model()

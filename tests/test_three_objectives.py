@@ -16,11 +16,12 @@ from pypdf import PdfReader
 from hybridplan.cli import main
 from hybridplan.errors import InputError
 from hybridplan.front import read_front
-from hybridplan.metrics import natural_hypervolume
-from hybridplan.objectives import ObjectiveModel
-from hybridplan.optimize import reference_directions
+from hybridplan.io.scenario import builtin_folder
+from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
+from hybridplan.model.metrics import natural_hypervolume
+from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.report.pipeline_report import ROWS_PER_TABLE_PAGE
-from hybridplan.scenario import builtin_folder, load_scenario, scenario_from_dict
+from hybridplan.search.optimize import reference_directions
 
 MEASURES = ["potential", "visibility"]
 

@@ -90,9 +90,9 @@ def test_after_warm_up_other_commands_compile_nothing(warm_cache, tmp_path, test
 _SIGNATURES = """
 import json
 import numpy as np
-from hybridplan.lattice import _shortest, build_lattice, supported_front
-from hybridplan.objectives import _score_paths, _score_spans
-from hybridplan.scenario import load_scenario
+from hybridplan.seeding.lattice import _shortest, build_lattice, supported_front
+from hybridplan.model.cell_walk import _score_paths, _score_spans
+from hybridplan.io.scenario_file import load_scenario
 for name in ("case_e", "case_c", "case_b_three"):  # potential; hindrance; potential and visibility
     scenario = load_scenario(name)
     rep, model = scenario.representation(), scenario.objective_model()

@@ -11,8 +11,8 @@ import pytest
 from shapely.geometry import LineString, box
 
 from hybridplan.front import PATH_DIGITS
+from hybridplan.io.scenario_file import scenario_from_dict
 from hybridplan.pipeline import final_front
-from hybridplan.scenario import scenario_from_dict
 from hybridplan.seeding.homotopy import ClassRegistry
 
 H, W = 8, 10

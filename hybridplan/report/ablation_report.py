@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridplan.atomic import atomic_path
+from hybridplan.io.atomic import atomic_path
 from hybridplan.report.figures import PALETTE
 
 

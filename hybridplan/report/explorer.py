@@ -14,14 +14,17 @@ import json
 import math
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybridplan.atomic import write_text_atomic
-from hybridplan.export import cells_note, pose_fields, poses
-from hybridplan.front import Front, read_front
-from hybridplan.metrics import natural_hypervolume, representatives
+from hybridplan.io.atomic import write_text_atomic
+from hybridplan.io.export import cells_note, pose_fields, poses
+from hybridplan.model.metrics import natural_hypervolume, representatives
 from hybridplan.report.figures import class_colours, map_data
+
+if TYPE_CHECKING:  # fronts are read and written above the reports (front.py) and handed in; annotations only
+    from hybridplan.front import Front
 
 MAX_IMAGE_SIDE = 2048  # pixels: a 4096 x 4096 map is drawn at half resolution (obstacles kept: any in a block)
 MIN_IMAGE_SIDE = 512  # pixels: small maps are scaled up by whole cells, so the browser's smoothing cannot blur them
@@ -170,10 +173,10 @@ button {{ margin-right: 0.5em; }}
 """
 
 
-def write_front_html(folder: str | Path) -> Path:
-    """DIR/front.html of a pipeline folder, from its front.json alone (written atomically)."""
+def write_front_html(front: Front, folder: str | Path) -> Path:
+    """DIR/front.html of a pipeline folder, from `front`, its front.json as read back (`front.read_front`),
+    alone (written atomically)."""
     folder = Path(folder)
-    front = read_front(folder / "front.json")
     data = explorer_data(front)
     target = folder / "front.html"
     write_text_atomic(target, _page("front", f"hybridplan: {data['title']}", data))

@@ -5,14 +5,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybridplan.atomic import atomic_path
-from hybridplan.frames import MapFrame
-from hybridplan.front import Front
-from hybridplan.grid import FieldConstants, Grid
-from hybridplan.maps import rows_to_occupancy
+from hybridplan.io.atomic import atomic_path
+from hybridplan.io.frames import MapFrame
+from hybridplan.io.maps import rows_to_occupancy
+from hybridplan.model.grid import FieldConstants, Grid
+
+if TYPE_CHECKING:  # fronts are read and written above the reports (front.py) and handed in; annotations only
+    from hybridplan.front import Front
 
 # Okabe-Ito: distinguishable with the common colour-vision deficiencies.
 PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#F0E442", "#000000"]

@@ -8,14 +8,17 @@ import logging
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybridplan import __version__
-from hybridplan.atomic import atomic_path
-from hybridplan.front import Front, read_front
-from hybridplan.metrics import Representatives, representatives
+from hybridplan._version import __version__
+from hybridplan.io.atomic import atomic_path
+from hybridplan.model.metrics import Representatives, representatives
 from hybridplan.report.figures import draw_front, draw_map, draw_paths, front_data, map_data, objective_pairs
+
+if TYPE_CHECKING:  # fronts are read and written above the reports (front.py) and handed in; annotations only
+    from hybridplan.front import Front
 
 ROWS_PER_TABLE_PAGE = 56
 
@@ -174,8 +177,9 @@ def _pdf_text(front: Front, summary: list[str]):
         font_log.setLevel(level)
 
 
-def write_pipeline_report(folder: str | Path) -> Path:
-    """Build folder/report.pdf from folder/front.json; returns the report's path."""
+def write_pipeline_report(front: Front, folder: str | Path) -> Path:
+    """Build folder/report.pdf from `front`, the folder's front.json as read back (`front.read_front`);
+    returns the report's path."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -183,7 +187,6 @@ def write_pipeline_report(folder: str | Path) -> Path:
     from matplotlib.backends.backend_pdf import PdfPages
 
     folder = Path(folder)
-    front = read_front(folder / "front.json")
     data = front_data(front)
     mdata = map_data(front)
     reps = representatives(data.values, data.senses)

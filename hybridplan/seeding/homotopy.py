@@ -23,7 +23,7 @@ from functools import lru_cache
 import numpy as np
 from numba import njit
 
-from hybridplan.grid import Grid
+from hybridplan.model.grid import Grid
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,123 +1,463 @@
-"""The lattice seeding source: Pareto-optimal grid paths spread along the front, as plans to fit.
+"""The 16-connected lattice of free cell centres and its Pareto fronts of grid paths.
 
-For the potential the front is exact (BOA* over the 16-connected lattice, `hybridplan/lattice.py`).
-Hindrance, visibility and clearance are not sums along a path, so their front is searched over an
-additive per-cell proxy, as its supported points (dichotomic weighted sums): hindrance by the obstacle
-cells in each cell's neighbourhood, visibility and clearance by how far each cell's falls short of the
-best cell's. The same supported search stands in for the exact one when that would need more than
-MAX_LABELS labels, and on maps of more than EXACT_MAX_CELLS cells. Either way every path found is
-then scored exactly in the scenario's own objectives, and only the non-dominated ones are kept.
+A move joins two free cell centres by one of the 16 steps (1, 0), (1, 1), (1, 2), ... and is a straight
+segment scored by the shared objective module, so its length and potential are exact under the
+contract. A move is allowed only if the objective module finds it feasible: it passes through no
+obstacle cell and does not squeeze through the corner point shared by two diagonally opposite
+obstacle cells (CONTRACT section 1; only the diagonal steps pass through corner points at all: a
+knight step crosses grid lines mid-edge).
 
-With monotone decoding the lattice has only the moves that do not turn back in x (from the start's x
-towards the goal's), so every plan is a path the representation can follow.
+Moves are not stored: each is checked and costed when a search reaches it, from a stencil of the cells
+it passes through (the same from every cell), so a search needs a few bytes a cell. Two fronts are
+searched here, both in numba:
+- `exact_front`: every Pareto-optimal (length, cost) pair for an additive per-move cost, by BOA*
+  (Hernandez et al. 2020). Labels leave a heap in lexicographic order of (length + distance to goal,
+  cost); a label is kept only if its cost is below every cost already settled at its node and at the
+  goal, which for two objectives is exactly Pareto dominance. For the potential this is the exact
+  front of the contract's objectives over lattice paths.
+- `supported_front`: the supported points only (those on the lower convex hull), by the dichotomic
+  weighted-sum search of Aneja and Nair (1979): one A* search towards the goal per weight, each weight
+  the normal of the hull edge between two points already found. This is the stand-in
+  for measures that are not sums along a path (hindrance, visibility), searched over an additive per-cell
+  proxy, and for maps where an exact front would need too many labels.
 """
 
 from __future__ import annotations
 
-import time
+import heapq
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
+from numba import njit
 
-from hybridplan.lattice import build_lattice, exact_front, supported_front
-from hybridplan.metrics import non_dominated, to_minimised
-from hybridplan.scenario import Scenario
+from hybridplan.model.cell_walk import integrate_field
+from hybridplan.model.clearance import SQRT2, segment_clearance
+from hybridplan.model.grid import Grid, ray_cells, ray_corners, read_only
 
-# Past this many labels, BOA* gives way to the supported front (about 100 MB of labels).
-MAX_LABELS = 2_000_000
-# Past this many cells the supported front is searched from the start: BOA*'s two exact heuristics each
-# settle every cell (8 s on a 2048 x 2048 map), and its labels outgrow MAX_LABELS there anyway, while an
-# A* weighted-sum search settles the cells near the route (0.5 s). On the 1024 x 1024 benchmark map the
-# exact front took 5.2 s, the supported one 1.4 s (benchmarks/README.md, building-size maps).
-EXACT_MAX_CELLS = 1 << 19
-# The weighted-sum searches on such a map: 2048 x 2048 ran 23 in 10 s for 12 front points; the seeding
-# fits 8-24 of them.
-LARGE_MAP_SEARCHES = 16
+MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
+         (1, 2), (2, 1), (-1, 2), (-2, 1), (-1, -2), (-2, -1), (1, -2), (2, -1))
+# Costs within this of each other are equal: sums of the same moves in another order differ by
+# rounding, and without it BOA* keeps thousands of tied labels (and tied front points) apart.
+TIE = 1e-9
+
+
+def _move_stencils() -> dict[str, np.ndarray]:
+    """The cells each move passes through and the corner point it may pass, the same from every cell:
+    a move joins two cell centres, so it is a ray from a centre (grid.ray_cells, grid.ray_corners).
+    Per move m: the offsets of the cells it visits with the length inside each (the start cell's
+    included), and for the diagonal steps the corner point they pass through (a pinch there blocks them)."""
+    count = len(MOVES)
+    most = 8  # cells a move may visit: 2 for the short steps, 4 for the knight steps
+    cell_di, cell_dj = np.zeros((count, most), np.int64), np.zeros((count, most), np.int64)
+    cell_length = np.zeros((count, most))
+    cells = np.zeros(count, np.int64)
+    corner = np.full((count, 2), -1, np.int64)  # (di, dj) of the corner point, -1 for none
+    for m, (di, dj) in enumerate(MOVES):
+        total = float(np.hypot(di, dj))
+        angle = float(np.arctan2(dj, di))
+        entered = ray_cells(angle, total)
+        offsets = [(0, 0)] + [(a, b) for a, b, _ in entered]
+        bounds = [0.0] + [d for _, _, d in entered] + [total]
+        for k, (a, b) in enumerate(offsets):
+            cell_di[m, k], cell_dj[m, k], cell_length[m, k] = a, b, bounds[k + 1] - bounds[k]
+        cells[m] = len(offsets)
+        for a, b, _ in ray_corners(angle, total):
+            corner[m] = a, b
+    return {"cell_di": cell_di, "cell_dj": cell_dj, "cell_length": cell_length, "cells": cells, "corner": corner,
+            "di": np.array([d[0] for d in MOVES], np.int64), "dj": np.array([d[1] for d in MOVES], np.int64),
+            "length": np.array([np.hypot(*d) for d in MOVES])}
+
+
+_STENCILS = _move_stencils()
+# The move that undoes each move: the same segment walked back, so the same length, cost and freedom.
+REVERSE = np.array([MOVES.index((-di, -dj)) for di, dj in MOVES], dtype=np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class Lattice:
+    """The 16-connected lattice of a grid's free cell centres, its moves costed by a per-cell field.
+
+    Moves are not stored: from every cell they pass through the same few cells (`_STENCILS`), so each
+    is checked and costed when a search reaches it. Memory stays a few bytes a cell, which a building
+    floor's millions of cells need (stored, 16 moves a cell took 8 GB on a 2048 x 2048 map)."""
+
+    occupancy: np.ndarray  # (H, W) bool
+    pinches: np.ndarray  # (H + 1, W + 1) bool, Grid.pinches
+    cost_field: np.ndarray  # (H, W) float
+    allowed: np.ndarray  # (16,) bool: which MOVES may be taken (monotone: none turning back in x)
+    # (H * W,) uint16, bit m of a cell set when move m from it comes nearer than a vehicle's radius to an
+    # obstacle cell or the map's edge; (0,) when there is no radius
+    barred: np.ndarray
+
+    @property
+    def width(self) -> int:
+        return self.occupancy.shape[1]
+
+    @property
+    def height(self) -> int:
+        return self.occupancy.shape[0]
+
+    @property
+    def reversed_allowed(self) -> np.ndarray:
+        """The moves of a search backwards from the goal: the reverses of the allowed ones."""
+        out = np.zeros(len(MOVES), dtype=np.bool_)
+        out[REVERSE[self.allowed]] = True
+        return out
+
+    def grid_arrays(self) -> tuple:
+        """What every search kernel reads of the grid, in their order: occupancy, pinches, the moves a
+        radius bars, cost field."""
+        return self.occupancy, self.pinches, self.barred, self.cost_field
+
+    def centre(self, cells: np.ndarray) -> np.ndarray:
+        """(K, 2) the centres of cell indices `cells (K,)`."""
+        cells = np.asarray(cells)
+        return np.column_stack([cells % self.width, cells // self.width]) + 0.5
+
+    def cell(self, point: tuple[float, float]) -> int:
+        i = min(max(int(np.floor(point[0])), 0), self.width - 1)
+        j = min(max(int(np.floor(point[1])), 0), self.height - 1)
+        return j * self.width + i
+
+    def moves(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every allowed move as arrays (source cell, destination cell, length, cost): for tests and
+        small maps (a search never needs them all)."""
+        return _all_moves(*self.grid_arrays(), self.allowed, *_tables())
+
+
+def _tables():
+    t = _STENCILS
+    return t["di"], t["dj"], t["length"], t["cell_di"], t["cell_dj"], t["cell_length"], t["cells"], t["corner"]
+
+
+def build_lattice(grid: Grid, cost_field: np.ndarray, monotone: int = 0, radius: float = 0.0) -> Lattice:
+    """The lattice of `grid` with moves costed by `cost_field (H, W)`. `monotone` 1 (or True) keeps only the
+    moves that do not go left, -1 only those that do not go right: the lattice of x-monotone paths from a
+    start to a goal on that side of it; 0 keeps every move. With a vehicle `radius` (cells), a move is
+    allowed only if its segment keeps that radius from every obstacle cell and the map's edge, exactly."""
+    allowed = np.array([di * monotone >= 0 for di, _ in MOVES], dtype=np.bool_)
+    barred = np.zeros(0, dtype=np.uint16)
+    if radius > 0.0:
+        barred = _barred_moves(grid.occupancy, grid.centre_distance, float(radius), _STENCILS["di"], _STENCILS["dj"])
+    return Lattice(grid.occupancy, grid.pinches, read_only(cost_field), allowed, barred)
+
+
+@njit(cache=True)
+def _barred_moves(occ, distance, radius, di, dj):
+    """(H * W,) uint16: bit m set where move m from a free cell's centre comes nearer than `radius` to an
+    obstacle cell or the map's edge (clearance.segment_clearance, exact). Each point of a move is within half
+    its length of an end, and an end's centre within sqrt(2)/2 of its cell's, so a move whose ends are far
+    from every obstacle is passed over on Grid.centre_distance alone."""
+    h, w = occ.shape
+    barred = np.zeros(h * w, np.uint16)
+    for v in range(h * w):
+        i, j = v % w, v // w
+        if occ[j, i]:
+            continue
+        for m in range(len(di)):
+            ti, tj = i + di[m], j + dj[m]
+            if ti < 0 or ti >= w or tj < 0 or tj >= h:
+                continue
+            near = min(distance[j, i], distance[tj, ti]) - 0.5 * SQRT2 - 0.5 * np.hypot(di[m], dj[m])
+            edge = min(i + 0.5, w - i - 0.5, j + 0.5, h - j - 0.5, ti + 0.5, w - ti - 0.5, tj + 0.5, h - tj - 0.5)
+            if (near < radius or edge < radius) and segment_clearance(
+                    occ, distance, i + 0.5, j + 0.5, ti + 0.5, tj + 0.5, radius) < radius:
+                barred[v] |= np.uint16(1 << m)
+    return barred
+
+
+@njit(cache=True, inline="always")
+def _move(occ, pinches, barred, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells,
+                            corner):
+    """(destination cell, cost) of move m from cell v, or (-1, 0) when it leaves the map, visits an
+    obstacle cell or passes through a pinch (CONTRACT section 1). The cells a move visits lie between
+    its two ends, so inside the map once its destination is."""
+    h, w = occ.shape
+    i, j = v % w, v // w
+    ti, tj = i + di[m], j + dj[m]
+    if ti < 0 or ti >= w or tj < 0 or tj >= h:
+        return -1, 0.0
+    cost = 0.0
+    for k in range(cells[m]):
+        ci, cj = i + cell_di[m, k], j + cell_dj[m, k]
+        if occ[cj, ci]:
+            return -1, 0.0
+        cost += cell_length[m, k] * field[cj, ci]
+    if corner[m, 0] >= 0:
+        if pinches[j + corner[m, 1], i + corner[m, 0]]:
+            return -1, 0.0
+    if len(barred) and (barred[v] >> m) & 1:  # it comes nearer than the vehicle's radius to an obstacle
+        return -1, 0.0
+    return tj * w + ti, cost
+
+
+@njit(cache=True)
+def _all_moves(occ, pinches, barred, field, allowed, di, dj, length, cell_di, cell_dj, cell_length, cells,
+               corner):
+    h, w = occ.shape
+    size = h * w * len(di)
+    src, dst = np.empty(size, np.int64), np.empty(size, np.int64)
+    lengths, costs = np.empty(size), np.empty(size)
+    k = 0
+    for v in range(h * w):
+        if occ[v // w, v % w]:
+            continue
+        for m in range(len(di)):
+            if not allowed[m]:
+                continue
+            u, cost = _move(occ, pinches, barred, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells,
+                            corner)
+            if u >= 0:
+                src[k], dst[k], lengths[k], costs[k] = v, u, length[m], cost
+                k += 1
+    return src[:k], dst[:k], lengths[:k], costs[:k]
 
 
 @dataclass(frozen=True)
-class LatticePlans:
-    """The lattice front in the scenario's exact objectives, sorted by length."""
+class LatticeFront:
+    """Non-dominated lattice paths from start to goal, sorted by length."""
 
-    values: np.ndarray  # (K, 1 + M) natural objective values
-    polylines: tuple[np.ndarray, ...]  # K paths (P, 2) from start to goal
-    method: str  # "exact" or "supported" (how the front was searched)
-    proxy: str  # the per-cell cost it was searched with
-    seconds: float
-    why: str = ""  # why this method (the supported front is approximate: its points on the hull alone)
-    work: int = 0  # labels expanded (exact) or weighted-sum searches run (supported)
-
-    def spread(self, count: int) -> list[int]:
-        """Indices of up to `count` members spread evenly along the front in objective space (the
-        shortest and the safest included): by arc length along the front drawn in the first two
-        objectives, each scaled to [0, 1], so that a steep stretch, where the safety changes fast for
-        little length, gets its share. For each of `count` evenly spaced targets, the nearest member
-        not yet chosen."""
-        n = len(self.polylines)
-        if n <= count:
-            return list(range(n))
-        span = np.ptp(self.values[:, :2], axis=0)
-        scaled = (self.values[:, :2] - self.values[:, :2].min(axis=0)) / np.where(span > 0, span, 1.0)
-        along = np.concatenate([[0.0], np.cumsum(np.sqrt((np.diff(scaled, axis=0) ** 2).sum(axis=1)))])
-        chosen: list[int] = []
-        for target in np.linspace(0.0, along[-1], count):
-            for k in np.argsort(np.abs(along - target), kind="stable"):
-                if int(k) not in chosen:
-                    chosen.append(int(k))
-                    break
-        return sorted(chosen)
+    values: np.ndarray  # (K, 2) (length, cost) of each path, start and goal segments included
+    paths: tuple[np.ndarray, ...]  # K polylines (M, 2): start, the cell centres, goal
+    method: str  # "exact" (BOA*) or "supported" (dichotomic weighted sums)
+    labels: int  # labels expanded (exact) or shortest-path searches run (supported)
 
 
-def proxy_field(scenario: Scenario) -> tuple[np.ndarray, str]:
-    """(H, W) the additive per-cell cost of the first safety measure, and its name."""
-    grid = scenario.grid
-    measure = scenario.measures[0]
-    if measure == "potential":
-        return grid.potential, "potential"
-    if measure == "hindrance":
-        size = 2 * grid.constants.neighbourhood + 1
-        near = ndimage.convolve(grid.occupancy.astype(np.float64), np.ones((size, size)), mode="constant")
-        return near, "obstacle cells in the neighbourhood"
-    if measure == "clearance":  # nearness, falling to 0 at the map's widest clearance
-        return grid.centre_distance.max() - grid.centre_distance, "clearance below the widest cell's"
-    shortfall = grid.visibility.max() - grid.visibility
-    return shortfall, "visibility below the best cell's"
+def _ends(lattice: Lattice, start, goal):
+    """Start and goal cells, and the exact (length, cost) of the segments joining start and goal to
+    their cells' centres (they need not be centres)."""
+    s, g = lattice.cell(start), lattice.cell(goal)
+    segs = np.array([[start, lattice.centre([s])[0]], [lattice.centre([g])[0], goal]], dtype=np.float64)
+    length, cost, _ = integrate_field(lattice.occupancy, lattice.cost_field, segs)
+    return s, g, length, cost
 
 
-def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS) -> LatticePlans:
-    """The scenario's lattice front, scored exactly (`LatticePlans`); empty when no lattice path exists."""
-    started = time.perf_counter()
-    grid = scenario.grid
-    field, proxy = proxy_field(scenario)
-    # x-monotone paths go from the start's x towards the goal's (a goal straight above: either way)
-    direction = int(np.sign(scenario.goal[0] - scenario.start[0])) or 1
-    lattice = build_lattice(grid, field, monotone=direction if scenario.monotone else 0, radius=scenario.radius)
-    large = grid.width * grid.height > EXACT_MAX_CELLS
-    front = None
-    if scenario.measures[0] != "potential":
-        why = "supported front over an additive proxy (the measure is not a sum along the path)"
-    elif large:
-        why = f"supported front (the map has more than {EXACT_MAX_CELLS} cells)"
-    else:
-        front = exact_front(lattice, scenario.start, scenario.goal, max_labels)
-        why = "exact front (BOA*)" if front is not None else \
-            f"supported front (the exact one would need more than {max_labels} labels)"
-    if front is None:
-        front = supported_front(lattice, scenario.start, scenario.goal, LARGE_MAP_SEARCHES if large else 64)
-        if large:
-            why += f", at most {LARGE_MAP_SEARCHES} searches"
-    paths = list(front.paths)
-    if paths:
-        model = scenario.objective_model()
-        longest = max(len(p) for p in paths)
-        padded = np.array([np.vstack([p, np.repeat(p[-1:], longest - len(p), axis=0)]) for p in paths])
-        metrics = model.measure_paths(padded)
-        values = model.natural(metrics)
-        keep = np.flatnonzero(metrics.feasible)
-        keep = keep[non_dominated(to_minimised(values[keep], model.senses))]
-        keep = keep[np.argsort(values[keep, 0], kind="stable")]
-        paths, values = [paths[k] for k in keep], values[keep]
-    else:
-        values = np.zeros((0, scenario.objective_model().n_obj))
-    return LatticePlans(values, tuple(paths), front.method, proxy, time.perf_counter() - started, why, front.labels)
+def _polyline(lattice: Lattice, cells: list[int], start, goal) -> np.ndarray:
+    inner = lattice.centre(np.array(cells, dtype=np.int64))
+    path = np.vstack([np.asarray(start, dtype=np.float64)[None], inner, np.asarray(goal, dtype=np.float64)[None]])
+    keep = np.ones(len(path), dtype=bool)
+    keep[1:] = np.abs(np.diff(path, axis=0)).sum(axis=1) > 0.0  # start or goal at its centre: one point
+    return path[keep]
+
+
+def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: np.ndarray, guided: bool):
+    """Shortest paths in length + weight x cost from `source`: (distance (N,), the cell each cell is
+    reached from (N,), -1 for none). With `guided`, A* towards `target` (the straight-line length to
+    it never overestimates: a move is at least as long as the line between its ends, and costs are not
+    negative); it stops once `target` is settled. A target of -1 settles every cell (Dijkstra)."""
+    return _shortest(*lattice.grid_arrays(), allowed, weight, source, target,
+                     guided, *_tables())
+
+
+def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000) -> LatticeFront | None:
+    """The exact (length, cost) front by BOA*, or None when it would take more than `max_labels` labels.
+
+    Both heuristics are exact: the shortest lattice length and the smallest lattice cost from each
+    cell to the goal (a search each over the reversed moves), so BOA* expands few labels that cannot
+    reach the front."""
+    s, g, end_len, end_cost = _ends(lattice, start, goal)
+    back = lattice.reversed_allowed
+    to_goal_length = _search(lattice, g, -1, 0.0, back, False)[0]  # length + 0 x cost
+    to_goal_cost = _cost_to_go(lattice, g, back)
+    if not np.isfinite(to_goal_length[s]):
+        return LatticeFront(np.zeros((0, 2)), (), "exact", 0)
+    found, node, parent, g1, g2, expanded = _boa_star(
+        *lattice.grid_arrays(), lattice.allowed, to_goal_length, to_goal_cost,
+        s, g, end_len[0], end_cost[0], max_labels, *_tables())
+    if expanded < 0:
+        return None
+    paths, values = [], []
+    for label in found:
+        cells = []
+        k = label
+        while k >= 0:
+            cells.append(int(node[k]))
+            k = parent[k]
+        paths.append(_polyline(lattice, cells[::-1], start, goal))
+        values.append((g1[label] + end_len[1], g2[label] + end_cost[1]))
+    keep = _without_ties(np.array(values, dtype=np.float64).reshape(-1, 2))
+    return LatticeFront(np.array(values, dtype=np.float64).reshape(-1, 2)[keep],
+                        tuple(paths[k] for k in keep), "exact", int(expanded))
+
+
+def _cost_to_go(lattice: Lattice, goal: int, back: np.ndarray) -> np.ndarray:
+    """(N,) the smallest lattice cost from each cell to `goal` (BOA*'s second heuristic)."""
+    return _shortest(*lattice.grid_arrays(), back, np.inf, goal, -1, False,
+                     *_tables())[0]
+
+
+def _without_ties(values: np.ndarray) -> np.ndarray:
+    """Indices of the rows of `values (K, 2)` that no other row dominates within TIE, by length.
+
+    BOA* finds goal labels in order of length, but two lengths that are equal up to rounding may come
+    out in either order: of such a group only the cheapest is on the front."""
+    keep: list[int] = []
+    for k in np.lexsort((values[:, 1], values[:, 0])):
+        if keep and values[k, 0] <= values[keep[-1], 0] + TIE:
+            if values[k, 1] < values[keep[-1], 1]:
+                keep[-1] = int(k)  # the same length up to rounding, and cheaper
+        elif not keep or values[k, 1] < values[keep[-1], 1] - TIE:
+            keep.append(int(k))
+    return np.array(keep, dtype=np.int64)
+
+
+@njit(cache=True)
+def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, di, dj, length, cell_di,
+              cell_dj, cell_length, cells, corner):
+    """Dijkstra (or A* with `guided`) from `source` over the allowed moves, each weighing length +
+    weight x cost; weight = inf weighs cost alone. Returns (distance (N,), predecessor cell (N,))."""
+    h, w = occ.shape
+    n = h * w
+    dist = np.full(n, np.inf)
+    came = np.full(n, -1, np.int64)
+    done = np.zeros(n, np.bool_)
+    cost_only = weight == np.inf
+    tx, ty = (target % w) + 0.5, (target // w) + 0.5
+    dist[source] = 0.0
+    heap = [(0.0, source)]
+    while len(heap) > 0:
+        _, v = heapq.heappop(heap)
+        if done[v]:
+            continue
+        done[v] = True
+        if v == target:
+            break
+        d = dist[v]
+        for m in range(len(di)):
+            if not allowed[m]:
+                continue
+            u, cost = _move(occ, pinches, barred, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells,
+                            corner)
+            if u < 0 or done[u]:
+                continue
+            nd = d + (cost if cost_only else length[m] + weight * cost)
+            if nd < dist[u]:
+                dist[u] = nd
+                came[u] = v
+                key = nd
+                if guided:
+                    key += np.hypot((u % w) + 0.5 - tx, (u // w) + 0.5 - ty)
+                heapq.heappush(heap, (key, u))
+    return dist, came
+
+
+@njit(cache=True)
+def _grow(a, size):
+    out = np.empty(2 * len(a), a.dtype)
+    out[:size] = a[:size]
+    return out
+
+
+@njit(cache=True)
+def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_start, g2_start, max_labels, di,
+              dj, length, cell_di, cell_dj, cell_length, cells, corner):
+    """BOA* labels: (goal labels in the order found, node, parent, g1, g2 of every label, expanded);
+    expanded is -1 when the label budget ran out. (An open list of arrays instead of heapq's tuples
+    measured 1.2-2.3 times slower on case_e.)"""
+    n = occ.shape[0] * occ.shape[1]
+    best = np.full(n, np.inf)  # the smallest cost settled at each node so far
+    capacity = 1 << 12
+    node = np.empty(capacity, np.int64)
+    parent = np.empty(capacity, np.int64)
+    g1 = np.empty(capacity)
+    g2 = np.empty(capacity)
+    node[0], parent[0], g1[0], g2[0] = start, -1, g1_start, g2_start
+    size = 1
+    heap = [(g1_start + h1[start], g2_start, 0)]
+    found = [0]
+    found.pop()
+    expanded = 0
+    while len(heap) > 0:
+        _, cost, label = heapq.heappop(heap)
+        v = node[label]
+        if cost >= best[v] - TIE or cost + h2[v] >= best[goal] - TIE:
+            continue
+        best[v] = cost
+        expanded += 1
+        if v == goal:
+            found.append(label)
+            continue
+        for e in range(len(di)):
+            if not allowed[e]:
+                continue
+            m, step_cost = _move(occ, pinches, barred, field, v, e, di, dj, cell_di, cell_dj, cell_length,
+                                   cells, corner)
+            if m < 0:
+                continue
+            c = cost + step_cost
+            if c >= best[m] - TIE or c + h2[m] >= best[goal] - TIE:
+                continue
+            if size == max_labels:
+                return found, node[:size], parent[:size], g1[:size], g2[:size], -1
+            if size == len(node):
+                node, parent, g1, g2 = _grow(node, size), _grow(parent, size), _grow(g1, size), _grow(g2, size)
+            d = g1[label] + length[e]
+            node[size], parent[size], g1[size], g2[size] = m, label, d, c
+            heapq.heappush(heap, (d + h1[m], c, size))
+            size += 1
+    return found, node[:size], parent[:size], g1[:size], g2[:size], expanded
+
+
+def _path_totals(lattice: Lattice, cells: list[int]) -> tuple[float, float]:
+    """(length, cost) of the moves joining consecutive `cells`, each move's own (as a search adds them)."""
+    return _sum_moves(*lattice.grid_arrays(), np.array(cells, dtype=np.int64),
+                      *_tables())
+
+
+@njit(cache=True)
+def _sum_moves(occ, pinches, barred, field, path, di, dj, length, cell_di, cell_dj, cell_length, cells,
+               corner):
+    w = occ.shape[1]
+    total_length, total_cost = 0.0, 0.0
+    for k in range(len(path) - 1):
+        a, b = path[k], path[k + 1]
+        for m in range(len(di)):
+            if b % w - a % w == di[m] and b // w - a // w == dj[m]:
+                total_length += length[m]
+                total_cost += _move(occ, pinches, barred, field, a, m, di, dj, cell_di, cell_dj, cell_length,
+                                     cells, corner)[1]
+                break
+    return total_length, total_cost
+
+
+def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> LatticeFront:
+    """The supported (length, cost) points: the shortest and the cheapest paths, then, for each pair
+    of neighbours on the hull found so far, the path minimising the weighted sum whose weight is that
+    edge's normal; a new point strictly below the edge splits it (Aneja and Nair 1979). Each search is
+    an A* towards the goal, so on a large map it settles the cells near the route, not the whole map."""
+    s, g, end_len, end_cost = _ends(lattice, start, goal)
+    searches = 0
+
+    def solve(weight: float) -> tuple[tuple[float, float], list[int]]:
+        """The path minimising length + weight x cost, as ((length, cost), cells); no cells if none."""
+        nonlocal searches
+        searches += 1
+        dist, came = _search(lattice, s, g, weight, lattice.allowed, True)
+        if not np.isfinite(dist[g]):
+            return (np.inf, np.inf), []
+        cells = [g]
+        while cells[-1] != s:
+            cells.append(int(came[cells[-1]]))
+        cells = cells[::-1]
+        total_length, total_cost = _path_totals(lattice, cells)
+        return (total_length + float(end_len.sum()), total_cost + float(end_cost.sum())), cells
+
+    short = solve(1e-9)  # the shortest path, ties broken by cost
+    if not short[1]:  # the goal cannot be reached on this lattice
+        return LatticeFront(np.zeros((0, 2)), (), "supported", searches)
+    positive = lattice.cost_field[lattice.cost_field > 0]
+    total_length = float(_STENCILS["length"].max()) * lattice.width * lattice.height
+    cheap = solve(1e3 * total_length / max(float(positive.min(initial=1.0)), 1e-9))
+    points = {short[0]: short[1], cheap[0]: cheap[1]}
+    pending = [(short[0], cheap[0])] if cheap[0][1] < short[0][1] else []
+    while pending and searches < max_searches:
+        a, b = pending.pop()
+        weight = (b[0] - a[0]) / (a[1] - b[1])  # the normal of the edge a-b
+        value, cells = solve(weight)
+        # strictly below the edge: a new supported point between a and b
+        if value[0] + weight * value[1] < a[0] + weight * a[1] - 1e-9 * (1.0 + abs(a[0])):
+            points.setdefault(value, cells)
+            pending.extend([(a, value), (value, b)])
+    values = sorted(points)
+    return LatticeFront(np.array(values, dtype=np.float64).reshape(-1, 2),
+                        tuple(_polyline(lattice, points[v], start, goal) for v in values), "supported", searches)

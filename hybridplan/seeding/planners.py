@@ -19,9 +19,9 @@ from numba import njit
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from hybridplan.clearance import point_clearance, segment_clearance
-from hybridplan.grid import Grid
-from hybridplan.objectives import segment_is_free
+from hybridplan.model.cell_walk import segment_is_free
+from hybridplan.model.clearance import point_clearance, segment_clearance
+from hybridplan.model.grid import Grid
 
 PLANNERS = ("rrt", "rrtconnect", "prm", "rrtstar")
 GOAL_TOLERANCE = 1.0  # cells; every plan then ends with a checked straight segment to the exact goal

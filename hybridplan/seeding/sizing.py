@@ -20,9 +20,9 @@ from dataclasses import replace
 import numpy as np
 from scipy.spatial import cKDTree
 
-from hybridplan.curves import Representation, resample_polyline
-from hybridplan.scenario import AUTO_LADDER_TOP, Scenario
-from hybridplan.seeding.lattice import LatticePlans
+from hybridplan.io.scenario import AUTO_LADDER_TOP, Scenario
+from hybridplan.model.curves import Representation, resample_polyline
+from hybridplan.seeding.lattice_seeds import LatticePlans
 from hybridplan.seeding.stage import polyline_length
 
 AUTO_LADDER = (4, 6, 8, 12, 16, 20, 24, 32, 48, 64, AUTO_LADDER_TOP)

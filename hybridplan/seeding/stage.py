@@ -9,13 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from hybridplan.curves import Representation, resample_polyline
-from hybridplan.grid import Grid
-from hybridplan.objectives import ObjectiveModel
+from hybridplan.io.scenario import Scenario
+from hybridplan.model.curves import Representation, resample_polyline
+from hybridplan.model.grid import Grid
+from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.progress import Progress
-from hybridplan.scenario import Scenario
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
-from hybridplan.seeding.lattice import LatticePlans
+from hybridplan.seeding.lattice_seeds import LatticePlans
 from hybridplan.seeding.planners import plan_once
 
 # Clearance margins (cells) of the hinge refits, one retry each. With 0.15-0.6, a fit was hardly ever

@@ -15,13 +15,17 @@ import shutil
 import tempfile
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hybridplan.atomic import write_text_atomic
 from hybridplan.errors import InputError
-from hybridplan.frames import MapFrame
-from hybridplan.front import Front, read_front, representation_of
+from hybridplan.io.atomic import write_text_atomic
+from hybridplan.io.frames import MapFrame
+from hybridplan.model.curves import representation_of
+
+if TYPE_CHECKING:  # a front is read (front.py, above this layer) and handed in; annotations only
+    from hybridplan.front import Front
 
 FORMATS = ("nav_path", "csv")
 
@@ -96,9 +100,8 @@ def poses_csv(sampled: list[tuple[int, list[tuple[str, str, str, str, str]]]]) -
     return text.getvalue()
 
 
-def exportable_front(folder: Path, fmt: str, spacing_m: float | None = None) -> Front:
-    """The front of a run folder, checked for an export in `fmt`: a bad format, spacing, folder or a map
-    without metres is an InputError."""
+def check_export(folder: Path, fmt: str, spacing_m: float | None = None) -> None:
+    """A run folder checked for an export in `fmt`: a bad format, spacing or folder is an InputError."""
     if fmt not in FORMATS:
         raise InputError(f"--format {fmt}: unknown (allowed: {', '.join(FORMATS)})")
     if spacing_m is not None and not spacing_m > 0:
@@ -106,13 +109,12 @@ def exportable_front(folder: Path, fmt: str, spacing_m: float | None = None) -> 
     if not (folder / "front.json").is_file():
         raise InputError(f"{folder}: not a run folder (no front.json: a pipeline's output folder or an "
                          "ablation's runs/<arm>/<k>)")
-    return read_front(folder / "front.json")
 
 
-def export_solution(folder: Path, k: int, fmt: str, spacing_m: float | None = None) -> Path:
-    """Solution `k` of a run folder alone, as `export_run` writes it: `DIR/pick.yaml` (nav_path, the same
-    text as `DIR/nav_path/<k>.yaml`) or `DIR/pick.csv` (its rows of paths_map.csv)."""
-    front = exportable_front(folder, fmt, spacing_m)
+def export_solution(folder: Path, front: Front, k: int, fmt: str, spacing_m: float | None = None) -> Path:
+    """Solution `k` of a run folder's `front` alone, as `export_run` writes it: `DIR/pick.yaml` (nav_path,
+    the same text as `DIR/nav_path/<k>.yaml`) or `DIR/pick.csv` (its rows of paths_map.csv)."""
+    check_export(folder, fmt, spacing_m)
     ((points, yaw),) = poses(replace(front, solutions=(front.solutions[k],)), spacing_m)
     target = folder / ("pick.csv" if fmt == "csv" else "pick.yaml")
     fields = pose_fields(points, yaw)
@@ -120,10 +122,10 @@ def export_solution(folder: Path, k: int, fmt: str, spacing_m: float | None = No
     return target
 
 
-def export_run(folder: Path, fmt: str, spacing_m: float | None = None, front: Front | None = None) -> Path:
-    """Write a run folder's paths in metres (`fmt` nav_path or csv); returns what was written. `front`: the
-    folder's front when the caller has read it already (`exportable_front`)."""
-    front = exportable_front(folder, fmt, spacing_m) if front is None else front
+def export_run(folder: Path, front: Front, fmt: str, spacing_m: float | None = None) -> Path:
+    """Write the paths of a run folder's `front` in metres (`fmt` nav_path or csv); returns what was
+    written."""
+    check_export(folder, fmt, spacing_m)
     sampled = poses(front, spacing_m)
     if fmt == "csv":
         rows = poses_csv([(k, pose_fields(points, yaw)) for k, (points, yaw) in enumerate(sampled)])

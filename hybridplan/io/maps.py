@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hybridplan.budget import check_fits
 from hybridplan.errors import InputError
+from hybridplan.io.budget import check_fits
 
 ASCII_OBSTACLE = "@#"
 ASCII_FREE = "."

@@ -1,4 +1,4 @@
-"""The refinement stage's options, and its CasADi/IPOPT method (`method = "nlp"`): epsilon-constraint
+"""The refinement's CasADi/IPOPT method (`method = "nlp"`, refine/options.py): epsilon-constraint
 steps for chosen front members, re-scored exactly. The default method is descent.py.
 
 For a member with free control points P0, one nonlinear program over the free points P per objective:
@@ -21,41 +21,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridplan.metrics import representatives
-from hybridplan.objectives import (
-    casadi_cell_interpolant,
-    casadi_length,
-    casadi_safety,
-    surrogate_field,
-)
-from hybridplan.scenario import Scenario
+from hybridplan.io.scenario import Scenario
+from hybridplan.model.grid import Grid
+from hybridplan.model.metrics import representatives
+from hybridplan.refine.options import RefineOptions
 
 SAMPLES = 100  # points along the curve in the NLP (benchmarks/README.md compares 80-240 samples and 20-80 iterations)
 MARGIN = 0.2  # cells of clearance kept in the NLP (the signed distance is approximate near corners)
 LBFGS_HISTORY = 3  # IPOPT's quasi-Newton pairs (its default 6): each costs more linear solves per iteration
 BACKTRACK = (1.0, 0.5, 0.25, 0.125)  # fractions of IPOPT's step tried, in order, under the exact objectives
-
-
-REFINE_METHODS = ("descent", "nlp")
-
-
-@dataclass(frozen=True)
-class RefineOptions:
-    method: str = "descent"  # descent: every member on the exact objectives (descent.py) | nlp: this module
-    seconds: float = 30.0  # for the whole stage: a guard, not a budget (the same seed gives the same front
-    # unless it is hit)
-    # descent: at most `iterations`, and at most `work_share` x the work of NSGA-II's evaluations
-    # (descent.path_cost: what scoring a path costs, by its length, spans and sampling)
-    iterations: int = 5
-    work_share: float = 0.3
-    # nlp: which members, and IPOPT's iterations per step
-    select: str = "knee,extremes"  # knee,extremes | all | a number spread evenly along the front
-    max_iter: int = 20
-    verbose: bool = False
-
-    def __post_init__(self) -> None:
-        if self.method not in REFINE_METHODS:
-            raise ValueError(f"refinement method {self.method!r}: allowed {', '.join(REFINE_METHODS)}")
 
 
 @dataclass(frozen=True)
@@ -247,3 +221,72 @@ def refine_members(scenario: Scenario, genes: np.ndarray, members: list[int], op
         records.append(RefineRecord(member, best is not None, best_step, tuple(map(float, before_natural)),
                                     tuple(map(float, after_natural)), status, iterations, time.perf_counter() - t0))
     return accepted, records
+
+
+# --- Smooth surrogates for gradient-based refinement -------------------------------------------------
+# Built from the same grid fields as the exact objectives, smoothed so that a gradient exists. A
+# surrogate only guides a refinement step; every refined path is re-scored exactly above.
+
+SURROGATE_SIGMA = 0.7  # cells: Gaussian smoothing of the cell fields before interpolation
+
+
+def surrogate_field(grid: Grid, safety: str) -> np.ndarray:
+    """(H, W) smooth per-cell field whose line integral (potential, hindrance) or mean (visibility)
+    along a path follows the exact measure."""
+    from scipy import ndimage
+
+    if safety == "potential":
+        base = grid.potential
+    elif safety == "visibility":
+        base = grid.visibility
+    else:  # hindrance: obstacle cells within the neighbourhood, a smooth density of nearby obstacles
+        size = 2 * grid.constants.neighbourhood + 1
+        base = ndimage.uniform_filter(grid.occupancy.astype(np.float64), size=size, mode="constant") * size * size
+    return ndimage.gaussian_filter(np.asarray(base, dtype=np.float64), SURROGATE_SIGMA, mode="nearest")
+
+
+def casadi_cell_interpolant(name: str, values: np.ndarray):
+    """A cubic B-spline casadi interpolant of a (H, W) cell-centre field, called as f([x, y]).
+
+    scipy fits the interpolating spline and casadi evaluates it: the same function as
+    `casadi.interpolant(name, "bspline", ...)` (within 1e-12), whose own fit takes about 30 times longer.
+    """
+    import casadi
+    from scipy.interpolate import RectBivariateSpline
+
+    # A cubic needs four samples along each axis: a map narrower than that gets its edge cells repeated
+    # outside it (the spline still passes through every cell centre of the map).
+    h, w = values.shape
+    (y0, y1), (x0, x1) = [(max(0, 4 - n) // 2, max(0, 4 - n) - max(0, 4 - n) // 2) for n in (h, w)]
+    padded = np.pad(np.asarray(values, dtype=np.float64), ((y0, y1), (x0, x1)), mode="edge")
+    spline = RectBivariateSpline(np.arange(-x0, w + x1) + 0.5, np.arange(-y0, h + y1) + 0.5, padded.T,
+                                 kx=3, ky=3, s=0)
+    knots_x, knots_y, coefficients = spline.tck
+    # casadi takes the coefficients with the first (x) index fastest; scipy lists them y fastest.
+    coefficients = coefficients.reshape(len(knots_x) - 4, len(knots_y) - 4).ravel(order="F")
+    return casadi.Function.bspline(name, [knots_x.tolist(), knots_y.tolist()], coefficients.tolist(), [3, 3])
+
+
+def casadi_safety(points, field_map, safety: str):
+    """Smooth safety of the polyline `points` (casadi MX, M x 2) in the measure's minimised sense.
+
+    `field_map` is `casadi_cell_interpolant(...).map(M - 1)` of `surrogate_field`: it takes the segment
+    midpoints as a 2 x (M - 1) matrix. Potential and hindrance integrate the field along the path;
+    visibility is the length-weighted mean, negated (the optimiser minimises).
+    """
+    import casadi
+
+    d = points[1:, :] - points[:-1, :]
+    seg = casadi.sqrt(casadi.sum2(d * d) + 1e-9)
+    mid = 0.5 * (points[1:, :] + points[:-1, :])
+    values = field_map(mid.T).T
+    if safety == "visibility":
+        return -casadi.sum1(values * seg) / casadi.sum1(seg)
+    return casadi.sum1(values * seg)
+
+
+def casadi_length(points):
+    import casadi
+
+    d = points[1:, :] - points[:-1, :]
+    return casadi.sum1(casadi.sqrt(casadi.sum2(d * d) + 1e-9))

@@ -11,7 +11,7 @@ import sqlite3
 from pathlib import Path
 from typing import Any
 
-from hybridplan import __version__
+from hybridplan._version import __version__
 from hybridplan.errors import InputError
 
 SCHEMA = """

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 from scipy import ndimage
 
-from hybridplan.clearance import near_obstacles
+from hybridplan.model.clearance import near_obstacles
 
 
 def read_only(array: np.ndarray, dtype=np.float64) -> np.ndarray:
@@ -210,7 +210,7 @@ class Grid:
     @cached_property
     def centre_distance(self) -> np.ndarray:
         """(H, W) float: from each cell's centre to the nearest obstacle cell's centre (0 on obstacles; the
-        map's width plus height on a map with none). It bounds the exact clearance of hybridplan/clearance.py."""
+        map's width plus height on a map with none). It bounds the exact clearance of clearance.py."""
         if self.occupancy.any():
             distance = ndimage.distance_transform_edt(~self.occupancy)
         else:

@@ -16,7 +16,7 @@ Cost: length and potential are sums over the curve's spans, and a B-spline contr
 most four spans, so the gradient of one gene costs four span walks, not a whole path. Candidates are
 scored exactly: only exact values decide.
 
-Why exact gradients: the smooth surrogates of the CasADi NLP (refine.py) disagree with the exact
+Why exact gradients: the smooth surrogates of the CasADi NLP (nlp.py) disagree with the exact
 potential at the scale a converged front still has to move (benchmarks/README.md, issue 19).
 Hindrance and visibility count distinct cells: piecewise constant, their gradient is taken as zero,
 and a step is still accepted only if they do not get worse.
@@ -29,10 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hybridplan.curves import SAMPLE_SPACING, Representation
-from hybridplan.metrics import hypervolume, non_dominated, thin_front
-from hybridplan.objectives import ObjectiveModel
-from hybridplan.optimize import SEARCH_SPACING
+from hybridplan.model.curves import SAMPLE_SPACING, Representation
+from hybridplan.model.metrics import hypervolume, non_dominated, thin_front
+from hybridplan.model.objectives import ObjectiveModel
+from hybridplan.search.optimize import SEARCH_SPACING
 
 FD_STEP = 1e-4  # cells: the forward difference of a control point coordinate
 # Gradients sample the curve as coarsely as the search does (chords at most 0.25 cell): smoother

@@ -18,12 +18,12 @@ from pymoo.operators.crossover.ux import UX
 from pymoo.operators.mutation.pm import PM
 from pymoo.operators.selection.tournament import TournamentSelection
 
-from hybridplan import nsga2_arrays
-from hybridplan.curves import Representation
-from hybridplan.metrics import hypervolume, to_minimised
-from hybridplan.objectives import ObjectiveModel
+from hybridplan.io.scenario import Operators
+from hybridplan.model.curves import Representation
+from hybridplan.model.metrics import hypervolume, to_minimised
+from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.progress import Progress
-from hybridplan.scenario import Operators
+from hybridplan.search import nsga2_arrays
 
 # The search scores curves sampled this far apart (cut exactly at cell boundaries); the final front is
 # re-scored at the contract's 0.05. benchmarks/README.md gives the measured difference between the two.

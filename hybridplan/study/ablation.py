@@ -14,11 +14,11 @@ from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
 
-from hybridplan.atomic import write_text_atomic
 from hybridplan.errors import InputError, interrupted
+from hybridplan.io.atomic import write_text_atomic
 from hybridplan.pipeline import SEEDERS
 from hybridplan.progress import Progress
-from hybridplan.store import Store
+from hybridplan.study.store import Store
 
 
 @dataclass(frozen=True)
@@ -54,9 +54,9 @@ class RunSpec:
 def execute_run(spec: RunSpec) -> tuple[RunSpec, str, dict]:
     """Compute one run (in a worker): returns (spec, front.json text, summary numbers)."""
     from hybridplan.front import front_json
-    from hybridplan.metrics import natural_hypervolume
+    from hybridplan.io.scenario_file import load_scenario
+    from hybridplan.model.metrics import natural_hypervolume
     from hybridplan.pipeline import PipelineOptions, run_pipeline
-    from hybridplan.scenario import load_scenario
 
     scenario = load_scenario(spec.scenario)
     front = run_pipeline(scenario, PipelineOptions(seed_with=spec.arm.seed_with, refine=spec.arm.refine,

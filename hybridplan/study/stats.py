@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 from scipy.stats import mannwhitneyu
 
-from hybridplan.metrics import natural_hypervolume
-from hybridplan.store import Store
+from hybridplan.model.metrics import natural_hypervolume
+from hybridplan.study.store import Store
 
 TARGET_FRACTION = 0.95
 
@@ -130,7 +130,7 @@ def summarise(folder: str | Path, arms: list[str], scenario) -> dict:
                 **_paired(by_run.get(arm, {}), by_run.get(first, {})),
             }
     if scenario.measures == ("potential",):  # the exact front is known for length against potential only
-        from hybridplan.reference import reference_front
+        from hybridplan.seeding.lattice_seeds import reference_front
 
         ref_front = reference_front(scenario)
         ref_hv = natural_hypervolume(ref_front.values, senses, reference)

@@ -1,4 +1,4 @@
-"""The objective module: every stage scores paths here (CONTRACT section 2).
+"""The exact walk of paths through the grid's cells (numba kernels): what every objective is made of.
 
 A path is a polyline through points sampled along the curve (at most 0.05 cell apart for the
 contract's exact values). Each segment is walked exactly cell by cell, cut where it crosses a grid
@@ -15,35 +15,17 @@ grid line lies between two cells and is given to the free one of them, on all fo
 obstacle's edge is touched, not entered); between two obstacle cells it crosses one. Passing through
 the corner point shared by two diagonally opposite obstacle cells (a pinch) crosses both: no route of
 positive width passes there (CONTRACT section 1).
+The kernels here fill arrays; `objectives.ObjectiveModel` calls them and turns their sums into objectives.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass, replace
-
 import numpy as np
 from numba import njit
 
-from hybridplan.clearance import (
-    intrusion_of_curves,
-    intrusion_of_points,
-    min_clearance_of_curves,
-    min_clearance_of_points,
-    polyline_clearance,
-    span_steps,
-)
-from hybridplan.curves import SAMPLE_SPACING, Representation
-from hybridplan.grid import Grid, read_only
-from hybridplan.metrics import to_minimised
+from hybridplan.model.clearance import span_steps
+from hybridplan.model.grid import read_only
 
-SAFETY_MEASURES = ("potential", "hindrance", "visibility", "clearance")
-# The search and refinement keep this much more than the vehicle's radius (cells) at their samples: the
-# written path is within 0.001 cell of the curve, and between samples 0.05 cell apart the clearance dips
-# below theirs by at most about 0.025^2 / (2 x the radius) near a corner.
-RADIUS_MARGIN = 0.002
-SENSE = {"length": "min", "potential": "min", "hindrance": "min", "visibility": "max", "clearance": "max"}
-PENALTY_MODES = ("penalty", "constraint")
 _POSITIVE = 1e-12  # a piece shorter than this only touches a cell (a corner or an edge)
 _VERTEX = 1e-9  # a path point this close to a grid corner point passes through it
 # Each measure is one bit, so that one walk can accumulate several at once.
@@ -52,54 +34,6 @@ _VERTEX = 1e-9  # a path point this close to a grid corner point passes through 
 _POTENTIAL_BIT, _HINDRANCE_BIT, _VISIBILITY_BIT, _CLEARANCE_BIT = 1, 2, 4, 8
 _MEASURE_CODE = {"potential": _POTENTIAL_BIT, "hindrance": _HINDRANCE_BIT, "visibility": _VISIBILITY_BIT,
                  "clearance": _CLEARANCE_BIT}
-
-
-@dataclass(frozen=True)
-class Metrics:
-    """Per-path values for a batch, each (B,) but `safeties`."""
-
-    length: np.ndarray
-    safeties: np.ndarray  # (B, K) the model's K safety measures in their natural sense (visibility: the positive mean)
-    crossings: np.ndarray  # int
-    overshoot: np.ndarray
-    curvature_excess: np.ndarray | None = None  # max curvature / bound - 1 where above a vehicle's bound
-    intrusion: np.ndarray | None = None  # with a vehicle radius: length x depth within it (clearance.py)
-
-    @property
-    def safety(self) -> np.ndarray:
-        """(B,) the first safety measure."""
-        return self.safeties[:, 0]
-
-    def rows(self, index) -> Metrics:
-        """The metrics of the paths `index` picks, in that order."""
-        excess = None if self.curvature_excess is None else self.curvature_excess[index]
-        intrusion = None if self.intrusion is None else self.intrusion[index]
-        return Metrics(self.length[index], self.safeties[index], self.crossings[index], self.overshoot[index], excess,
-                       intrusion)
-
-    @property
-    def feasible(self) -> np.ndarray:
-        ok = (self.crossings == 0) & (self.overshoot <= 0.0)
-        if self.curvature_excess is not None:
-            ok &= self.curvature_excess <= 0.0
-        return ok if self.intrusion is None else ok & (self.intrusion <= 0.0)
-
-    @property
-    def violation(self) -> np.ndarray:
-        v = self.crossings + self.overshoot
-        if self.curvature_excess is not None:
-            v = v + self.curvature_excess
-        return v if self.intrusion is None else v + self.intrusion
-
-
-def stacked(first: Metrics, second: Metrics) -> Metrics:
-    """The metrics of two batches scored by the same model, one after the other."""
-    def both(a, b):
-        return None if a is None else np.concatenate([a, b])
-
-    return Metrics(both(first.length, second.length), both(first.safeties, second.safeties),
-                   both(first.crossings, second.crossings), both(first.overshoot, second.overshoot),
-                   both(first.curvature_excess, second.curvature_excess), both(first.intrusion, second.intrusion))
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -453,151 +387,6 @@ def segment_is_free(occ, x0, y0, x1, y1):
     return True
 
 
-class ObjectiveModel:
-    """Scores paths on one grid: length and one or more safety measures; penalties or constraints for
-    infeasibility. Objective k + 1 is safety measure k."""
-
-    def __init__(self, grid: Grid, safety: str | Sequence[str], penalty_mode: str = "penalty",
-                 penalty_weight: float = 100.0, max_curvature: float | None = None, radius: float = 0.0,
-                 margin: float = 0.0):
-        measures = (safety,) if isinstance(safety, str) else tuple(safety)
-        for m in measures:
-            if m not in SAFETY_MEASURES:
-                raise ValueError(f"unknown safety measure {m!r}")
-        if not measures or len(set(measures)) != len(measures):
-            raise ValueError(f"safety measures must be distinct and at least one: {measures!r}")
-        if penalty_mode not in PENALTY_MODES:
-            raise ValueError(f"unknown penalty mode {penalty_mode!r}")
-        self.grid = grid
-        self.measures = measures
-        self.penalty_mode = penalty_mode
-        self.penalty_weight = float(penalty_weight)
-        self.max_curvature = max_curvature  # 1/cell; None: no turning limit
-        self.radius = float(radius)  # the vehicle's, in cells: feasible paths keep it from obstacles and the boundary
-        # The sampled scoring keeps `margin` more than the radius (the search's and refinement's models,
-        # RADIUS_MARGIN), so that what they call feasible keeps the radius exactly as written too (`certify`).
-        self._search_radius = self.radius + float(margin) if self.radius > 0.0 else 0.0
-        self._occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
-        # (starts, cells, fine) of clearance.near_obstacles, for the intrusion: computed once per grid and radius
-        self._near = grid.near_obstacles(self._search_radius) if self.radius > 0.0 else None
-        self._codes = np.array([_MEASURE_CODE[m] for m in measures], dtype=np.int64)
-        self._clearance_column = measures.index("clearance") if "clearance" in measures else None
-        unused = read_only(np.zeros((1, 1)))  # stands in for a field the chosen measures never read
-        self._potential = grid.potential if "potential" in measures else unused
-        self._visibility = grid.visibility if "visibility" in measures else unused
-
-    @property
-    def safety(self) -> str:
-        """The first safety measure."""
-        return self.measures[0]
-
-    @property
-    def n_obj(self) -> int:
-        return 1 + len(self.measures)
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return ("length", *self.measures)
-
-    @property
-    def senses(self) -> tuple[str, ...]:
-        return ("min", *(SENSE[m] for m in self.measures))
-
-    def _outputs(self, b: int):
-        return np.empty(b), np.empty((b, len(self.measures))), np.empty(b, dtype=np.int64), np.empty(b)
-
-    def measure_paths(self, paths: np.ndarray) -> Metrics:
-        """Exact metrics of the polylines `paths (B, M, 2)`; dense paths give the contract's values. With a
-        vehicle radius, the intrusion too, sampled at most 0.05 cell apart (`certify` is exact)."""
-        paths = np.ascontiguousarray(paths, dtype=np.float64)
-        walked = self._walk_paths(paths)
-        if self._clearance_column is None and self.radius <= 0.0:
-            return walked
-        distance = self.grid.centre_distance
-        dense = [_densified(path, SAMPLE_SPACING) for path in paths]
-        if self._clearance_column is not None:
-            walked.safeties[:, self._clearance_column] = [min_clearance_of_points(self._occ, distance, points)
-                                                          for points in dense]
-        if self.radius <= 0.0:
-            return walked
-        intrusion = np.array([intrusion_of_points(self._occ, *self._near, d, self._search_radius) for d in dense])
-        return replace(walked, intrusion=intrusion)
-
-    def _walk_paths(self, paths: np.ndarray) -> Metrics:
-        """The exact walk of the polylines `paths (B, M, 2)`: everything but the radius."""
-        length, safety, crossings, overshoot = self._outputs(len(paths))
-        _score_paths(paths, self._occ, self._potential, self._visibility, self._codes,
-                     self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
-        return Metrics(length, safety, crossings, overshoot)
-
-    def clearance(self, path: np.ndarray) -> float:
-        """The exact clearance of the polyline `path (M, 2)`: its smallest distance to an obstacle cell or to
-        the map's boundary, negative off the map (clearance.polyline_clearance)."""
-        return float(polyline_clearance(self._occ, self.grid.centre_distance, np.ascontiguousarray(path, np.float64)))
-
-    def certify(self, path: np.ndarray) -> bool:
-        """Whether the polyline `path (M, 2)` is feasible exactly as given: it enters no obstacle cell, passes
-        no pinch and stays on the map (the objectives' exact walk), and keeps the vehicle's radius."""
-        if not self._walk_paths(np.ascontiguousarray(path[None], dtype=np.float64)).feasible[0]:
-            return False
-        return self.radius <= 0.0 or self.clearance(path) >= self.radius
-
-    def measure_genes(self, rep: Representation, genes: np.ndarray, spacing: float = SAMPLE_SPACING) -> Metrics:
-        """Metrics of the curves that `genes (B, 2n)` decode to, sampled at most `spacing` apart.
-
-        At the contract's 0.05 these are the exact values. The search may sample more coarsely:
-        segments are still cut exactly at cell boundaries, only the chord's distance from the curve grows.
-        """
-        coefs = np.ascontiguousarray(rep.coefficients(rep.control_points(genes)), dtype=np.float64)
-        length, safety, crossings, overshoot = self.measure_coefficients(coefs, spacing)
-        excess = None
-        if self.max_curvature is not None:
-            # Relative excess, so that it weighs like a fraction of a crossed cell; a cusp counts as 1000.
-            ratio = np.minimum(rep.max_curvature(genes) / self.max_curvature, 1001.0)
-            excess = np.maximum(ratio - 1.0, 0.0)
-        intrusion = None
-        if self.radius > 0.0:
-            intrusion = np.empty(len(coefs))
-            intrusion_of_curves(self._occ, *self._near, coefs, float(spacing), self._search_radius, intrusion)
-        return Metrics(length, safety, crossings, overshoot, excess, intrusion)
-
-    def measure_coefficients(self, coefs: np.ndarray, spacing: float = SAMPLE_SPACING
-                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(length, safeties, crossings, overshoot) of the piecewise-cubic curves `coefs (B, S, 4, 2)`
-        (`Representation.coefficients`), sampled at most `spacing` apart; no curvature check."""
-        coefs = np.ascontiguousarray(coefs, dtype=np.float64)
-        length, safety, crossings, overshoot = self._outputs(len(coefs))
-        _score_spans(coefs, float(spacing), self._occ, self._potential, self._visibility,
-                     self._codes, self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
-        if self._clearance_column is not None:
-            column = np.empty(len(coefs))
-            min_clearance_of_curves(self._occ, self.grid.centre_distance, coefs, float(spacing), column)
-            safety[:, self._clearance_column] = column
-        return length, safety, crossings, overshoot
-
-    def minimised(self, metrics: Metrics) -> np.ndarray:
-        """(B, 1 + K) objectives as the optimiser minimises them, without penalties."""
-        return to_minimised(self.natural(metrics), self.senses)
-
-    def natural(self, metrics: Metrics) -> np.ndarray:
-        """(B, 1 + K) objectives in their natural values (visibility positive)."""
-        return np.column_stack([metrics.length, metrics.safeties])
-
-    def penalised(self, metrics: Metrics) -> np.ndarray:
-        """(B, 1 + K) what NSGA-II minimises in penalty mode: each objective plus weight x violation."""
-        f = self.minimised(metrics)
-        if self.penalty_mode == "penalty":
-            f = f + self.penalty_weight * metrics.violation[:, None]
-        return f
-
-
-def _densified(path: np.ndarray, spacing: float) -> np.ndarray:
-    """The polyline `path (M, 2)` with points inserted so that consecutive ones are at most `spacing` apart."""
-    steps = np.maximum(1, np.ceil(np.linalg.norm(np.diff(path, axis=0), axis=1) / spacing)).astype(np.int64)
-    parts = [path[k] + (np.arange(n) / n)[:, None] * (path[k + 1] - path[k]) for k, n in enumerate(steps)]
-    return np.ascontiguousarray(np.vstack([*parts, path[-1:]]), dtype=np.float64)
-
-
 def integrate_field(occupancy: np.ndarray, field: np.ndarray, paths: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact (length, line integral of the cell-constant `field (H, W)`, feasible) of the polylines
@@ -609,73 +398,3 @@ def integrate_field(occupancy: np.ndarray, field: np.ndarray, paths: np.ndarray
     _score_paths(paths, read_only(occupancy, np.bool_), read_only(field), read_only(np.zeros((1, 1))),
                  np.array([_POTENTIAL_BIT], dtype=np.int64), 0, length, integral, crossings, overshoot)
     return length, integral[:, 0], (crossings == 0) & (overshoot <= 0.0)
-
-
-# --- Smooth surrogates for gradient-based refinement -------------------------------------------------
-# Built from the same grid fields as the exact objectives, smoothed so that a gradient exists. A
-# surrogate only guides a refinement step; every refined path is re-scored exactly above.
-
-SURROGATE_SIGMA = 0.7  # cells: Gaussian smoothing of the cell fields before interpolation
-
-
-def surrogate_field(grid: Grid, safety: str) -> np.ndarray:
-    """(H, W) smooth per-cell field whose line integral (potential, hindrance) or mean (visibility)
-    along a path follows the exact measure."""
-    from scipy import ndimage
-
-    if safety == "potential":
-        base = grid.potential
-    elif safety == "visibility":
-        base = grid.visibility
-    else:  # hindrance: obstacle cells within the neighbourhood, a smooth density of nearby obstacles
-        size = 2 * grid.constants.neighbourhood + 1
-        base = ndimage.uniform_filter(grid.occupancy.astype(np.float64), size=size, mode="constant") * size * size
-    return ndimage.gaussian_filter(np.asarray(base, dtype=np.float64), SURROGATE_SIGMA, mode="nearest")
-
-
-def casadi_cell_interpolant(name: str, values: np.ndarray):
-    """A cubic B-spline casadi interpolant of a (H, W) cell-centre field, called as f([x, y]).
-
-    scipy fits the interpolating spline and casadi evaluates it: the same function as
-    `casadi.interpolant(name, "bspline", ...)` (within 1e-12), whose own fit takes about 30 times longer.
-    """
-    import casadi
-    from scipy.interpolate import RectBivariateSpline
-
-    # A cubic needs four samples along each axis: a map narrower than that gets its edge cells repeated
-    # outside it (the spline still passes through every cell centre of the map).
-    h, w = values.shape
-    (y0, y1), (x0, x1) = [(max(0, 4 - n) // 2, max(0, 4 - n) - max(0, 4 - n) // 2) for n in (h, w)]
-    padded = np.pad(np.asarray(values, dtype=np.float64), ((y0, y1), (x0, x1)), mode="edge")
-    spline = RectBivariateSpline(np.arange(-x0, w + x1) + 0.5, np.arange(-y0, h + y1) + 0.5, padded.T,
-                                 kx=3, ky=3, s=0)
-    knots_x, knots_y, coefficients = spline.tck
-    # casadi takes the coefficients with the first (x) index fastest; scipy lists them y fastest.
-    coefficients = coefficients.reshape(len(knots_x) - 4, len(knots_y) - 4).ravel(order="F")
-    return casadi.Function.bspline(name, [knots_x.tolist(), knots_y.tolist()], coefficients.tolist(), [3, 3])
-
-
-def casadi_safety(points, field_map, safety: str):
-    """Smooth safety of the polyline `points` (casadi MX, M x 2) in the measure's minimised sense.
-
-    `field_map` is `casadi_cell_interpolant(...).map(M - 1)` of `surrogate_field`: it takes the segment
-    midpoints as a 2 x (M - 1) matrix. Potential and hindrance integrate the field along the path;
-    visibility is the length-weighted mean, negated (the optimiser minimises).
-    """
-    import casadi
-
-    d = points[1:, :] - points[:-1, :]
-    seg = casadi.sqrt(casadi.sum2(d * d) + 1e-9)
-    mid = 0.5 * (points[1:, :] + points[:-1, :])
-    values = field_map(mid.T).T
-    if safety == "visibility":
-        return -casadi.sum1(values * seg) / casadi.sum1(seg)
-    return casadi.sum1(values * seg)
-
-
-def casadi_length(points):
-    import casadi
-
-    d = points[1:, :] - points[:-1, :]
-    return casadi.sum1(casadi.sqrt(casadi.sum2(d * d) + 1e-9))
-

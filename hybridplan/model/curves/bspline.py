@@ -1,0 +1,74 @@
+"""The clamped uniform cubic B-spline (kind `bspline`): start, n free control points, goal; x-monotone
+when its control points' x are (monotone decoding sorts them)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from functools import cached_property
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from hybridplan.model.curves.base import _MIN_SAMPLES, LinearRepresentation
+
+
+def _uniform_clamped_knots(n_points: int, degree: int) -> np.ndarray:
+    inner = np.linspace(0.0, 1.0, n_points - degree + 1)
+    return np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+
+
+class ClampedBSpline(LinearRepresentation):
+    """A clamped uniform B-spline of order 4 (degree min(3, N - 1)) over its N control points."""
+
+    @classmethod
+    def describes(cls, kind: str, monotone: bool) -> bool:
+        return kind == "bspline"
+
+    @property
+    def _degree(self) -> int:
+        return min(3, self.n_points - 1)
+
+    def basis_at(self, u: np.ndarray) -> np.ndarray:
+        """(len(u), N): curve(u) = basis @ control_points for parameters u in [0, 1]."""
+        u = np.clip(np.asarray(u, dtype=np.float64), 0.0, 1.0)
+        knots = _uniform_clamped_knots(self.n_points, self._degree)
+        return BSpline.design_matrix(u, knots, self._degree).toarray()
+
+    @cached_property
+    def breaks(self) -> np.ndarray:
+        """The knots without repeats: the parameters where one cubic span ends and the next begins."""
+        return np.unique(_uniform_clamped_knots(self.n_points, self._degree))
+
+    def derivative_basis(self, m: int, order: int) -> np.ndarray:
+        """(m, N): d^order C / du^order at m evenly spaced parameters = this matrix @ control points."""
+        u = np.linspace(0.0, 1.0, m)
+        n, degree = self.n_points, self._degree
+        knots = _uniform_clamped_knots(n, degree)
+        return np.column_stack([BSpline(knots, np.eye(n)[k], degree).derivative(order)(u) for k in range(n)])
+
+    def subdivided(self) -> tuple[ClampedBSpline, np.ndarray]:
+        """(the B-spline with every span split at its middle, `matrix (2n + 3, n + 2)`): 2n - 1 free
+        points, and its control points = matrix @ these control points for the same curve.
+
+        Knot insertion: the curves with half the knot spacing include every curve of this one, so a
+        least-squares fit at more parameters than points reproduces a curve exactly (to rounding).
+        Each new point is an average of neighbouring old ones, so x-sorted free points stay sorted.
+        """
+        finer = replace(self, n_free=2 * self.n_free - 1, _bases={})
+        u = np.linspace(0.0, 1.0, 8 * finer.n_points)
+        matrix, *_ = np.linalg.lstsq(finer.basis_at(u), self.basis_at(u), rcond=None)
+        matrix[np.abs(matrix) < 1e-12] = 0.0
+        return finer, matrix
+
+    def _speed_bound(self, ctrl: np.ndarray) -> np.ndarray:
+        """(B,) an upper bound of |dC/du| over u in [0, 1] for B-spline control points (B, N, 2)."""
+        n, degree = self.n_points, self._degree
+        knots = _uniform_clamped_knots(n, degree)
+        span = knots[degree + 1:degree + n] - knots[1:n]  # t_{i+k+1} - t_{i+1}, i = 0 .. n-2
+        diff = np.sqrt((np.diff(ctrl, axis=1) ** 2).sum(axis=2))
+        return (degree * diff / span).max(axis=1)
+
+    def _first_sample_counts(self, ctrl: np.ndarray, spacing: float) -> tuple[np.ndarray, bool]:
+        # A B-spline's derivative is a B-spline whose control points bound its speed (convex hull), so this
+        # count meets the spacing without sampling first.
+        return np.maximum(_MIN_SAMPLES, self._speed_bound(ctrl) / spacing + 1.0), True
