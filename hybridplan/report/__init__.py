@@ -1,0 +1,1 @@
+"""Figures, front.html and the PDF reports, drawn from the front they are given."""
