@@ -2,11 +2,13 @@
 behaviour: issue 30's packages.)
 
     python benchmarks/same_fronts.py --before ../before-checkout --after . [--out results/same_fronts.json]
+        [--ignore-keys KEY,KEY]
 
 Runs the same command lines with each checkout first on PYTHONPATH, from one interpreter (this one), and
 compares every file they write byte for byte (front.json, front.csv, the exports, pick.yaml, front.png,
 front.html; report.pdf holds its creation date, so it is left out), and each command's stdout and exit status.
-In front.json only the seconds (timings) and the folder names may differ. The jobs cover every curve kind and
+In front.json only the seconds (timings) and the folder names may differ, and keys named in
+`--ignore-keys` (keys a change adds, such as a new field of run.seeding). The jobs cover every curve kind and
 decoding, every safety measure, three objectives, the paper's method, a vehicle radius on a ROS map with
 "auto" sizing, shapes, replan, export and pick.
 """
@@ -93,15 +95,16 @@ def run_all(code: Path, runs: Path, tmp: Path) -> dict[str, dict]:
     return results
 
 
-def _without_timings(value, runs: Path):
+def _without_timings(value, runs: Path, ignored: frozenset[str] = frozenset()):
     if isinstance(value, dict):
-        return {k: _without_timings(v, runs) for k, v in value.items() if "seconds" not in k}
+        return {k: _without_timings(v, runs, ignored) for k, v in value.items()
+                if "seconds" not in k and k not in ignored}
     if isinstance(value, list):
-        return [_without_timings(v, runs) for v in value]
+        return [_without_timings(v, runs, ignored) for v in value]
     return value.replace(str(runs), "RUNS") if isinstance(value, str) else value
 
 
-def differences(before: Path, after: Path) -> tuple[list[str], int]:
+def differences(before: Path, after: Path, ignored: frozenset[str] = frozenset()) -> tuple[list[str], int]:
     """(what differs, how many files were compared) between two run folders."""
     found, compared = [], 0
     names = sorted({p.relative_to(before) for p in before.rglob("*") if p.is_file()}
@@ -115,8 +118,8 @@ def differences(before: Path, after: Path) -> tuple[list[str], int]:
             continue
         compared += 1
         if name.suffix == ".json":
-            same = _without_timings(json.loads(a.read_text()), before) == _without_timings(json.loads(b.read_text()),
-                                                                                          after)
+            same = (_without_timings(json.loads(a.read_text()), before, ignored)
+                    == _without_timings(json.loads(b.read_text()), after, ignored))
         else:
             same = a.read_bytes() == b.read_bytes()
         if not same:
@@ -129,6 +132,7 @@ def main() -> int:
     parser.add_argument("--before", type=Path, required=True, help="a checkout (its folder holds hybridplan/)")
     parser.add_argument("--after", type=Path, default=ROOT)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "same_fronts.json")
+    parser.add_argument("--ignore-keys", default="", help="front.json keys (comma-separated) not compared")
     args = parser.parse_args()
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="same-fronts-") as scratch:
@@ -141,14 +145,16 @@ def main() -> int:
         for side in ("before", "after"):
             print(f"running the jobs with {getattr(args, side)}", file=sys.stderr, flush=True)
             jobs[side] = run_all(getattr(args, side).resolve(), scratch / side, scratch)
-        found, compared = differences(scratch / "before", scratch / "after")
+        ignored = frozenset(k for k in args.ignore_keys.split(",") if k)
+        found, compared = differences(scratch / "before", scratch / "after", ignored)
     for name in jobs["before"]:
         b, a = jobs["before"][name], jobs["after"][name]
         if (b["status"], b["stdout"]) != (a["status"], a["stdout"]):
             found.append(f"{name}: exit status or stdout")
         if b["status"] not in (0, 3):
             found.append(f"{name}: exit {b['status']} before ({b['stderr'].strip().splitlines()[-1:]})")
-    result = {"before": str(args.before), "after": str(args.after), "files_compared": compared,
+    result = {"before": str(args.before), "after": str(args.after), "ignored_keys": sorted(ignored),
+              "files_compared": compared,
               "differences": found, "jobs": {k: {"status": v["status"], "seconds_before": v["seconds"],
                                                  "seconds_after": jobs["after"][k]["seconds"]}
                                              for k, v in jobs["before"].items()},

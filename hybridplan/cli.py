@@ -119,8 +119,8 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         from hybridplan.io.scenario import with_radius
 
         scenario = with_radius(scenario, args.radius)
-    seeding = SeedOptions(classes=args.seed_classes, seconds=args.seed_time, fraction=args.seed_fraction,
-                          lattice_members=args.lattice_members)
+    seeding = SeedOptions(classes=args.seed_classes, iterations=args.seed_iterations, seconds=args.seed_time,
+                          fraction=args.seed_fraction, lattice_members=args.lattice_members)
     refinement = RefineOptions(method=args.refine_method, select=args.refine_select, seconds=args.refine_time,
                                verbose=args.verbose)
     options = pipeline_options(args.pipeline, seed=args.seed, pop_size=args.pop_size, generations=args.generations,
@@ -410,8 +410,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=1)
     p.add_argument("--seed-classes", type=_positive_int, default=8, metavar="K",
                    help="seeding stops after K distinct homotopy classes (default 8)")
-    p.add_argument("--seed-time", type=_positive_float, default=20.0, metavar="S",
-                   help="or after S seconds of planning (default 20)")
+    p.add_argument("--seed-iterations", type=_positive_int, default=1_000_000, metavar="N",
+                   help="or after N of OMPL's planner iterations over all plans (default 1000000; each plan "
+                        "at most 250000)")
+    p.add_argument("--seed-time", type=_positive_float, default=60.0, metavar="S",
+                   help="a guard: planning stops after S seconds (default 60); stopped by it, the same seed "
+                        "may not repeat (front.json run.seeding.stopped_by says)")
     p.add_argument("--lattice-members", type=_positive_int, default=None, metavar="K",
                    help="lattice front members fitted as seeds, spread along the front (default: as many as "
                         "the free control points, 8 to 24)")

@@ -56,7 +56,9 @@ from hybridplan.seeding.stage import SeedOptions
 
 REPLAN_SHARE = 0.2  # of the full run's generations: the search starts from a front, not from nothing
 MIN_GENERATIONS = 20
-REPLAN_SEED_SECONDS, REPLAN_SEED_TRIES = 2.0, 12  # OMPL's budget when nothing is kept (the lattice is exact)
+# OMPL's budget when nothing is kept (the lattice is exact): plans and planner iterations (about 2 s on a 1024 x
+# 1024 map; on 64 x 64 maps 12 plans take a few thousand), counts so that a replan repeats
+REPLAN_SEED_TRIES, REPLAN_SEED_ITERATIONS = 12, 100_000
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
 
 
@@ -309,7 +311,7 @@ def _seeds(scenario: Scenario, coarse_count: int, seed_with: str, pop_size: int,
     coarse = replace(scenario, control_points=coarse_count)
     with threadpool_limits(limits=1, user_api="blas"):
         seeding = PipelineOptions(seed_with=seed_with, seed=options.seed, quiet=options.quiet,
-                                  seeding=SeedOptions(seconds=REPLAN_SEED_SECONDS, tries=REPLAN_SEED_TRIES))
+                                  seeding=SeedOptions(tries=REPLAN_SEED_TRIES, iterations=REPLAN_SEED_ITERATIONS))
         initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, lattice_plans(scenario))
     chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
     rep = coarse.representation()

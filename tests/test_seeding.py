@@ -152,3 +152,59 @@ def test_counted_winding_numbers_equal_the_summed_angles(seed):
     expected = [_angle_winding(path, p) for p in centres.points]
     assert list(winding_numbers(path, centres)) == expected
     assert any(expected)  # the random loop does wind round something
+
+
+class _SlowClock:
+    """time.perf_counter of a machine far slower than this one: every reading is `step` seconds later."""
+
+    def __init__(self, step: float):
+        self.now, self.step = 0.0, step
+
+    def __call__(self) -> float:
+        self.now += self.step
+        return self.now
+
+
+def test_planning_stops_on_counts_so_a_slow_machine_gives_the_same_plans(monkeypatch):
+    """On a machine where every planner iteration takes 0.02 s (a plan of 300 iterations, 6 s), the same seed
+    gives the same plans and stops at the same count: the iteration budget, not the clock, decides. (With
+    the 5 s per-plan cap that stopped plans before, the slow machine's longer plans failed.) A tight budget
+    is kept: every plan is cut at what remains of it."""
+    import time
+
+    import hybridplan.seeding.stage as stage
+    from hybridplan.progress import Progress
+
+    s = load_scenario("case_b")
+    centres = representative_points(s.grid)
+    options = SeedOptions(classes=8, tries=12, iterations=4000, seconds=1e9)
+
+    def plans():
+        classes, planning = stage.find_classes(s, "rrt", options, 4, centres, Progress("seeding", 12, quiet=True))
+        return [(c.signature, c.polyline.tolist()) for c in classes], planning
+
+    fast = plans()
+    monkeypatch.setattr(time, "perf_counter", _SlowClock(0.02))  # the planners' and the stage's clock
+    slow = plans()
+    assert slow == fast
+    classes, planning = fast
+    assert planning.stopped_by in ("iterations", "classes", "tries") and planning.tries >= 2 and classes
+    # each plan stops one call past its share, so the total is within one call a plan of the budget
+    assert planning.iterations <= options.iterations + planning.tries
+    tight = SeedOptions(classes=8, tries=12, iterations=300, seconds=1e9)
+    _, cut = stage.find_classes(s, "rrt", tight, 4, centres, Progress("seeding", 12, quiet=True))
+    assert cut.stopped_by == "iterations" and 300 <= cut.iterations <= 300 + cut.tries
+
+
+def test_the_time_guard_stops_planning_and_says_so(monkeypatch):
+    """A machine so slow that an iteration takes a second: the 30 s guard ends planning, and says so."""
+    import time
+
+    import hybridplan.seeding.stage as stage
+    from hybridplan.progress import Progress
+
+    s = load_scenario("case_b")
+    monkeypatch.setattr(time, "perf_counter", _SlowClock(1.0))
+    _, planning = stage.find_classes(s, "rrt", SeedOptions(seconds=30.0), 4, representative_points(s.grid),
+                                     Progress("seeding", 24, quiet=True))
+    assert planning.stopped_by == "time guard" and planning.iterations < 60

@@ -115,9 +115,12 @@ def summary_lines(front: Front) -> list[str]:
     ]
     seeding = run.get("seeding")
     if seeding and seeding.get("tries"):
+        stop = (f" ({seeding['iterations']} iterations, stopped by {seeding['stopped_by']}"
+                f"{': the same seed may not repeat' if seeding['stopped_by'] == 'time guard' else ''})"
+                if seeding.get("stopped_by") else "")
         lines.append(f"seeding ({seeding['planner']}): {seeding['classes_found']} homotopy classes in "
-                     f"{seeding['tries']} plans; {seeding['seeds_feasible']} of {seeding['seeds']} fitted seeds "
-                     f"feasible, {seeding['seeds_kept_class']} kept their class")
+                     f"{seeding['tries']} plans{stop}; {seeding['seeds_feasible']} of {seeding['seeds']} fitted "
+                     f"seeds feasible, {seeding['seeds_kept_class']} kept their class")
     refinement = run.get("refinement") or {}
     if refinement.get("method") == "descent" and refinement.get("control_points"):
         counts = refinement["control_points"]

@@ -4,15 +4,17 @@ A state is valid iff it lies inside the map and in a free cell, and keeps the ve
 obstacle cell and the map's edge. Motions are checked exactly, by the objective module's own grid walk
 (`segment_is_free`) and, with a radius, the segment's exact clearance: a sampled check, even every 0.05
 cell, can step over the corner of an obstacle cell that a segment clips. Every plan reseeds OMPL's
-generator first and stops on a deterministic condition (first exact solution, or a count of iterations),
-so the same seed gives the same paths; a wall-clock cap only guards against a planner that never
-finishes. All OMPL objects live inside `plan_once`, so they are freed before the interpreter exits (no
-nanobind leak warnings).
+generator first and stops on a deterministic condition (first exact solution, or a count of iterations:
+PLAN_ITERATIONS for the tree planners, or the caller's smaller remainder of a budget), so the same seed
+gives the same paths on a fast machine and a loaded one; a wall-clock cap only guards against a planner
+that never finishes, and the plan says when it was what stopped it (`PlanStats.guard`). All OMPL objects
+live inside `plan_once`, so they are freed before the interpreter exits (no nanobind leak warnings).
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -26,6 +28,11 @@ from hybridplan.model.grid import Grid
 PLANNERS = ("rrt", "rrtconnect", "prm", "rrtstar")
 GOAL_TOLERANCE = 1.0  # cells; every plan then ends with a checked straight segment to the exact goal
 CHECK_STEP = 0.05  # cells; OMPL's own state-check resolution (motions are checked exactly, below)
+# RRT and RRT-Connect stop at their first exact solution, or after this many iterations. On a 1024 x 1024 map
+# of rooms a plan takes 100,000-250,000 (1-5 s here); the 5 s wall-clock cap that stopped them before made
+# the plans depend on the machine's load. A 64 x 64 map takes 50-1,200.
+PLAN_ITERATIONS = 250_000
+PLAN_GUARD_SECONDS = 60.0  # a guard only: a plan stopped by it is not reproducible (PlanStats.guard)
 RRTSTAR_ITERATIONS = (1000, 3000, 12000)  # successive budgets on the same tree
 PRM_SAMPLES = 800  # per round
 PRM_ROUNDS = 4
@@ -53,10 +60,21 @@ def _segment_free(grid: Grid, a: np.ndarray, b: np.ndarray, radius: float) -> bo
                                 float(b[0]), float(b[1])))
 
 
+@dataclass
+class PlanStats:
+    """What one plan used: planner iterations (calls of its termination condition: one per iteration of
+    RRT, RRT-Connect and RRT*, one per roadmap sample of PRM), and whether the wall-clock guard stopped it."""
+
+    iterations: int = 0
+    guard: bool = False
+
+
 def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float], planner: str, seed: int,
-              max_seconds: float = 5.0, radius: float = 0.0) -> np.ndarray | None:
+              max_seconds: float = PLAN_GUARD_SECONDS, radius: float = 0.0, max_iterations: int = PLAN_ITERATIONS,
+              stats: PlanStats | None = None) -> np.ndarray | None:
     """One OMPL plan: a simplified polyline (K, 2) from start exactly to goal, or None if none was found.
-    Every state and motion of it keeps `radius` cells from obstacles and the map's edge."""
+    Every state and motion of it keeps `radius` cells from obstacles and the map's edge. The tree planners
+    stop after `max_iterations`; `max_seconds` is a guard. `stats`, if given, is filled in."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -98,9 +116,16 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
     g[0], g[1] = goal
     setup.setStartAndGoalStates(s, g, GOAL_TOLERANCE)
     deadline = time.perf_counter() + max_seconds
+    stats = PlanStats() if stats is None else stats
+    used = [0]  # termination-condition calls, over every solve() of this plan
+
+    def past_guard() -> bool:
+        stats.guard = stats.guard or time.perf_counter() > deadline
+        return stats.guard
 
     if planner == "prm":
-        polyline = _prm_query(grid, setup, info, start, goal, deadline, ob, og, radius)
+        polyline = _prm_query(grid, setup, info, start, goal, past_guard, used, ob, og, radius)
+        stats.iterations = used[0]
         if polyline is not None:
             states = []
             for x, y in polyline:
@@ -123,17 +148,20 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
 
                 def stop(count=count, budget=budget) -> bool:
                     count[0] += 1
-                    return count[0] > budget or time.perf_counter() > deadline
+                    used[0] += 1
+                    return count[0] > budget or used[0] > max_iterations or past_guard()
 
                 status = setup.solve(ob.PlannerTerminationCondition(stop))
-                if setup.haveExactSolutionPath() or time.perf_counter() > deadline:
+                if setup.haveExactSolutionPath() or used[0] > max_iterations or past_guard():
                     break
         else:
 
             def stop() -> bool:
-                return solved.hasExactSolution() or time.perf_counter() > deadline
+                used[0] += 1
+                return solved.hasExactSolution() or used[0] > max_iterations or past_guard()
 
             status = setup.solve(ob.PlannerTerminationCondition(stop))
+        stats.iterations = used[0]
         if not setup.haveExactSolutionPath() or "Exact" not in str(status):
             return None
         path = setup.getSolutionPath()
@@ -149,7 +177,7 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
     return polyline
 
 
-def _prm_query(grid, setup, info, start, goal, deadline, ob, og, radius) -> np.ndarray | None:
+def _prm_query(grid, setup, info, start, goal, past_guard, used, ob, og, radius) -> np.ndarray | None:
     """Grow PRM's roadmap by a fixed number of samples per round, and answer the query on it here.
 
     PRM.solve() looks for a solution in a second thread while the roadmap grows, so how far it grows
@@ -164,11 +192,12 @@ def _prm_query(grid, setup, info, start, goal, deadline, ob, og, radius) -> np.n
 
         def stop(count=count) -> bool:
             count[0] += 1
-            return count[0] > PRM_SAMPLES or time.perf_counter() > deadline
+            used[0] += 1
+            return count[0] > PRM_SAMPLES or past_guard()
 
         prm.growRoadmapPtc(ob.PlannerTerminationCondition(stop))
         polyline = _roadmap_path(grid, prm, info, start, goal, ob, radius)
-        if polyline is not None or time.perf_counter() > deadline:
+        if polyline is not None or past_guard():
             return polyline
     return None
 

@@ -16,7 +16,7 @@ from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans
-from hybridplan.seeding.planners import plan_once
+from hybridplan.seeding.planners import PLAN_ITERATIONS, PlanStats, plan_once
 
 # Clearance margins (cells) of the hinge refits, one retry each. With 0.15-0.6, a fit was hardly ever
 # feasible before the last two; these give more feasible seeds and better fronts (benchmarks/README.md,
@@ -29,8 +29,11 @@ FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a l
 @dataclass(frozen=True)
 class SeedOptions:
     classes: int = 8  # stop after this many distinct classes
-    seconds: float = 20.0  # or after this long (a guard: stopping by classes or tries is what repeats)
     tries: int = 24  # at most this many plans
+    # and at most this many planner iterations in all (each plan at most PLAN_ITERATIONS): about 20 s of RRT
+    # on a 1024 x 1024 map of rooms, a few thousand on a 64 x 64 map (where it is never reached)
+    iterations: int = 1_000_000
+    seconds: float = 60.0  # a guard only: planning stopped by it is not reproducible (the report says so)
     fraction: float = 0.5  # of the population that comes from seeds (fitted seeds + perturbed copies)
     noise: float = 1.0  # cells: standard deviation of the perturbation of copied seeds
     lattice_members: int | None = None  # lattice front members fitted as seeds; None: lattice_members()
@@ -64,6 +67,8 @@ class SeedingReport:
     seconds_planning: float
     seconds_fitting: float
     lattice: dict | None = None  # the lattice source: front, proxy, front_size, members_fitted, feasible, ...
+    iterations: int = 0  # OMPL's planner iterations, over all plans
+    stopped_by: str = ""  # what ended planning (find_classes): classes | tries | iterations | time guard
 
     def as_dict(self) -> dict:
         return {k: (round(v, 4) if isinstance(v, float) else v) for k, v in self.__dict__.items()}
@@ -73,25 +78,50 @@ def polyline_length(p: np.ndarray) -> float:
     return float(np.sqrt((np.diff(p, axis=0) ** 2).sum(axis=1)).sum())
 
 
+@dataclass(frozen=True)
+class Planning:
+    """What the OMPL part of seeding did: plans made, planner iterations used, and what stopped it:
+    "classes", "tries" or "iterations" (counts: the same seed repeats), or "time guard" (it may not)."""
+
+    tries: int
+    iterations: int
+    stopped_by: str
+
+
 def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: int, centres: np.ndarray,
-                 progress: Progress) -> tuple[list[ClassPath], int]:
-    """Plan repeatedly (each try with its own derived seed); keep the shortest plan per homotopy class."""
+                 progress: Progress) -> tuple[list[ClassPath], Planning]:
+    """Plan repeatedly (each try with its own derived seed) until `options.classes` classes, `options.tries`
+    plans or `options.iterations` planner iterations in all; keep the shortest plan per homotopy class.
+    Every stop is a count, so the same seed gives the same plans however loaded the machine is; the
+    `options.seconds` guard (for a planner that never finishes) is the exception, and says so."""
     best: dict[tuple[int, ...], ClassPath] = {}
-    started = time.perf_counter()
-    tries = 0
+    deadline = time.perf_counter() + options.seconds
+    tries, iterations, stopped_by = 0, 0, "tries"
     for attempt in range(options.tries):
-        if len(best) >= options.classes or time.perf_counter() - started > options.seconds:
+        if len(best) >= options.classes:
+            stopped_by = "classes"
+            break
+        if iterations >= options.iterations:
+            stopped_by = "iterations"
+            break
+        if time.perf_counter() > deadline:
+            stopped_by = "time guard"
             break
         tries += 1
+        stats = PlanStats()
         polyline = plan_once(scenario.grid, scenario.start, scenario.goal, planner, seed * 1009 + attempt,
-                             radius=scenario.radius)
+                             max_seconds=max(deadline - time.perf_counter(), 0.0), radius=scenario.radius,
+                             max_iterations=min(PLAN_ITERATIONS, options.iterations - iterations), stats=stats)
+        iterations += stats.iterations
+        if stats.guard:  # this plan was cut short by the clock: the loop stops at its next check
+            stopped_by = "time guard"
         if polyline is not None:
             sig = signature(polyline, centres)  # after simplifying: a shortcut may change the side
             length = polyline_length(polyline)
             if sig not in best or length < best[sig].length:
                 best[sig] = ClassPath(sig, polyline, length)
         progress.update(attempt + 1, f"classes {len(best)}")
-    return sorted(best.values(), key=lambda c: c.length), tries
+    return sorted(best.values(), key=lambda c: c.length), Planning(tries, iterations, stopped_by)
 
 
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
@@ -220,12 +250,12 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
-    classes, tries = [], 0
+    classes, planning = [], Planning(0, 0, "")
     t0 = time.perf_counter()
     if planner is not None:
         progress = Progress(f"seeding ({planner})", options.tries, quiet=quiet)
-        classes, tries = find_classes(scenario, planner, options, seed, centres, progress)
-        progress.message(f"seeding ({planner}): {len(classes)} classes in {tries} plans; fitting them to the "
+        classes, planning = find_classes(scenario, planner, options, seed, centres, progress)
+        progress.message(f"seeding ({planner}): {len(classes)} classes in {planning.tries} plans; fitting them to the "
                          f"{scenario.kind}")
     t1 = time.perf_counter()
     seeds = [(fit_seed(rep, model, scenario.grid, c, centres), planner) for c in classes]
@@ -269,9 +299,10 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
         sources.extend(["random"] * n_random)
     ompl_seeds = [s for s, source in seeds if source == planner]
     report = SeedingReport(
-        planner=planner or "none", tries=tries, classes_found=len(classes), seeds=len(ompl_seeds),
+        planner=planner or "none", tries=planning.tries, classes_found=len(classes), seeds=len(ompl_seeds),
         seeds_feasible=sum(s.feasible for s in ompl_seeds), seeds_kept_class=sum(s.same_class for s in ompl_seeds),
         plans_not_monotone=sum(not is_x_monotone(c.polyline) for c in classes) if scenario.monotone else 0,
-        seconds_planning=t1 - t0, seconds_fitting=t2 - t1, lattice=lattice_report,
+        seconds_planning=t1 - t0, seconds_fitting=t2 - t1, lattice=lattice_report, iterations=planning.iterations,
+        stopped_by=planning.stopped_by,
     )
     return np.array(genes), tuple(sources), report, registry
