@@ -1,4 +1,6 @@
-"""Front: the final non-dominated solutions of a run, and its files (front.json, front.csv).
+"""Front: the final non-dominated solutions of a run, and its files: front.json and front.csv here, and
+through the reports (which take the front as read back from front.json) front.png, front.html and
+report.pdf (`write_front_files`, `Front.write`). This module sits above the reports for that reason.
 
 front.json follows CONTRACT section 5 and adds `reference_point` and `history` (per generation), so
 that a report can be rebuilt from the folder alone.
