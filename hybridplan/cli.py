@@ -100,7 +100,7 @@ def _refine_select(text: str) -> str:
 
 
 def cmd_list(args: argparse.Namespace) -> int:
-    from hybridplan.io.scenario import builtin_names
+    from hybridplan.io.builtins import builtin_names
 
     for name in builtin_names():
         print(name)

@@ -12,7 +12,8 @@ from threadpoolctl import threadpool_limits
 from hybridplan.errors import InputError
 from hybridplan.front import PATH_DIGITS, Front, Solution, scenario_summary
 from hybridplan.io.budget import check_fits
-from hybridplan.io.scenario import AUTO, AUTO_LADDER_TOP, Scenario, builtin_folder
+from hybridplan.io.builtins import builtin_folder
+from hybridplan.io.scenario import AUTO, AUTO_LADDER_TOP, Scenario
 from hybridplan.io.shapes import certify
 from hybridplan.model.curves import Representation
 from hybridplan.model.metrics import non_dominated, reference_beyond, to_minimised

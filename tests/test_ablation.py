@@ -15,7 +15,7 @@ from scipy.stats import mannwhitneyu, wilcoxon
 from hybridplan.cli import main
 from hybridplan.errors import InputError
 from hybridplan.front import read_front
-from hybridplan.io.scenario import builtin_folder
+from hybridplan.io.builtins import builtin_folder
 from hybridplan.io.scenario_file import load_scenario
 from hybridplan.model.metrics import hypervolume_2d
 from hybridplan.report.ablation_report import ablation_data, attainment_data, median_attainment

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from hybridplan.cli import main
-from hybridplan.io.scenario import builtin_folder
+from hybridplan.io.builtins import builtin_folder
 
 CHROMIUM = os.environ.get("HYBRIDPLAN_CHROMIUM", "/usr/bin/chromium")
 SCREENSHOTS = os.environ.get("HYBRIDPLAN_SCREENSHOTS")  # a folder: the tests save what they saw there (README)

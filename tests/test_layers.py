@@ -183,3 +183,19 @@ def test_the_check_skips_type_checking_imports_only(tmp_path):
         "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from pkg.top import g\nelse:\n    import pkg.mid\n"),
         "mid.py": "", "top.py": "import pkg.low\n"})
     assert import_graph(pkg)["pkg.low"] == {"pkg.mid"}
+
+
+def test_hybridplan_list_loads_no_numerical_code():
+    """`hybridplan list` names the built-in scenarios without loading numpy, numba or the planners (it used to
+    import the scenario module and with it every kernel: seconds before the first line)."""
+    import subprocess
+    import sys
+
+    code = ("import sys\nfrom hybridplan.cli import main\nstatus = main(['list'])\n"
+            "print(sorted(m for m in ('numpy', 'numba', 'scipy', 'matplotlib', 'ompl', 'pymoo') if m in sys.modules))\n"
+            "sys.exit(status)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    names, loaded = proc.stdout.splitlines()[:-1], proc.stdout.splitlines()[-1]
+    assert "case_e" in names and "warehouse" in names
+    assert loaded == "[]"

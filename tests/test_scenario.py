@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hybridplan.errors import InputError
-from hybridplan.io.scenario import builtin_names
+from hybridplan.io.builtins import builtin_names
 from hybridplan.io.scenario_file import load_scenario
 
 GOOD = """

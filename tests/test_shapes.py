@@ -73,7 +73,7 @@ def test_the_warehouse_front_is_certified_against_the_true_shapes(tmp_path):
 def _warehouse_data() -> dict:
     import tomllib
 
-    from hybridplan.io.scenario import builtin_folder
+    from hybridplan.io.builtins import builtin_folder
 
     return tomllib.loads((builtin_folder("scenarios") / "warehouse.toml").read_text())
 

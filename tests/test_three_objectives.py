@@ -16,7 +16,7 @@ from pypdf import PdfReader
 from hybridplan.cli import main
 from hybridplan.errors import InputError
 from hybridplan.front import read_front
-from hybridplan.io.scenario import builtin_folder
+from hybridplan.io.builtins import builtin_folder
 from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
 from hybridplan.model.metrics import natural_hypervolume
 from hybridplan.model.objectives import ObjectiveModel

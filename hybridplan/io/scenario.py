@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from importlib import resources
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,21 +24,6 @@ CROSSOVERS = ("sbx", "uniform")
 MUTATIONS = ("pm", "uniform")
 AUTO = "auto"  # control_points chosen by the planner
 AUTO_LADDER_TOP = 96  # the most free control points "auto" may choose (the top of seeding/sizing.py AUTO_LADDER)
-
-
-def builtin_folder(kind: str):
-    """The folder of built-in `scenarios` or `pipelines`: package data when installed, the checkout's
-    own folder when the package is imported from a source tree (e.g. `python -m hybridplan` there)."""
-    try:
-        return resources.files(f"hybridplan._{kind}")
-    except ModuleNotFoundError:
-        return Path(__file__).resolve().parents[2] / kind
-
-
-def builtin_names() -> list[str]:
-    """Names of the built-in scenarios (files `scenarios/<name>.toml`)."""
-    folder = builtin_folder("scenarios")
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
 @dataclass(frozen=True)

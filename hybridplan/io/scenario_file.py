@@ -18,6 +18,7 @@ import numpy as np
 
 from hybridplan.errors import InputError
 from hybridplan.io.budget import check_fits
+from hybridplan.io.builtins import builtin_folder, builtin_names
 from hybridplan.io.frames import MapFrame
 from hybridplan.io.maps import load_map, load_scen, read_input_bytes, rows_to_occupancy
 from hybridplan.io.scenario import (
@@ -29,8 +30,6 @@ from hybridplan.io.scenario import (
     POTENTIAL_MODELS,
     Operators,
     Scenario,
-    builtin_folder,
-    builtin_names,
     check_radius,
     check_task,
 )
