@@ -121,6 +121,8 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
             if sig not in best or length < best[sig].length:
                 best[sig] = ClassPath(sig, polyline, length)
         progress.update(attempt + 1, f"classes {len(best)}")
+    if stopped_by == "tries" and len(best) >= options.classes:  # the last plan found the last class
+        stopped_by = "classes"
     return sorted(best.values(), key=lambda c: c.length), Planning(tries, iterations, stopped_by)
 
 
