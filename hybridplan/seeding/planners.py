@@ -116,16 +116,14 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
     g[0], g[1] = goal
     setup.setStartAndGoalStates(s, g, GOAL_TOLERANCE)
     deadline = time.perf_counter() + max_seconds
-    stats = PlanStats() if stats is None else stats
-    used = [0]  # termination-condition calls, over every solve() of this plan
+    stats = PlanStats() if stats is None else stats  # its iterations count every solve() of this plan
 
     def past_guard() -> bool:
         stats.guard = stats.guard or time.perf_counter() > deadline
         return stats.guard
 
     if planner == "prm":
-        polyline = _prm_query(grid, setup, info, start, goal, past_guard, used, ob, og, radius)
-        stats.iterations = used[0]
+        polyline = _prm_query(grid, setup, info, start, goal, past_guard, stats, ob, og, radius)
         if polyline is not None:
             states = []
             for x, y in polyline:
@@ -148,20 +146,19 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
 
                 def stop(count=count, budget=budget) -> bool:
                     count[0] += 1
-                    used[0] += 1
-                    return count[0] > budget or used[0] > max_iterations or past_guard()
+                    stats.iterations += 1
+                    return count[0] > budget or stats.iterations > max_iterations or past_guard()
 
                 status = setup.solve(ob.PlannerTerminationCondition(stop))
-                if setup.haveExactSolutionPath() or used[0] > max_iterations or past_guard():
+                if setup.haveExactSolutionPath() or stats.iterations > max_iterations or past_guard():
                     break
         else:
 
             def stop() -> bool:
-                used[0] += 1
-                return solved.hasExactSolution() or used[0] > max_iterations or past_guard()
+                stats.iterations += 1
+                return solved.hasExactSolution() or stats.iterations > max_iterations or past_guard()
 
             status = setup.solve(ob.PlannerTerminationCondition(stop))
-        stats.iterations = used[0]
         if not setup.haveExactSolutionPath() or "Exact" not in str(status):
             return None
         path = setup.getSolutionPath()
@@ -177,7 +174,7 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
     return polyline
 
 
-def _prm_query(grid, setup, info, start, goal, past_guard, used, ob, og, radius) -> np.ndarray | None:
+def _prm_query(grid, setup, info, start, goal, past_guard, stats, ob, og, radius) -> np.ndarray | None:
     """Grow PRM's roadmap by a fixed number of samples per round, and answer the query on it here.
 
     PRM.solve() looks for a solution in a second thread while the roadmap grows, so how far it grows
@@ -192,7 +189,7 @@ def _prm_query(grid, setup, info, start, goal, past_guard, used, ob, og, radius)
 
         def stop(count=count) -> bool:
             count[0] += 1
-            used[0] += 1
+            stats.iterations += 1
             return count[0] > PRM_SAMPLES or past_guard()
 
         prm.growRoadmapPtc(ob.PlannerTerminationCondition(stop))
