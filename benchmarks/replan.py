@@ -105,17 +105,18 @@ def changed_map(scen, front, change: int) -> np.ndarray:
 
 
 def warm() -> None:
-    """Each worker loads (or compiles) the kernels before anything is timed: a tiny run of each kind."""
+    """Each worker loads (or compiles) the kernels before anything is timed: a tiny run and replan of each
+    kind, one with a vehicle radius (its clearance kernels)."""
     from hybridplan.io.scenario_file import load_scenario
     from hybridplan.pipeline import pipeline_options, run_pipeline
     from hybridplan.replanning import ReplanOptions, changed_scenario, replan, scenario_of
 
-    scen = load_scenario("case_e")
-    front = run_pipeline(scen, pipeline_options(seed=1, pop_size=12, generations=3))
-    before = scenario_of(front, "warm-up")
-    occ = before.grid.occupancy.copy()
-    occ[30:32, 5:7] = True
-    replan(front, changed_scenario(before, occ), ReplanOptions(generations=2), before)
+    for scen in (load_scenario("case_e"), replace(load_scenario("case_e"), radius=0.3)):
+        front = run_pipeline(scen, pipeline_options(seed=1, pop_size=12, generations=3))
+        before = scenario_of(front, "warm-up")
+        occ = before.grid.occupancy.copy()
+        occ[30:32, 5:7] = True
+        replan(front, changed_scenario(before, occ), ReplanOptions(generations=2), before)
 
 
 def fresh(job) -> dict:

@@ -7,15 +7,19 @@ search's settings are in front.json's scenario and run. The repair, in order:
 1. rescore: every previous member, rebuilt from its control points, is scored on the new map. Those still
    feasible as written are kept as they are (source `seed:previous`), with their homotopy labels.
 2. seed where a route may have changed: when cells were freed (a corridor may have opened), the start or
-   goal moved, or members broke, the lattice's seeds on the new map join; when no previous member is
-   feasible any more, OMPL's too (on a short budget); when every member is kept, no seeding. Seeds are
-   fitted at the previous run's search count and subdivided exactly into the front's.
-3. search: NSGA-II from the kept members, the broken ones (the penalty grows with how far they cross the
-   new obstacles, so the search moves them out: the repair), the seeds, and perturbed copies of the kept
-   ones, for REPLAN_SHARE of the full run's generations (at least MIN_GENERATIONS; after a chain of
+   goal moved, or members broke, the lattice front of the new map is searched, and its paths that no kept
+   member dominates (the gaps the change left or opened: `gaps`) are fitted, REPLAN_LATTICE_MEMBERS of
+   them spread along the front; when no previous member is feasible any more, all of them, and OMPL's
+   seeds too (on a short budget); when every member is kept, no seeding.
+3. search: NSGA-II at the count the previous run searched at (its coarse B-spline, of which the front's
+   is a subdivision: cheaper paths and fewer genes, as in a fresh run), from the previous members
+   projected onto that count (`project`): kept ones, the seeds, broken ones (the penalty grows with how far
+   they cross the new obstacles, so the search moves them out: the repair), and perturbed copies of the
+   kept ones; for REPLAN_SHARE of the full run's generations (at least MIN_GENERATIONS; after a chain of
    replans, still of the run the chain started from).
-4. refine: the members that are new (not kept unchanged) descend on the exact objectives, as in the
-   pipeline; a kept member was already refined on a map that, near it, has not changed.
+4. refine: the search's front, subdivided exactly into the front's count, descends on the exact
+   objectives, as in the pipeline; a kept member was already refined on a map that, near it, has not
+   changed, and joins as it was.
 The final front is the non-dominated set of all of them, feasible on the new map as written.
 """
 
@@ -36,29 +40,27 @@ from hybridplan.io.frames import MapFrame
 from hybridplan.io.maps import load_map, rows_to_occupancy
 from hybridplan.io.scenario import Operators, Scenario, check_radius, check_task
 from hybridplan.io.shapes import parse_obstacles, rasterise
+from hybridplan.model.curves import Representation
 from hybridplan.model.grid import FieldConstants, Grid
 from hybridplan.model.metrics import non_dominated, to_minimised
-from hybridplan.model.objectives import stacked
-from hybridplan.pipeline import (
-    PipelineOptions,
-    _feasible_if_any,
-    _solutions,
-    front_rows,
-    initial_population,
-    refine_front,
-)
+from hybridplan.pipeline import PipelineOptions, final_front, initial_population, refine_front
 from hybridplan.progress import Progress
 from hybridplan.refine.options import RefineOptions
 from hybridplan.search.optimize import run_nsga2
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
-from hybridplan.seeding.lattice_seeds import lattice_plans
+from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
 from hybridplan.seeding.stage import SeedOptions
 
-REPLAN_SHARE = 0.2  # of the full run's generations: the search starts from a front, not from nothing
+REPLAN_SHARE = 0.05  # of the full run's generations: the search starts from a front, and the descent does the rest
 MIN_GENERATIONS = 20
+REPLAN_REFINE_SHARE = 0.5  # of the full run's refinement budget
 # OMPL's budget when nothing is kept (the lattice is exact): plans and planner iterations (about 2 s on a 1024 x
 # 1024 map; on 64 x 64 maps 12 plans take a few thousand), counts so that a replan repeats
 REPLAN_SEED_TRIES, REPLAN_SEED_ITERATIONS = 12, 100_000
+# Lattice paths fitted, spread over the kept front's gaps (`gaps`): each fit costs 0.05-0.1 s, the largest part
+# of a replan; over the benchmark's changes 8 gave the same hypervolume as 24 (0.988 and 0.986 of the fresh
+# run's) in 8% less time (benchmarks/README.md, replanning)
+REPLAN_LATTICE_MEMBERS = 8
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
 
 
@@ -224,43 +226,52 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     # the share is of the full budget: the previous run's, or the full run's that a chain of replans started from
     full = previous.run.get("replan", {}).get("budget", {}).get("full_generations", previous.run["generations"])
     generations = options.generations or max(MIN_GENERATIONS, math.ceil(REPLAN_SHARE * full))
+    # the descent's budget, in the search evaluations it is a share of (RefineOptions.work_share): the full run's
+    refine_evaluations = round(REPLAN_REFINE_SHARE * full * pop_size)
     reference = scenario.hv_reference()
-    search_model = scenario.objective_model(search=True)
+    # The search runs at the count the previous run searched at (as a fresh run does, then subdivides and
+    # descends): cheaper per path, and fewer genes to move. The previous members join it projected onto
+    # that count; the kept ones also join the final front exactly as they were.
+    coarse = replace(scenario, control_points=search_count(previous, scenario))
+    coarse_rep = coarse.representation()
+    projected = project(rep, coarse_rep, genes)
     t0 = time.perf_counter()
-    coarse_count = search_count(previous, scenario)
+    known = model.natural(metrics.rows(kept)) if kept else None
+    # the lattice search itself skips what the kept members dominate, where it can (two objectives, exact BOA*)
+    plans = lattice_plans(coarse, beyond=known if known is not None and known.shape[1] == 2 else None) \
+        if reasons else None
+    if plans is not None and kept:
+        plans = gaps(plans, known, model.senses)
+        if not plans.polylines:
+            reasons.append("the kept members dominate every lattice path: no seeds")
     seeds, seed_sources, seeding_report = (
-        _seeds(scenario, coarse_count, "rrt" if not kept else "lattice", pop_size, rng, options, reasons) if reasons
-        else (np.zeros((0, genes.shape[1])), [], None))
+        _seeds(coarse, plans, "rrt" if not kept else "lattice", pop_size, rng, options, reasons)
+        if plans is not None and plans.polylines else (np.zeros((0, coarse_rep.n_var)), [], None))
     seconds["seeding"] = time.perf_counter() - t0
 
     # The initial population: kept members, broken ones, seeds, then perturbed copies of the kept ones.
-    population, start_sources = _population(rep, genes, kept, broken, seeds, seed_sources, pop_size, rng,
+    population, start_sources = _population(coarse_rep, projected, kept, broken, seeds, seed_sources, pop_size, rng,
                                             PERTURBATION * max(scenario.width, scenario.height))
-    result = run_nsga2(rep, search_model, scenario.operators, len(population), generations, options.seed, reference,
-                       initial=population, quiet=options.quiet)
+    result = run_nsga2(coarse_rep, coarse.objective_model(search=True), scenario.operators, len(population),
+                       generations, options.seed, reference, initial=population, quiet=options.quiet)
     seconds["nsga2"] = result.seconds
     t0 = time.perf_counter()
-    pool = np.vstack([genes[kept], result.genes])
     origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
-    pool_sources = ["seed:previous"] * len(kept) + [origin.get(row.tobytes(), "nsga2") for row in result.genes]
-    pool_metrics = stacked(metrics.rows(kept), model.measure_genes(rep, result.genes))  # kept: measured above
-    solutions = _front_of(scenario, pool, pool_metrics, pool_sources, classes,
-                          {genes[k].tobytes(): previous.solutions[k] for k in kept})
+    found = final_front(coarse, result.genes, [origin.get(row.tobytes(), "nsga2") for row in result.genes], classes)
+    if found:  # the same curves at the front's count
+        fine_ctrl = subdivided_to(coarse_rep, np.array([s.control_points for s in found]), rep.n_free)
+        found = tuple(replace(s, control_points=c) for s, c in zip(found, fine_ctrl))
     seconds["scoring"] = time.perf_counter() - t0
 
     refinement = None
-    if options.refine and solutions and all(s.feasible for s in solutions):
+    if options.refine and found and all(s.feasible for s in found):
         t0 = time.perf_counter()
-        fresh = tuple(s for s in solutions if s.source != "seed:previous")
-        if fresh:
-            Progress("refine", 1, quiet=options.quiet).message(f"refining the {len(fresh)} new members")
-            # at the front's own control-point count, which the kept members have
-            _, refined, refinement = refine_front(scenario, fresh, classes, RefineOptions(), result.evaluations,
-                                                  subdivide=False)
-            merged = [s for s in solutions if s.source == "seed:previous"] + [s for s in refined if s.feasible]
-            values = to_minimised(np.array([s.objectives for s in merged]), model.senses)
-            solutions = tuple(sorted((merged[k] for k in non_dominated(values)), key=lambda s: s.objectives[0]))
+        Progress("refine", 1, quiet=options.quiet).message(f"refining the {len(found)} new members")
+        # at the front's own control-point count, which the kept members have
+        _, found, refinement = refine_front(scenario, found, classes, RefineOptions(), refine_evaluations,
+                                            subdivide=False)
         seconds["refine"] = time.perf_counter() - t0
+    solutions = _merged(scenario, previous, kept, metrics, found, classes)
 
     on_front = {s.homotopy for s in solutions}
     kept_on_front = sum(s.source == "seed:previous" for s in solutions)
@@ -281,12 +292,66 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
             "dropped_reason": {h: "no member of this class is feasible on the new map within the budget"
                                for h in sorted(previous_classes - kept_classes - on_front, key=lambda h: int(h[1:]))},
             "seeded_because": reasons,
-            "budget": {"generations": generations, "full_generations": full, "search_control_points": coarse_count,
+            "budget": {"generations": generations, "full_generations": full,
+                       "search_control_points": coarse.control_points,
                        "rule": f"{REPLAN_SHARE:g} x the full run's generations ({full}), at least {MIN_GENERATIONS}"},
         },
     }
     return Front(scenario_summary(scenario), dict(zip(model.names, model.senses)), solutions, run, reference,
                  result.history)
+
+
+def project(fine: Representation, coarse: Representation, genes: np.ndarray) -> np.ndarray:
+    """Genes (B, 2n) of `fine` as genes of the `coarse` representation whose curves, subdivided, are `fine`'s:
+    each curve's least-squares projection (over dense parameters, start and goal fixed), clipped to the
+    bounds. A linear map, so a whole front costs one product; the curves it gives are close, not equal (a
+    search's start, not a member)."""
+    if coarse.n_free == fine.n_free:
+        return genes.copy()
+    u = np.linspace(0.0, 1.0, 8 * fine.n_points)
+    basis_fine, basis_coarse = fine.basis_at(u), coarse.basis_at(u)
+    ctrl = fine.control_points(genes)
+    ends = basis_coarse[None, :, :1] @ ctrl[:, :1] + basis_coarse[None, :, -1:] @ ctrl[:, -1:]
+    target = basis_fine[None] @ ctrl - ends
+    inner, *_ = np.linalg.lstsq(basis_coarse[:, 1:-1], target.transpose(1, 0, 2).reshape(len(u), -1), rcond=None)
+    free = inner.reshape(coarse.n_free, len(genes), 2).transpose(1, 0, 2).reshape(len(genes), -1)
+    return np.clip(free, coarse.lower, coarse.upper)
+
+
+def subdivided_to(rep: Representation, ctrl: np.ndarray, n_free: int) -> np.ndarray:
+    """Control points (B, N, 2) of `rep` at `n_free` free points by knot insertion: the same curves."""
+    while rep.n_free < n_free:
+        rep, matrix = rep.subdivided()
+        ctrl = matrix[None] @ ctrl
+    return ctrl
+
+
+def _merged(scenario: Scenario, previous: Front, kept: list[int], metrics, found: tuple[Solution, ...],
+            classes: ClassRegistry) -> tuple[Solution, ...]:
+    """The new front: the non-dominated set of the kept members (as they were written, rescored: their
+    objectives, clearance and class on the new map) and the search's members (`found`), sorted by length.
+    Only the feasible ones when any is."""
+    model = scenario.objective_model()
+    natural = model.natural(metrics)
+    # a search member identical to a kept one (where the search's count is the front's) is that member
+    written = {previous.solutions[k].control_points.tobytes() for k in kept}
+    feasible_found = [s for s in found if s.feasible and s.control_points.tobytes() not in written]
+    if not kept and not feasible_found:
+        return found  # nothing feasible: the search's own front, as a run without a feasible path writes it
+    values = np.array([tuple(natural[k]) for k in kept] + [s.objectives for s in feasible_found])
+    chosen = non_dominated(to_minimised(values, model.senses))
+    centres = representative_points(scenario.grid)
+    solutions = []
+    for k in chosen:
+        if k < len(kept):
+            old = previous.solutions[kept[k]]
+            solutions.append(replace(old, objectives=tuple(float(v) for v in natural[kept[k]]),
+                                     source="seed:previous", refined_from=None,
+                                     clearance=model.clearance(old.path),
+                                     homotopy=classes.label(signature(old.path, centres))))
+        else:
+            solutions.append(feasible_found[k - len(kept)])
+    return tuple(sorted(solutions, key=lambda s: s.objectives[0]))
 
 
 def search_count(previous: Front, scenario: Scenario) -> int:
@@ -302,30 +367,38 @@ def search_count(previous: Front, scenario: Scenario) -> int:
     return n if scenario.kind == "bspline" and fine == scenario.control_points else scenario.control_points
 
 
-def _seeds(scenario: Scenario, coarse_count: int, seed_with: str, pop_size: int, rng: np.random.Generator,
+def gaps(plans: LatticePlans, kept: np.ndarray, senses: tuple[str, ...]) -> LatticePlans:
+    """The lattice paths that no kept member dominates (`kept (K, M)`: their natural objectives): where the
+    kept front has a gap, which the broken members left or a new route opens. Elsewhere a kept member
+    (smooth, refined) is already better than the grid path would become, and fitting it is the seeding's
+    main cost."""
+    values = to_minimised(plans.values, senses)
+    kept = to_minimised(kept, senses)
+    covered = [bool(np.any(np.all(kept <= v, axis=1))) for v in values]
+    keep = [k for k, c in enumerate(covered) if not c]
+    return replace(plans, values=plans.values[keep], polylines=tuple(plans.polylines[k] for k in keep))
+
+
+def _seeds(coarse: Scenario, plans: LatticePlans, seed_with: str, pop_size: int, rng: np.random.Generator,
            options: ReplanOptions, reasons: list[str]) -> tuple[np.ndarray, list[str], dict]:
-    """The seeding stage's seeds on the new map (`seed_with` lattice, or rrt: OMPL with the lattice, on a
-    short budget), without its perturbed copies and random fill. They are fitted at `coarse_count` (the
-    search's count: fits cost with the points they fit) and subdivided, exactly, into the front's count."""
+    """The seeding stage's seeds on the new map from the lattice `plans` (`seed_with` lattice, or rrt: OMPL
+    too, on a short budget), without its perturbed copies and random fill, fitted at the search's count
+    (`coarse`'s: fits cost with the points they fit)."""
     Progress("seeding", 1, quiet=options.quiet).message(f"seeding the new map ({'; '.join(reasons)})")
-    coarse = replace(scenario, control_points=coarse_count)
     with threadpool_limits(limits=1, user_api="blas"):
         seeding = PipelineOptions(seed_with=seed_with, seed=options.seed, quiet=options.quiet,
-                                  seeding=SeedOptions(tries=REPLAN_SEED_TRIES, iterations=REPLAN_SEED_ITERATIONS))
-        initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, lattice_plans(scenario))
+                                  seeding=SeedOptions(tries=REPLAN_SEED_TRIES, iterations=REPLAN_SEED_ITERATIONS,
+                                                      lattice_members=REPLAN_LATTICE_MEMBERS))
+        initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, plans)
     chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
-    rep = coarse.representation()
-    ctrl = rep.control_points(initial.genes[chosen])
-    while rep.n_free < scenario.control_points:  # knot insertion: the same curves at twice the points
-        rep, matrix = rep.subdivided()
-        ctrl = matrix[None] @ ctrl
-    return ctrl[:, 1:-1].reshape(len(ctrl), -1), [initial.sources[k] for k in chosen], initial.report
+    return initial.genes[chosen], [initial.sources[k] for k in chosen], initial.report
 
 
 def _population(rep, genes: np.ndarray, kept: list[int], broken: list[int], seeds: np.ndarray, seed_sources: list[str],
                 pop_size: int, rng: np.random.Generator, spread: float) -> tuple[np.ndarray, list[str]]:
-    """NSGA-II's start, `pop_size` rows: up to half of it kept members (spread along the front: every kept
-    member joins the final front's candidates anyway), the seeds, broken members (spread likewise), then
+    """NSGA-II's start, `pop_size` rows of `genes` (the previous members at the search's count): up to half
+    of it kept members (spread along the front: every kept member joins the final front's candidates
+    anyway), the seeds, broken members (spread likewise), then
     copies of the kept members (of all, if none is kept) perturbed by `spread` cells."""
 
     def spread_out(members: list[int], room: int) -> list[int]:
@@ -341,38 +414,15 @@ def _population(rep, genes: np.ndarray, kept: list[int], broken: list[int], seed
     broken_rows = spread_out(broken, room)
     room -= len(broken_rows)
     rows = [genes[kept_rows], seeds, genes[broken_rows]]
-    sources = ["seed:previous"] * len(kept_rows) + list(seed_sources) + ["perturbed:previous"] * len(broken_rows)
+    # the previous members are projections here (the search's count): perturbed, not the members themselves
+    sources = ["perturbed:previous"] * (len(kept_rows) + len(seeds) + len(broken_rows))
+    sources[len(kept_rows):len(kept_rows) + len(seeds)] = seed_sources
     if room > 0:
         parents = genes[kept] if kept else genes
         extra = parents[rng.integers(0, len(parents), room)]
         rows.append(np.clip(extra + rng.normal(0, spread, extra.shape), rep.lower, rep.upper))
         sources += ["perturbed:previous"] * room
     return np.vstack(rows), sources
-
-
-def _front_of(scenario: Scenario, genes: np.ndarray, metrics, sources: list[str], classes: ClassRegistry,
-              kept: dict[bytes, Solution]):
-    """The exactly scored non-dominated set of `genes` (feasible ones, when any is), sorted by length. A row
-    that is a kept member (`kept`, by its genes' bytes) reuses that member's written path, already certified
-    on the new map: only its objectives and clearance are new."""
-    model = scenario.objective_model()
-    natural = model.natural(metrics)
-    chosen = front_rows(model, metrics)
-    # one of each identical row: a kept member is also in the search's final population
-    _, first = np.unique(genes[chosen], axis=0, return_index=True)
-    chosen = chosen[np.sort(first)]
-    reused = [k for k in chosen if genes[k].tobytes() in kept]
-    new = np.array([k for k in chosen if genes[k].tobytes() not in kept], dtype=np.int64)
-    centres = representative_points(scenario.grid)
-    solutions = [replace(kept[genes[k].tobytes()], objectives=tuple(float(v) for v in natural[k]),
-                         source="seed:previous", refined_from=None,
-                         clearance=model.clearance(kept[genes[k].tobytes()].path),
-                         homotopy=classes.label(signature(kept[genes[k].tobytes()].path, centres)))
-                 for k in reused]
-    if len(new):
-        solutions += _solutions(scenario, genes[new], metrics.rows(new), [sources[k] for k in new], classes,
-                                [None] * len(new))
-    return _feasible_if_any(tuple(sorted(solutions, key=lambda s: s.objectives[0])))
 
 
 def replan_folder(folder: str | Path, map_file: str | None = None, obstacles_file: str | None = None,

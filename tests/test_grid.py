@@ -89,3 +89,26 @@ def test_clearance_interpolation_is_scipys_bilinear_with_edges_continued():
     x[:4], y[:4] = [0, 10, 3, 10], [0, 6, 2, 0]  # nodes and corners
     expected = ndimage.map_coordinates(values, [y, x], order=1, mode="nearest")
     assert np.allclose(_bilinear(values, x, y), expected, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("radius", [0.3, 1.7, 2.6, 5.0])
+def test_the_near_obstacle_lists_give_the_exact_depth_inside_and_outside_obstacles(radius):
+    # The lists take two shortcuts (an obstacle cell lists itself alone; a cell with no obstacle in its
+    # window is not scanned): the depth they give must still be the brute-force one, radius minus the
+    # distance to the nearest obstacle square or the map's edge, at points in free space and in obstacles.
+    from hybridplan.model.clearance import _depth
+
+    rng = np.random.default_rng(7)
+    occ = np.zeros((30, 40), dtype=bool)
+    for _ in range(12):
+        i, j = rng.integers(0, 38), rng.integers(0, 28)
+        occ[j:j + rng.integers(1, 4), i:i + rng.integers(1, 5)] = True
+    starts, cells, fine = Grid(occ).near_obstacles(radius)
+    squares = np.argwhere(occ)[:, ::-1].astype(float)
+    points = rng.random((1500, 2)) * [40, 30]
+    points[:200] = squares[rng.integers(0, len(squares), 200)] + rng.random((200, 2))  # inside obstacles
+    for x, y in points:
+        dx = np.maximum(np.maximum(squares[:, 0] - x, x - squares[:, 0] - 1.0), 0.0)
+        dy = np.maximum(np.maximum(squares[:, 1] - y, y - squares[:, 1] - 1.0), 0.0)
+        nearest = min(float(np.hypot(dx, dy).min()), x, 40 - x, y, 30 - y)
+        assert _depth(occ, starts, cells, fine, x, y, radius) == pytest.approx(max(0.0, radius - nearest), abs=1e-12)

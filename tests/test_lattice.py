@@ -170,6 +170,29 @@ def test_supported_front_is_the_lower_convex_hull_of_the_exact_front():
         assert np.isclose(supported, v, atol=1e-9).all(axis=1).any()
 
 
+@pytest.mark.parametrize("seed", [2, 3, 5])  # maps whose start and goal are joined, with fronts of 17-26 points
+def test_known_points_leave_exactly_the_front_points_none_of_them_dominates(seed):
+    # A replan prunes BOA* by its kept members' values: the result must be the whole front's points that
+    # no known point dominates (checked on the whole front, computed without them), and only the search
+    # work shrinks.
+    rng = np.random.default_rng(seed)
+    occ = rng.random((16, 20)) < 0.2
+    occ[0, 0] = occ[15, 19] = False
+    grid = Grid(occ)
+    lattice = build_lattice(grid, grid.potential)
+    ends = (0.5, 0.5), (19.5, 15.5)
+    whole = exact_front(lattice, *ends)
+    assert len(whole.values) >= 10
+    # known points: front points made 1% better (dominating themselves and maybe neighbours), kept as they
+    # are (dominating themselves, weakly) and 2% worse (dominating none)
+    pick = whole.values[rng.choice(len(whole.values), 3, replace=False)]
+    known = pick * np.array([[0.99], [1.0], [1.02]])
+    pruned = exact_front(lattice, *ends, beyond=known)
+    left = [v for v in whole.values if not any((k[0] <= v[0]) & (k[1] <= v[1]) for k in known)]
+    assert len(left) < len(whole.values) and np.allclose(pruned.values, np.array(left).reshape(-1, 2), atol=1e-9)
+    assert pruned.labels <= whole.labels
+
+
 @pytest.mark.parametrize("seed", range(4))
 @pytest.mark.parametrize("monotone", [False, True])
 def test_the_lattices_moves_are_the_sampled_moves_and_the_objective_modules(seed, monotone):

@@ -164,3 +164,44 @@ def test_the_api_replans_from_a_front_and_a_new_array(previous):
     assert new.run["replan"]["change"]["cells_added"] == int(occ.sum() - rows_to_occupancy(
         data["scenario"]["rows"], "x").sum())
     assert new.run["generations"] == 10 and all(s.feasible for s in new.solutions)
+
+
+def test_projection_onto_the_search_count_recovers_a_subdivided_curve_and_is_least_squares():
+    from hybridplan.model.curves import Representation
+    from hybridplan.replanning import project
+
+    coarse = Representation("bspline", 6, (1.0, 2.0), (30.0, 20.0), 32, 24, False)
+    rng = np.random.default_rng(3)
+    genes = coarse.lower + rng.random((5, coarse.n_var)) * (coarse.upper - coarse.lower)
+    fine, matrix = coarse.subdivided()
+    fine_genes = (matrix[None] @ coarse.control_points(genes))[:, 1:-1].reshape(5, -1)
+    # a fine curve that is a subdivided coarse one projects back onto that coarse one exactly
+    assert np.allclose(project(fine, coarse, fine_genes), genes, atol=1e-9)
+    # any other fine curve: no coarse curve is closer over the parameter (a perturbation is farther)
+    other = np.clip(fine_genes + rng.normal(0, 0.5, fine_genes.shape), fine.lower, fine.upper)
+    best = project(fine, coarse, other)
+    u = np.linspace(0, 1, 400)
+
+    target = fine.points(fine.control_points(other), u)
+
+    def distance(coarse_genes):
+        return ((coarse.points(coarse.control_points(coarse_genes), u) - target) ** 2).sum(axis=(1, 2))
+
+    for _ in range(5):
+        nudged = np.clip(best + rng.normal(0, 0.05, best.shape), coarse.lower, coarse.upper)
+        assert (distance(best) <= distance(nudged) + 1e-9).all()
+
+
+def test_seeds_go_only_to_the_lattice_paths_the_kept_members_do_not_dominate():
+    from hybridplan.replanning import gaps
+    from hybridplan.seeding.lattice_seeds import LatticePlans
+
+    rng = np.random.default_rng(5)
+    values = np.column_stack([np.linspace(10, 20, 30), rng.random(30)])
+    plans = LatticePlans(values, tuple(np.full((2, 2), k, dtype=float) for k in range(30)), "exact", "potential",
+                         0.0)
+    kept = np.array([[12.0, 0.4], [15.0, 0.2]])
+    left = gaps(plans, kept, ("min", "min"))
+    undominated = [k for k in range(30) if not any((kept[:, 0] <= values[k, 0]) & (kept[:, 1] <= values[k, 1]))]
+    assert [int(p[0, 0]) for p in left.polylines] == undominated and np.array_equal(left.values, values[undominated])
+    assert 0 < len(undominated) < 30

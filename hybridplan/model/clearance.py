@@ -151,30 +151,44 @@ def near_obstacles(occ, radius, fine):
     """For each sub-cell (a square 1 / fine cell wide, row-major over (H * fine, W * fine)), the obstacle
     cells nearer to it than `radius` (exact square-to-square distances), as compressed rows: (starts
     (N + 1,), flat obstacle cell indices). A point's clearance up to the radius is decided by those alone;
-    a sub-cell with none, and the map's edge farther than the radius, keeps the radius everywhere."""
+    a sub-cell with none, and the map's edge farther than the radius, keeps the radius everywhere.
+
+    Two shortcuts that list what decides the same depths: a sub-cell of an obstacle cell lists that cell
+    alone (a point in it is at distance 0, whatever else is near), and a cell with no obstacle in its
+    window (a summed-area count) is not scanned. Most of a map is one or the other."""
     h, w = occ.shape
     reach = int(math.ceil(radius)) + 1
     side = 1.0 / fine
     squared = radius * radius
+    count = np.zeros((h + 1, w + 1), np.int64)  # count[j, i]: obstacle cells in rows < j, columns < i
+    for j in range(h):
+        for i in range(w):
+            count[j + 1, i + 1] = count[j, i + 1] + count[j + 1, i] - count[j, i] + occ[j, i]
     starts = np.zeros(h * fine * w * fine + 1, np.int64)
     cells = np.empty(1024, np.int64)
     used = 0
     for b in range(h * fine):
         y0 = b * side
         j = b // fine
+        j0, j1 = max(j - reach, 0), min(j + reach, h - 1) + 1
         for a in range(w * fine):
             x0 = a * side
             i = a // fine
-            for cj in range(max(j - reach, 0), min(j + reach, h - 1) + 1):
-                dy = max(cj - (y0 + side), y0 - (cj + 1.0), 0.0)
-                for ci in range(max(i - reach, 0), min(i + reach, w - 1) + 1):
-                    if occ[cj, ci]:
-                        dx = max(ci - (x0 + side), x0 - (ci + 1.0), 0.0)
-                        if dx * dx + dy * dy < squared:
-                            if used == len(cells):
-                                cells = np.concatenate((cells, np.empty(len(cells), np.int64)))
-                            cells[used] = cj * w + ci
-                            used += 1
+            i0, i1 = max(i - reach, 0), min(i + reach, w - 1) + 1
+            if used + (j1 - j0) * (i1 - i0) > len(cells):
+                cells = np.concatenate((cells, np.empty(len(cells) + (j1 - j0) * (i1 - i0), np.int64)))
+            if occ[j, i]:
+                cells[used] = j * w + i
+                used += 1
+            elif count[j1, i1] - count[j0, i1] - count[j1, i0] + count[j0, i0] > 0:
+                for cj in range(j0, j1):
+                    dy = max(cj - (y0 + side), y0 - (cj + 1.0), 0.0)
+                    for ci in range(i0, i1):
+                        if occ[cj, ci]:
+                            dx = max(ci - (x0 + side), x0 - (ci + 1.0), 0.0)
+                            if dx * dx + dy * dy < squared:
+                                cells[used] = cj * w + ci
+                                used += 1
             starts[b * w * fine + a + 1] = used
     return starts, cells[:used].copy()
 

@@ -249,21 +249,27 @@ def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: 
                      guided, *_tables())
 
 
-def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000) -> LatticeFront | None:
+def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000,
+                beyond: np.ndarray | None = None) -> LatticeFront | None:
     """The exact (length, cost) front by BOA*, or None when it would take more than `max_labels` labels.
 
     Both heuristics are exact: the shortest lattice length and the smallest lattice cost from each
     cell to the goal (a search each over the reversed moves), so BOA* expands few labels that cannot
-    reach the front."""
+    reach the front. With `beyond (K, 2)`, (length, cost) points of paths known already (a replan's kept
+    members), only the paths none of them dominates: a label whose bounds one of them dominates is pruned
+    as one the goal's own labels dominate is."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     back = lattice.reversed_allowed
     to_goal_length = _search(lattice, g, -1, 0.0, back, False)[0]  # length + 0 x cost
     to_goal_cost = _cost_to_go(lattice, g, back)
     if not np.isfinite(to_goal_length[s]):
         return LatticeFront(np.zeros((0, 2)), (), "exact", 0)
+    known = np.zeros((0, 2)) if beyond is None else np.asarray(beyond, dtype=np.float64).reshape(-1, 2)
+    known = known[np.argsort(known[:, 0], kind="stable")] - [end_len[1], end_cost[1]]  # at the goal cell
     found, node, parent, g1, g2, expanded = _boa_star(
         *lattice.grid_arrays(), lattice.allowed, to_goal_length, to_goal_cost,
-        s, g, end_len[0], end_cost[0], max_labels, *_tables())
+        s, g, end_len[0], end_cost[0], max_labels, np.ascontiguousarray(known[:, 0]),
+        np.ascontiguousarray(known[:, 1]), *_tables())
     if expanded < 0:
         return None
     paths, values = [], []
@@ -349,11 +355,13 @@ def _grow(a, size):
 
 
 @njit(cache=True)
-def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_start, g2_start, max_labels, di,
-              dj, length, cell_di, cell_dj, cell_length, cells, corner):
+def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_start, g2_start, max_labels,
+              known_length, known_cost, di, dj, length, cell_di, cell_dj, cell_length, cells, corner):
     """BOA* labels: (goal labels in the order found, node, parent, g1, g2 of every label, expanded);
     expanded is -1 when the label budget ran out. (An open list of arrays instead of heapq's tuples
-    measured 1.2-2.3 times slower on case_e.)"""
+    measured 1.2-2.3 times slower on case_e.) Known points (`known_length` ascending, `known_cost`) prune
+    too: labels leave the heap by their length bound, so the known points at most that long are the ones
+    that can dominate every completion, and the least cost among them bounds the cost, as the goal's does."""
     n = occ.shape[0] * occ.shape[1]
     best = np.full(n, np.inf)  # the smallest cost settled at each node so far
     capacity = 1 << 12
@@ -367,10 +375,15 @@ def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_star
     found = [0]
     found.pop()
     expanded = 0
+    known, known_least = 0, np.inf
     while len(heap) > 0:
-        _, cost, label = heapq.heappop(heap)
+        bound, cost, label = heapq.heappop(heap)
+        while known < len(known_length) and known_length[known] <= bound:
+            known_least = min(known_least, known_cost[known])
+            known += 1
+        limit = min(best[goal], known_least)  # children's length bounds are no smaller: it holds for them
         v = node[label]
-        if cost >= best[v] - TIE or cost + h2[v] >= best[goal] - TIE:
+        if cost >= best[v] - TIE or cost + h2[v] >= limit - TIE:
             continue
         best[v] = cost
         expanded += 1
@@ -385,7 +398,7 @@ def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_star
             if m < 0:
                 continue
             c = cost + step_cost
-            if c >= best[m] - TIE or c + h2[m] >= best[goal] - TIE:
+            if c >= best[m] - TIE or c + h2[m] >= limit - TIE:
                 continue
             if size == max_labels:
                 return found, node[:size], parent[:size], g1[:size], g2[:size], -1

@@ -85,8 +85,10 @@ def proxy_field(scenario: Scenario) -> tuple[np.ndarray, str]:
     return shortfall, "visibility below the best cell's"
 
 
-def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS) -> LatticePlans:
-    """The scenario's lattice front, scored exactly (`LatticePlans`); empty when no lattice path exists."""
+def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS, beyond: np.ndarray | None = None) -> LatticePlans:
+    """The scenario's lattice front, scored exactly (`LatticePlans`); empty when no lattice path exists.
+    With `beyond (K, 2)`, (length, potential) of paths known already (a replan's kept members), the exact
+    front holds only the paths none of them dominates (the supported front is searched whole)."""
     started = time.perf_counter()
     grid = scenario.grid
     field, proxy = proxy_field(scenario)
@@ -100,7 +102,7 @@ def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS) -> LatticePl
     elif large:
         why = f"supported front (the map has more than {EXACT_MAX_CELLS} cells)"
     else:
-        front = exact_front(lattice, scenario.start, scenario.goal, max_labels)
+        front = exact_front(lattice, scenario.start, scenario.goal, max_labels, beyond)
         why = "exact front (BOA*)" if front is not None else \
             f"supported front (the exact one would need more than {max_labels} labels)"
     if front is None:
