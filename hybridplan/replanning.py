@@ -61,6 +61,7 @@ REPLAN_SEED_TRIES, REPLAN_SEED_ITERATIONS = 12, 100_000
 # of a replan; over the benchmark's changes 8 gave the same hypervolume as 24 (0.988 and 0.986 of the fresh
 # run's) in 8% less time (benchmarks/README.md, replanning)
 REPLAN_LATTICE_MEMBERS = 8
+REPLAN_FIT_ROUNDS = 4
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
 
 
@@ -388,7 +389,8 @@ def _seeds(coarse: Scenario, plans: LatticePlans, seed_with: str, pop_size: int,
     with threadpool_limits(limits=1, user_api="blas"):
         seeding = PipelineOptions(seed_with=seed_with, seed=options.seed, quiet=options.quiet,
                                   seeding=SeedOptions(tries=REPLAN_SEED_TRIES, iterations=REPLAN_SEED_ITERATIONS,
-                                                      lattice_members=REPLAN_LATTICE_MEMBERS))
+                                                      lattice_members=REPLAN_LATTICE_MEMBERS,
+                                                      fit_rounds=REPLAN_FIT_ROUNDS))
         initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, plans)
     chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
     return initial.genes[chosen], [initial.sources[k] for k in chosen], initial.report

@@ -220,6 +220,11 @@ class ObjectiveModel:
 
 def _densified(path: np.ndarray, spacing: float) -> np.ndarray:
     """The polyline `path (M, 2)` with points inserted so that consecutive ones are at most `spacing` apart."""
-    steps = np.maximum(1, np.ceil(np.linalg.norm(np.diff(path, axis=0), axis=1) / spacing)).astype(np.int64)
-    parts = [path[k] + (np.arange(n) / n)[:, None] * (path[k + 1] - path[k]) for k, n in enumerate(steps)]
-    return np.ascontiguousarray(np.vstack([*parts, path[-1:]]), dtype=np.float64)
+    seg = np.diff(path, axis=0)
+    steps = np.maximum(1, np.ceil(np.linalg.norm(seg, axis=1) / spacing)).astype(np.int64)
+    # segment k's points: path[k] + (j / n) (path[k + 1] - path[k]) for j < n = steps[k], all at once
+    k = np.repeat(np.arange(len(seg)), steps)
+    n = steps[k]
+    j = np.arange(len(k)) - np.repeat(np.cumsum(steps) - steps, steps)
+    points = path[k] + (j / n)[:, None] * seg[k]
+    return np.ascontiguousarray(np.vstack([points, path[-1:]]), dtype=np.float64)

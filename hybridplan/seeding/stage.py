@@ -37,6 +37,7 @@ class SeedOptions:
     fraction: float = 0.5  # of the population that comes from seeds (fitted seeds + perturbed copies)
     noise: float = 1.0  # cells: standard deviation of the perturbation of copied seeds
     lattice_members: int | None = None  # lattice front members fitted as seeds; None: lattice_members()
+    fit_rounds: int = 12  # each fit's tangent-distance rounds (fitting.fit_linear)
 
 
 @dataclass(frozen=True)
@@ -127,13 +128,14 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 
 
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
-             first_retry: int = 1) -> Seed:
+             first_retry: int = 1, rounds: int = 12) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
     obstacle or changes class, fit again with obstacles in the objective: deviation from the plan plus
     a hinge on the curve's clearance (signed distance) below a margin beyond the vehicle's radius, growing
     the margin each retry.
-    `first_retry` > 1 starts the retries at that margin of FIT_MARGINS."""
-    genes = rep.fit(cls.polyline)
+    `first_retry` > 1 starts the retries at that margin of FIT_MARGINS; `rounds`: the first fit's
+    tangent-distance rounds."""
+    genes = rep.fit(cls.polyline, rounds=rounds)
     seed = _judge(rep, model, genes, cls, centres, 0)
     if seed.feasible and seed.same_class:
         return seed
@@ -227,7 +229,8 @@ def lattice_members(n_free: int) -> int:
     return max(8, min(24, n_free))
 
 
-def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int) -> tuple[list[ClassPath], list[Seed]]:
+def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int,
+                rounds: int = 12) -> tuple[list[ClassPath], list[Seed]]:
     """Fit up to `members` lattice plans spread along the front: (the plans, their fits)."""
     rep = scenario.representation()
     model = scenario.objective_model()
@@ -237,7 +240,7 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int) -> tuple[
     fits: list[Seed] = []
     first_retry = 1
     for plan in chosen:
-        fits.append(fit_seed(rep, model, scenario.grid, plan, centres, first_retry))
+        fits.append(fit_seed(rep, model, scenario.grid, plan, centres, first_retry, rounds))
         if fits[-1].feasible and fits[-1].same_class:
             # Neighbours along the front are alike: the next starts at the margin this one needed.
             first_retry = max(1, fits[-1].retries)
@@ -260,7 +263,7 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
         progress.message(f"seeding ({planner}): {len(classes)} classes in {planning.tries} plans; fitting them to the "
                          f"{scenario.kind}")
     t1 = time.perf_counter()
-    seeds = [(fit_seed(rep, model, scenario.grid, c, centres), planner) for c in classes]
+    seeds = [(fit_seed(rep, model, scenario.grid, c, centres, rounds=options.fit_rounds), planner) for c in classes]
     t2 = time.perf_counter()
     lattice_report = None
     plans_fitted: list[ClassPath] = []
@@ -269,7 +272,7 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
         Progress("seeding (lattice)", 1, quiet=quiet).message(
             f"seeding (lattice): {len(lattice.polylines)} paths on the {lattice.method} lattice front; fitting "
             f"{min(members, len(lattice.polylines))} of them")
-        plans_fitted, fits = fit_lattice(scenario, lattice, members)
+        plans_fitted, fits = fit_lattice(scenario, lattice, members, options.fit_rounds)
         kept = [s for s in fits if s.feasible and s.same_class]  # every lattice seed: feasible, in its class
         seeds += [(s, "lattice") for s in kept]
         lattice_report = {
