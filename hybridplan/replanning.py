@@ -17,9 +17,9 @@ search's settings are in front.json's scenario and run. The repair, in order:
    they cross the new obstacles, so the search moves them out: the repair), and perturbed copies of the
    kept ones; for REPLAN_SHARE of the full run's generations (at least MIN_GENERATIONS; after a chain of
    replans, still of the run the chain started from).
-4. refine: the search's front, subdivided exactly into the front's count, descends on the exact
-   objectives, as in the pipeline; a kept member was already refined on a map that, near it, has not
-   changed, and joins as it was.
+4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count,
+   descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget; a
+   kept member was already refined on a map that, near it, has not changed, and joins as it was.
 The final front is the non-dominated set of all of them, feasible on the new map as written.
 """
 
@@ -51,15 +51,19 @@ from hybridplan.seeding.homotopy import ClassRegistry, representative_points, si
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
 from hybridplan.seeding.stage import SeedOptions
 
-REPLAN_SHARE = 0.05  # of the full run's generations: the search starts from a front, and the descent does the rest
+# The budget. From a front that is nearly right the exact-gradient descent gains more hypervolume per second
+# than more generations: over the replan benchmark's changes, 100 generations and the descent at the replan's
+# own share gave 0.988 of a fresh run's hypervolume in 0.44 of its time, 25 generations and half the full run's
+# descent 0.995 in 0.36 (benchmarks/README.md, "Replanning").
+REPLAN_SHARE = 0.04  # of the full run's generations, at least MIN_GENERATIONS (500 -> 20)
 MIN_GENERATIONS = 20
-REPLAN_REFINE_SHARE = 0.5  # of the full run's refinement budget
+REPLAN_REFINE_SHARE = 0.5  # of the full run's refinement budget (RefineOptions.work_share of its search's work)
 # OMPL's budget when nothing is kept (the lattice is exact): plans and planner iterations (about 2 s on a 1024 x
 # 1024 map; on 64 x 64 maps 12 plans take a few thousand), counts so that a replan repeats
 REPLAN_SEED_TRIES, REPLAN_SEED_ITERATIONS = 12, 100_000
-# Lattice paths fitted, spread over the kept front's gaps (`gaps`): each fit costs 0.05-0.1 s, the largest part
-# of a replan; over the benchmark's changes 8 gave the same hypervolume as 24 (0.988 and 0.986 of the fresh
-# run's) in 8% less time (benchmarks/README.md, replanning)
+# Lattice paths fitted, spread over the kept front's gaps (`gaps`), and each fit's tangent-distance rounds: the
+# fits were the largest part of a replan (0.05-0.1 s each); 8 gave the hypervolume of 24 (0.988 and 0.986 of
+# the fresh run's), and past the fourth round a fit's error falls by a few hundredths of a cell
 REPLAN_LATTICE_MEMBERS = 8
 REPLAN_FIT_ROUNDS = 4
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
@@ -265,6 +269,13 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     seconds["scoring"] = time.perf_counter() - t0
 
     refinement = None
+    if kept and found and all(s.feasible for s in found):
+        # only what the kept members leave open descends: a search member a kept one dominates (most are
+        # coarse projections of kept ones) would cost the descent and leave the front anyway
+        covered = to_minimised(known, model.senses)
+        values = to_minimised(np.array([s.objectives for s in found]), model.senses)
+        open_rows = [k for k in range(len(found)) if not np.any(np.all(covered <= values[k], axis=1))]
+        found = tuple(found[k] for k in open_rows) if open_rows else found
     if options.refine and found and all(s.feasible for s in found):
         t0 = time.perf_counter()
         Progress("refine", 1, quiet=options.quiet).message(f"refining the {len(found)} new members")
@@ -295,7 +306,9 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
             "seeded_because": reasons,
             "budget": {"generations": generations, "full_generations": full,
                        "search_control_points": coarse.control_points,
-                       "rule": f"{REPLAN_SHARE:g} x the full run's generations ({full}), at least {MIN_GENERATIONS}"},
+                       "refine_evaluations": refine_evaluations,
+                       "rule": f"{REPLAN_SHARE:g} x the full run's generations ({full}), at least {MIN_GENERATIONS}; "
+                               f"the descent's budget {REPLAN_REFINE_SHARE:g} x the full run's"},
         },
     }
     return Front(scenario_summary(scenario), dict(zip(model.names, model.senses)), solutions, run, reference,
