@@ -248,7 +248,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     if plans is not None and kept:
         plans = gaps(plans, known, model.senses)
         if not plans.polylines:
-            reasons.append("the kept members dominate every lattice path: no seeds")
+            reasons.append("(the kept members dominate every lattice path: nothing to fit)")
     seeds, seed_sources, seeding_report = (
         _seeds(coarse, plans, "rrt" if not kept else "lattice", pop_size, rng, options, reasons)
         if plans is not None and plans.polylines else (np.zeros((0, coarse_rep.n_var)), [], None))
@@ -413,8 +413,8 @@ def _population(rep, genes: np.ndarray, kept: list[int], broken: list[int], seed
                 pop_size: int, rng: np.random.Generator, spread: float) -> tuple[np.ndarray, list[str]]:
     """NSGA-II's start, `pop_size` rows of `genes` (the previous members at the search's count): up to half
     of it kept members (spread along the front: every kept member joins the final front's candidates
-    anyway), the seeds, broken members (spread likewise), then
-    copies of the kept members (of all, if none is kept) perturbed by `spread` cells."""
+    anyway), the seeds, broken members (spread likewise), then copies of the kept members (of all, if none
+    is kept) perturbed by `spread` cells."""
 
     def spread_out(members: list[int], room: int) -> list[int]:
         if len(members) <= room:

@@ -104,6 +104,10 @@ def test_an_obstacle_on_the_shortest_path_is_avoided_and_an_untouched_member_is_
         rows_to_occupancy(data["scenario"]["rows"], "x").T))})
     assert record["members"]["kept"] + record["members"]["broken"] == len(data["solutions"])
     assert set(record["classes"]) == {s["homotopy"] for s in data["solutions"]}
+    # the search ran where the previous run searched, and every member is at the front's own count
+    assert record["budget"]["search_control_points"] == data["run"]["refinement"]["control_points"]["search"]
+    counts = {len(s["control_points"]) for s in new["solutions"]}
+    assert counts == {data["scenario"]["representation"]["control_points"] + 2}
 
 
 def test_a_wall_that_leaves_no_route_is_refused_in_one_line(previous, capsys):
