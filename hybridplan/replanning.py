@@ -42,7 +42,8 @@ from hybridplan.io.scenario import Operators, Scenario, check_radius, check_task
 from hybridplan.io.shapes import parse_obstacles, rasterise
 from hybridplan.model.curves import Representation
 from hybridplan.model.grid import FieldConstants, Grid
-from hybridplan.model.metrics import non_dominated, to_minimised
+from hybridplan.model.metrics import non_dominated, to_minimised, weakly_dominated
+from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.pipeline import PipelineOptions, final_front, initial_population, refine_front
 from hybridplan.progress import Progress
 from hybridplan.refine.options import RefineOptions
@@ -272,10 +273,9 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     if kept and found and all(s.feasible for s in found):
         # only what the kept members leave open descends: a search member a kept one dominates (most are
         # coarse projections of kept ones) would cost the descent and leave the front anyway
-        covered = to_minimised(known, model.senses)
-        values = to_minimised(np.array([s.objectives for s in found]), model.senses)
-        open_rows = [k for k in range(len(found)) if not np.any(np.all(covered <= values[k], axis=1))]
-        found = tuple(found[k] for k in open_rows) if open_rows else found
+        covered = weakly_dominated(to_minimised(np.array([s.objectives for s in found]), model.senses),
+                                   to_minimised(known, model.senses))
+        found = tuple(s for s, c in zip(found, covered) if not c) if not covered.all() else found
     if options.refine and found and all(s.feasible for s in found):
         t0 = time.perf_counter()
         Progress("refine", 1, quiet=options.quiet).message(f"refining the {len(found)} new members")
@@ -283,7 +283,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         _, found, refinement = refine_front(scenario, found, classes, RefineOptions(), refine_evaluations,
                                             subdivide=False)
         seconds["refine"] = time.perf_counter() - t0
-    solutions = _merged(scenario, previous, kept, metrics, found, classes)
+    solutions = _merged(model, scenario.grid, previous, kept, metrics, found, classes)
 
     on_front = {s.homotopy for s in solutions}
     kept_on_front = sum(s.source == "seed:previous" for s in solutions)
@@ -340,12 +340,11 @@ def subdivided_to(rep: Representation, ctrl: np.ndarray, n_free: int) -> np.ndar
     return ctrl
 
 
-def _merged(scenario: Scenario, previous: Front, kept: list[int], metrics, found: tuple[Solution, ...],
+def _merged(model: ObjectiveModel, grid: Grid, previous: Front, kept: list[int], metrics, found: tuple[Solution, ...],
             classes: ClassRegistry) -> tuple[Solution, ...]:
     """The new front: the non-dominated set of the kept members (as they were written, rescored: their
     objectives, clearance and class on the new map) and the search's members (`found`), sorted by length.
-    Only the feasible ones when any is."""
-    model = scenario.objective_model()
+    Only the feasible ones when any is. `model`, `grid`: the new map's; `metrics`: the previous members' on it."""
     natural = model.natural(metrics)
     # a search member identical to a kept one (where the search's count is the front's) is that member
     written = {previous.solutions[k].control_points.tobytes() for k in kept}
@@ -354,7 +353,7 @@ def _merged(scenario: Scenario, previous: Front, kept: list[int], metrics, found
         return found  # nothing feasible: the search's own front, as a run without a feasible path writes it
     values = np.array([tuple(natural[k]) for k in kept] + [s.objectives for s in feasible_found])
     chosen = non_dominated(to_minimised(values, model.senses))
-    centres = representative_points(scenario.grid)
+    centres = representative_points(grid)
     solutions = []
     for k in chosen:
         if k < len(kept):
@@ -386,10 +385,7 @@ def gaps(plans: LatticePlans, kept: np.ndarray, senses: tuple[str, ...]) -> Latt
     kept front has a gap, which the broken members left or a new route opens. Elsewhere a kept member
     (smooth, refined) is already better than the grid path would become, and fitting it is the seeding's
     main cost."""
-    values = to_minimised(plans.values, senses)
-    kept = to_minimised(kept, senses)
-    covered = [bool(np.any(np.all(kept <= v, axis=1))) for v in values]
-    keep = [k for k, c in enumerate(covered) if not c]
+    keep = np.flatnonzero(~weakly_dominated(to_minimised(plans.values, senses), to_minimised(kept, senses)))
     return replace(plans, values=plans.values[keep], polylines=tuple(plans.polylines[k] for k in keep))
 
 

@@ -73,3 +73,12 @@ def test_non_dominated_in_three_objectives_matches_brute_force():
         kept_rows = {tuple(f[k]) for k in kept}
         assert len(kept_rows) == len(kept)  # duplicates once
         assert kept_rows == {tuple(row) for row, d in zip(f, dominated) if not d}
+
+
+def test_weakly_dominated_counts_equal_points_and_needs_every_objective():
+    from hybridplan.model.metrics import weakly_dominated
+
+    by = np.array([[1.0, 5.0], [3.0, 2.0]])
+    f = np.array([[1.0, 5.0], [2.0, 6.0], [3.0, 1.9], [0.5, 9.0], [4.0, 2.0]])
+    assert weakly_dominated(f, by).tolist() == [True, True, False, False, True]
+    assert not weakly_dominated(f, np.zeros((0, 2))).any()

@@ -35,6 +35,12 @@ def non_dominated(f: np.ndarray) -> np.ndarray:
     return np.array(sorted(kept), dtype=np.int64)
 
 
+def weakly_dominated(f: np.ndarray, by: np.ndarray) -> np.ndarray:
+    """(N,) bool: whether some row of `by (K, M)` is no worse than row n of `f (N, M)` in every objective
+    (both minimised)."""
+    return np.all(np.asarray(by)[None, :, :] <= np.asarray(f)[:, None, :], axis=2).any(axis=1)
+
+
 def thin_front(f: np.ndarray, cap: int, reference: Sequence[float] | np.ndarray) -> np.ndarray:
     """Indices of at most `cap` rows of the non-dominated `f (B, M)` (minimised), sorted.
 

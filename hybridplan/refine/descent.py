@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hybridplan.model.curves import SAMPLE_SPACING, Representation
-from hybridplan.model.metrics import hypervolume, non_dominated, thin_front
+from hybridplan.model.metrics import hypervolume, non_dominated, thin_front, weakly_dominated
 from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.search.optimize import SEARCH_SPACING
 
@@ -248,7 +248,7 @@ def _covering(values: np.ndarray, front: np.ndarray, keep: np.ndarray, first: np
     `first` is weakly dominated by a kept row (each uncovered one gets the front row that dominates it
     with the largest summed margin)."""
     kept = values[keep]
-    covered = np.all(kept[None, :, :] <= first[:, None, :], axis=2).any(axis=1)
+    covered = weakly_dominated(first, kept)
     extra = []
     for member in first[~covered]:
         dominators = front[np.all(values[front] <= member, axis=1)]  # never empty: the front covers `first`

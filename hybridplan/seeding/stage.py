@@ -11,6 +11,7 @@ from scipy.optimize import least_squares
 
 from hybridplan.io.scenario import Scenario
 from hybridplan.model.curves import Representation, resample_polyline
+from hybridplan.model.curves.fitting import FIT_ROUNDS
 from hybridplan.model.grid import Grid
 from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.progress import Progress
@@ -37,7 +38,7 @@ class SeedOptions:
     fraction: float = 0.5  # of the population that comes from seeds (fitted seeds + perturbed copies)
     noise: float = 1.0  # cells: standard deviation of the perturbation of copied seeds
     lattice_members: int | None = None  # lattice front members fitted as seeds; None: lattice_members()
-    fit_rounds: int = 12  # each fit's tangent-distance rounds (fitting.fit_linear)
+    fit_rounds: int = FIT_ROUNDS  # each fit's tangent-distance rounds (fitting.fit_linear)
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,7 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 
 
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
-             first_retry: int = 1, rounds: int = 12) -> Seed:
+             first_retry: int = 1, rounds: int = FIT_ROUNDS) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
     obstacle or changes class, fit again with obstacles in the objective: deviation from the plan plus
     a hinge on the curve's clearance (signed distance) below a margin beyond the vehicle's radius, growing
@@ -230,7 +231,7 @@ def lattice_members(n_free: int) -> int:
 
 
 def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int,
-                rounds: int = 12) -> tuple[list[ClassPath], list[Seed]]:
+                rounds: int = FIT_ROUNDS) -> tuple[list[ClassPath], list[Seed]]:
     """Fit up to `members` lattice plans spread along the front: (the plans, their fits)."""
     rep = scenario.representation()
     model = scenario.objective_model()

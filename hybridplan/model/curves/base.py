@@ -291,7 +291,7 @@ class Representation:
         path[0], path[-1] = ctrl[0, 0], ctrl[0, -1]
         return path
 
-    def fit(self, polyline: np.ndarray, samples: int | None = None, rounds: int = 12) -> np.ndarray:
+    def fit(self, polyline: np.ndarray, samples: int | None = None, rounds: int = fitting.FIT_ROUNDS) -> np.ndarray:
         """Least-squares genes (2n,) whose curve follows `polyline (K, 2)` from start to goal (fitting.py)."""
         raise NotImplementedError
 
@@ -346,7 +346,7 @@ class LinearRepresentation(Representation):
             self._bases[m] = matrix
         return self._bases[m]
 
-    def fit(self, polyline: np.ndarray, samples: int | None = None, rounds: int = 12) -> np.ndarray:
+    def fit(self, polyline: np.ndarray, samples: int | None = None, rounds: int = fitting.FIT_ROUNDS) -> np.ndarray:
         """Least-squares genes (2n,) whose curve follows `polyline (K, 2)` from start to goal
         (fitting.fit_linear: tangent-distance rounds)."""
         return fitting.fit_linear(self, polyline, samples, rounds)

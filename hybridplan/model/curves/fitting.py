@@ -26,6 +26,7 @@ if TYPE_CHECKING:  # the curves import this module; annotations only
 # left the worst refit 4.4% of the length off with weight 1 (refitting to the foot points), 3.2% with
 # 0.1 and 1.7% with 0.01 (benchmarks/README.md, "The fit").
 FIT_TANGENT_WEIGHT = 0.01
+FIT_ROUNDS = 12  # fit_linear's tangent-distance rounds, unless a caller asks for fewer
 FIT_NEWTON_STEPS = 3
 # The monotone PP-spline's fit tries a third, slower start when its first two leave the curve more than
 # this fraction of its length from the samples, and it has at most GREEDY_START_MAX_FREE waypoints: over
@@ -47,7 +48,8 @@ def _samples(rep: Representation, polyline: np.ndarray, samples: int | None) -> 
     return polyline, samples, resample_polyline(polyline, samples)
 
 
-def fit_linear(rep: Representation, polyline: np.ndarray, samples: int | None = None, rounds: int = 12) -> np.ndarray:
+def fit_linear(rep: Representation, polyline: np.ndarray, samples: int | None = None,
+               rounds: int = FIT_ROUNDS) -> np.ndarray:
     """Least-squares genes (2n,) of a linear kind whose curve follows `polyline (K, 2)` from start to goal.
 
     The polyline is resampled (`_samples`); start and goal stay fixed. The first fit pairs each sample

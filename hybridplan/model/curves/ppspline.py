@@ -122,7 +122,7 @@ class YOfXPPSpline(Representation):
         a = cardinal(d * x, order) * (d * x_du[:, None]) ** order
         return (x, x_du, np.zeros_like(x))[order], a
 
-    def fit(self, polyline: np.ndarray, samples: int | None = None, rounds: int = 12) -> np.ndarray:
+    def fit(self, polyline: np.ndarray, samples: int | None = None, rounds: int = fitting.FIT_ROUNDS) -> np.ndarray:
         """Least-squares genes (2n,) whose curve follows `polyline (K, 2)` (fitting.fit_y_of_x: a free-knot
         fit by variable projection; `rounds` is the linear kinds' and unused here)."""
         return fitting.fit_y_of_x(self, polyline, samples)
