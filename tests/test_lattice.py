@@ -215,3 +215,33 @@ def test_the_lattices_moves_are_the_sampled_moves_and_the_objective_modules(seed
     assert free.all()
     np.testing.assert_allclose(walk_length, length, rtol=1e-12)
     np.testing.assert_allclose(walk_cost, cost, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_guided_weighted_searches_find_the_distances_dijkstra_finds(seed):
+    """supported_front's A* is guided by the straight line or, on maps of detours, by each cell's exact
+    lattice length to the goal: both bounds no move breaks, so every weighted search must reach the goal at
+    Dijkstra's own distance."""
+    from hybridplan.seeding.lattice import _search
+
+    rng = np.random.default_rng(seed)
+    occ = rng.random((30, 40)) < 0.3
+    occ[0, 0] = occ[29, 39] = False
+    grid = Grid(occ)
+    lattice = build_lattice(grid, grid.potential)
+    s, g = lattice.cell((0.5, 0.5)), lattice.cell((39.5, 29.5))
+    back = lattice.reversed_allowed
+    to_length = _search(lattice, g, -1, 0.0, back)[0]
+    if not np.isfinite(to_length[s]):
+        pytest.skip("this map does not join start and goal")
+    for weight in (1e-9, 0.3, 2.0, 40.0, 1e6):
+        plain = _search(lattice, s, -1, weight, lattice.allowed)[0]
+        by_line, settled_line = _search(lattice, s, g, weight, lattice.allowed, True)[::2]
+        by_length, settled_length = _search(lattice, s, g, weight, lattice.allowed, True, to_length)[::2]
+        assert by_line[g] == pytest.approx(plain[g], rel=1e-12)
+        assert by_length[g] == pytest.approx(plain[g], rel=1e-12)
+        assert settled_length <= settled_line  # the tighter guide settles no more cells
+        # the guide is a lower bound on every cell's own weighted distance to the goal
+        to_goal = _search(lattice, g, -1, weight, back)[0]
+        reached = np.isfinite(to_goal)
+        assert np.all(to_length[reached] <= to_goal[reached] * (1 + 1e-12) + 1e-12)

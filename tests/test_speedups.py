@@ -114,3 +114,37 @@ def test_span_kernel_scores_exactly_the_chords_it_samples(case):
         assert np.allclose(fast.safeties[k], plain.safeties[0], rtol=1e-9, atol=1e-9)
         assert fast.crossings[k] == plain.crossings[0]
         assert fast.overshoot[k] == pytest.approx(plain.overshoot[0], rel=1e-9, abs=1e-9)
+
+
+def test_the_kept_stamps_leave_no_mark_between_calls():
+    """The scoring kernels keep their cell marks from call to call (cell_walk.Stamps) instead of filling
+    two map-size arrays each time: a batch scored after other batches, after the int32 stamps start again
+    from clean marks, and in another thread, gets the very values it got first."""
+    import threading
+
+    from hybridplan.io.scenario_file import load_scenario
+    from hybridplan.model.cell_walk import _LAST_STAMP, STAMPS
+
+    scen = load_scenario("case_c")  # hindrance: both the visit and the neighbourhood marks
+    rep, model = scen.representation(), scen.objective_model()
+    rng = np.random.default_rng(3)
+    batch = rep.lower + rng.random((30, rep.n_var)) * (rep.upper - rep.lower)
+
+    def values():
+        m = model.measure_genes(rep, batch, 0.25)
+        paths = model.measure_paths(rep.curve(rep.control_points(batch[:5]), 200))
+        return [m.length, m.safeties, m.crossings, m.overshoot, paths.length, paths.safeties, paths.crossings]
+
+    first = values()
+    for _ in range(3):  # other batches mark other cells with other stamps
+        model.measure_genes(rep, rep.lower + rng.random((50, rep.n_var)) * (rep.upper - rep.lower), 0.25)
+    again = values()
+    STAMPS.next_stamp = _LAST_STAMP - 10  # the next call starts again from clean marks
+    after_reset = values()
+    assert STAMPS.next_stamp < 1000
+    elsewhere = []
+    thread = threading.Thread(target=lambda: elsewhere.append(values()))
+    thread.start()
+    thread.join()
+    for other in (again, after_reset, elsewhere[0]):
+        assert all(np.array_equal(a, b) for a, b in zip(first, other))

@@ -73,8 +73,12 @@ def poses(front: Front, spacing_m: float | None) -> list[tuple[np.ndarray, np.nd
 def pose_fields(points: np.ndarray, yaw: np.ndarray) -> list[tuple[str, str, str, str, str]]:
     """Each pose's numbers as written: x, y and yaw to 1e-6, the quaternion's z and w to 1e-9. The YAML,
     the CSV and front.html's downloads (which build the same files in the browser) are made of these."""
-    return [(f"{x:.6f}", f"{y:.6f}", f"{a:.6f}", f"{np.sin(a / 2):.9f}", f"{np.cos(a / 2):.9f}")
-            for (x, y), a in zip(points, yaw)]
+    # The sines and cosines for all poses at once, and Python floats to format: numpy's scalar calls made
+    # this a third of front.html's time.
+    yaw = np.asarray(yaw, dtype=np.float64)
+    rows = zip(points[:, 0].tolist(), points[:, 1].tolist(), yaw.tolist(), np.sin(yaw / 2).tolist(),
+               np.cos(yaw / 2).tolist())
+    return [(f"{x:.6f}", f"{y:.6f}", f"{a:.6f}", f"{qz:.9f}", f"{qw:.9f}") for x, y, a, qz, qw in rows]
 
 
 def nav_path_yaml(fields: list[tuple[str, str, str, str, str]]) -> str:

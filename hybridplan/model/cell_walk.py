@@ -20,6 +20,8 @@ The kernels here fill arrays; `objectives.ObjectiveModel` calls them and turns t
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from numba import njit
 
@@ -263,18 +265,17 @@ def _walk_polyline(paths, b, stamp, careful, occ, potential, visibility, measure
 
 
 @njit(cache=True, nogil=True)
-def _score_paths(paths, occ, potential, visibility, codes, radius, length, safety, crossings, overshoot):
-    """Exact scoring of polylines `paths (B, M, 2)`; writes the output arrays (`safety` is (B, K))."""
+def _score_paths(paths, occ, potential, visibility, codes, radius, stamp_visit, stamp_near, first_stamp,
+                 length, safety, crossings, overshoot):
+    """Exact scoring of polylines `paths (B, M, 2)`; writes the output arrays (`safety` is (B, K)). Path b
+    marks cells with the stamps first_stamp + 2b and + 2b + 1 (`Stamps`)."""
     measures = _measure_bits(codes)
-    h, w = occ.shape
-    stamp_visit = np.full(h * w, -1, np.int64)
-    stamp_near = np.full(h * w, -1, np.int64)
     acc = np.zeros(_ACCUMULATORS)
     for b in range(paths.shape[0]):
-        _walk_polyline(paths, b, 2 * b, False, occ, potential, visibility, measures, radius,
+        _walk_polyline(paths, b, first_stamp + 2 * b, False, occ, potential, visibility, measures, radius,
                        stamp_visit, stamp_near, acc)
         if acc[_RARE]:
-            _walk_polyline(paths, b, 2 * b + 1, True, occ, potential, visibility, measures, radius,
+            _walk_polyline(paths, b, first_stamp + 2 * b + 1, True, occ, potential, visibility, measures, radius,
                            stamp_visit, stamp_near, acc)
         _store(acc, b, codes, length, safety, crossings, overshoot)
 
@@ -325,25 +326,23 @@ def _walk_curve(coefs, b, stamp, careful, spacing, occ, potential, visibility, m
 
 
 @njit(cache=True, nogil=True)
-def _score_spans(coefs, spacing, occ, potential, visibility, codes, radius, length, safety, crossings, overshoot):
+def _score_spans(coefs, spacing, occ, potential, visibility, codes, radius, stamp_visit, stamp_near, first_stamp,
+                 length, safety, crossings, overshoot):
     """Exact scoring of piecewise-cubic curves, sampled span by span and never stored.
 
     `coefs (B, S, 4, 2)` are the power-basis coefficients of each curve's spans: on span s,
     C(t) = sum_r coefs[b, s, r] t^r, t in [0, 1] (`Representation.coefficients`). Each span gets only
     as many points as its own speed needs (a bound on |C'(t)| over the span), so every chord, no
-    longer than its arc, is at most `spacing`.
+    longer than its arc, is at most `spacing`. Stamps as in `_score_paths`.
     """
     measures = _measure_bits(codes)
-    h, w = occ.shape
-    stamp_visit = np.full(h * w, -1, np.int64)
-    stamp_near = np.full(h * w, -1, np.int64)
     acc = np.zeros(_ACCUMULATORS)
     for b in range(coefs.shape[0]):
-        _walk_curve(coefs, b, 2 * b, False, spacing, occ, potential, visibility, measures, radius,
+        _walk_curve(coefs, b, first_stamp + 2 * b, False, spacing, occ, potential, visibility, measures, radius,
                     stamp_visit, stamp_near, acc)
         if acc[_RARE]:
-            _walk_curve(coefs, b, 2 * b + 1, True, spacing, occ, potential, visibility, measures, radius,
-                        stamp_visit, stamp_near, acc)
+            _walk_curve(coefs, b, first_stamp + 2 * b + 1, True, spacing, occ, potential, visibility, measures,
+                        radius, stamp_visit, stamp_near, acc)
         _store(acc, b, codes, length, safety, crossings, overshoot)
 
 
@@ -387,6 +386,40 @@ def segment_is_free(occ, x0, y0, x1, y1):
     return True
 
 
+class Stamps(threading.local):
+    """The scoring kernels' marks of the cells a path has already counted (`stamp[cell] == the path's
+    stamp`), kept from call to call (one set per thread, for callers that score from several). Filling two
+    arrays of the map's size at every call cost more than the walk on large maps (55 ms a call at 2048 x
+    2048, 185 ms at 4096 x 4096, some 700 calls a run); each call takes stamp values above every earlier
+    call's instead, so no earlier mark can match."""
+
+    visit: np.ndarray | None = None
+    near: np.ndarray | None = None
+    next_stamp = 0
+
+    def take(self, cells: int, paths: int, hindrance: bool) -> tuple[np.ndarray, np.ndarray, int]:
+        """(stamp_visit, stamp_near, first_stamp) for one call on `paths` paths over `cells` cells; the
+        neighbourhood marks are a stand-in of one cell unless the hindrance is scored."""
+        if self.visit is None or self.visit.size != cells:
+            self.visit, self.near, self.next_stamp = np.full(cells, -1, np.int32), None, 0
+        if hindrance and (self.near is None or self.near.size != cells):
+            self.near = np.full(cells, -1, np.int32)  # marks below next_stamp, all -1, match no later call
+        if self.next_stamp + 2 * paths >= _LAST_STAMP:  # int32: start again from clean marks
+            self.visit.fill(-1)
+            if self.near is not None:
+                self.near.fill(-1)
+            self.next_stamp = 0
+        first = self.next_stamp
+        self.next_stamp += 2 * paths
+        near = self.near if hindrance else _NO_NEAR
+        return self.visit, near, first
+
+
+_LAST_STAMP = 2**31 - 1
+_NO_NEAR = np.full(1, -1, np.int32)  # what the kernels get for the neighbourhood marks without hindrance
+STAMPS = Stamps()
+
+
 def integrate_field(occupancy: np.ndarray, field: np.ndarray, paths: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Exact (length, line integral of the cell-constant `field (H, W)`, feasible) of the polylines
@@ -395,6 +428,8 @@ def integrate_field(occupancy: np.ndarray, field: np.ndarray, paths: np.ndarray
     b = len(paths)
     length, integral = np.empty(b), np.empty((b, 1))
     crossings, overshoot = np.empty(b, dtype=np.int64), np.empty(b)
+    visit, near, first = STAMPS.take(occupancy.size, b, hindrance=False)
     _score_paths(paths, read_only(occupancy, np.bool_), read_only(field), read_only(np.zeros((1, 1))),
-                 np.array([_POTENTIAL_BIT], dtype=np.int64), 0, length, integral, crossings, overshoot)
+                 np.array([_POTENTIAL_BIT], dtype=np.int64), 0, visit, near, first, length, integral, crossings,
+                 overshoot)
     return length, integral[:, 0], (crossings == 0) & (overshoot <= 0.0)

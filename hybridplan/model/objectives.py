@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hybridplan.model.cell_walk import _MEASURE_CODE, _score_paths, _score_spans
+from hybridplan.model.cell_walk import _HINDRANCE_BIT, _MEASURE_CODE, STAMPS, _score_paths, _score_spans
 from hybridplan.model.clearance import (
     intrusion_of_curves,
     intrusion_of_points,
@@ -108,6 +108,7 @@ class ObjectiveModel:
         # (starts, cells, fine) of clearance.near_obstacles, for the intrusion: computed once per grid and radius
         self._near = grid.near_obstacles(self._search_radius) if self.radius > 0.0 else None
         self._codes = np.array([_MEASURE_CODE[m] for m in measures], dtype=np.int64)
+        self._hindrance = bool(np.bitwise_or.reduce(self._codes) & _HINDRANCE_BIT)
         self._clearance_column = measures.index("clearance") if "clearance" in measures else None
         unused = read_only(np.zeros((1, 1)))  # stands in for a field the chosen measures never read
         self._potential = grid.potential if "potential" in measures else unused
@@ -153,8 +154,9 @@ class ObjectiveModel:
     def _walk_paths(self, paths: np.ndarray) -> Metrics:
         """The exact walk of the polylines `paths (B, M, 2)`: everything but the radius."""
         length, safety, crossings, overshoot = self._outputs(len(paths))
+        visit, near, first = STAMPS.take(self._occ.size, len(paths), self._hindrance)
         _score_paths(paths, self._occ, self._potential, self._visibility, self._codes,
-                     self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
+                     self.grid.constants.neighbourhood, visit, near, first, length, safety, crossings, overshoot)
         return Metrics(length, safety, crossings, overshoot)
 
     def clearance(self, path: np.ndarray) -> float:
@@ -194,8 +196,9 @@ class ObjectiveModel:
         (`Representation.coefficients`), sampled at most `spacing` apart; no curvature check."""
         coefs = np.ascontiguousarray(coefs, dtype=np.float64)
         length, safety, crossings, overshoot = self._outputs(len(coefs))
-        _score_spans(coefs, float(spacing), self._occ, self._potential, self._visibility,
-                     self._codes, self.grid.constants.neighbourhood, length, safety, crossings, overshoot)
+        visit, near, first = STAMPS.take(self._occ.size, len(coefs), self._hindrance)
+        _score_spans(coefs, float(spacing), self._occ, self._potential, self._visibility, self._codes,
+                     self.grid.constants.neighbourhood, visit, near, first, length, safety, crossings, overshoot)
         if self._clearance_column is not None:
             column = np.empty(len(coefs))
             min_clearance_of_curves(self._occ, self.grid.centre_distance, coefs, float(spacing), column)

@@ -21,7 +21,7 @@ import numpy as np
 from hybridplan.io.atomic import write_text_atomic
 from hybridplan.io.export import cells_note, pose_fields, poses
 from hybridplan.model.metrics import natural_hypervolume, representatives
-from hybridplan.report.figures import class_colours, map_data
+from hybridplan.report.figures import block_reduced, class_colours, map_data
 
 if TYPE_CHECKING:  # fronts are read and written above the reports (front.py) and handed in; annotations only
     from hybridplan.front import Front
@@ -54,12 +54,7 @@ def _map_png(occupancy: np.ndarray, field: np.ndarray, view: tuple[float, float,
     occ = occupancy[y0:y1, x0:x1]
     values = np.where(occ, np.nan, field[y0:y1, x0:x1]).astype(np.float32)
     reduce = max(1, math.ceil(max(occ.shape) / MAX_IMAGE_SIDE))
-    if reduce > 1:  # a block with any obstacle cell is drawn as obstacle; else its field's mean
-        h, w = (math.ceil(n / reduce) * reduce for n in occ.shape)
-        occ = np.pad(occ, ((0, h - occ.shape[0]), (0, w - occ.shape[1])), constant_values=True)
-        values = np.pad(values, ((0, h - values.shape[0]), (0, w - values.shape[1])), constant_values=np.nan)
-        occ = occ.reshape(h // reduce, reduce, w // reduce, reduce).any(axis=(1, 3))
-        values = values.reshape(h // reduce, reduce, w // reduce, reduce).mean(axis=(1, 3))  # NaN where occ
+    occ, values = block_reduced(occ, values, reduce)
     finite = np.isfinite(values)
     lo, hi = (float(values[finite].min()), float(values[finite].max())) if finite.any() else (0.0, 1.0)
     scaled = np.where(finite, (values - lo) / (hi - lo if hi > lo else 1.0), 0.0)
@@ -71,7 +66,8 @@ def _map_png(occupancy: np.ndarray, field: np.ndarray, view: tuple[float, float,
     if grow > 1:
         pixels = pixels.repeat(grow, axis=0).repeat(grow, axis=1)
     buffer = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(pixels), "RGB").save(buffer, format="PNG", optimize=True)
+    # zlib's default level: `optimize` (every level tried) took 1 s on a 2048 x 2048 map for a few % of size
+    Image.fromarray(np.ascontiguousarray(pixels), "RGB").save(buffer, format="PNG")
     return "data:image/png;base64," + base64.b64encode(buffer.getvalue()).decode("ascii"), reduce
 
 

@@ -3,7 +3,9 @@ tested), `draw_*` draws them on an Axes it is given and returns it."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,8 +28,14 @@ SOURCE_MARKERS = {"random": "s", "nsga2": "o", "refined": "*", "seed": "^", "per
 def grid_of(front: Front) -> Grid:
     """The grid a front was computed on, rebuilt from the rows and constants in front.json."""
     scen = front.scenario
-    constants = FieldConstants(**scen.get("constants", {}))
-    return Grid(rows_to_occupancy(scen["rows"], "front.json scenario.rows"), constants)
+    return _grid(tuple(scen["rows"]), tuple(sorted(scen.get("constants", {}).items())))
+
+
+@lru_cache(maxsize=1)
+def _grid(rows: tuple[str, ...], constants: tuple) -> Grid:
+    """One grid (and its fields) for the figures of one front: front.png, front.html and the report each
+    draw the map, and on a 2048 x 2048 map rebuilding it took 2 s each time."""
+    return Grid(rows_to_occupancy(list(rows), "front.json scenario.rows"), FieldConstants(**dict(constants)))
 
 
 @dataclass(frozen=True)
@@ -76,16 +84,36 @@ def map_data(front: Front) -> MapData:
                    map_view(grid.occupancy, cropped=frame is not None), metres)
 
 
+MAX_FIGURE_CELLS = 1024  # blocks per side a figure's map is drawn with: more than a page or a screen shows
+
+
+def block_reduced(occupancy: np.ndarray, field: np.ndarray, cells: int) -> tuple[np.ndarray, np.ndarray]:
+    """The map in blocks of `cells` x `cells` cells (padded with obstacle to whole blocks): a block with any
+    obstacle cell is an obstacle, else its field's mean (`field` NaN on obstacles stays NaN there)."""
+    if cells <= 1:
+        return occupancy, field
+    h, w = (math.ceil(n / cells) * cells for n in occupancy.shape)
+    occ = np.pad(occupancy, ((0, h - occupancy.shape[0]), (0, w - occupancy.shape[1])), constant_values=True)
+    values = np.pad(field, ((0, h - field.shape[0]), (0, w - field.shape[1])), constant_values=np.nan)
+    return (occ.reshape(h // cells, cells, w // cells, cells).any(axis=(1, 3)),
+            values.reshape(h // cells, cells, w // cells, cells).mean(axis=(1, 3)))
+
+
 def draw_map(ax, data: MapData, colorbar: bool = True):
-    """Safety field as a heat map, obstacles black, start and goal marked; cell units, y up."""
-    h, w = data.occupancy.shape
-    im = ax.imshow(data.field, origin="lower", extent=(0, w, 0, h), cmap="viridis", interpolation="nearest")
-    obstacles = np.where(data.occupancy, 1.0, np.nan)
+    """Safety field as a heat map, obstacles black, start and goal marked; cell units, y up. A map larger
+    than MAX_FIGURE_CELLS a side is drawn in blocks (matplotlib resampled all 4M cells of a 2048 x 2048
+    map for a few hundred pixels)."""
+    cells = max(1, math.ceil(max(data.occupancy.shape) / MAX_FIGURE_CELLS))
+    occupancy, field = block_reduced(data.occupancy, data.field, cells)
+    h, w = occupancy.shape[0] * cells, occupancy.shape[1] * cells
+    im = ax.imshow(field, origin="lower", extent=(0, w, 0, h), cmap="viridis", interpolation="nearest")
+    obstacles = np.where(occupancy, 1.0, np.nan)
     ax.imshow(obstacles, origin="lower", extent=(0, w, 0, h), cmap="gray_r", vmin=0, vmax=1,
               interpolation="nearest")
     ax.plot(*data.start, marker="o", color="white", markeredgecolor="black", markersize=8, linestyle="none")
     ax.plot(*data.goal, marker="*", color="white", markeredgecolor="black", markersize=12, linestyle="none")
-    x0, x1, y0, y1 = data.view if data.view[1] > data.view[0] else (0.0, w, 0.0, h)
+    whole = (0.0, data.occupancy.shape[1], 0.0, data.occupancy.shape[0])
+    x0, x1, y0, y1 = data.view if data.view[1] > data.view[0] else whole
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
@@ -147,14 +175,15 @@ def thinned(path: np.ndarray, spacing: float = 0.25) -> np.ndarray:
 
 
 def draw_paths(ax, data: FrontData, legend: bool = True):
-    """The front's paths on a map, coloured by homotopy class."""
-    drawn = set()
-    for path, cls in zip(data.paths, data.classes):
-        label = None if cls in drawn else f"class {cls}"
-        drawn.add(cls)
-        path = thinned(path)
-        ax.plot(path[:, 0], path[:, 1], color=data.class_colours[cls], linewidth=1.1, alpha=0.8, label=label)
-    if legend and drawn:
+    """The front's paths on a map, coloured by homotopy class: one collection of lines per class (a line
+    each cost matplotlib about 2 ms; 200 paths took most of front.png's drawing)."""
+    from matplotlib.collections import LineCollection
+
+    for cls in sorted(set(data.classes), key=data.classes.index):
+        lines = [thinned(path) for path, c in zip(data.paths, data.classes) if c == cls]
+        ax.add_collection(LineCollection(lines, colors=data.class_colours[cls], linewidths=1.1, alpha=0.8,
+                                         label=f"class {cls}"))
+    if legend and data.classes:
         ax.legend(fontsize=8, loc="upper left", framealpha=0.85)
     return ax
 
@@ -199,14 +228,18 @@ def write_front_png(front: Front, path: str | Path) -> None:
 
     data = front_data(front)
     pairs = objective_pairs(data.values.shape[1])
-    fig, axes = plt.subplots(1, 1 + len(pairs), figsize=(6 * (1 + len(pairs)), 5.2))
+    width = 6.0 * (1 + len(pairs))
+    fig, axes = plt.subplots(1, 1 + len(pairs), figsize=(width, 5.2))
     draw_map(axes[0], map_data(front))
     draw_paths(axes[0], data)
     axes[0].set_title(f"{front.scenario['name']}: {len(data.paths)} front paths by homotopy class", fontsize=10)
     for k, (ax, pair) in enumerate(zip(axes[1:], pairs)):
         draw_front(ax, data, pair, legend=k == 0)
         ax.set_title("front in objective space" if len(pairs) == 1 else "front, projected", fontsize=10)
-    fig.tight_layout()
+    # Margins fixed in inches: tight_layout measured every label by drawing the figure once more (a third
+    # of the time front.png took).
+    fig.subplots_adjust(left=0.8 / width, right=1.0 - 0.15 / width, bottom=0.55 / 5.2, top=1.0 - 0.35 / 5.2,
+                        wspace=0.3)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)

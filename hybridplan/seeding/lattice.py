@@ -36,6 +36,9 @@ from hybridplan.model.grid import Grid, ray_cells, ray_corners, read_only
 
 MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
          (1, 2), (2, 1), (-1, 2), (-2, 1), (-1, -2), (-2, -1), (1, -2), (2, -1))
+# supported_front guides its searches by each cell's exact length to the goal (one search of the whole map)
+# once its first search, guided by the straight line, has settled more than this share of the free cells.
+GUIDE_SHARE = 0.25
 # Costs within this of each other are equal: sums of the same moves in another order differ by
 # rounding, and without it BOA* keeps thousands of tied labels (and tied front points) apart.
 TIE = 1e-9
@@ -240,13 +243,16 @@ def _polyline(lattice: Lattice, cells: list[int], start, goal) -> np.ndarray:
     return path[keep]
 
 
-def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: np.ndarray, guided: bool):
+def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: np.ndarray, guided: bool = False,
+            to_target: np.ndarray | None = None):
     """Shortest paths in length + weight x cost from `source`: (distance (N,), the cell each cell is
-    reached from (N,), -1 for none). With `guided`, A* towards `target` (the straight-line length to
-    it never overestimates: a move is at least as long as the line between its ends, and costs are not
-    negative); it stops once `target` is settled. A target of -1 settles every cell (Dijkstra)."""
-    return _shortest(*lattice.grid_arrays(), allowed, weight, source, target,
-                     guided, *_tables())
+    reached from (N,), -1 for none, the number of cells settled); it stops once `target` is settled. A
+    target of -1 settles every cell (Dijkstra). With `guided`, A* towards `target`, guided by `to_target
+    (N,)`, a lower bound on each cell's weighted cost to `target` that no move breaks, or without it by the
+    straight-line length (a move is at least as long as the line between its ends, and costs are not
+    negative)."""
+    heuristic = np.zeros(0) if to_target is None else np.ascontiguousarray(to_target, dtype=np.float64)
+    return _shortest(*lattice.grid_arrays(), allowed, weight, source, target, guided, heuristic, *_tables())
 
 
 def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000,
@@ -260,7 +266,7 @@ def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000,
     as one the goal's own labels dominate is."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     back = lattice.reversed_allowed
-    to_goal_length = _search(lattice, g, -1, 0.0, back, False)[0]  # length + 0 x cost
+    to_goal_length = _search(lattice, g, -1, 0.0, back)[0]  # length + 0 x cost
     to_goal_cost = _cost_to_go(lattice, g, back)
     if not np.isfinite(to_goal_length[s]):
         return LatticeFront(np.zeros((0, 2)), (), "exact", 0)
@@ -288,8 +294,7 @@ def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000,
 
 def _cost_to_go(lattice: Lattice, goal: int, back: np.ndarray) -> np.ndarray:
     """(N,) the smallest lattice cost from each cell to `goal` (BOA*'s second heuristic)."""
-    return _shortest(*lattice.grid_arrays(), back, np.inf, goal, -1, False,
-                     *_tables())[0]
+    return _shortest(*lattice.grid_arrays(), back, np.inf, goal, -1, False, np.zeros(0), *_tables())[0]
 
 
 def _without_ties(values: np.ndarray) -> np.ndarray:
@@ -308,24 +313,28 @@ def _without_ties(values: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, di, dj, length, cell_di,
-              cell_dj, cell_length, cells, corner):
-    """Dijkstra (or A* with `guided`) from `source` over the allowed moves, each weighing length +
-    weight x cost; weight = inf weighs cost alone. Returns (distance (N,), predecessor cell (N,))."""
+def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, heuristic, di, dj, length,
+              cell_di, cell_dj, cell_length, cells, corner):
+    """Dijkstra (or A* with `guided`: by `heuristic (N,)`, or the straight line to `target` where it is
+    empty) from `source` over the allowed moves, each weighing length + weight x cost; weight = inf weighs
+    cost alone. Returns (distance (N,), predecessor cell (N,), cells settled)."""
     h, w = occ.shape
     n = h * w
     dist = np.full(n, np.inf)
     came = np.full(n, -1, np.int64)
     done = np.zeros(n, np.bool_)
     cost_only = weight == np.inf
+    straight = len(heuristic) == 0
     tx, ty = (target % w) + 0.5, (target // w) + 0.5
     dist[source] = 0.0
+    settled = 0
     heap = [(0.0, source)]
     while len(heap) > 0:
         _, v = heapq.heappop(heap)
         if done[v]:
             continue
         done[v] = True
+        settled += 1
         if v == target:
             break
         d = dist[v]
@@ -342,9 +351,9 @@ def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guid
                 came[u] = v
                 key = nd
                 if guided:
-                    key += np.hypot((u % w) + 0.5 - tx, (u // w) + 0.5 - ty)
+                    key += np.hypot((u % w) + 0.5 - tx, (u // w) + 0.5 - ty) if straight else heuristic[u]
                 heapq.heappush(heap, (key, u))
-    return dist, came
+    return dist, came, settled
 
 
 @njit(cache=True)
@@ -439,13 +448,14 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     edge's normal; a new point strictly below the edge splits it (Aneja and Nair 1979). Each search is
     an A* towards the goal, so on a large map it settles the cells near the route, not the whole map."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
-    searches = 0
+    searches, settled = 0, 0
+    to_goal: np.ndarray | None = None  # the guide: None for the straight line
 
     def solve(weight: float) -> tuple[tuple[float, float], list[int]]:
         """The path minimising length + weight x cost, as ((length, cost), cells); no cells if none."""
-        nonlocal searches
+        nonlocal searches, settled
         searches += 1
-        dist, came = _search(lattice, s, g, weight, lattice.allowed, True)
+        dist, came, settled = _search(lattice, s, g, weight, lattice.allowed, True, to_goal)
         if not np.isfinite(dist[g]):
             return (np.inf, np.inf), []
         cells = [g]
@@ -458,6 +468,12 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     short = solve(1e-9)  # the shortest path, ties broken by cost
     if not short[1]:  # the goal cannot be reached on this lattice
         return LatticeFront(np.zeros((0, 2)), (), "supported", searches)
+    if settled > GUIDE_SHARE * np.count_nonzero(~lattice.occupancy):
+        # Walls make the straight line a poor guide (detours through doors): the searches to come, with
+        # more weight on the cost, would each settle most of the map. One search of the whole map over
+        # the reversed moves gives every cell's exact lattice length to the goal, a lower bound on its
+        # length + weight x cost to go at every weight (costs are not negative) and the tighter guide.
+        to_goal = _search(lattice, g, -1, 0.0, lattice.reversed_allowed)[0]
     positive = lattice.cost_field[lattice.cost_field > 0]
     total_length = float(_STENCILS["length"].max()) * lattice.width * lattice.height
     cheap = solve(1e3 * total_length / max(float(positive.min(initial=1.0)), 1e-9))
