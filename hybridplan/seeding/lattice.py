@@ -223,7 +223,7 @@ class LatticeFront:
     values: np.ndarray  # (K, 2) (length, cost) of each path, start and goal segments included
     paths: tuple[np.ndarray, ...]  # K polylines (M, 2): start, the cell centres, goal
     method: str  # "exact" (BOA*) or "supported" (dichotomic weighted sums)
-    labels: int  # labels expanded (exact) or shortest-path searches run (supported)
+    labels: int  # labels expanded (exact) or weighted searches run (supported; not the guide's whole-map one)
 
 
 def _ends(lattice: Lattice, start, goal):
