@@ -448,14 +448,14 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     edge's normal; a new point strictly below the edge splits it (Aneja and Nair 1979). Each search is
     an A* towards the goal, so on a large map it settles the cells near the route, not the whole map."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
-    searches, settled = 0, 0
+    searches, last_settled = 0, 0  # cells the latest search settled
     to_goal: np.ndarray | None = None  # the guide: None for the straight line
 
     def solve(weight: float) -> tuple[tuple[float, float], list[int]]:
         """The path minimising length + weight x cost, as ((length, cost), cells); no cells if none."""
-        nonlocal searches, settled
+        nonlocal searches, last_settled
         searches += 1
-        dist, came, settled = _search(lattice, s, g, weight, lattice.allowed, True, to_goal)
+        dist, came, last_settled = _search(lattice, s, g, weight, lattice.allowed, True, to_goal)
         if not np.isfinite(dist[g]):
             return (np.inf, np.inf), []
         cells = [g]
@@ -468,7 +468,7 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     short = solve(1e-9)  # the shortest path, ties broken by cost
     if not short[1]:  # the goal cannot be reached on this lattice
         return LatticeFront(np.zeros((0, 2)), (), "supported", searches)
-    if settled > GUIDE_SHARE * np.count_nonzero(~lattice.occupancy):
+    if last_settled > GUIDE_SHARE * np.count_nonzero(~lattice.occupancy):
         # Walls make the straight line a poor guide (detours through doors): the searches to come, with
         # more weight on the cost, would each settle most of the map. One search of the whole map over
         # the reversed moves gives every cell's exact lattice length to the goal, a lower bound on its
