@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hybridplan.model.cell_walk import _HINDRANCE_BIT, _MEASURE_CODE, STAMPS, _score_paths, _score_spans
+from hybridplan.model.cell_walk import _MEASURE_CODE, STAMPS, _score_paths, _score_spans
 from hybridplan.model.clearance import (
     intrusion_of_curves,
     intrusion_of_points,
@@ -108,7 +108,7 @@ class ObjectiveModel:
         # (starts, cells, fine) of clearance.near_obstacles, for the intrusion: computed once per grid and radius
         self._near = grid.near_obstacles(self._search_radius) if self.radius > 0.0 else None
         self._codes = np.array([_MEASURE_CODE[m] for m in measures], dtype=np.int64)
-        self._hindrance = bool(np.bitwise_or.reduce(self._codes) & _HINDRANCE_BIT)
+        self._hindrance = "hindrance" in measures  # only then do the kernels mark neighbourhoods (Stamps)
         self._clearance_column = measures.index("clearance") if "clearance" in measures else None
         unused = read_only(np.zeros((1, 1)))  # stands in for a field the chosen measures never read
         self._potential = grid.potential if "potential" in measures else unused
