@@ -63,11 +63,13 @@ def measured(command: list[str], env: dict | None = None) -> dict:
 
 def stages(folder: Path) -> dict:
     """The stages' seconds and the seeding's parts from a run folder's front.json."""
-    run = json.loads((folder / "front.json").read_text())["run"]
+    front = json.loads((folder / "front.json").read_text())
+    run = front["run"]
     seeding = run.get("seeding", {})
     parts = {"planning": seeding.get("seconds_planning"), "fitting": seeding.get("seconds_fitting"),
              "lattice_front": seeding.get("lattice", {}).get("seconds_front"),
-             "lattice_fitting": seeding.get("lattice", {}).get("seconds_fitting")}
+             "lattice_fitting": seeding.get("lattice", {}).get("seconds_fitting"),
+             "sizing": front["scenario"].get("representation", {}).get("auto", {}).get("seconds")}
     return {"stages": run["seconds"], "seeding_parts": {k: v for k, v in parts.items() if v is not None}}
 
 

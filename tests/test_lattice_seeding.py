@@ -102,6 +102,29 @@ def test_auto_says_when_the_cap_binds(monkeypatch):
     assert sized.control_points == 4 and sized.representation_choice["reason"].startswith("the cap")
 
 
+def test_auto_on_a_long_route_takes_the_cap_at_once_only_where_the_climb_ends_there(monkeypatch):
+    """With the cap tried first (every route counted long), a cap that clearly fails is taken without the
+    climb, and the climb (no route long) ends at the same count; a cap that follows the plans leaves the climb
+    to find the smallest count, the very one it finds without the probe."""
+    scen = _scenario(_serpentine(7), (0.5, 0.5), (20.5, 19.5), control_points="auto")
+    plans = lattice_plans(scen)
+    monkeypatch.setattr(sizing, "AUTO_LADDER", (4, 5))  # the serpentine needs 6 or more
+    monkeypatch.setattr(sizing, "CAP_FIRST_ROUTE", 0.0)
+    probed = size_representation(scen, plans).representation_choice
+    monkeypatch.setattr(sizing, "CAP_FIRST_ROUTE", np.inf)
+    climbed = size_representation(scen, plans).representation_choice
+    assert probed["chosen"] == climbed["chosen"] == 5
+    assert [t["control_points"] for t in probed["tried"]] == [5] and probed["tried"][0]["deviation"] > 0.6
+    assert [t["control_points"] for t in climbed["tried"]] == [4, 5] and "tried first" in probed["reason"]
+
+    monkeypatch.setattr(sizing, "AUTO_LADDER", (4, 8, 64))  # 8 strays 4.3 cells, 64 0.23
+    monkeypatch.setattr(sizing, "CAP_FIRST_ROUTE", 0.0)
+    probed = size_representation(scen, plans).representation_choice
+    monkeypatch.setattr(sizing, "CAP_FIRST_ROUTE", np.inf)
+    climbed = size_representation(scen, plans).representation_choice
+    assert probed == {**climbed, "seconds": probed["seconds"]} and probed["chosen"] == 64
+
+
 def test_auto_for_a_y_of_x_curve_stops_at_one_waypoint_per_cell_of_x():
     """case_a's y(x) curve cannot follow its lattice paths' vertical moves within DEVIATION at any count, so
     its ladder ends at the largest count no greater than the task's x extent (15 cells: 12), and says so."""

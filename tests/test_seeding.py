@@ -208,3 +208,22 @@ def test_the_time_guard_stops_planning_and_says_so(monkeypatch):
     _, planning = stage.find_classes(s, "rrt", SeedOptions(seconds=30.0), 4, representative_points(s.grid),
                                      Progress("seeding", 24, quiet=True))
     assert planning.stopped_by == "time guard" and planning.iterations < 60
+
+
+def test_large_refits_by_sparse_steps_make_the_same_plans_feasible(monkeypatch):
+    """The obstacle-aware refit takes LSMR steps on a sparse Jacobian above SPARSE_REFIT_ABOVE (large maps):
+    forced on case_e's lattice members, it keeps as many feasible and in their class as the SVD's steps, and
+    every one it keeps is clear of obstacles by an independent check of the curve."""
+    import hybridplan.seeding.stage as stage
+    from hybridplan.seeding.lattice_seeds import lattice_plans
+
+    scen = load_scenario("case_e")
+    plans, rep = lattice_plans(scen), scen.representation()
+    _, dense = stage.fit_lattice(scen, plans, 24)
+    monkeypatch.setattr(stage, "SPARSE_REFIT_ABOVE", 0.0)
+    _, sparse = stage.fit_lattice(scen, plans, 24)
+    assert sum(s.retries > 0 for s in sparse) >= 5  # the refit ran
+    kept = [s for s in sparse if s.feasible and s.same_class]
+    assert len(kept) == sum(s.feasible and s.same_class for s in dense)
+    for s in kept:
+        assert independent_crossings(rep.dense_path(s.genes, 0.01), scen.grid.occupancy) == 0

@@ -10,6 +10,13 @@ as well as to follow them (below). Fewer genes make a smaller search space, so t
 is the one wanted; a count too small to follow the routes the front needs cannot reach them however
 long the search runs (benchmarks/README.md, lattice seeding). When no count on the ladder passes, the
 last one is used and the reason says so.
+
+On a long route every count's fit costs about as much as the cap's (a fit's work follows its samples, one a
+cell), and the climb fitted each count in turn to find that none passed: 6 s of a 1024 x 1024 map's seeding,
+10 s of a 2048 x 2048 one's, 23 s at 4096 x 4096. There the cap is tried first, on the first test plan: if
+even it strays more than CAP_FAILS_BY x DEVIATION, the cap is taken without climbing (the deviation falls
+with the count, if not strictly: a count below passing where the cap strays twice the bound was never
+seen); otherwise the ladder is climbed as on any map.
 """
 
 from __future__ import annotations
@@ -33,6 +40,9 @@ SIZING_PLANS = 5
 # clutter-64-s20 and gives random-32-32-20, which gains from more, 16 (benchmarks/README.md, "The fit").
 DEVIATION = 0.3
 FALLBACK = 8  # with no lattice path to size from (no x-monotone route, say)
+# A parametric curve whose shortest test plan is this long (cells) is tried at the cap first; 1000 leaves
+# every map up to 256 x 256 (corner to corner 360 cells) climbing as before.
+CAP_FIRST_ROUTE, CAP_FAILS_BY = 1000.0, 2.0
 _STEP = 0.05
 
 
@@ -75,6 +85,17 @@ def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
     tests = [(plans.polylines[k], *_sampled(plans.polylines[k])) for k in plans.spread(SIZING_PLANS)]
     ladder, cap = _ladder(scenario)
     tried = []
+    count = ladder[-1]
+    rep = replace(scenario, control_points=count).representation()
+    plan, path, tree = tests[0]  # the shortest plan
+    if not rep.y_of_x and polyline_length(plan) >= CAP_FIRST_ROUTE:  # (a y(x) curve's deviation jumps about)
+        worst = deviation(rep, rep.fit(plan), path, tree)
+        if worst > CAP_FAILS_BY * DEVIATION:
+            tried.append({"control_points": count, "deviation": round(worst, 3)})
+            reason = (f"the cap: at {count} free points a fit of a lattice path still strays {worst:.2f} cell from "
+                      f"it (wanted {DEVIATION}; on a route this long the cap is tried first, and at more than "
+                      f"{CAP_FAILS_BY:g}x that no smaller count was tried)")
+            return _chosen(scenario, count, tried, reason, started)
     for count in ladder:
         rep = replace(scenario, control_points=count).representation()
         worst = 0.0
@@ -90,6 +111,10 @@ def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
     else:
         reason = (f"the cap{cap}: at {count} free points a fit of a lattice path still strays {worst:.2f} cell "
                   f"from it (wanted {DEVIATION})")
+    return _chosen(scenario, count, tried, reason, started)
+
+
+def _chosen(scenario: Scenario, count: int, tried: list[dict], reason: str, started: float) -> Scenario:
     return replace(scenario, control_points=count, representation_choice={
         "control_points": "auto", "chosen": count, "tried": tried, "reason": reason,
         "seconds": round(time.perf_counter() - started, 4)})

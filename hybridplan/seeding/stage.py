@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.sparse import csr_matrix
 
 from hybridplan.io.scenario import Scenario
 from hybridplan.model.curves import Representation, resample_polyline
@@ -25,6 +26,12 @@ from hybridplan.seeding.planners import PLAN_ITERATIONS, PlanStats, plan_once
 FIT_MARGINS = (0.45, 0.6, 0.75, 0.9)
 DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
 FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a long route (fit_sample_counts)
+# A refit whose dense Jacobian has rows x genes^2 above this (its SVD, ~4 rows genes^2 flops, about 25 ms here)
+# takes its trust-region steps by LSMR on the Jacobian as a sparse matrix (a row has at most 8 non-zeros: four
+# control points) instead of an SVD of it each step. On a 1024 x 1024 map of rooms (3,876 x 192) the refits
+# took 8.0 -> 3.6 s, on a 2048 x 2048 one 11.6 -> 5.5 s, the fronts' hypervolume 1.008 and 1.017 of before;
+# every map up to 256 x 256 stays below it and keeps the SVD's steps (benchmarks/README.md, issue 31).
+SPARSE_REFIT_ABOVE = 5e7
 
 
 @dataclass(frozen=True)
@@ -162,11 +169,17 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         def jacobian(g: np.ndarray, margin: float = margin) -> np.ndarray:
             return _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
 
+        def sparse_jacobian(g: np.ndarray, margin: float = margin) -> csr_matrix:
+            return csr_matrix(jacobian(g, margin))
+
         # Loose tolerances: over case_b-e x 5 seeds, 1e-3 gives as many feasible seeds as 1e-5 (98) with
         # 44% fewer evaluations; 1e-2 loses some (94).
         # The monotone PP-spline has no analytic Jacobian here: least_squares differences the genes.
-        genes = least_squares(residuals, genes, jac=jacobian if rep.linear else "2-point",
-                              bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var, ftol=1e-3, xtol=1e-3).x
+        solver = {"jac": jacobian if rep.linear else "2-point"}
+        if rep.linear and (2 * len(pts) + check_count) * rep.n_var ** 2 > SPARSE_REFIT_ABOVE:
+            solver = {"jac": sparse_jacobian, "tr_solver": "lsmr", "tr_options": {"atol": 1e-10, "btol": 1e-10}}
+        genes = least_squares(residuals, genes, **solver, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var,
+                              ftol=1e-3, xtol=1e-3).x
         seed = _judge(rep, model, genes, cls, centres, retry)
         if seed.feasible and seed.same_class:
             return seed
