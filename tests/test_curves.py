@@ -76,34 +76,6 @@ def test_fit_recovers_a_curve_of_the_same_representation(kind, seed):
     assert max(there.mean(), back.mean()) < FIT_MEAN * length
 
 
-@pytest.mark.parametrize("seed", [0, 4])
-def test_a_long_route_is_fitted_from_at_most_max_fit_samples_as_closely_as_from_one_a_cell(seed, monkeypatch):
-    """One sample a cell up to MAX_FIT_SAMPLES: a 3,000-cell curve is fitted from 2,000 samples (a 1,000-cell
-    one keeps one a cell), and its refit lies as close to it, both ways, as the refit from one sample a cell
-    (within 0.1 cell; the two differ by under 0.08 on these curves) and within the property test's bound."""
-    from scipy.spatial import cKDTree
-
-    rep = Representation("bspline", 24, (2.5, 2.5), (2045.5, 2045.5), 2048, 2048)
-    along = np.linspace(2.5, 2045.5, 26)[1:-1]
-    noise = np.random.default_rng(seed).normal(0.0, 80.0, (24, 2))
-    path = rep.dense_path(np.clip(np.column_stack([along, along]) + noise, 0, 2048).reshape(-1))
-    length = np.sqrt((np.diff(path, axis=0) ** 2).sum(axis=1)).sum()
-    third = path[: len(path) // 3]
-    third_length = np.sqrt((np.diff(third, axis=0) ** 2).sum(axis=1)).sum()
-    assert length > 1.5 * fitting.MAX_FIT_SAMPLES
-    assert fitting._samples(rep, path, None)[1] == fitting.MAX_FIT_SAMPLES
-    assert fitting._samples(rep, third, None)[1] == int(np.ceil(third_length))
-
-    def refit_deviation() -> float:
-        again = rep.dense_path(rep.fit(path))
-        return max(cKDTree(path).query(again)[0].max(), cKDTree(again).query(path)[0].max())
-
-    capped = refit_deviation()
-    monkeypatch.setattr(fitting, "MAX_FIT_SAMPLES", 10**9)
-    assert fitting._samples(rep, path, None)[1] == int(np.ceil(length))
-    assert capped <= refit_deviation() + 0.1 and capped < FIT_WORST * length
-
-
 @pytest.mark.parametrize("kind", ["ppspline", "bspline"])
 def test_fitted_genes_lie_within_the_bounds_on_corner_to_corner_paths(kind):
     """The seeding stage hands fitted genes to least_squares, which refuses a start outside the bounds, even

@@ -35,22 +35,16 @@ FIT_NEWTON_STEPS = 3
 # paths at 8-24 waypoints it fitted no closer than the first two starts.
 GREEDY_START_ABOVE = 0.01
 GREEDY_START_MAX_FREE = 8
-# A fit's samples, one a cell, stop growing at this many: a fit's work follows its samples, and at the
-# ladder's cap of 96 free points 2000 samples are 20 a control point. Routes up to 2000 cells (every map up to
-# 1024 x 1024 corner to corner) keep one a cell; measured on 2048^2 and 4096^2 maps (benchmarks/README.md,
-# issue 31).
-MAX_FIT_SAMPLES = 2000
 
 
 def _samples(rep: Representation, polyline: np.ndarray, samples: int | None) -> tuple[np.ndarray, int, np.ndarray]:
     """(the polyline as floats, the sample count, the samples): `polyline (K, 2)` resampled evenly by arc
-    length, `samples` points; by default 150, or one a cell on a longer route up to MAX_FIT_SAMPLES, and at
-    least four per control point, so that a long route's every turn is seen and every control point is
-    determined."""
+    length, `samples` points; by default 150, or one a cell on a longer route, and at least four per
+    control point, so that a long route's every turn is seen and every control point is determined."""
     polyline = np.asarray(polyline, dtype=np.float64)
     if samples is None:
         length = float(np.linalg.norm(np.diff(polyline, axis=0), axis=1).sum())
-        samples = max(150, 4 * rep.n_points, min(int(np.ceil(length)), MAX_FIT_SAMPLES))
+        samples = max(150, 4 * rep.n_points, int(np.ceil(length)))
     return polyline, samples, resample_polyline(polyline, samples)
 
 
