@@ -15,8 +15,8 @@ On a long route every count's fit costs about as much as the cap's (a fit's work
 cell), and the climb fitted each count in turn to find that none passed: 6 s of a 1024 x 1024 map's seeding,
 10 s of a 2048 x 2048 one's, 23 s at 4096 x 4096. There the cap is tried first, on the first test plan: if
 even it strays more than CAP_FAILS_BY x DEVIATION, the cap is taken without climbing (the deviation falls
-with the count, if not strictly: a count below passing where the cap strays twice the bound was never
-seen); otherwise the ladder is climbed as on any map.
+with the count, if not strictly: on the maps measured, no count passed below a cap that strayed twice the
+bound; benchmarks/README.md, "Fits on long routes"); otherwise the ladder is climbed as on any map.
 """
 
 from __future__ import annotations
@@ -84,18 +84,18 @@ def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
             "reason": f"no lattice path to size from; the fallback {FALLBACK}", "seconds": 0.0})
     tests = [(plans.polylines[k], *_sampled(plans.polylines[k])) for k in plans.spread(SIZING_PLANS)]
     ladder, cap = _ladder(scenario)
-    tried = []
-    count = ladder[-1]
-    rep = replace(scenario, control_points=count).representation()
+    cap_rep = replace(scenario, control_points=ladder[-1]).representation()
     plan, path, tree = tests[0]  # the shortest plan
-    if not rep.y_of_x and polyline_length(plan) >= CAP_FIRST_ROUTE:  # (a y(x) curve's deviation jumps about)
-        worst = deviation(rep, rep.fit(plan), path, tree)
+    # (a y(x) curve's deviation jumps about with the count: it always climbs)
+    if not cap_rep.y_of_x and polyline_length(plan) >= CAP_FIRST_ROUTE:
+        worst = deviation(cap_rep, cap_rep.fit(plan), path, tree)
         if worst > CAP_FAILS_BY * DEVIATION:
-            tried.append({"control_points": count, "deviation": round(worst, 3)})
-            reason = (f"the cap: at {count} free points a fit of a lattice path still strays {worst:.2f} cell from "
-                      f"it (wanted {DEVIATION}; on a route this long the cap is tried first, and at more than "
+            reason = (f"the cap: at {ladder[-1]} free points a fit of a lattice path still strays {worst:.2f} cell "
+                      f"from it (wanted {DEVIATION}; on a route this long the cap is tried first, and at more than "
                       f"{CAP_FAILS_BY:g}x that no smaller count was tried)")
-            return _chosen(scenario, count, tried, reason, started)
+            tried = [{"control_points": ladder[-1], "deviation": round(worst, 3)}]
+            return _chosen(scenario, ladder[-1], tried, reason, started)
+    tried = []
     for count in ladder:
         rep = replace(scenario, control_points=count).representation()
         worst = 0.0

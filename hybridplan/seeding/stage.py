@@ -30,7 +30,8 @@ FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a l
 # takes its trust-region steps by LSMR on the Jacobian as a sparse matrix (a row has at most 8 non-zeros: four
 # control points) instead of an SVD of it each step. On a 1024 x 1024 map of rooms (3,876 x 192) the refits
 # took 8.0 -> 3.6 s, on a 2048 x 2048 one 11.6 -> 5.5 s, the fronts' hypervolume 1.008 and 1.017 of before;
-# every map up to 256 x 256 stays below it and keeps the SVD's steps (benchmarks/README.md, issue 31).
+# on a 4096 x 4096 one the lattice members' fits 34 -> 21 s, each ending as before. Every map up to 256 x 256
+# stays below it and keeps the SVD's steps (benchmarks/README.md, "Fits on long routes").
 SPARSE_REFIT_ABOVE = 5e7
 
 
