@@ -14,7 +14,7 @@ import json
 import sys
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,11 +22,11 @@ from hybridplan._version import __version__
 from hybridplan.errors import InputError
 from hybridplan.io.atomic import write_text_atomic
 from hybridplan.io.frames import MapFrame
-from hybridplan.io.jsonpoints import points_json
 from hybridplan.io.maps import occupancy_to_rows
-from hybridplan.io.scenario import Scenario
-from hybridplan.model.curves import representation_of
-from hybridplan.search.optimize import GenerationRecord
+from hybridplan.search.records import GenerationRecord
+
+if TYPE_CHECKING:  # reading a front back (`hybridplan pick`) loads neither the curves nor numba's kernels
+    from hybridplan.io.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -170,6 +170,8 @@ def front_to_csv(front: Front) -> str:
 def _paths_json(path: np.ndarray, frame: MapFrame | None) -> str:
     """The "path" member, and "path_map" (the same points in map-frame metres, to 1e-6 m) for maps with
     a resolution."""
+    from hybridplan.io.jsonpoints import points_json  # (numba: when a front is written, not read)
+
     text = f'"path": {points_json(path, PATH_DIGITS)}'
     if frame is not None:
         text += f', "path_map": {points_json(frame.to_map(path), 6)}'
@@ -227,6 +229,8 @@ def write_front_files(front: Front, folder: str | Path, report: bool = True, qui
 
 def rebuilt_path(scenario: dict[str, Any], control_points: np.ndarray) -> np.ndarray:
     """The path of a curve from its control points (N, 2): what a front written without paths draws."""
+    from hybridplan.model.curves import representation_of
+
     rep = representation_of(scenario, control_points)
     return rep.polyline(rep.genes_of(control_points[1:-1]))
 

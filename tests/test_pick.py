@@ -90,3 +90,21 @@ def test_the_exported_pick_is_exports_own_file_for_that_solution(run, capsys):
     assert main(["export", str(out), "--format", "csv"]) == 0
     rows = [r for r in (out / "paths_map.csv").read_text().splitlines()[1:] if r.split(",")[0] == str(picked)]
     assert (out / "pick.csv").read_text().splitlines()[1:] == rows
+
+
+def test_pick_reads_the_front_without_loading_the_planner(run, capsys):
+    """`hybridplan pick` reads front.json and picks: it loads none of numba, scipy, pymoo, OMPL or matplotlib
+    (they took 2 of its 3 seconds), and prints what the same pick in this process prints."""
+    import subprocess
+    import sys
+
+    out, _ = run
+    assert main(["pick", str(out), "--knee"]) == 0
+    here = capsys.readouterr().out.splitlines()[0]
+    code = ("import sys\nfrom hybridplan.cli import main\nstatus = main(['pick', sys.argv[1], '--knee'])\n"
+            "print(sorted(m for m in ('numba', 'scipy', 'matplotlib', 'ompl', 'pymoo') if m in sys.modules))\n"
+            "sys.exit(status)")
+    proc = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0] == here and lines[-1] == "[]"

@@ -24,6 +24,7 @@ from hybridplan.model.metrics import hypervolume, to_minimised
 from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.search import nsga2_arrays
+from hybridplan.search.records import GenerationRecord
 
 # The search scores curves sampled this far apart (cut exactly at cell boundaries); the final front is
 # re-scored at the contract's 0.05. benchmarks/README.md gives the measured difference between the two.
@@ -95,14 +96,6 @@ def make_operators(ops: Operators, n_var: int) -> dict:
     else:
         mutation = UniformMutation(rate if rate is not None else 0.05)
     return {"crossover": crossover, "mutation": mutation}
-
-
-@dataclass(frozen=True)
-class GenerationRecord:
-    generation: int
-    evaluations: int
-    feasible: int  # feasible individuals in the population
-    hypervolume: float  # of the population's feasible non-dominated set, at the scenario's reference point
 
 
 class _Recorder:
