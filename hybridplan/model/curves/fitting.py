@@ -230,15 +230,16 @@ def least_squares_fit(rep: Representation, a: np.ndarray, pts: np.ndarray,
         directions = [(normals, 1.0), (tangents, np.sqrt(FIT_TANGENT_WEIGHT))]
     # The rows written in place, direction by direction (the same values as stacking the products: at 5,800
     # samples and 96 free points the temporaries cost 38 ms a round, this 12)
-    s = len(a)
-    matrix, rhs = np.empty((len(directions) * s, 2 * n)), np.empty(len(directions) * s)
+    per_direction = len(a)
+    matrix = np.empty((len(directions) * per_direction, 2 * n))
+    rhs = np.empty(len(directions) * per_direction)
     for k, (v, weight) in enumerate(directions):
-        v = np.broadcast_to(v, (s, 2))
-        block = matrix[k * s:(k + 1) * s]
-        np.multiply(v[:, :1], x_of, out=block[:, :n])
-        np.multiply(v[:, 1:], inner, out=block[:, n:])
-        block *= weight
-        rhs[k * s:(k + 1) * s] = weight * (v * offset).sum(axis=1)
+        v = np.broadcast_to(v, (per_direction, 2))
+        rows = slice(k * per_direction, (k + 1) * per_direction)
+        np.multiply(v[:, :1], x_of, out=matrix[rows, :n])
+        np.multiply(v[:, 1:], inner, out=matrix[rows, n:])
+        matrix[rows] *= weight
+        rhs[rows] = weight * (v * offset).sum(axis=1)
     upper = np.concatenate([np.full(n, x_upper), np.full(n, rep.height)])
     r, c = _reduced(matrix, rhs)
     # The unbounded minimum, from the triangular R at once; most fits stay inside the map, and then it is
