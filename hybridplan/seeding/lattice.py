@@ -266,7 +266,7 @@ def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000,
     as one the goal's own labels dominate is."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     back = lattice.reversed_allowed
-    to_goal_length = _search(lattice, g, -1, 0.0, back)[0]  # length + 0 x cost
+    to_goal_length = _length_to_go(lattice, g, back)
     to_goal_cost = _cost_to_go(lattice, g, back)
     if not np.isfinite(to_goal_length[s]):
         return LatticeFront(np.zeros((0, 2)), (), "exact", 0)
@@ -290,6 +290,12 @@ def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000,
     keep = _without_ties(np.array(values, dtype=np.float64).reshape(-1, 2))
     return LatticeFront(np.array(values, dtype=np.float64).reshape(-1, 2)[keep],
                         tuple(paths[k] for k in keep), "exact", int(expanded))
+
+
+def _length_to_go(lattice: Lattice, goal: int, back: np.ndarray) -> np.ndarray:
+    """(N,) the shortest lattice length from each cell to `goal` (length + 0 x cost, over the reversed moves
+    `back`): BOA*'s first heuristic and the supported front's guide."""
+    return _search(lattice, goal, -1, 0.0, back)[0]
 
 
 def _cost_to_go(lattice: Lattice, goal: int, back: np.ndarray) -> np.ndarray:
@@ -473,7 +479,7 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
         # more weight on the cost, would each settle most of the map. One search of the whole map over
         # the reversed moves gives every cell's exact lattice length to the goal, a lower bound on its
         # length + weight x cost to go at every weight (costs are not negative) and the tighter guide.
-        to_goal = _search(lattice, g, -1, 0.0, lattice.reversed_allowed)[0]
+        to_goal = _length_to_go(lattice, g, lattice.reversed_allowed)
     positive = lattice.cost_field[lattice.cost_field > 0]
     total_length = float(_STENCILS["length"].max()) * lattice.width * lattice.height
     cheap = solve(1e3 * total_length / max(float(positive.min(initial=1.0)), 1e-9))
