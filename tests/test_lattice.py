@@ -219,9 +219,9 @@ def test_the_lattices_moves_are_the_sampled_moves_and_the_objective_modules(seed
 
 @pytest.mark.parametrize("seed", range(3))
 def test_the_guided_weighted_searches_find_the_distances_dijkstra_finds(seed):
-    """supported_front's A* is guided by the straight line or, on maps of detours, by each cell's exact
-    lattice length to the goal: both bounds no move breaks, so every weighted search must reach the goal at
-    Dijkstra's own distance."""
+    """supported_front's A* is guided by the lattice length without obstacles or, on maps of detours, by each
+    cell's exact lattice length to the goal: both bounds no move breaks, so every weighted search must reach
+    the goal at Dijkstra's own distance."""
     from hybridplan.seeding.lattice import _search
 
     rng = np.random.default_rng(seed)
@@ -235,8 +235,8 @@ def test_the_guided_weighted_searches_find_the_distances_dijkstra_finds(seed):
     assert np.isfinite(to_length[s])  # these seeds' maps join start and goal
     for weight in (1e-9, 0.3, 2.0, 40.0, 1e6):
         plain = _search(lattice, s, -1, weight, lattice.allowed)[0]
-        by_line, settled_line = _search(lattice, s, g, weight, lattice.allowed, True)[::2]
-        by_length, settled_length = _search(lattice, s, g, weight, lattice.allowed, True, to_length)[::2]
+        by_line, _, settled_line, _ = _search(lattice, s, g, weight, lattice.allowed, True)
+        by_length, _, settled_length, _ = _search(lattice, s, g, weight, lattice.allowed, True, to_length)
         assert by_line[g] == pytest.approx(plain[g], rel=1e-12)
         assert by_length[g] == pytest.approx(plain[g], rel=1e-12)
         assert settled_length <= settled_line  # the tighter guide settles no more cells
@@ -244,3 +244,41 @@ def test_the_guided_weighted_searches_find_the_distances_dijkstra_finds(seed):
         to_goal = _search(lattice, g, -1, weight, back)[0]
         reached = np.isfinite(to_goal)
         assert np.all(to_length[reached] <= to_goal[reached] * (1 + 1e-12) + 1e-12)
+
+
+def test_the_free_lattice_length_is_the_shortest_lattice_path_on_an_empty_map():
+    """The A* guide `_free_length` is the exact lattice length without obstacles (Dijkstra over the 16 moves,
+    from the centre of an empty 41 x 41 map to every cell), never below the straight line."""
+    from hybridplan.seeding.lattice import _free_length, _search
+
+    side = 41
+    lattice = build_lattice(Grid(np.zeros((side, side), dtype=bool)), np.zeros((side, side)))
+    centre = lattice.cell((20.5, 20.5))
+    dist = _search(lattice, centre, -1, 0.0, lattice.allowed)[0].reshape(side, side)
+    for j, i in itertools.product(range(side), range(side)):
+        assert _free_length(i - 20, j - 20) == pytest.approx(dist[j, i], rel=1e-12, abs=1e-12)
+        assert _free_length(i - 20, j - 20) >= np.hypot(i - 20, j - 20) - 1e-12
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_searches_sharing_a_workspace_find_what_searches_with_new_arrays_find(seed):
+    """supported_front runs its searches in one workspace, resetting the cells each reached: each search must
+    return the distances and predecessors of a search in new arrays, and leave the workspace clean."""
+    from hybridplan.seeding.lattice import _search, _Workspace
+
+    rng = np.random.default_rng(10 + seed)
+    occ = rng.random((30, 40)) < 0.3
+    occ[0, 0] = occ[29, 39] = False
+    grid = Grid(occ)
+    lattice = build_lattice(grid, grid.potential)
+    s, g = lattice.cell((0.5, 0.5)), lattice.cell((39.5, 29.5))
+    work = _Workspace(lattice.width * lattice.height)
+    for weight in (1e-9, 2.0, 40.0, 0.3):
+        fresh_dist, fresh_came, fresh_settled, _ = _search(lattice, s, g, weight, lattice.allowed, True)
+        dist, came, settled, reached = _search(lattice, s, g, weight, lattice.allowed, True, None, work)
+        np.testing.assert_array_equal(dist, fresh_dist)
+        np.testing.assert_array_equal(came, fresh_came)
+        assert settled == fresh_settled
+        np.testing.assert_array_equal(np.sort(reached), np.flatnonzero(np.isfinite(fresh_dist)))
+        work.reset(reached)
+        assert np.all(work.dist == np.inf) and np.all(work.came == -1) and not work.done.any()

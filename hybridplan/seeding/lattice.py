@@ -42,6 +42,7 @@ GUIDE_SHARE = 0.25
 # Costs within this of each other are equal: sums of the same moves in another order differ by
 # rounding, and without it BOA* keeps thousands of tied labels (and tied front points) apart.
 TIE = 1e-9
+_SQRT5 = np.sqrt(5.0)
 
 
 def _move_stencils() -> dict[str, np.ndarray]:
@@ -72,6 +73,12 @@ def _move_stencils() -> dict[str, np.ndarray]:
 
 
 _STENCILS = _move_stencils()
+# The stencils as module globals, which numba compiles into the kernels as constants. Passed as arguments
+# instead, every call of the inlined _move paid for six arrays' reference counts: 5 us a settled cell,
+# ten times the whole rest of a search (measured on a scattered 1024 x 1024 map).
+_DI, _DJ, _LENGTH = _STENCILS["di"], _STENCILS["dj"], _STENCILS["length"]
+_CELL_DI, _CELL_DJ, _CELL_LENGTH = _STENCILS["cell_di"], _STENCILS["cell_dj"], _STENCILS["cell_length"]
+_CELLS, _CORNER = _STENCILS["cells"], _STENCILS["corner"]
 # The move that undoes each move: the same segment walked back, so the same length, cost and freedom.
 REVERSE = np.array([MOVES.index((-di, -dj)) for di, dj in MOVES], dtype=np.int64)
 
@@ -125,12 +132,7 @@ class Lattice:
     def moves(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Every allowed move as arrays (source cell, destination cell, length, cost): for tests and
         small maps (a search never needs them all)."""
-        return _all_moves(*self.grid_arrays(), self.allowed, *_tables())
-
-
-def _tables():
-    t = _STENCILS
-    return t["di"], t["dj"], t["length"], t["cell_di"], t["cell_dj"], t["cell_length"], t["cells"], t["corner"]
+        return _all_moves(*self.grid_arrays(), self.allowed)
 
 
 def build_lattice(grid: Grid, cost_field: np.ndarray, monotone: int = 0, radius: float = 0.0) -> Lattice:
@@ -141,12 +143,12 @@ def build_lattice(grid: Grid, cost_field: np.ndarray, monotone: int = 0, radius:
     allowed = np.array([di * monotone >= 0 for di, _ in MOVES], dtype=np.bool_)
     barred = np.zeros(0, dtype=np.uint16)
     if radius > 0.0:
-        barred = _barred_moves(grid.occupancy, grid.centre_distance, float(radius), _STENCILS["di"], _STENCILS["dj"])
+        barred = _barred_moves(grid.occupancy, grid.centre_distance, float(radius))
     return Lattice(grid.occupancy, grid.pinches, read_only(cost_field), allowed, barred)
 
 
 @njit(cache=True)
-def _barred_moves(occ, distance, radius, di, dj):
+def _barred_moves(occ, distance, radius):
     """(H * W,) uint16: bit m set where move m from a free cell's centre comes nearer than `radius` to an
     obstacle cell or the map's edge (clearance.segment_clearance, exact). Each point of a move is within half
     its length of an end, and an end's centre within sqrt(2)/2 of its cell's, so a move whose ends are far
@@ -157,11 +159,11 @@ def _barred_moves(occ, distance, radius, di, dj):
         i, j = v % w, v // w
         if occ[j, i]:
             continue
-        for m in range(len(di)):
-            ti, tj = i + di[m], j + dj[m]
+        for m in range(len(_DI)):
+            ti, tj = i + _DI[m], j + _DJ[m]
             if ti < 0 or ti >= w or tj < 0 or tj >= h:
                 continue
-            near = min(distance[j, i], distance[tj, ti]) - 0.5 * SQRT2 - 0.5 * np.hypot(di[m], dj[m])
+            near = min(distance[j, i], distance[tj, ti]) - 0.5 * SQRT2 - 0.5 * np.hypot(_DI[m], _DJ[m])
             edge = min(i + 0.5, w - i - 0.5, j + 0.5, h - j - 0.5, ti + 0.5, w - ti - 0.5, tj + 0.5, h - tj - 0.5)
             if (near < radius or edge < radius) and segment_clearance(
                     occ, distance, i + 0.5, j + 0.5, ti + 0.5, tj + 0.5, radius) < radius:
@@ -170,24 +172,23 @@ def _barred_moves(occ, distance, radius, di, dj):
 
 
 @njit(cache=True, inline="always")
-def _move(occ, pinches, barred, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells,
-                            corner):
+def _move(occ, pinches, barred, field, v, m):
     """(destination cell, cost) of move m from cell v, or (-1, 0) when it leaves the map, visits an
     obstacle cell or passes through a pinch (CONTRACT section 1). The cells a move visits lie between
     its two ends, so inside the map once its destination is."""
     h, w = occ.shape
     i, j = v % w, v // w
-    ti, tj = i + di[m], j + dj[m]
+    ti, tj = i + _DI[m], j + _DJ[m]
     if ti < 0 or ti >= w or tj < 0 or tj >= h:
         return -1, 0.0
     cost = 0.0
-    for k in range(cells[m]):
-        ci, cj = i + cell_di[m, k], j + cell_dj[m, k]
+    for k in range(_CELLS[m]):
+        ci, cj = i + _CELL_DI[m, k], j + _CELL_DJ[m, k]
         if occ[cj, ci]:
             return -1, 0.0
-        cost += cell_length[m, k] * field[cj, ci]
-    if corner[m, 0] >= 0:
-        if pinches[j + corner[m, 1], i + corner[m, 0]]:
+        cost += _CELL_LENGTH[m, k] * field[cj, ci]
+    if _CORNER[m, 0] >= 0:
+        if pinches[j + _CORNER[m, 1], i + _CORNER[m, 0]]:
             return -1, 0.0
     if len(barred) and (barred[v] >> m) & 1:  # it comes nearer than the vehicle's radius to an obstacle
         return -1, 0.0
@@ -195,23 +196,21 @@ def _move(occ, pinches, barred, field, v, m, di, dj, cell_di, cell_dj, cell_leng
 
 
 @njit(cache=True)
-def _all_moves(occ, pinches, barred, field, allowed, di, dj, length, cell_di, cell_dj, cell_length, cells,
-               corner):
+def _all_moves(occ, pinches, barred, field, allowed):
     h, w = occ.shape
-    size = h * w * len(di)
+    size = h * w * len(_DI)
     src, dst = np.empty(size, np.int64), np.empty(size, np.int64)
     lengths, costs = np.empty(size), np.empty(size)
     k = 0
     for v in range(h * w):
         if occ[v // w, v % w]:
             continue
-        for m in range(len(di)):
+        for m in range(len(_DI)):
             if not allowed[m]:
                 continue
-            u, cost = _move(occ, pinches, barred, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells,
-                            corner)
+            u, cost = _move(occ, pinches, barred, field, v, m)
             if u >= 0:
-                src[k], dst[k], lengths[k], costs[k] = v, u, length[m], cost
+                src[k], dst[k], lengths[k], costs[k] = v, u, _LENGTH[m], cost
                 k += 1
     return src[:k], dst[:k], lengths[:k], costs[:k]
 
@@ -243,16 +242,36 @@ def _polyline(lattice: Lattice, cells: list[int], start, goal) -> np.ndarray:
     return path[keep]
 
 
+class _Workspace:
+    """A search's per-cell arrays, kept clean between the searches of one front: allocating them took 0.2 s a
+    search on a 4096 x 4096 map, a third of a search that settles 2% of its cells. After each search only the
+    cells it reached are reset."""
+
+    def __init__(self, cells: int):
+        self.dist = np.full(cells, np.inf)
+        self.came = np.full(cells, -1, np.int64)
+        self.done = np.zeros(cells, np.bool_)
+
+    def reset(self, reached: np.ndarray) -> None:
+        self.dist[reached] = np.inf
+        self.came[reached] = -1
+        self.done[reached] = False
+
+
 def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: np.ndarray, guided: bool = False,
-            to_target: np.ndarray | None = None):
+            to_target: np.ndarray | None = None, work: _Workspace | None = None):
     """Shortest paths in length + weight x cost from `source`: (distance (N,), the cell each cell is
-    reached from (N,), -1 for none, the number of cells settled); it stops once `target` is settled. A
-    target of -1 settles every cell (Dijkstra). With `guided`, A* towards `target`, guided by `to_target
-    (N,)`, a lower bound on each cell's weighted cost to `target` that no move breaks, or without it by the
-    straight-line length (a move is at least as long as the line between its ends, and costs are not
-    negative)."""
+    reached from (N,), -1 for none, the number of cells settled, the cells reached); it stops once `target`
+    is settled. A target of -1 settles every cell (Dijkstra). With `guided`, A* towards `target`, guided by
+    `to_target (N,)`, a lower bound on each cell's weighted cost to `target` that no move breaks, or without
+    it by the lattice length without obstacles (`_free_length`; costs are not negative). The distances and
+    predecessors are `work`'s arrays when it is given (reset them with `work.reset(reached)` before the next
+    search), new ones otherwise."""
     heuristic = np.zeros(0) if to_target is None else np.ascontiguousarray(to_target, dtype=np.float64)
-    return _shortest(*lattice.grid_arrays(), allowed, weight, source, target, guided, heuristic, *_tables())
+    work = work or _Workspace(lattice.width * lattice.height)
+    settled, reached = _shortest(*lattice.grid_arrays(), allowed, weight, source, target, guided, heuristic,
+                                 work.dist, work.came, work.done)
+    return work.dist, work.came, settled, reached
 
 
 def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000,
@@ -275,7 +294,7 @@ def exact_front(lattice: Lattice, start, goal, max_labels: int = 5_000_000,
     found, node, parent, g1, g2, expanded = _boa_star(
         *lattice.grid_arrays(), lattice.allowed, to_goal_length, to_goal_cost,
         s, g, end_len[0], end_cost[0], max_labels, np.ascontiguousarray(known[:, 0]),
-        np.ascontiguousarray(known[:, 1]), *_tables())
+        np.ascontiguousarray(known[:, 1]))
     if expanded < 0:
         return None
     paths, values = [], []
@@ -300,7 +319,7 @@ def _length_to_go(lattice: Lattice, goal: int, back: np.ndarray) -> np.ndarray:
 
 def _cost_to_go(lattice: Lattice, goal: int, back: np.ndarray) -> np.ndarray:
     """(N,) the smallest lattice cost from each cell to `goal` (BOA*'s second heuristic)."""
-    return _shortest(*lattice.grid_arrays(), back, np.inf, goal, -1, False, np.zeros(0), *_tables())[0]
+    return _search(lattice, goal, -1, np.inf, back)[0]
 
 
 def _without_ties(values: np.ndarray) -> np.ndarray:
@@ -318,21 +337,35 @@ def _without_ties(values: np.ndarray) -> np.ndarray:
     return np.array(keep, dtype=np.int64)
 
 
+@njit(cache=True, inline="always")
+def _free_length(di, dj):
+    """The length of the shortest lattice path over (di, dj) cells on a map without obstacles: the step
+    splits into the two moves whose directions enclose it, (2, 1) with (1, 0) or with (1, 1) up to symmetry.
+    A lower bound on the lattice length with obstacles that no move breaks (it is a norm and each move's own
+    length), and tighter than the straight line: off a move's direction the straight line grows with the
+    square of the angle, this with the angle, so an A* it guides settles a thinner band around the route."""
+    a, b = abs(di), abs(dj)
+    if a < b:
+        a, b = b, a
+    if 2 * b <= a:
+        return b * _SQRT5 + (a - 2 * b)
+    return (a - b) * _SQRT5 + (2 * b - a) * SQRT2
+
+
 @njit(cache=True)
-def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, heuristic, di, dj, length,
-              cell_di, cell_dj, cell_length, cells, corner):
-    """Dijkstra (or A* with `guided`: by `heuristic (N,)`, or the straight line to `target` where it is
-    empty) from `source` over the allowed moves, each weighing length + weight x cost; weight = inf weighs
-    cost alone. Returns (distance (N,), predecessor cell (N,), cells settled)."""
-    h, w = occ.shape
-    n = h * w
-    dist = np.full(n, np.inf)
-    came = np.full(n, -1, np.int64)
-    done = np.zeros(n, np.bool_)
+def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, heuristic, dist, came, done):
+    """Dijkstra (or A* with `guided`: by `heuristic (N,)`, or the free lattice length to `target` where it
+    is empty) from `source` over the allowed moves, each weighing length + weight x cost; weight = inf weighs
+    cost alone. Fills `dist (N,)` (inf where not reached), `came (N,)` (each cell's predecessor, -1 for
+    none) and `done (N,)` (settled), which it is given clean; returns (cells settled, the cells reached)."""
+    w = occ.shape[1]
     cost_only = weight == np.inf
     straight = len(heuristic) == 0
-    tx, ty = (target % w) + 0.5, (target // w) + 0.5
+    ti, tj = target % w, target // w
     dist[source] = 0.0
+    reached = np.empty(1 << 12, np.int64)
+    reached[0] = source
+    count = 1
     settled = 0
     heap = [(0.0, source)]
     while len(heap) > 0:
@@ -344,22 +377,26 @@ def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guid
         if v == target:
             break
         d = dist[v]
-        for m in range(len(di)):
+        for m in range(len(_DI)):
             if not allowed[m]:
                 continue
-            u, cost = _move(occ, pinches, barred, field, v, m, di, dj, cell_di, cell_dj, cell_length, cells,
-                            corner)
+            u, cost = _move(occ, pinches, barred, field, v, m)
             if u < 0 or done[u]:
                 continue
-            nd = d + (cost if cost_only else length[m] + weight * cost)
+            nd = d + (cost if cost_only else _LENGTH[m] + weight * cost)
             if nd < dist[u]:
+                if dist[u] == np.inf:
+                    if count == len(reached):
+                        reached = _grow(reached, count)
+                    reached[count] = u
+                    count += 1
                 dist[u] = nd
                 came[u] = v
                 key = nd
                 if guided:
-                    key += np.hypot((u % w) + 0.5 - tx, (u // w) + 0.5 - ty) if straight else heuristic[u]
+                    key += _free_length(u % w - ti, u // w - tj) if straight else heuristic[u]
                 heapq.heappush(heap, (key, u))
-    return dist, came, settled
+    return settled, reached[:count]
 
 
 @njit(cache=True)
@@ -371,7 +408,7 @@ def _grow(a, size):
 
 @njit(cache=True)
 def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_start, g2_start, max_labels,
-              known_length, known_cost, di, dj, length, cell_di, cell_dj, cell_length, cells, corner):
+              known_length, known_cost):
     """BOA* labels: (goal labels in the order found, node, parent, g1, g2 of every label, expanded);
     expanded is -1 when the label budget ran out. (An open list of arrays instead of heapq's tuples
     measured 1.2-2.3 times slower on case_e.) Known points (`known_length` ascending, `known_cost`) prune
@@ -405,11 +442,10 @@ def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_star
         if v == goal:
             found.append(label)
             continue
-        for e in range(len(di)):
+        for e in range(len(_DI)):
             if not allowed[e]:
                 continue
-            m, step_cost = _move(occ, pinches, barred, field, v, e, di, dj, cell_di, cell_dj, cell_length,
-                                   cells, corner)
+            m, step_cost = _move(occ, pinches, barred, field, v, e)
             if m < 0:
                 continue
             c = cost + step_cost
@@ -419,7 +455,7 @@ def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_star
                 return found, node[:size], parent[:size], g1[:size], g2[:size], -1
             if size == len(node):
                 node, parent, g1, g2 = _grow(node, size), _grow(parent, size), _grow(g1, size), _grow(g2, size)
-            d = g1[label] + length[e]
+            d = g1[label] + _LENGTH[e]
             node[size], parent[size], g1[size], g2[size] = m, label, d, c
             heapq.heappush(heap, (d + h1[m], c, size))
             size += 1
@@ -428,22 +464,19 @@ def _boa_star(occ, pinches, barred, field, allowed, h1, h2, start, goal, g1_star
 
 def _path_totals(lattice: Lattice, cells: list[int]) -> tuple[float, float]:
     """(length, cost) of the moves joining consecutive `cells`, each move's own (as a search adds them)."""
-    return _sum_moves(*lattice.grid_arrays(), np.array(cells, dtype=np.int64),
-                      *_tables())
+    return _sum_moves(*lattice.grid_arrays(), np.array(cells, dtype=np.int64))
 
 
 @njit(cache=True)
-def _sum_moves(occ, pinches, barred, field, path, di, dj, length, cell_di, cell_dj, cell_length, cells,
-               corner):
+def _sum_moves(occ, pinches, barred, field, path):
     w = occ.shape[1]
     total_length, total_cost = 0.0, 0.0
     for k in range(len(path) - 1):
         a, b = path[k], path[k + 1]
-        for m in range(len(di)):
-            if b % w - a % w == di[m] and b // w - a // w == dj[m]:
-                total_length += length[m]
-                total_cost += _move(occ, pinches, barred, field, a, m, di, dj, cell_di, cell_dj, cell_length,
-                                     cells, corner)[1]
+        for m in range(len(_DI)):
+            if b % w - a % w == _DI[m] and b // w - a // w == _DJ[m]:
+                total_length += _LENGTH[m]
+                total_cost += _move(occ, pinches, barred, field, a, m)[1]
                 break
     return total_length, total_cost
 
@@ -456,18 +489,21 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     searches, last_settled = 0, 0  # cells the latest search settled
     to_goal: np.ndarray | None = None  # the guide: None for the straight line
+    work = _Workspace(lattice.width * lattice.height)
 
     def solve(weight: float) -> tuple[tuple[float, float], list[int]]:
         """The path minimising length + weight x cost, as ((length, cost), cells); no cells if none."""
         nonlocal searches, last_settled
         searches += 1
-        dist, came, last_settled = _search(lattice, s, g, weight, lattice.allowed, True, to_goal)
+        dist, came, last_settled, reached = _search(lattice, s, g, weight, lattice.allowed, True, to_goal, work)
         if not np.isfinite(dist[g]):
+            work.reset(reached)
             return (np.inf, np.inf), []
         cells = [g]
         while cells[-1] != s:
             cells.append(int(came[cells[-1]]))
         cells = cells[::-1]
+        work.reset(reached)
         total_length, total_cost = _path_totals(lattice, cells)
         return (total_length + float(end_len.sum()), total_cost + float(end_cost.sum())), cells
 
