@@ -460,6 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
+        from hybridplan.model.threads import thread_count
+
+        thread_count()  # a bad HYBRIDPLAN_THREADS is refused before any work
         return args.func(args)
     except InputError as e:
         print(f"hybridplan: error: {e}", file=sys.stderr)

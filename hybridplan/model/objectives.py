@@ -24,6 +24,7 @@ from hybridplan.model.clearance import (
 from hybridplan.model.curves import SAMPLE_SPACING, Representation
 from hybridplan.model.grid import Grid, read_only
 from hybridplan.model.metrics import to_minimised
+from hybridplan.model.threads import over_rows
 
 SAFETY_MEASURES = ("potential", "hindrance", "visibility", "clearance")
 # The search and refinement keep this much more than the vehicle's radius (cells) at their samples: the
@@ -154,9 +155,14 @@ class ObjectiveModel:
     def _walk_paths(self, paths: np.ndarray) -> Metrics:
         """The exact walk of the polylines `paths (B, M, 2)`: everything but the radius."""
         length, safety, crossings, overshoot = self._outputs(len(paths))
-        visit, near, first = STAMPS.take(self._occ.size, len(paths), self._hindrance)
-        _score_paths(paths, self._occ, self._potential, self._visibility, self._codes,
-                     self.grid.constants.neighbourhood, visit, near, first, length, safety, crossings, overshoot)
+
+        def rows(lo: int, hi: int) -> None:
+            visit, near, first = STAMPS.take(self._occ.size, hi - lo, self._hindrance)
+            _score_paths(paths[lo:hi], self._occ, self._potential, self._visibility, self._codes,
+                         self.grid.constants.neighbourhood, visit, near, first, length[lo:hi], safety[lo:hi],
+                         crossings[lo:hi], overshoot[lo:hi])
+
+        over_rows(len(paths), rows)
         return Metrics(length, safety, crossings, overshoot)
 
     def clearance(self, path: np.ndarray) -> float:
@@ -178,32 +184,43 @@ class ObjectiveModel:
         segments are still cut exactly at cell boundaries, only the chord's distance from the curve grows.
         """
         coefs = np.ascontiguousarray(rep.coefficients(rep.control_points(genes)), dtype=np.float64)
-        length, safety, crossings, overshoot = self.measure_coefficients(coefs, spacing)
+        length, safety, crossings, overshoot, intrusion = self._score_curves(coefs, spacing, self.radius > 0.0)
         excess = None
         if self.max_curvature is not None:
             # Relative excess, so that it weighs like a fraction of a crossed cell; a cusp counts as 1000.
             ratio = np.minimum(rep.max_curvature(genes) / self.max_curvature, 1001.0)
             excess = np.maximum(ratio - 1.0, 0.0)
-        intrusion = None
-        if self.radius > 0.0:
-            intrusion = np.empty(len(coefs))
-            intrusion_of_curves(self._occ, *self._near, coefs, float(spacing), self._search_radius, intrusion)
         return Metrics(length, safety, crossings, overshoot, excess, intrusion)
 
     def measure_coefficients(self, coefs: np.ndarray, spacing: float = SAMPLE_SPACING
                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(length, safeties, crossings, overshoot) of the piecewise-cubic curves `coefs (B, S, 4, 2)`
         (`Representation.coefficients`), sampled at most `spacing` apart; no curvature check."""
-        coefs = np.ascontiguousarray(coefs, dtype=np.float64)
+        return self._score_curves(np.ascontiguousarray(coefs, dtype=np.float64), spacing, False)[:4]
+
+    def _score_curves(self, coefs: np.ndarray, spacing: float, with_intrusion: bool) -> tuple:
+        """(length, safeties, crossings, overshoot, intrusion or None) of the curves `coefs (B, S, 4, 2)`: every
+        kernel on each thread's rows (threads.over_rows)."""
         length, safety, crossings, overshoot = self._outputs(len(coefs))
-        visit, near, first = STAMPS.take(self._occ.size, len(coefs), self._hindrance)
-        _score_spans(coefs, float(spacing), self._occ, self._potential, self._visibility, self._codes,
-                     self.grid.constants.neighbourhood, visit, near, first, length, safety, crossings, overshoot)
-        if self._clearance_column is not None:
-            column = np.empty(len(coefs))
-            min_clearance_of_curves(self._occ, self.grid.centre_distance, coefs, float(spacing), column)
-            safety[:, self._clearance_column] = column
-        return length, safety, crossings, overshoot
+        clearance = np.empty(len(coefs)) if self._clearance_column is not None else None
+        intrusion = np.empty(len(coefs)) if with_intrusion else None
+        spacing = float(spacing)
+
+        def rows(lo: int, hi: int) -> None:
+            part = coefs[lo:hi]
+            visit, near, first = STAMPS.take(self._occ.size, hi - lo, self._hindrance)
+            _score_spans(part, spacing, self._occ, self._potential, self._visibility, self._codes,
+                         self.grid.constants.neighbourhood, visit, near, first, length[lo:hi], safety[lo:hi],
+                         crossings[lo:hi], overshoot[lo:hi])
+            if clearance is not None:
+                min_clearance_of_curves(self._occ, self.grid.centre_distance, part, spacing, clearance[lo:hi])
+            if intrusion is not None:
+                intrusion_of_curves(self._occ, *self._near, part, spacing, self._search_radius, intrusion[lo:hi])
+
+        over_rows(len(coefs), rows)
+        if clearance is not None:
+            safety[:, self._clearance_column] = clearance
+        return length, safety, crossings, overshoot, intrusion
 
     def minimised(self, metrics: Metrics) -> np.ndarray:
         """(B, 1 + K) objectives as the optimiser minimises them, without penalties."""

@@ -1,0 +1,54 @@
+"""A batch of paths scored on every core: the scoring kernels release the GIL (numba's nogil), and each path's
+values depend on that path alone, so the batch's rows are split into contiguous ranges, one a thread, and
+the results are the very same as from one thread (each thread keeps its own cell marks, cell_walk.Stamps).
+
+HYBRIDPLAN_THREADS sets how many threads (1: the calling thread alone, as a batch job running one process a
+core would want); by default the cores this process may run on, at most MAX_THREADS.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+
+MAX_THREADS = 4  # past a few, a batch of 100-200 paths splits into ranges too small to pay for the hand-off
+# Fewer rows than this are scored in the calling thread: handing a range to another thread costs some 50 us,
+# more than a few short paths take (a refit scores one curve at a time).
+MIN_ROWS = 8
+
+_pool: ThreadPoolExecutor | None = None
+_pool_threads = 0  # the pool's workers
+
+
+def thread_count() -> int:
+    """The threads a batch is scored with: HYBRIDPLAN_THREADS, or the cores this process may use (at most
+    MAX_THREADS)."""
+    named = os.environ.get("HYBRIDPLAN_THREADS", "").strip()
+    if named:
+        try:
+            return max(1, int(named))
+        except ValueError:
+            from hybridplan.errors import InputError
+
+            raise InputError(f"HYBRIDPLAN_THREADS={named!r}: expected a whole number of threads") from None
+    return max(1, min(MAX_THREADS, len(os.sched_getaffinity(0))))
+
+
+def over_rows(count: int, work: Callable[[int, int], None]) -> None:
+    """Call `work(lo, hi)` on contiguous ranges that cover rows 0 .. count - 1 once each, the last in this
+    thread and the others in the pool's, and return when all are done (a range's exception is raised here).
+    `work` must write only its own rows of the outputs."""
+    threads = min(thread_count(), count // MIN_ROWS)
+    if threads <= 1:
+        work(0, count)
+        return
+    global _pool, _pool_threads
+    if _pool_threads < threads - 1:
+        _pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="hybridplan-score")
+        _pool_threads = threads - 1
+    bounds = [count * k // threads for k in range(threads + 1)]
+    pending = [_pool.submit(work, bounds[k], bounds[k + 1]) for k in range(threads - 1)]
+    work(bounds[-2], bounds[-1])
+    for done in pending:
+        done.result()
