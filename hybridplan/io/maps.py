@@ -50,13 +50,17 @@ def rows_to_occupancy(rows: list[str], where: str, obstacle: str = ASCII_OBSTACL
             ch = sorted(bad)[0]
             raise InputError(f"{where}: row {r + 1} has unknown character {ch!r} "
                              f"(allowed: obstacle {obstacle!r}, free {free!r})")
-    top_first = np.array([[c in obstacle for c in row] for row in rows], dtype=bool)
+    # Every character is one of the allowed ASCII ones now: the rows as one byte array, compared at once (a
+    # test per cell in Python took 3 s on a 4096 x 4096 map).
+    codes = np.frombuffer("".join(rows).encode("ascii"), dtype=np.uint8).reshape(len(rows), width)
+    top_first = np.isin(codes, np.frombuffer(obstacle.encode("ascii"), dtype=np.uint8))
     return np.flipud(top_first).copy()
 
 
 def occupancy_to_rows(occ: np.ndarray) -> list[str]:
     """The inverse of `rows_to_occupancy`: top row first, '@' obstacle, '.' free."""
-    return ["".join("@" if v else "." for v in row) for row in np.flipud(occ)]
+    codes = np.where(np.flipud(np.asarray(occ, dtype=bool)), ord("@"), ord(".")).astype(np.uint8)
+    return [row.tobytes().decode("ascii") for row in codes]
 
 
 def read_input_bytes(path: Path, what: str) -> bytes:

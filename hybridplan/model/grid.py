@@ -198,10 +198,7 @@ class Grid:
         bilinear interpolation between a free and an adjacent obstacle centre is zero on their shared
         edge. A smooth guide for fitting and refinement; the exact objectives never use it.
         """
-        if self.occupancy.any():
-            to_obstacle = ndimage.distance_transform_edt(~self.occupancy)
-        else:  # no obstacle at all: scipy would measure to a phantom point beyond a corner
-            to_obstacle = np.full(self.occupancy.shape, float(self.width + self.height))
+        to_obstacle = self.centre_distance  # the same transform (1.2 s at 4096 x 4096): computed once
         to_free = ndimage.distance_transform_edt(self.occupancy)
         sdf = np.where(self.occupancy, -to_free + 0.5, to_obstacle - 0.5)
         sdf.setflags(write=False)
@@ -213,7 +210,7 @@ class Grid:
         map's width plus height on a map with none). It bounds the exact clearance of clearance.py."""
         if self.occupancy.any():
             distance = ndimage.distance_transform_edt(~self.occupancy)
-        else:
+        else:  # no obstacle at all: scipy would measure to a phantom point beyond a corner
             distance = np.full(self.occupancy.shape, float(self.width + self.height))
         distance = np.ascontiguousarray(distance, dtype=np.float64)
         distance.setflags(write=False)
