@@ -89,6 +89,36 @@ def test_seed_fit_jacobian_matches_finite_differences_of_the_residuals():
         assert np.abs(_fit_jacobian(rep, grid, g, a_fit, a_check, margin) - numeric).max() < 1e-5
 
 
+@pytest.mark.parametrize("monotone", [False, True])
+def test_the_sparse_seed_fit_jacobian_is_the_dense_one_entry_for_entry(monotone):
+    """Long refits take LSMR steps on the Jacobian assembled sparse from the bases' non-zeros and the active
+    hinges: the very matrix that converting the dense Jacobian gives (the same entries, order and values), so
+    the refit's steps are the same ones."""
+    from scipy.sparse import csr_matrix
+
+    from hybridplan.io.scenario_file import load_scenario
+    from hybridplan.seeding.stage import _entries, _fit_jacobian, _sparse_fit_jacobian
+
+    scen = load_scenario("case_e")
+    grid = scen.grid
+    rep = Representation("bspline", 8, scen.start, scen.goal, grid.width, grid.height, monotone=monotone)
+    a_fit, a_check = rep.basis_at(np.linspace(0, 1, 300)), rep.basis_at(np.linspace(0, 1, 900))
+    fit_entries, check_entries = _entries(a_fit), _entries(a_check)
+    rng = np.random.default_rng(3)
+    active_rows = 0
+    for _ in range(10):
+        g = rep.lower + rng.random(rep.n_var) * (rep.upper - rep.lower)
+        for margin in (0.3, 2.0, 6.0):
+            dense = csr_matrix(_fit_jacobian(rep, grid, g, a_fit, a_check, margin))
+            sparse = _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin)
+            assert sparse.shape == dense.shape
+            np.testing.assert_array_equal(sparse.indptr, dense.indptr)
+            np.testing.assert_array_equal(sparse.indices, dense.indices)
+            np.testing.assert_array_equal(sparse.data, dense.data)
+            active_rows += np.count_nonzero(np.diff(dense.indptr)[2 * len(a_fit):])
+    assert active_rows > 0  # some hinges were active: their rows were compared too
+
+
 @pytest.mark.parametrize("case", ["case_a", "case_e", "case_b_three"])
 def test_span_kernel_scores_exactly_the_chords_it_samples(case):
     """The span kernel (open runs per cell, points by forward differences) against the plain polyline

@@ -221,15 +221,15 @@ def draw_front(ax, data: FrontData, pair: tuple[int, int] = (0, 1), legend: bool
 
 def write_front_png(front: Front, path: str | Path) -> None:
     """front.png: the map with its safety field and the front's paths, beside the front in objective space."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # A Figure of its own, drawn by Agg: pyplot (its backends and state) is a quarter of a second to import,
+    # which a run without a report would pay for this one image.
+    from matplotlib.figure import Figure
 
     data = front_data(front)
     pairs = objective_pairs(data.values.shape[1])
     width = 6.0 * (1 + len(pairs))
-    fig, axes = plt.subplots(1, 1 + len(pairs), figsize=(width, 5.2))
+    fig = Figure(figsize=(width, 5.2))
+    axes = fig.subplots(1, 1 + len(pairs))
     draw_map(axes[0], map_data(front))
     draw_paths(axes[0], data)
     axes[0].set_title(f"{front.scenario['name']}: {len(data.paths)} front paths by homotopy class", fontsize=10)
@@ -242,4 +242,3 @@ def write_front_png(front: Front, path: str | Path) -> None:
                         wspace=0.3)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
-    plt.close(fig)

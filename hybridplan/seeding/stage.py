@@ -154,6 +154,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     u_fit, u_check = np.linspace(0.0, 1.0, len(pts)), np.linspace(0.0, 1.0, check_count)
     if rep.linear:
         a_fit, a_check = rep.basis_at(u_fit), rep.basis_at(u_check)
+        fit_entries, check_entries = _entries(a_fit), _entries(a_check)
     # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
     margins = [margin + model.radius for margin in FIT_MARGINS]
     for retry, margin in list(enumerate(margins, start=1))[first_retry - 1:]:
@@ -171,7 +172,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
             return _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
 
         def sparse_jacobian(g: np.ndarray, margin: float = margin) -> csr_matrix:
-            return csr_matrix(jacobian(g, margin))
+            return _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin)
 
         # Loose tolerances: over case_b-e x 5 seeds, 1e-3 gives as many feasible seeds as 1e-5 (98) with
         # 44% fewer evaluations; 1e-2 loses some (94).
@@ -202,24 +203,70 @@ def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndar
     hinge rows take the clearance's gradient by central differences in the plane. Cheaper than
     least_squares' own finite differences in the genes (a residual evaluation per gene): one clearance
     lookup in all."""
+    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin)
+    n_dev = 2 * len(a_fit)
+    jac = np.zeros((n_dev + len(a_check), rep.n_var))
+    for c in (0, 1):  # deviation row 2i + c is coordinate c of fit point i
+        jac[c:n_dev:2, c::2] = DEVIATION_WEIGHT * a_fit[:, columns]
+    for c in (0, 1):
+        jac[n_dev:, c::2] = -HINGE_WEIGHT * (active * slopes[c])[:, None] * a_check[:, columns]
+    return jac
+
+
+def _hinge_slopes(rep: Representation, grid: Grid, g: np.ndarray, a_check: np.ndarray, margin: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(the basis column of each gene's control point (n,), which check points' hinges are active (C,), the
+    clearance's slope in x and y at each check point (2, C))."""
     free = g.reshape(rep.n_free, 2)
     order = np.argsort(free[:, 0], kind="stable") if rep.monotone else np.arange(rep.n_free)
     position = np.empty(rep.n_free, dtype=np.int64)
     position[order] = np.arange(rep.n_free)
     columns = 1 + position  # the basis column of each gene's control point (after start)
-    ctrl = rep.control_points(g[None])[0]
-    n_dev = 2 * len(a_fit)
-    jac = np.zeros((n_dev + len(a_check), rep.n_var))
-    for c in (0, 1):  # deviation row 2i + c is coordinate c of fit point i
-        jac[c:n_dev:2, c::2] = DEVIATION_WEIGHT * a_fit[:, columns]
-    q = a_check @ ctrl
+    q = a_check @ rep.control_points(g[None])[0]
     step = 1e-4
     shifts = np.array([[0.0, 0.0], [step, 0.0], [-step, 0.0], [0.0, step], [0.0, -step]])
     clearance = grid.clearance_at(q[None, :, :] + shifts[:, None, :])  # one lookup for all five
     active = margin - clearance[0] > 0.0
+    slopes = np.array([(clearance[1 + 2 * c] - clearance[2 + 2 * c]) / (2.0 * step) for c in (0, 1)])
+    return columns, active, slopes
+
+
+def _entries(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, columns, values) of the non-zeros of a basis matrix (a B-spline row has four)."""
+    rows, columns = np.nonzero(basis)
+    return rows, columns, basis[rows, columns]
+
+
+def _sparse_fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndarray, a_check: np.ndarray,
+                         fit_entries: tuple, check_entries: tuple, margin: float) -> csr_matrix:
+    """`_fit_jacobian` as a sparse matrix, assembled from the bases' non-zeros (`_entries`) and the active
+    hinges alone: the same entries and values, in the same order, as the dense one converted (that
+    conversion scanned every entry of a 14,500 x 192 matrix at each step of a refit on a 4096 x 4096 map)."""
+    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin)
+    point_of = np.full(rep.n_free + 2, -1, dtype=np.int64)  # the gene point of each basis column; -1: an end
+    point_of[columns] = np.arange(rep.n_free)
+    rows, cols, values = [], [], []
+    r, q, v = fit_entries
+    point = point_of[q]
+    keep = point >= 0
+    r, point, v = r[keep], point[keep], DEVIATION_WEIGHT * v[keep]
+    n_dev = 2 * len(a_fit)
     for c in (0, 1):
-        slope = (clearance[1 + 2 * c] - clearance[2 + 2 * c]) / (2.0 * step)
-        jac[n_dev:, c::2] = -HINGE_WEIGHT * (active * slope)[:, None] * a_check[:, columns]
+        rows.append(2 * r + c)
+        cols.append(2 * point + c)
+        values.append(v)
+    r, q, v = check_entries
+    point = point_of[q]
+    keep = (point >= 0) & active[r]
+    r, point, v = r[keep], point[keep], v[keep]
+    for c in (0, 1):
+        rows.append(n_dev + r)
+        cols.append(2 * point + c)
+        values.append(-HINGE_WEIGHT * slopes[c][r] * v)
+    jac = csr_matrix((np.concatenate(values), (np.concatenate(rows), np.concatenate(cols))),
+                     shape=(n_dev + len(a_check), rep.n_var))
+    jac.sort_indices()
+    jac.eliminate_zeros()
     return jac
 
 
