@@ -89,6 +89,27 @@ def test_seed_fit_jacobian_matches_finite_differences_of_the_residuals():
         assert np.abs(_fit_jacobian(rep, grid, g, a_fit, a_check, margin) - numeric).max() < 1e-5
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_the_bucketed_nearest_curve_point_is_the_one_a_full_scan_finds(seed):
+    """fit_linear's foot-point start: per sample, the nearest curve point among those in its parameter window,
+    the first of equals. Bucketed, it must give the very index a scan of the whole window gives: on a curve
+    that loops back past itself, with repeated points (ties) and samples off the curve."""
+    from hybridplan.model.curves.fitting import _nearest_in_ranges
+
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, 700)
+    probe = np.column_stack([40 * t + 6 * np.sin(25 * t), 10 * np.sin(9 * t) + 3 * np.cos(31 * t)])
+    probe[rng.integers(0, 700, 60)] = probe[rng.integers(0, 700, 60)]  # points that repeat others
+    probe = np.round(probe, 1)  # many equal distances
+    pts = np.vstack([probe[rng.integers(0, 700, 200)] + rng.normal(0, [[0.5]], (200, 2)),
+                     rng.uniform(-20, 60, (100, 2))])
+    u = rng.uniform(0, 1, len(pts))
+    lo = np.searchsorted(t, u - 0.1, side="left")
+    hi = np.searchsorted(t, u + 0.1, side="right")
+    expected = [lo[i] + int(np.argmin(((probe[lo[i]:hi[i]] - pts[i]) ** 2).sum(axis=1))) for i in range(len(pts))]
+    np.testing.assert_array_equal(_nearest_in_ranges(pts, probe, lo, hi), expected)
+
+
 @pytest.mark.parametrize("monotone", [False, True])
 def test_the_sparse_seed_fit_jacobian_is_the_dense_one_entry_for_entry(monotone):
     """Long refits take LSMR steps on the Jacobian assembled sparse from the bases' non-zeros and the active

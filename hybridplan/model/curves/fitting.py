@@ -287,16 +287,54 @@ def _nearest_within(pts: np.ndarray, probe: np.ndarray, u: np.ndarray, probe_u: 
 
 @njit(cache=True, nogil=True)
 def _nearest_in_ranges(pts, probe, lo, hi):
+    """(S,) per sample i, the index j in [lo[i], hi[i]) of the curve point `probe[j]` nearest `pts[i]`, the
+    first of equals. Scanning every j cost a fifth of the probe points a sample: on a 5,800-cell route, 18 ms
+    a round of every fit. The probe points are sorted into square buckets instead; the point at the middle of
+    a sample's range bounds its distance, and only the buckets within that bound are scanned (the
+    same index: every point as near lies in them, and the order of equals is kept)."""
+    count = probe.shape[0]
+    x0, y0 = probe[:, 0].min(), probe[:, 1].min()
+    span_x, span_y = probe[:, 0].max() - x0, probe[:, 1].max() - y0
+    # about four points a bucket where the curve passes, and never more buckets than 12 a point
+    size = max(np.sqrt(span_x * span_y / (4.0 * count)), max(span_x, span_y) / (4.0 * count), 1e-9)
+    columns, rows = int(span_x / size) + 1, int(span_y / size) + 1
+    bucket = np.empty(count, np.int64)
+    for j in range(count):
+        bucket[j] = int((probe[j, 1] - y0) / size) * columns + int((probe[j, 0] - x0) / size)
+    order = np.argsort(bucket, kind="mergesort")  # stable: within a bucket, points by index
+    starts = np.zeros(columns * rows + 1, np.int64)
+    for j in range(count):
+        starts[bucket[j] + 1] += 1
+    for b in range(columns * rows):
+        starts[b + 1] += starts[b]
     nearest = np.zeros(pts.shape[0], np.int64)
     for i in range(pts.shape[0]):
-        best = np.inf
-        for j in range(lo[i], hi[i]):
-            dx = pts[i, 0] - probe[j, 0]
-            dy = pts[i, 1] - probe[j, 1]
-            d2 = dx * dx + dy * dy
-            if d2 < best:
-                best = d2
-                nearest[i] = j
+        if lo[i] >= hi[i]:
+            continue
+        px, py = pts[i, 0], pts[i, 1]
+        m = (lo[i] + hi[i]) // 2
+        dx = px - probe[m, 0]
+        dy = py - probe[m, 1]
+        best = dx * dx + dy * dy
+        nearest[i] = m
+        reach = np.sqrt(best) * (1.0 + 1e-12) + 1e-12  # a little beyond the bound, against rounding
+        c0 = min(max(int(np.floor((px - reach - x0) / size)), 0), columns - 1)
+        c1 = min(max(int(np.floor((px + reach - x0) / size)), 0), columns - 1)
+        r0 = min(max(int(np.floor((py - reach - y0) / size)), 0), rows - 1)
+        r1 = min(max(int(np.floor((py + reach - y0) / size)), 0), rows - 1)
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                b = r * columns + c
+                for k in range(starts[b], starts[b + 1]):
+                    j = order[k]
+                    if j < lo[i] or j >= hi[i]:
+                        continue
+                    dx = px - probe[j, 0]
+                    dy = py - probe[j, 1]
+                    d2 = dx * dx + dy * dy
+                    if d2 < best or (d2 == best and j < nearest[i]):
+                        best = d2
+                        nearest[i] = j
     return nearest
 
 
