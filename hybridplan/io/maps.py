@@ -51,7 +51,7 @@ def rows_to_occupancy(rows: list[str], where: str, obstacle: str = ASCII_OBSTACL
             raise InputError(f"{where}: row {r + 1} has unknown character {ch!r} "
                              f"(allowed: obstacle {obstacle!r}, free {free!r})")
     # Every character is one of the allowed ASCII ones now: the rows as one byte array, compared at once (a
-    # test per cell in Python took 3 s on a 4096 x 4096 map).
+    # test per cell in Python took 1.0 s on a 4096 x 4096 map, this 0.3 s, most of it the check above).
     codes = np.frombuffer("".join(rows).encode("ascii"), dtype=np.uint8).reshape(len(rows), width)
     top_first = np.isin(codes, np.frombuffer(obstacle.encode("ascii"), dtype=np.uint8))
     return np.flipud(top_first).copy()

@@ -12,7 +12,9 @@ import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 
-MAX_THREADS = 4  # past a few, a batch of 100-200 paths splits into ranges too small to pay for the hand-off
+# Measured on 2 cores only. Each thread keeps its own cell marks (4 bytes a cell, 8 with the hindrance: 64 MB at
+# 4096 x 4096), so the default stays at a few; HYBRIDPLAN_THREADS may ask for more.
+MAX_THREADS = 4
 # Fewer rows than this are scored in the calling thread: handing a range to another thread costs some 50 us,
 # more than a few short paths take (a refit scores one curve at a time).
 MIN_ROWS = 8

@@ -37,7 +37,8 @@ from hybridplan.model.grid import Grid, ray_cells, ray_corners, read_only
 MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
          (1, 2), (2, 1), (-1, 2), (-2, 1), (-1, -2), (-2, -1), (1, -2), (2, -1))
 # supported_front guides its searches by each cell's exact length to the goal (one search of the whole map)
-# once its first search, guided by the straight line, has settled more than this share of the free cells.
+# once its first search, guided by the lattice length without obstacles, has settled more than this share of the
+# free cells.
 GUIDE_SHARE = 0.25
 # Costs within this of each other are equal: sums of the same moves in another order differ by
 # rounding, and without it BOA* keeps thousands of tied labels (and tied front points) apart.
@@ -74,8 +75,8 @@ def _move_stencils() -> dict[str, np.ndarray]:
 
 _STENCILS = _move_stencils()
 # The stencils as module globals, which numba compiles into the kernels as constants. Passed as arguments
-# instead, every call of the inlined _move paid for six arrays' reference counts: 5 us a settled cell,
-# ten times the whole rest of a search (measured on a scattered 1024 x 1024 map).
+# instead, every call of the inlined _move paid for the arrays' reference counts: its 16 moves from every cell
+# of a 1024 x 1024 map took 3.0 s so, 0.3 s as globals (a supported front at 4096 x 4096: 49 -> 35 s).
 _DI, _DJ, _LENGTH = _STENCILS["di"], _STENCILS["dj"], _STENCILS["length"]
 _CELL_DI, _CELL_DJ, _CELL_LENGTH = _STENCILS["cell_di"], _STENCILS["cell_dj"], _STENCILS["cell_length"]
 _CELLS, _CORNER = _STENCILS["cells"], _STENCILS["corner"]
@@ -360,7 +361,7 @@ def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guid
     none) and `done (N,)` (settled), which it is given clean; returns (cells settled, the cells reached)."""
     w = occ.shape[1]
     cost_only = weight == np.inf
-    straight = len(heuristic) == 0
+    free_guide = len(heuristic) == 0  # guided by _free_length
     ti, tj = target % w, target // w
     dist[source] = 0.0
     reached = np.empty(1 << 12, np.int64)
@@ -394,7 +395,7 @@ def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guid
                 came[u] = v
                 key = nd
                 if guided:
-                    key += _free_length(u % w - ti, u // w - tj) if straight else heuristic[u]
+                    key += _free_length(u % w - ti, u // w - tj) if free_guide else heuristic[u]
                 heapq.heappush(heap, (key, u))
     return settled, reached[:count]
 
@@ -488,7 +489,7 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     an A* towards the goal, so on a large map it settles the cells near the route, not the whole map."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     searches, last_settled = 0, 0  # cells the latest search settled
-    to_goal: np.ndarray | None = None  # the guide: None for the straight line
+    to_goal: np.ndarray | None = None  # the guide: None for the lattice length without obstacles
     work = _Workspace(lattice.width * lattice.height)
 
     def solve(weight: float) -> tuple[tuple[float, float], list[int]]:
@@ -511,7 +512,7 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     if not short[1]:  # the goal cannot be reached on this lattice
         return LatticeFront(np.zeros((0, 2)), (), "supported", searches)
     if last_settled > GUIDE_SHARE * np.count_nonzero(~lattice.occupancy):
-        # Walls make the straight line a poor guide (detours through doors): the searches to come, with
+        # Walls make the free lattice length a poor guide (detours through doors): the searches to come, with
         # more weight on the cost, would each settle most of the map. One search of the whole map over
         # the reversed moves gives every cell's exact lattice length to the goal, a lower bound on its
         # length + weight x cost to go at every weight (costs are not negative) and the tighter guide.
