@@ -41,12 +41,15 @@ def over_rows(count: int, work: Callable[[int, int], None]) -> None:
     """Call `work(lo, hi)` on contiguous ranges that cover rows 0 .. count - 1 once each, the last in this
     thread and the others in the pool's, and return when all are done (a range's exception is raised here).
     `work` must write only its own rows of the outputs."""
-    threads = min(thread_count(), count // MIN_ROWS)
+    # too few rows for two ranges (a refit's single curve, thousands of calls a run): no thread count to look up
+    threads = 1 if count < 2 * MIN_ROWS else min(thread_count(), count // MIN_ROWS)
     if threads <= 1:
         work(0, count)
         return
     global _pool, _pool_threads
     if _pool_threads < threads - 1:
+        if _pool is not None:
+            _pool.shutdown(wait=False)  # a smaller pool, from a smaller HYBRIDPLAN_THREADS
         _pool = ThreadPoolExecutor(max_workers=threads - 1, thread_name_prefix="hybridplan-score")
         _pool_threads = threads - 1
     bounds = [count * k // threads for k in range(threads + 1)]

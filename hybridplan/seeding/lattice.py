@@ -497,14 +497,13 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
         nonlocal searches, last_settled
         searches += 1
         dist, came, last_settled, reached = _search(lattice, s, g, weight, lattice.allowed, True, to_goal, work)
-        if not np.isfinite(dist[g]):
-            work.reset(reached)
-            return (np.inf, np.inf), []
-        cells = [g]
-        while cells[-1] != s:
+        cells = [g] if np.isfinite(dist[g]) else []
+        while cells and cells[-1] != s:
             cells.append(int(came[cells[-1]]))
+        work.reset(reached)  # the path is traced: the next search starts clean
+        if not cells:
+            return (np.inf, np.inf), []
         cells = cells[::-1]
-        work.reset(reached)
         total_length, total_cost = _path_totals(lattice, cells)
         return (total_length + float(end_len.sum()), total_cost + float(end_cost.sum())), cells
 
