@@ -4,11 +4,12 @@ pymoo's NSGA2 keeps every individual as a Python object and reads and writes the
 at a time; on the paper's budget that bookkeeping costs more than scoring the paths
 (benchmarks/README.md, issue 7). This loop keeps X, F, the constraint violation and the crowding
 distance as arrays and calls pymoo's own parts, in pymoo's order and on the same random stream:
-the tournament pairing (`random_permutations`), the operators' kernels (`_do` of SBX, UX, PM and
-our uniform mutation), non-dominated sorting, the crowding distance and `randomized_argsort` for
-the front that is split. With the same seed it ends in the same population as pymoo's
-`NSGA2(eliminate_duplicates=False)` with our tournament; tests/test_nsga2_arrays.py checks that bit
-for bit. Duplicate elimination and NSGA-III run on pymoo's own classes (optimize.py).
+the tournament pairing (`random_permutations`), the operators' kernels (`_do` of UX, PM and our
+uniform mutation; SBX as sbx.py computes it, the same children faster), non-dominated sorting, the
+crowding distance and `randomized_argsort` for the front that is split. With the same seed it ends in
+the same population as pymoo's `NSGA2(eliminate_duplicates=False)` with our tournament;
+tests/test_nsga2_arrays.py checks that bit for bit. Duplicate elimination and NSGA-III run on pymoo's
+own classes (optimize.py).
 """
 
 from __future__ import annotations
@@ -19,10 +20,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from pymoo.core.variable import get
+from pymoo.operators.crossover.sbx import SimulatedBinaryCrossover
 from pymoo.operators.survival.rank_and_crowding.metrics import get_crowding_function
 from pymoo.util.misc import random_permutations
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from pymoo.util.randomized_argsort import randomized_argsort
+
+from hybridplan.search.sbx import sbx_children
 
 
 @dataclass(frozen=True)
@@ -111,7 +115,10 @@ def offspring(problem, pop: Generation, n_offsprings: int, crossover, mutation, 
     children = X.copy()  # a mating that is not crossed passes its parents on
     cross = random_state.random(n_matings) < get(crossover.prob, size=n_matings)
     if cross.any():
-        crossed = crossover._do(problem, X, random_state=random_state)
+        if isinstance(crossover, SimulatedBinaryCrossover):
+            crossed = sbx_children(crossover, problem, X, random_state)
+        else:
+            crossed = crossover._do(problem, X, random_state=random_state)
         children[:, cross] = crossed[:, cross]
     children = children.reshape(-1, X.shape[-1])
 
