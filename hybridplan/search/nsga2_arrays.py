@@ -4,8 +4,8 @@ pymoo's NSGA2 keeps every individual as a Python object and reads and writes the
 at a time; on the paper's budget that bookkeeping costs more than scoring the paths
 (benchmarks/README.md, issue 7). This loop keeps X, F, the constraint violation and the crowding
 distance as arrays and calls pymoo's own parts, in pymoo's order and on the same random stream:
-the tournament pairing (`random_permutations`), the operators' kernels (`_do` of UX, PM and our
-uniform mutation; SBX as sbx.py computes it, the same children faster), non-dominated sorting, the
+the tournament pairing (`random_permutations`), the operators' kernels (`_do` of UX and our uniform
+mutation; SBX and PM as variation.py computes them, the same children faster), non-dominated sorting, the
 crowding distance and `randomized_argsort` for the front that is split. With the same seed it ends in
 the same population as pymoo's `NSGA2(eliminate_duplicates=False)` with our tournament;
 tests/test_nsga2_arrays.py checks that bit for bit. Duplicate elimination and NSGA-III run on pymoo's
@@ -21,12 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 from pymoo.core.variable import get
 from pymoo.operators.crossover.sbx import SimulatedBinaryCrossover
+from pymoo.operators.mutation.pm import PolynomialMutation
 from pymoo.operators.survival.rank_and_crowding.metrics import get_crowding_function
 from pymoo.util.misc import random_permutations
 from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 from pymoo.util.randomized_argsort import randomized_argsort
 
-from hybridplan.search.sbx import sbx_children
+from hybridplan.search.variation import pm_children, sbx_children
 
 
 @dataclass(frozen=True)
@@ -122,7 +123,10 @@ def offspring(problem, pop: Generation, n_offsprings: int, crossover, mutation, 
         children[:, cross] = crossed[:, cross]
     children = children.reshape(-1, X.shape[-1])
 
-    mutated = mutation._do(problem, children, random_state=random_state)
+    if isinstance(mutation, PolynomialMutation) and not mutation.at_least_once:
+        mutated = pm_children(mutation, problem, children, random_state)
+    else:
+        mutated = mutation._do(problem, children, random_state=random_state)
     mutate = random_state.random(len(children)) <= get(mutation.prob, size=len(children))
     children[mutate] = mutated[mutate]
     return children[:n_offsprings]

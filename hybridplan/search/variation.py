@@ -1,13 +1,14 @@
-"""pymoo's simulated binary crossover (SBX), the same children from the same random stream, at a third of
-its cost on long genomes.
+"""pymoo's simulated binary crossover (SBX) and polynomial mutation (PM): the same children from the same
+random stream, at a third of their cost on long genomes.
 
-pymoo's `cross_sbx` repeats the bounds and the parameters to the whole (matings x genes) grid, evaluates
-both branches of the spread factor for every crossed gene and scatters through boolean masks: at 192 genes
-(96 free points, a 256 x 256 street map) that is 2.5-3 ms a generation, a third of NSGA-II's own time there.
-This draws the same numbers in the same order, works on the crossed genes' flat indices and evaluates
-each branch only where it is taken, with the same numpy operations on the same values, so every child is
-bit for bit pymoo's (tests/test_sbx.py; tests/test_nsga2_arrays.py end to end). The power function stays
-numpy's: where numpy vectorises it (AVX-512) its results may differ from a compiled kernel's C library.
+pymoo's `cross_sbx` and `mut_pm` repeat the bounds and the parameters to the whole (individuals x genes)
+grid, evaluate both branches of their formulas for every changed gene and scatter through boolean masks: at
+192 genes (96 free points, a 256 x 256 street map) SBX took 2.5-3 ms a generation, a third of NSGA-II's own
+time there. These draw the same numbers in the same order, work on the changed genes' flat indices and
+evaluate each branch only where it is taken, with the same numpy operations on the same values, so every
+child is bit for bit pymoo's (tests/test_variation.py; tests/test_nsga2_arrays.py end to end). The power
+function stays numpy's: where numpy vectorises it (AVX-512) its results may differ from a compiled kernel's
+C library.
 """
 
 from __future__ import annotations
@@ -65,3 +66,38 @@ def _cross(X, xl, xu, eta, prob_var, prob_bin, random_state) -> np.ndarray:
     # repair_clamp: below the lower bound -> the bound, above the upper -> the bound (NaN stays, as there)
     np.clip(Q, xl, xu, out=Q)
     return Q
+
+
+def pm_children(mutation, problem, X: np.ndarray, random_state: np.random.Generator) -> np.ndarray:
+    """PolynomialMutation._do(problem, X) without `at_least_once` (the search's PM): X (N, genes), each gene
+    mutated where its draw says."""
+    X = X.astype(float)
+    n, n_var = X.shape
+    eta = get(mutation.eta, size=n)
+    prob_var = mutation.get_prob_var(problem, size=n)
+    xl, xu = problem.xl, problem.xu
+    mutate = random_state.random((n, n_var)) < (np.ones(n) * prob_var)[:, None]  # mut_binomial's draw
+    mutate[:, xl == xu] = False
+    flat = np.flatnonzero(mutate)
+    gene = flat % n_var
+    value, lower, upper = X.take(flat), xl[gene], xu[gene]
+    e = eta[flat // n_var]
+    delta1, delta2 = (value - lower) / (upper - lower), (upper - value) / (upper - lower)
+    power = 1.0 / (e + 1.0)
+    rand = random_state.random(len(flat))
+    low = rand <= 0.5
+    high = ~low
+    deltaq = np.zeros(len(flat))
+    with np.errstate(invalid="ignore"):
+        r, el = rand[low], e[low]
+        val = 2.0 * r + (1.0 - 2.0 * r) * np.power(1.0 - delta1[low], el + 1.0)
+        deltaq[low] = np.power(val, power[low]) - 1.0
+        r, eh = rand[high], e[high]
+        val = 2.0 * (1.0 - r) + 2.0 * (r - 0.5) * np.power(1.0 - delta2[high], eh + 1.0)
+        deltaq[high] = 1.0 - np.power(val, power[high])
+    mutated = value + deltaq * (upper - lower)
+    mutated = np.where(mutated < lower, lower, np.where(mutated > upper, upper, mutated))
+    out = X.copy()
+    out.put(flat, mutated)
+    # set_to_bounds_if_outside on the whole population, as mut_pm ends
+    return np.clip(out, xl, xu, out=out)
