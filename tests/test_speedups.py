@@ -1,6 +1,6 @@
 """The fast paths of issue 7 against the plain ones they replace: the vectorised binary tournament
 against pymoo's own, JSON of dense paths against the json module, span evaluation against the basis,
-the span kernel against the polyline walk of its own chords."""
+the span kernel against the polyline walk of its own chords, front.html's payload against the json module."""
 
 from __future__ import annotations
 
@@ -199,3 +199,37 @@ def test_the_kept_stamps_leave_no_mark_between_calls():
     thread.join()
     for other in (again, after_reset, elsewhere[0]):
         assert all(np.array_equal(a, b) for a, b in zip(first, other))
+
+
+@pytest.mark.parametrize("task", ["case_a", "turtlebot3"])  # paths in cells; in map-frame metres
+def test_the_page_payload_is_the_json_of_the_page_data_with_rounded_paths(task, tmp_path, test_data):
+    from hybridplan.api import plan
+    from hybridplan.report.explorer import RoundedPoints, _payload, explorer_data
+
+    scenario = task
+    if task == "turtlebot3":
+        scenario = tmp_path / "tb.toml"
+        scenario.write_text(f"""name = "turtlebot3"
+[map]
+file = {json.dumps(str(test_data / "ros" / "turtlebot3" / "map.yaml"))}
+[task]
+frame = "map"
+start = [-2.0, 0.55]
+goal = [2.0, -0.55]
+""")
+    front = plan(str(scenario), seed_with="random", refine=False, pop_size=12, generations=3)
+    data = explorer_data(front)
+    data["title"] = 'a "title" with </script> in it'
+
+    def plain(value):  # the page data as the json module alone would write it
+        if isinstance(value, RoundedPoints):
+            return np.round(value.points, value.digits).tolist()
+        if isinstance(value, dict):
+            return {k: plain(v) for k, v in value.items()}
+        return [plain(v) for v in value] if isinstance(value, list) else value
+
+    text = _payload(data)
+    assert "</" not in text
+    assert json.loads(text) == json.loads(json.dumps(plain(data)))
+    paths = [s["path"] for s in json.loads(text)["solutions"]]
+    assert len(paths) == len(front.solutions) and all(len(p) == len(s.path) for p, s in zip(paths, front.solutions))

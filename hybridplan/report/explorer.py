@@ -3,7 +3,8 @@
 Each page is one file: plotly.js (from the plotly package, inlined), the data as JSON, and the page's
 own script (explorer.js, inlined too). Nothing is fetched, so a page mailed to a colleague still works.
 The data half (`explorer_data`, `ablation_page_data`) is plain JSON built from a folder's files alone,
-as the PDF reports are; the browser tests compare what the page draws against it and against front.json.
+as the PDF reports are (but for a front's paths: `RoundedPoints`, which the page holds as arrays); the
+browser tests compare what the page draws against it and against front.json.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import base64
 import io
 import json
 import math
+from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -20,6 +22,7 @@ import numpy as np
 
 from hybridplan.io.atomic import write_text_atomic
 from hybridplan.io.export import cells_note, pose_fields, poses
+from hybridplan.io.jsonpoints import points_json
 from hybridplan.model.metrics import natural_hypervolume, representatives
 from hybridplan.report.figures import block_reduced, class_colours, map_data
 
@@ -31,6 +34,19 @@ MIN_IMAGE_SIDE = 512  # pixels: small maps are scaled up by whole cells, so the 
 EXPORT_BUDGET = 30_000_000  # bytes of pose text: above it, the page offers `hybridplan pick --export` instead
 FIELD_STRENGTH = 0.5  # how far the safety field's colours are drawn from white: a faint layer under the paths
 DIGITS_CELLS, DIGITS_METRES = 4, 6  # the drawn vertices' rounding: front.json's "path" and "path_map"
+
+
+@dataclass(frozen=True)
+class RoundedPoints:
+    """Points (M, 2) that the page holds rounded to `digits` decimals: the JSON value of
+    `np.round(points, digits).tolist()`, written by `points_json` (a front's 10^5-10^6 coordinates made into
+    Python floats for the json module took a third of front.html's time)."""
+
+    points: np.ndarray
+    digits: int
+
+    def tolist(self) -> list:
+        return np.round(self.points, self.digits).tolist()
 
 
 def _plotly_js() -> str:
@@ -87,12 +103,12 @@ def explorer_data(front: Front) -> dict:
     image, reduce = _map_png(shown.occupancy, shown.field, shown.view)
     x0, x1, y0, y1 = shown.view
 
-    def display(points: np.ndarray) -> list:
+    def display(points: np.ndarray) -> RoundedPoints:
         if metres is None:
-            return np.round(points, DIGITS_CELLS).tolist()
-        return np.round(metres.to_map(points), DIGITS_METRES).tolist()
+            return RoundedPoints(points, DIGITS_CELLS)
+        return RoundedPoints(metres.to_map(points), DIGITS_METRES)
 
-    (ex0, ey0), (ex1, ey1) = display(np.array([[x0, y0], [x1, y1]]))
+    (ex0, ey0), (ex1, ey1) = display(np.array([[x0, y0], [x1, y1]])).tolist()
     classes = [s.homotopy or "?" for s in front.solutions]
     colours = class_colours(classes)
     reps = representatives(values, front.senses) if len(values) else None
@@ -102,7 +118,8 @@ def explorer_data(front: Front) -> dict:
         "names": list(front.names), "senses": list(front.senses),
         "image": {"source": image, "x0": ex0, "x1": ex1, "y0": ey0, "y1": ey1, "cells_per_pixel": reduce},
         "field_label": shown.field_label,
-        "start": display(np.array([shown.start]))[0], "goal": display(np.array([shown.goal]))[0],
+        "start": display(np.array([shown.start])).tolist()[0],
+        "goal": display(np.array([shown.goal])).tolist()[0],
         "classes": sorted(colours, key=lambda h: (len(h), h)), "class_colours": colours,
         "representatives": ({"shortest": reps.shortest, "knee": reps.knee, "safest": reps.safest}
                             if reps else {}),
@@ -139,9 +156,25 @@ def _exports(front: Front) -> list | None:
     return [pose_fields(points, yaw) for points, yaw in sampled]
 
 
+def _payload(data: dict) -> str:
+    """`data` as compact JSON, the "path" of each of its "solutions" (RoundedPoints) written by points_json.
+    "</" cannot end the JSON's script element early: JSON allows "<\\/" for "</"."""
+    def compact(value) -> str:
+        return json.dumps(value, separators=(",", ":"))
+
+    def solution(sol: dict) -> str:
+        path = sol["path"]
+        fields = [f"{compact(k)}:{compact(v)}" for k, v in sol.items() if k != "path"]
+        fields.append(f'"path":{points_json(path.points, path.digits).replace(", ", ",")}')
+        return "{" + ",".join(fields) + "}"
+
+    fields = [f'"solutions":[{",".join(solution(sol) for sol in v)}]' if k == "solutions"
+              else f"{compact(k)}:{compact(v)}" for k, v in data.items()]
+    return ("{" + ",".join(fields) + "}").replace("</", "<\\/")
+
+
 def _page(kind: str, title: str, data: dict) -> str:
-    # "</" cannot end the JSON's script element early: JSON allows "<\/" for "</".
-    payload = json.dumps(data, separators=(",", ":")).replace("</", "<\\/")
+    payload = _payload(data)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8">
 <title>{title}</title>
