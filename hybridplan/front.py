@@ -206,7 +206,7 @@ def write_front(front: Front, folder: str | Path) -> None:
 
 def write_front_files(front: Front, folder: str | Path, report: bool = True, quiet: bool = True) -> Path:
     """front.json, front.csv, front.png, front.html and (with `report`) report.pdf in `folder`: what `hybridplan
-    pipeline` writes. front.html and the report are built from front.json as written (read back once).
+    pipeline` writes. front.html and the report are built from front.json as written (`as_written`).
     Unless `quiet`, says on stderr when the report starts."""
     # The figures' modules load matplotlib: imported here, when files are written, not with the front.
     from hybridplan.report.explorer import write_front_html
@@ -216,7 +216,7 @@ def write_front_files(front: Front, folder: str | Path, report: bool = True, qui
     folder.mkdir(parents=True, exist_ok=True)
     write_front(front, folder)
     write_front_png(front, folder / "front.png")
-    written = read_front(folder / "front.json")
+    written = as_written(front)
     write_front_html(written, folder)
     if report:
         from hybridplan.report.pipeline_report import write_pipeline_report
@@ -239,30 +239,48 @@ def read_front(path: str | Path) -> Front:
     """Read a front.json back (for reports); a missing or malformed file is an InputError."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-        names = tuple(data["objectives"])
-        solutions = tuple(
-            Solution(
-                objectives=tuple(float(s["objectives"][n]) for n in names),
-                feasible=bool(s["feasible"]), crossings=int(s["crossings"]), overshoot=float(s["overshoot"]),
-                source=str(s["source"]), control_points=np.array(s["control_points"], dtype=np.float64),
-                path=(np.array(s["path"], dtype=np.float64) if "path" in s
-                      else rebuilt_path(data["scenario"], np.array(s["control_points"], dtype=np.float64))),
-                homotopy=s.get("homotopy"),
-                refined_from=None if s.get("refined_from") is None
-                else tuple(float(s["refined_from"][n]) for n in names),
-                max_curvature=s.get("max_curvature"), certified=s.get("certified"),
-                shape_clearance=s.get("shape_clearance"), clearance=s.get("clearance"),
-            )
-            for s in data["solutions"]
-        )
-        history = tuple(GenerationRecord(int(r["generation"]), int(r["evaluations"]), int(r["feasible"]),
-                                         float(r["hypervolume"])) for r in data.get("history", []))
-        ref = data.get("reference_point", {})
-        return Front(data["scenario"], dict(data["objectives"]), solutions, dict(data["run"]),
-                     tuple(float(ref[n]) if ref else float("nan") for n in names),
-                     history)
+        return _front_from_json(json.loads(path.read_text()))
     except FileNotFoundError:
         raise InputError(f"{path}: no front.json here") from None
     except (OSError, ValueError, KeyError, TypeError) as e:
         raise InputError(f"{path}: not a readable front.json ({type(e).__name__}: {e})") from None
+
+
+def as_written(front: Front) -> Front:
+    """What `read_front` gives for `front`'s front.json, without writing or parsing it: its JSON without the
+    paths, and each path rounded as written (points_json writes the decimal of round(p, PATH_DIGITS), which
+    reads back as exactly that double). A 256 x 256 map's front.json is 6 MB: parsing it took 0.3-0.5 s."""
+    return _front_from_json(json.loads(front_json(front, paths=False)),
+                            [np.round(s.path, PATH_DIGITS) for s in front.solutions])
+
+
+def _front_from_json(data: dict, paths: list[np.ndarray] | None = None) -> Front:
+    """A Front from front.json's data; `paths`, if given, instead of its solutions' own."""
+    names = tuple(data["objectives"])
+
+    def path_of(k: int, s: dict) -> np.ndarray:
+        if paths is not None:
+            return paths[k]
+        if "path" in s:
+            return np.array(s["path"], dtype=np.float64)
+        return rebuilt_path(data["scenario"], np.array(s["control_points"], dtype=np.float64))
+
+    solutions = tuple(
+        Solution(
+            objectives=tuple(float(s["objectives"][n]) for n in names),
+            feasible=bool(s["feasible"]), crossings=int(s["crossings"]), overshoot=float(s["overshoot"]),
+            source=str(s["source"]), control_points=np.array(s["control_points"], dtype=np.float64),
+            path=path_of(k, s), homotopy=s.get("homotopy"),
+            refined_from=None if s.get("refined_from") is None
+            else tuple(float(s["refined_from"][n]) for n in names),
+            max_curvature=s.get("max_curvature"), certified=s.get("certified"),
+            shape_clearance=s.get("shape_clearance"), clearance=s.get("clearance"),
+        )
+        for k, s in enumerate(data["solutions"])
+    )
+    history = tuple(GenerationRecord(int(r["generation"]), int(r["evaluations"]), int(r["feasible"]),
+                                     float(r["hypervolume"])) for r in data.get("history", []))
+    ref = data.get("reference_point", {})
+    return Front(data["scenario"], dict(data["objectives"]), solutions, dict(data["run"]),
+                 tuple(float(ref[n]) if ref else float("nan") for n in names),
+                 history)

@@ -233,3 +233,34 @@ goal = [2.0, -0.55]
     assert json.loads(text) == json.loads(json.dumps(plain(data)))
     paths = [s["path"] for s in json.loads(text)["solutions"]]
     assert len(paths) == len(front.solutions) and all(len(p) == len(s.path) for p, s in zip(paths, front.solutions))
+
+
+@pytest.mark.parametrize("task", ["warehouse", "case_b_three", "turtlebot3"])  # shapes; three objectives; metres
+def test_a_front_as_written_is_the_front_read_back_from_its_file(task, tmp_path, test_data):
+    from hybridplan.api import plan
+    from hybridplan.front import as_written, read_front, write_front
+
+    scenario = task
+    if task == "turtlebot3":
+        scenario = tmp_path / "tb.toml"
+        scenario.write_text(f"""name = "turtlebot3"
+[map]
+file = {json.dumps(str(test_data / "ros" / "turtlebot3" / "map.yaml"))}
+[task]
+frame = "map"
+start = [-2.0, 0.55]
+goal = [2.0, -0.55]
+[vehicle]
+radius = 0.105
+""")
+    front = plan(str(scenario), seed_with="random", refine=True, pop_size=12, generations=3)
+    write_front(front, tmp_path)
+    ours, theirs = as_written(front), read_front(tmp_path / "front.json")
+    assert (ours.scenario, ours.objectives, ours.run, ours.history) == (theirs.scenario, theirs.objectives,
+                                                                        theirs.run, theirs.history)
+    assert np.array_equal(ours.reference_point, theirs.reference_point, equal_nan=True)
+    assert len(ours.solutions) == len(theirs.solutions) > 0
+    for a, b in zip(ours.solutions, theirs.solutions):
+        for name in a.__dataclass_fields__:
+            x, y = getattr(a, name), getattr(b, name)
+            assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y, name
