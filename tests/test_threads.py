@@ -59,3 +59,34 @@ def test_a_bad_thread_count_is_refused_with_exit_status_2(monkeypatch, capsys):
     assert main(["pipeline", "case_e", "--generations", "2", "--quiet", "--no-report"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "HYBRIDPLAN_THREADS='two'" in err[0]
+
+
+def _lengths(genes: np.ndarray) -> np.ndarray:
+    scenario = load_scenario("case_e")
+    rep = Representation("bspline", 8, scenario.start, scenario.goal, scenario.grid.width, scenario.grid.height,
+                         monotone=False)
+    return ObjectiveModel(scenario.grid, ("potential",)).measure_genes(rep, genes).length
+
+
+def _lengths_into(genes: np.ndarray, queue) -> None:
+    queue.put(_lengths(genes))
+
+
+def test_a_process_forked_after_scoring_in_threads_scores_too(monkeypatch):
+    # the parent's pool threads do not exist in a forked child: work handed to them would wait for ever
+    import multiprocessing
+
+    monkeypatch.setenv("HYBRIDPLAN_THREADS", "2")
+    genes = np.random.default_rng(2).uniform(0.0, 64.0, (40, 16))
+    here = _lengths(genes)  # in this process, through the pool
+    assert threads._pool is not None
+    fork = multiprocessing.get_context("fork")
+    queue = fork.Queue()
+    child = fork.Process(target=_lengths_into, args=(genes, queue))
+    child.start()
+    child.join(timeout=120)
+    stuck = child.is_alive()
+    if stuck:
+        child.kill()
+    assert not stuck
+    np.testing.assert_array_equal(queue.get(timeout=10), here)

@@ -23,6 +23,16 @@ _pool: ThreadPoolExecutor | None = None
 _pool_threads = 0  # the pool's workers
 
 
+def _forget_pool() -> None:
+    """In a forked child: the pool's threads stayed in the parent, and work handed to it would wait for ever
+    (a process pool forked after a run scored anything, as benchmarks/lattice.py's is); the child makes its own."""
+    global _pool, _pool_threads
+    _pool, _pool_threads = None, 0
+
+
+os.register_at_fork(after_in_child=_forget_pool)
+
+
 def thread_count() -> int:
     """The threads a batch is scored with: HYBRIDPLAN_THREADS, or the cores this process may use (at most
     MAX_THREADS)."""
