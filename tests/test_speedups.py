@@ -1,6 +1,7 @@
-"""The fast paths of issue 7 against the plain ones they replace: the vectorised binary tournament
-against pymoo's own, JSON of dense paths against the json module, span evaluation against the basis,
-the span kernel against the polyline walk of its own chords, front.html's payload against the json module."""
+"""The fast paths against the plain ones they replace: the vectorised binary tournament against pymoo's own,
+JSON of dense paths against the json module, span evaluation against the basis, the span kernel against the
+polyline walk of its own chords, front.html's payload against the json module, a front as written against
+the one read back, and the fits' banded normal equations against their rows."""
 
 from __future__ import annotations
 
@@ -264,3 +265,28 @@ radius = 0.105
         for name in a.__dataclass_fields__:
             x, y = getattr(a, name), getattr(b, name)
             assert np.array_equal(x, y) if isinstance(x, np.ndarray) else x == y, name
+
+
+@pytest.mark.parametrize("n_free, samples, tangents", [(8, 150, False), (48, 900, True), (192, 6000, True)])
+def test_the_banded_normal_equations_are_those_of_the_fit_rows(n_free, samples, tangents):
+    from hybridplan.model.curves import fitting
+
+    rng = np.random.default_rng(n_free)
+    rep = Representation("bspline", n_free, (0.5, 0.5), (4000.5, 3000.5), 4096, 4096, monotone=False)
+    u = np.concatenate([[0.0], np.sort(rng.random(samples - 2)), [1.0]])
+    inner = rep.basis_at(u)[:, 1:-1]
+    offset = rng.random((samples, 2)) * 4000.0
+    if tangents:
+        t = rng.normal(size=(samples, 2))
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        directions = [(np.column_stack([-t[:, 1], t[:, 0]]), 1.0), (t, 0.1)]
+    else:
+        directions = [(np.array([1.0, 0.0]), 1.0), (np.array([0.0, 1.0]), 1.0)]
+    matrix, rhs = fitting._design_rows(inner, inner, directions, offset)
+    r, c = fitting._banded_reduced(inner, directions, offset)
+    assert np.allclose(r.T @ r, matrix.T @ matrix, rtol=0.0, atol=1e-12 * np.abs(matrix.T @ matrix).max())
+    assert np.allclose(r.T @ c, matrix.T @ rhs, rtol=0.0, atol=1e-12 * np.abs(matrix.T @ rhs).max())
+    assert np.allclose(np.linalg.solve(r, c), np.linalg.lstsq(matrix, rhs, rcond=None)[0], rtol=1e-9, atol=1e-9)
+    # a basis whose rows are not banded (the PP-spline's cardinal splines reach every waypoint) is left to QR
+    pp = Representation("ppspline", 8, (0.5, 0.5), (40.5, 30.5), 64, 64, monotone=False)
+    assert fitting._banded_reduced(pp.basis_at(u)[:, 1:-1], directions, offset) is None

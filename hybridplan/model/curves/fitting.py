@@ -228,20 +228,14 @@ def least_squares_fit(rep: Representation, a: np.ndarray, pts: np.ndarray,
     else:
         normals = np.column_stack([-tangents[:, 1], tangents[:, 0]])
         directions = [(normals, 1.0), (tangents, np.sqrt(FIT_TANGENT_WEIGHT))]
-    # The rows written in place, direction by direction (the same values as stacking the products: at 5,800
-    # samples and 96 free points the temporaries cost 38 ms a round, this 12)
-    per_direction = len(a)
-    matrix = np.empty((len(directions) * per_direction, 2 * n))
-    rhs = np.empty(len(directions) * per_direction)
-    for k, (v, weight) in enumerate(directions):
-        v = np.broadcast_to(v, (per_direction, 2))
-        rows = slice(k * per_direction, (k + 1) * per_direction)
-        np.multiply(v[:, :1], x_of, out=matrix[rows, :n])
-        np.multiply(v[:, 1:], inner, out=matrix[rows, n:])
-        matrix[rows] *= weight
-        rhs[rows] = weight * (v * offset).sum(axis=1)
     upper = np.concatenate([np.full(n, x_upper), np.full(n, rep.height)])
-    r, c = _reduced(matrix, rhs)
+    # A B-spline's sample depends on four consecutive free points: its normal equations are banded, built
+    # from the basis' non-zeros (at 5,800 samples and 192 free points a'a by BLAS took 16 ms a round, 3.8 s of
+    # a 4096 x 4096 map's fits). Monotone decoding's x (cumulative steps) makes the rows dense.
+    reduced = None if rep.monotone else _banded_reduced(inner, directions, offset)
+    if reduced is None:
+        reduced = _reduced(*_design_rows(x_of, inner, directions, offset))
+    r, c = reduced
     # The unbounded minimum, from the triangular R at once; most fits stay inside the map, and then it is
     # the bounded one. BVLS starts from it too, by an SVD of R (9 ms at 96 free points: 5 s of a 256 x 256
     # map's seeding, against 0.1 ms for this).
@@ -254,6 +248,77 @@ def least_squares_fit(rep: Representation, a: np.ndarray, pts: np.ndarray,
     z = np.clip(z, 0.0, upper)  # (BVLS may end a rounding error outside its bounds)
     x = rep.start[0] + d * np.minimum(cumulative @ z[:n], span) if rep.monotone else z[:n]
     return np.column_stack([x, z[n:]])
+
+
+def _design_rows(x_of: np.ndarray, inner: np.ndarray, directions: list, offset: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(matrix (2S, 2n), rhs (2S,)) of the fit's least-squares rows: for each direction (unit vectors v (S, 2)
+    or one (2,), and a weight), weight * (v . (curve point - sample)) a sample."""
+    # The rows written in place, direction by direction (the same values as stacking the products: at 5,800
+    # samples and 96 free points the temporaries cost 38 ms a round, this 12)
+    per_direction, n = inner.shape
+    matrix = np.empty((len(directions) * per_direction, 2 * n))
+    rhs = np.empty(len(directions) * per_direction)
+    for k, (v, weight) in enumerate(directions):
+        v = np.broadcast_to(v, (per_direction, 2))
+        rows = slice(k * per_direction, (k + 1) * per_direction)
+        np.multiply(v[:, :1], x_of, out=matrix[rows, :n])
+        np.multiply(v[:, 1:], inner, out=matrix[rows, n:])
+        matrix[rows] *= weight
+        rhs[rows] = weight * (v * offset).sum(axis=1)
+    return matrix, rhs
+
+
+BAND = 4  # a cubic B-spline's point depends on this many consecutive control points
+
+
+def _banded_reduced(inner: np.ndarray, directions: list, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """`_reduced` of `_design_rows(inner, inner, directions, offset)` from the normal equations alone, where
+    every row of the basis `inner (S, n)` has its non-zeros within BAND consecutive columns: (R, c) with
+    R'R = a'a and R'c = a'b, the same up to rounding. None where a row is wider or a'a is singular (the
+    caller then takes the rows' QR)."""
+    s, n = inner.shape
+    nonzero = inner != 0.0
+    first = nonzero.argmax(axis=1)
+    last = np.where(nonzero.any(axis=1), n - 1 - nonzero[:, ::-1].argmax(axis=1), first)
+    if s == 0 or (last - first).max() >= BAND:
+        return None
+    # a'a = sum over the rows of row' row; a sample's rows (one a direction) share its basis row, so they
+    # sum into three weights of it: sum weight^2 v_x^2, v_x v_y and v_y^2
+    weights = np.zeros((s, 3))
+    targets = np.zeros((s, 2))
+    for v, weight in directions:
+        v = np.broadcast_to(v, (s, 2))
+        w2 = weight * weight
+        weights += w2 * np.column_stack([v[:, 0] * v[:, 0], v[:, 0] * v[:, 1], v[:, 1] * v[:, 1]])
+        targets += (w2 * (v * offset).sum(axis=1))[:, None] * v
+    gram = _banded_gram(inner, first, weights)
+    try:
+        r = np.linalg.cholesky(gram).T
+    except np.linalg.LinAlgError:
+        return None
+    return r, np.linalg.solve(r.T, np.concatenate([inner.T @ targets[:, 0], inner.T @ targets[:, 1]]))
+
+
+@njit(cache=True, nogil=True)
+def _banded_gram(inner, first, weights):
+    """(2n, 2n) a'a of the fit's rows from each sample's basis row `inner[i]` (non-zero within BAND columns
+    from `first[i]`) and its weights (xx, xy, yy)."""
+    s, n = inner.shape
+    gram = np.zeros((2 * n, 2 * n))
+    for i in range(s):
+        wxx, wxy, wyy = weights[i, 0], weights[i, 1], weights[i, 2]
+        end = min(first[i] + BAND, n)
+        for p in range(first[i], end):
+            if inner[i, p] == 0.0:
+                continue
+            for q in range(first[i], end):
+                b = inner[i, p] * inner[i, q]
+                gram[p, q] += wxx * b
+                gram[p, n + q] += wxy * b
+                gram[n + p, q] += wxy * b
+                gram[n + p, n + q] += wyy * b
+    return gram
 
 
 def _reduced(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
