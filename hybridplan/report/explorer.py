@@ -22,7 +22,6 @@ import numpy as np
 
 from hybridplan.io.atomic import write_text_atomic
 from hybridplan.io.export import cells_note, pose_fields, poses
-from hybridplan.io.jsonpoints import points_json
 from hybridplan.model.metrics import natural_hypervolume, representatives
 from hybridplan.report.figures import block_reduced, class_colours, map_data
 
@@ -159,6 +158,8 @@ def _exports(front: Front) -> list | None:
 def _payload(data: dict) -> str:
     """`data` as compact JSON, the "path" of each of its "solutions" (RoundedPoints) written by points_json.
     "</" cannot end the JSON's script element early: JSON allows "<\\/" for "</"."""
+    from hybridplan.io.jsonpoints import points_json  # (numba: when a page is written, not when this is imported)
+
     def compact(value) -> str:
         return json.dumps(value, separators=(",", ":"))
 

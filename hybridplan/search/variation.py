@@ -1,14 +1,14 @@
 """pymoo's simulated binary crossover (SBX) and polynomial mutation (PM): the same children from the same
-random stream, at a third of their cost on long genomes.
+random stream, in about half (SBX) and a third (PM) of pymoo's time on long genomes.
 
 pymoo's `cross_sbx` and `mut_pm` repeat the bounds and the parameters to the whole (individuals x genes)
 grid, evaluate both branches of their formulas for every changed gene and scatter through boolean masks: at
-192 genes (96 free points, a 256 x 256 street map) SBX took 2.5-3 ms a generation, a third of NSGA-II's own
-time there. These draw the same numbers in the same order, work on the changed genes' flat indices and
-evaluate each branch only where it is taken, with the same numpy operations on the same values, so every
-child is bit for bit pymoo's (tests/test_variation.py; tests/test_nsga2_arrays.py end to end). The power
-function stays numpy's: where numpy vectorises it (AVX-512) its results may differ from a compiled kernel's
-C library.
+192 genes (96 free points, a 256 x 256 street map) SBX took 2.6-3 ms a generation, a third of NSGA-II's own
+time there (1.4-1.9 ms now; PM 0.73 -> 0.21 ms). These draw the same numbers in the same order, work on the
+changed genes' flat indices and evaluate each branch only where it is taken, with the same numpy operations
+on the same values, so every child is bit for bit pymoo's (tests/test_variation.py; tests/test_nsga2_arrays.py
+end to end). The power function stays numpy's: where numpy vectorises it (AVX-512) its results may differ
+from a compiled kernel's C library.
 """
 
 from __future__ import annotations

@@ -278,10 +278,12 @@ def _banded_reduced(inner: np.ndarray, directions: list, offset: np.ndarray) -> 
     R'R = a'a and R'c = a'b, the same up to rounding. None where a row is wider or a'a is singular (the
     caller then takes the rows' QR)."""
     s, n = inner.shape
+    if s == 0 or n == 0:
+        return None
     nonzero = inner != 0.0
     first = nonzero.argmax(axis=1)
     last = np.where(nonzero.any(axis=1), n - 1 - nonzero[:, ::-1].argmax(axis=1), first)
-    if s == 0 or (last - first).max() >= BAND:
+    if (last - first).max() >= BAND:
         return None
     # a'a = sum over the rows of row' row; a sample's rows (one a direction) share its basis row, so they
     # sum into three weights of it: sum weight^2 v_x^2, v_x v_y and v_y^2
