@@ -1,6 +1,9 @@
-"""Independent checks the tests share: plain fine sampling, no project code."""
+"""Independent checks the tests share: plain fine sampling, no project code; and the TurtleBot3 task file."""
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import numpy as np
 
@@ -54,3 +57,26 @@ def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray
     out = np.empty(len(points))
     out[which] = distance
     return out
+
+
+def turtlebot3_scenario(folder: Path, test_data: Path) -> Path:
+    """folder/tb.toml: the TurtleBot3 ROS map of tests/data, a task in its map frame, its robot's radius and
+    nav2's inflation model."""
+    scenario = folder / "tb.toml"
+    scenario.write_text(f"""name = "turtlebot3"
+[map]
+file = {json.dumps(str(test_data / "ros" / "turtlebot3" / "map.yaml"))}
+[task]
+frame = "map"
+start = [-2.0, 0.55]
+goal = [2.0, -0.55]
+[objectives]
+potential_model = "inflation"
+inflation_radius = 0.55
+[vehicle]
+radius = 0.105
+[nsga2]
+pop_size = 40
+generations = 40
+""")
+    return scenario

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import turtlebot3_scenario
 
 from hybridplan.cli import main
 from hybridplan.io.builtins import builtin_folder
@@ -30,27 +31,6 @@ def browser():
         chromium = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
         yield chromium
         chromium.close()
-
-
-def _turtlebot_scenario(folder: Path, test_data: Path) -> Path:
-    scenario = folder / "tb.toml"
-    scenario.write_text(f"""name = "turtlebot3"
-[map]
-file = {json.dumps(str(test_data / "ros" / "turtlebot3" / "map.yaml"))}
-[task]
-frame = "map"
-start = [-2.0, 0.55]
-goal = [2.0, -0.55]
-[objectives]
-potential_model = "inflation"
-inflation_radius = 0.55
-[vehicle]
-radius = 0.105
-[nsga2]
-pop_size = 40
-generations = 40
-""")
-    return scenario
 
 
 def _three_objective_scenario(folder: Path) -> Path:
@@ -78,7 +58,7 @@ def run(request, tmp_path_factory, test_data):
     if request.param == "case_e":
         argv = ["pipeline", "case_e", "--seed-with", "rrt"]
     elif request.param == "turtlebot3":
-        argv = ["pipeline", str(_turtlebot_scenario(folder, test_data))]
+        argv = ["pipeline", str(turtlebot3_scenario(folder, test_data))]
     else:
         argv = ["pipeline", str(_three_objective_scenario(folder))]
     assert main(argv + ["--out", str(out), "--quiet", "--no-report"]) == 0

@@ -9,6 +9,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import turtlebot3_scenario
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -207,17 +208,7 @@ def test_the_page_payload_is_the_json_of_the_page_data_with_rounded_paths(task, 
     from hybridplan.api import plan
     from hybridplan.report.explorer import RoundedPoints, _payload, explorer_data
 
-    scenario = task
-    if task == "turtlebot3":
-        scenario = tmp_path / "tb.toml"
-        scenario.write_text(f"""name = "turtlebot3"
-[map]
-file = {json.dumps(str(test_data / "ros" / "turtlebot3" / "map.yaml"))}
-[task]
-frame = "map"
-start = [-2.0, 0.55]
-goal = [2.0, -0.55]
-""")
+    scenario = turtlebot3_scenario(tmp_path, test_data) if task == "turtlebot3" else task
     front = plan(str(scenario), seed_with="random", refine=False, pop_size=12, generations=3)
     data = explorer_data(front)
     data["title"] = 'a "title" with </script> in it'
@@ -241,19 +232,7 @@ def test_a_front_as_written_is_the_front_read_back_from_its_file(task, tmp_path,
     from hybridplan.api import plan
     from hybridplan.front import as_written, read_front, write_front
 
-    scenario = task
-    if task == "turtlebot3":
-        scenario = tmp_path / "tb.toml"
-        scenario.write_text(f"""name = "turtlebot3"
-[map]
-file = {json.dumps(str(test_data / "ros" / "turtlebot3" / "map.yaml"))}
-[task]
-frame = "map"
-start = [-2.0, 0.55]
-goal = [2.0, -0.55]
-[vehicle]
-radius = 0.105
-""")
+    scenario = turtlebot3_scenario(tmp_path, test_data) if task == "turtlebot3" else task
     front = plan(str(scenario), seed_with="random", refine=True, pop_size=12, generations=3)
     write_front(front, tmp_path)
     ours, theirs = as_written(front), read_front(tmp_path / "front.json")
@@ -283,10 +262,13 @@ def test_the_banded_normal_equations_are_those_of_the_fit_rows(n_free, samples, 
     else:
         directions = [(np.array([1.0, 0.0]), 1.0), (np.array([0.0, 1.0]), 1.0)]
     matrix, rhs = fitting._design_rows(inner, inner, directions, offset)
-    r, c = fitting._banded_reduced(inner, directions, offset)
+    width = rep._span_band[0].shape[1]  # 4: a cubic B-spline's point depends on four control points
+    assert width == 4
+    r, c = fitting._banded_reduced(inner, width, directions, offset)
     assert np.allclose(r.T @ r, matrix.T @ matrix, rtol=0.0, atol=1e-12 * np.abs(matrix.T @ matrix).max())
     assert np.allclose(r.T @ c, matrix.T @ rhs, rtol=0.0, atol=1e-12 * np.abs(matrix.T @ rhs).max())
     assert np.allclose(np.linalg.solve(r, c), np.linalg.lstsq(matrix, rhs, rcond=None)[0], rtol=1e-9, atol=1e-9)
     # a basis whose rows are not banded (the PP-spline's cardinal splines reach every waypoint) is left to QR
     pp = Representation("ppspline", 8, (0.5, 0.5), (40.5, 30.5), 64, 64, monotone=False)
-    assert fitting._banded_reduced(pp.basis_at(u)[:, 1:-1], directions, offset) is None
+    assert pp._span_band is None
+    assert fitting._banded_reduced(pp.basis_at(u)[:, 1:-1], width, directions, offset) is None

@@ -152,8 +152,10 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     fit_count, check_count = fit_sample_counts(cls.length)
     pts = resample_polyline(cls.polyline, fit_count)
     u_fit, u_check = np.linspace(0.0, 1.0, len(pts)), np.linspace(0.0, 1.0, check_count)
+    sparse = rep.linear and (2 * len(pts) + check_count) * rep.n_var ** 2 > SPARSE_REFIT_ABOVE
     if rep.linear:
         a_fit, a_check = rep.basis_at(u_fit), rep.basis_at(u_check)
+    if sparse:  # the bases' non-zeros, for every retry's sparse Jacobian
         fit_entries, check_entries = _entries(a_fit), _entries(a_check)
     # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
     margins = [margin + model.radius for margin in FIT_MARGINS]
@@ -178,7 +180,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         # 44% fewer evaluations; 1e-2 loses some (94).
         # The monotone PP-spline has no analytic Jacobian here: least_squares differences the genes.
         solver = {"jac": jacobian if rep.linear else "2-point"}
-        if rep.linear and (2 * len(pts) + check_count) * rep.n_var ** 2 > SPARSE_REFIT_ABOVE:
+        if sparse:
             solver = {"jac": sparse_jacobian, "tr_solver": "lsmr", "tr_options": {"atol": 1e-10, "btol": 1e-10}}
         genes = least_squares(residuals, genes, **solver, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var,
                               ftol=1e-3, xtol=1e-3).x

@@ -229,10 +229,12 @@ def least_squares_fit(rep: Representation, a: np.ndarray, pts: np.ndarray,
         normals = np.column_stack([-tangents[:, 1], tangents[:, 0]])
         directions = [(normals, 1.0), (tangents, np.sqrt(FIT_TANGENT_WEIGHT))]
     upper = np.concatenate([np.full(n, x_upper), np.full(n, rep.height)])
-    # A B-spline's sample depends on four consecutive free points: its normal equations are banded, built
-    # from the basis' non-zeros (at 5,800 samples and 192 free points a'a by BLAS took 16 ms a round, 3.8 s of
-    # a 4096 x 4096 map's fits). Monotone decoding's x (cumulative steps) makes the rows dense.
-    reduced = None if rep.monotone else _banded_reduced(inner, directions, offset)
+    # A B-spline's sample depends on four consecutive control points (the kind's span band): its normal
+    # equations are banded, built from the basis' non-zeros (at 5,800 samples and 192 free points a'a by BLAS
+    # took 16 ms a round, 3.8 s of a 4096 x 4096 map's fits). Monotone decoding's x (cumulative steps) makes
+    # the rows dense; a natural spline's spans depend on every waypoint (no band).
+    band = None if rep.monotone else rep._span_band
+    reduced = None if band is None else _banded_reduced(inner, band[0].shape[1], directions, offset)
     if reduced is None:
         reduced = _reduced(*_design_rows(x_of, inner, directions, offset))
     r, c = reduced
@@ -269,12 +271,10 @@ def _design_rows(x_of: np.ndarray, inner: np.ndarray, directions: list, offset: 
     return matrix, rhs
 
 
-BAND = 4  # a cubic B-spline's point depends on this many consecutive control points
-
-
-def _banded_reduced(inner: np.ndarray, directions: list, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def _banded_reduced(inner: np.ndarray, width: int, directions: list, offset: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
     """`_reduced` of `_design_rows(inner, inner, directions, offset)` from the normal equations alone, where
-    every row of the basis `inner (S, n)` has its non-zeros within BAND consecutive columns: (R, c) with
+    every row of the basis `inner (S, n)` has its non-zeros within `width` consecutive columns: (R, c) with
     R'R = a'a and R'c = a'b, the same up to rounding. None where a row is wider or a'a is singular (the
     caller then takes the rows' QR)."""
     s, n = inner.shape
@@ -283,7 +283,7 @@ def _banded_reduced(inner: np.ndarray, directions: list, offset: np.ndarray) -> 
     nonzero = inner != 0.0
     first = nonzero.argmax(axis=1)
     last = np.where(nonzero.any(axis=1), n - 1 - nonzero[:, ::-1].argmax(axis=1), first)
-    if (last - first).max() >= BAND:
+    if (last - first).max() >= width:
         return None
     # a'a = sum over the rows of row' row; a sample's rows (one a direction) share its basis row, so they
     # sum into three weights of it: sum weight^2 v_x^2, v_x v_y and v_y^2
@@ -294,7 +294,7 @@ def _banded_reduced(inner: np.ndarray, directions: list, offset: np.ndarray) -> 
         w2 = weight * weight
         weights += w2 * np.column_stack([v[:, 0] * v[:, 0], v[:, 0] * v[:, 1], v[:, 1] * v[:, 1]])
         targets += (w2 * (v * offset).sum(axis=1))[:, None] * v
-    gram = _banded_gram(inner, first, weights)
+    gram = _banded_gram(inner, first, width, weights)
     try:
         r = np.linalg.cholesky(gram).T
     except np.linalg.LinAlgError:
@@ -303,14 +303,14 @@ def _banded_reduced(inner: np.ndarray, directions: list, offset: np.ndarray) -> 
 
 
 @njit(cache=True, nogil=True)
-def _banded_gram(inner, first, weights):
-    """(2n, 2n) a'a of the fit's rows from each sample's basis row `inner[i]` (non-zero within BAND columns
+def _banded_gram(inner, first, width, weights):
+    """(2n, 2n) a'a of the fit's rows from each sample's basis row `inner[i]` (non-zero within `width` columns
     from `first[i]`) and its weights (xx, xy, yy)."""
     s, n = inner.shape
     gram = np.zeros((2 * n, 2 * n))
     for i in range(s):
         wxx, wxy, wyy = weights[i, 0], weights[i, 1], weights[i, 2]
-        end = min(first[i] + BAND, n)
+        end = min(first[i] + width, n)
         for p in range(first[i], end):
             if inner[i, p] == 0.0:
                 continue
