@@ -16,8 +16,8 @@ from hybridplan.io.builtins import builtin_folder
 from hybridplan.io.scenario import AUTO, AUTO_LADDER_TOP, Scenario
 from hybridplan.io.shapes import certify
 from hybridplan.model.curves import Representation
-from hybridplan.model.metrics import non_dominated, reference_beyond, to_minimised
-from hybridplan.model.objectives import Metrics, ObjectiveModel
+from hybridplan.model.metrics import REFERENCE_MARGIN, non_dominated, reference_beyond, to_minimised
+from hybridplan.model.objectives import Metrics, ObjectiveModel, natural_worst
 from hybridplan.progress import Progress
 from hybridplan.refine.descent import (
     FINE_SPACING,
@@ -27,14 +27,16 @@ from hybridplan.refine.descent import (
     descend,
     path_cost,
 )
+from hybridplan.refine.epigraph import ClearanceNLP, PolishStep, polish_plan
 from hybridplan.refine.nlp import choose_members, refine_members
 from hybridplan.refine.options import RefineOptions
 from hybridplan.search.optimize import SEARCH_SPACING, distribution_indices, run_nsga2
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
+from hybridplan.seeding.limit import LimitPlans, limit_plans
 from hybridplan.seeding.planners import PLANNERS
 from hybridplan.seeding.sizing import size_representation
-from hybridplan.seeding.stage import SeedOptions, seeded_population
+from hybridplan.seeding.stage import SeedOptions, fit_limit, seeded_population
 
 # random; lattice alone; an OMPL planner with the lattice (the default hybrid); an OMPL planner alone
 SEEDERS = ("random", "lattice", *PLANNERS, *(f"{p}-only" for p in PLANNERS))
@@ -71,6 +73,10 @@ class PipelineOptions:
     pipeline: str | None = None
     operators: dict = field(default_factory=dict)
 
+
+# A limit path fitted for refinement is made safer at its own length and this much more (relative): the
+# representation cannot follow its arcs exactly, and a little length buys back what that costs
+LIMIT_SLACK = 2e-3
 
 # The run when the user names neither a seeding nor a pipeline: the hybrid (OMPL and the lattice, refinement).
 DEFAULT_PIPELINE = "hybrid"
@@ -110,13 +116,17 @@ def random_population(scenario: Scenario, pop_size: int, rng: np.random.Generato
 
 
 def initial_population(scenario: Scenario, options: PipelineOptions, pop_size: int,
-                       rng: np.random.Generator, lattice: LatticePlans | None = None) -> InitialPopulation:
+                       rng: np.random.Generator, lattice: LatticePlans | None = None,
+                       limit: LimitPlans | None = None) -> InitialPopulation:
+    """Random genes, or seeds (seeded_population) from the sources `options.seed_with` names; the limit's
+    join the lattice's (`limit`: None where the scenario does not use them)."""
     planner, use_lattice = seed_sources(options.seed_with)
     if planner is None and not use_lattice:
         return random_population(scenario, pop_size, rng)
     genes, sources, report, classes = seeded_population(scenario, planner, pop_size, rng, options.seed,
                                                         options.seeding, quiet=options.quiet,
-                                                        lattice=lattice if use_lattice else None)
+                                                        lattice=lattice if use_lattice else None,
+                                                        limit=limit if use_lattice else None)
     return InitialPopulation(genes, sources, classes, report.as_dict())
 
 
@@ -206,22 +216,32 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                  options: RefineOptions, search_evaluations: int,
-                 subdivide: bool = True) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                 subdivide: bool = True, limit: LimitPlans | None = None) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Refine the front: (the scenario whose representation the new front's control points use, the
     new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
     bounds the descent's own evaluations. Without `subdivide`, descent keeps the front's control points
-    (a replan, whose kept members are at that count)."""
+    (a replan, whose kept members are at that count). `limit`: the limit's paths, fitted in the refined
+    representation to join the front before the descent."""
+    polish = "clearance" in scenario.measures and len(scenario.measures) == 1
     if options.method == "nlp":
+        if polish:  # the clearance's epigraph NLPs: the other smooth surrogates would gain it nothing
+            return (scenario, *_polish_clearance(scenario, solutions, classes, limit, time.perf_counter() + options.seconds))
         return (scenario, *_refine_by_nlp(scenario, solutions, classes, options))
-    return _refine_by_descent(scenario, solutions, classes, options, search_evaluations, subdivide)
+    t0 = time.perf_counter()
+    fine, solutions, summary = _refine_by_descent(scenario, solutions, classes, options, search_evaluations,
+                                                  subdivide, limit)
+    if polish:
+        solutions, summary["nlp"] = _polish_clearance(fine, solutions, classes, limit, t0 + options.seconds)
+    return fine, solutions, summary
 
 
 def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                        options: RefineOptions, search_evaluations: int,
-                       subdivide: bool = True) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                       subdivide: bool = True, limit: LimitPlans | None = None
+                       ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Every member descends on the exact objectives (descent.py), in a representation with free points
     about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves
-    (and `subdivide`)."""
+    (and `subdivide`). The limit's paths, fitted in that representation, descend beside them."""
     t0 = time.perf_counter()
     summary = {"method": "descent", "front_members": len(solutions), "accepted": 0, "refined_on_front": 0}
     if not solutions or not all(s.feasible for s in solutions):
@@ -231,6 +251,18 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     fine, ctrl = _subdivided(scenario, ctrl, route) if subdivide else (scenario, ctrl)
     rep, model = fine.representation(), fine.objective_model(search=True)
     genes = ctrl[:, 1:-1].reshape(len(ctrl), -1)
+    # each row's source and objectives, for the rows descended from it
+    row_sources = [s.source for s in solutions]
+    row_objectives = [s.objectives for s in solutions]
+    if limit is not None and limit.polylines:
+        t1 = time.perf_counter()
+        added = _limit_members(fine, limit, t0 + options.seconds)
+        summary["limit_members"] = {"count": len(added), "seconds": round(time.perf_counter() - t1, 4)}
+        if len(added):
+            genes = np.vstack([genes, added])
+            row_sources += ["limit"] * len(added)
+            natural = fine.objective_model().natural(fine.objective_model().measure_genes(rep, added))
+            row_objectives += [tuple(float(v) for v in row) for row in natural]
     reference = to_minimised(np.array([scenario.hv_reference()]), model.senses)[0]
     # the budget: a share of the search's work, each of its evaluations a coarse path of the search's spans
     search_spans = len(scenario.representation().breaks) - 1
@@ -239,19 +271,41 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
                      deadline=t0 + options.seconds)
     summary.update({"iterations": result.iterations, "work": round(result.work), "search_work": round(search_work),
                     "moves": result.moves})
-    if not result.changed.any():  # nothing moved (a budget under one iteration): the front as it was
+    if not result.changed.any() and len(genes) == len(solutions):  # nothing moved (a budget under one iteration)
         counts = {"search": scenario.control_points, "front": scenario.control_points}
         return scenario, solutions, {**summary, "control_points": counts}
     rows, parent, changed = result.genes, result.parent, result.changed
     metrics = fine.objective_model().measure_genes(rep, rows)
-    sources = ["refined" if c else solutions[p].source for p, c in zip(parent, changed)]
-    refined_from = [solutions[p].objectives if c else None for p, c in zip(parent, changed)]
+    sources = ["refined" if c else row_sources[p] for p, c in zip(parent, changed)]
+    refined_from = [row_objectives[p] if c else None for p, c in zip(parent, changed)]
     order = np.argsort(metrics.length, kind="stable")
     new = _feasible_if_any(_solutions(fine, rows[order], metrics.rows(order), [sources[k] for k in order], classes,
                                       [refined_from[k] for k in order]))
     summary.update({"control_points": {"search": scenario.control_points, "front": fine.control_points},
                     "accepted": int(changed.sum()), "refined_on_front": sum(s.source == "refined" for s in new)})
     return fine, new, summary
+
+
+def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float) -> np.ndarray:
+    """Genes (L, 2n) of the limit's paths fitted in the refined representation `fine`, each then made as
+    safe as the epigraph NLP can at its path's length and a little more (LIMIT_SLACK), those feasible to
+    the search's model (which the descent keeps). A least-squares fit cuts the path's corners and loses a
+    tenth or more of its clearance where it counts; the NLP gives it back."""
+    rep = fine.representation()
+    model = fine.objective_model(search=True)
+    _, fits = fit_limit(fine, limit)
+    good = [(s.genes, float(length)) for s, length in zip(fits, limit.lengths) if s.feasible and s.same_class]
+    if not good:
+        return np.zeros((0, rep.n_var))
+    genes = np.array([g for g, _ in good])
+    if rep.linear:
+        nlp = ClearanceNLP(fine.grid, rep, model.search_radius)
+        for k, (start, length) in enumerate(good):
+            if time.perf_counter() > deadline:
+                break
+            genes[k] = nlp.solve(start, "safer", length * (1.0 + LIMIT_SLACK), deadline).genes
+    feasible = model.measure_genes(rep, genes).feasible
+    return genes[feasible]
 
 
 def _subdivided(scenario: Scenario, ctrl: np.ndarray, route: float) -> tuple[Scenario, np.ndarray]:
@@ -267,6 +321,53 @@ def _subdivided(scenario: Scenario, ctrl: np.ndarray, route: float) -> tuple[Sce
         rep, matrix = rep.subdivided()
         ctrl = matrix[None] @ ctrl
     return replace(scenario, control_points=rep.n_free), ctrl
+
+
+def _polish_clearance(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
+                      limit: LimitPlans | None, deadline: float) -> tuple[tuple[Solution, ...], dict]:
+    """The clearance front's epigraph NLPs (refine/epigraph.py): its safest member made as safe as the
+    limit's widest level allows, its shortest shorter, and a few between safer (epigraph.polish_plan). A
+    result joins the front when, scored exactly, it is feasible and no member dominates it; the front keeps
+    its non-dominated members."""
+    t0 = time.perf_counter()
+    rep = scenario.representation()
+    summary: dict = {"method": "epigraph", "steps": [], "accepted": 0}
+    if not rep.linear or not solutions or not all(s.feasible for s in solutions):
+        return solutions, {**summary, "skipped": "no feasible front" if rep.linear else "a y(x) curve"}
+    model = scenario.objective_model(search=True)  # the vehicle's radius and the search's margin beyond it
+    values = np.array([s.objectives for s in solutions])
+    genes = np.array([s.control_points[1:-1].reshape(-1) for s in solutions])
+    widest = float(limit.lengths[-1]) if limit is not None and len(limit.lengths) else None
+    nlp = ClearanceNLP(scenario.grid, rep, model.search_radius)
+    kept, origins = [], []
+    front = to_minimised(values, model.senses)
+    for member, mode, bound in polish_plan(values, widest):
+        if time.perf_counter() > deadline:
+            summary["stopped_by"] = "time guard"
+            break
+        result = nlp.solve(genes[member], mode, bound, deadline)
+        metrics = model.measure_genes(rep, result.genes[None])
+        after = model.natural(metrics)[0]
+        point = to_minimised(after[None], model.senses)[0]
+        accepted = bool(metrics.feasible[0]) and not np.any(np.all(front <= point, axis=1))
+        if accepted:
+            kept.append(result.genes)
+            origins.append(member)
+            front = np.vstack([front, point])
+        summary["steps"].append(PolishStep(member, mode, bound, tuple(values[member]), tuple(map(float, after)),
+                                           accepted, result.programs, result.seconds).as_dict())
+    new, polished = solutions, ()
+    if kept:
+        rows = np.array(kept)
+        metrics = scenario.objective_model().measure_genes(rep, rows)
+        polished = _solutions(scenario, rows, metrics, ["refined"] * len(rows), classes,
+                              [solutions[m].objectives for m in origins])
+        pool = [s for s in solutions + polished if s.feasible]
+        keep = non_dominated(to_minimised(np.array([s.objectives for s in pool]), model.senses))
+        new = tuple(sorted((pool[k] for k in keep), key=lambda s: s.objectives[0]))
+    summary.update({"accepted": len(kept), "on_front": sum(any(s is p for p in polished) for s in new),
+                    "seconds": round(time.perf_counter() - t0, 4)})
+    return new, summary
 
 
 def _refine_by_nlp(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
@@ -303,11 +404,34 @@ def check_monotone_route(scenario: Scenario, lattice: LatticePlans) -> None:
                          "lattice has none); set monotone = false")
 
 
-def with_reference(scenario: Scenario, lattice: LatticePlans | None = None) -> Scenario:
+def scenario_limit(scenario: Scenario) -> LimitPlans:
+    """The limit seeding source of a scenario: the exact shortest paths at its clearance levels."""
+    return limit_plans(scenario.grid, scenario.start, scenario.goal, scenario.radius)
+
+
+def sizing_plans(limit: LimitPlans | None) -> tuple[np.ndarray, ...]:
+    """The limit's paths "auto" sizing must follow as well: its lowest and widest levels'."""
+    if limit is None or not limit.polylines:
+        return ()
+    return tuple(limit.polylines[k] for k in sorted({0, len(limit.polylines) - 1}))
+
+
+def uses_limit(scenario: Scenario) -> bool:
+    """Whether the limit source joins the lattice's seeds: for the clearance, and for nav2's inflation
+    potential, whose cost also falls with the distance to the obstacles."""
+    return "clearance" in scenario.measures or (
+        "potential" in scenario.measures and scenario.grid.constants.potential_model == "inflation")
+
+
+def with_reference(scenario: Scenario, lattice: LatticePlans | None = None, limit: LimitPlans | None = None
+                   ) -> Scenario:
     """The scenario with its hypervolume reference point fixed before the search: its own if it states
     one, else just beyond the worst of the lattice front in every objective (metrics.reference_beyond:
     1.1 x the worst length and potential, the paper cases' rule), the lattice computed here unless given.
-    Every run of a scenario gets the same point, whatever its seeding: the lattice is deterministic."""
+    A measure whose worst is known has it (objectives.natural_worst: the clearance's is the vehicle's
+    radius), and with the clearance the length's reaches past the limit's longest path too (its widest
+    level's), the limit computed here unless given. Every run of a scenario gets the same point, whatever
+    its seeding: the lattice and the limit are deterministic."""
     if scenario.reference_point is not None:
         return scenario
     if lattice is None:
@@ -315,10 +439,18 @@ def with_reference(scenario: Scenario, lattice: LatticePlans | None = None) -> S
     if not len(lattice.values):  # not seen on a connected task; the map's own rule is better than none
         return replace(scenario, reference_point=scenario.hv_reference(),
                        reference_source="the map's size and the straight line (the lattice found no path)")
-    point = reference_beyond(lattice.values, scenario.objective_model().senses)
-    return replace(scenario, reference_point=point,
-                   reference_source=f"10% beyond the worst of the lattice front ({lattice.method}, "
-                                    f"{len(lattice.values)} paths)")
+    model = scenario.objective_model()
+    known = [None, *(natural_worst(m, scenario.radius) for m in model.measures)]
+    point = list(reference_beyond(lattice.values, model.senses, known))
+    source = f"10% beyond the worst of the lattice front ({lattice.method}, {len(lattice.values)} paths)"
+    if "clearance" in model.measures:
+        if limit is None:
+            limit = scenario_limit(scenario)
+        if len(limit.lengths):
+            point[0] = max(point[0], (1.0 + REFERENCE_MARGIN) * float(limit.lengths.max()))
+            source = (f"10% beyond the longest of the lattice front ({lattice.method}, {len(lattice.values)} "
+                      f"paths) and the limit ({len(limit.lengths)} levels); clearance: the vehicle's radius")
+    return replace(scenario, reference_point=tuple(point), reference_source=source)
 
 
 def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
@@ -326,9 +458,10 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
         scenario = replace(scenario, operators=replace(scenario.operators, **options.operators))
     pop_size = options.pop_size or scenario.pop_size
     generations = options.generations or scenario.generations
-    if options.refine and options.refinement.method == "nlp" and "clearance" in scenario.measures:
-        raise InputError("--refine-method nlp: the clearance safety measure has no smooth surrogate for the NLP; "
-                         "refine it with --refine-method descent (the default)")
+    if options.refine and options.refinement.method == "nlp" and "clearance" in scenario.measures \
+            and len(scenario.measures) > 1:
+        raise InputError("--refine-method nlp: the clearance's epigraph NLP takes it as the only safety measure; "
+                         "refine several with --refine-method descent (the default)")
     check_fits(scenario.source, scenario.width * scenario.height, largest_control_points(scenario), pop_size)
     rng = np.random.default_rng(options.seed)
     seconds: dict[str, float] = {}
@@ -338,19 +471,25 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     lattice = None
     # Seeding solves hundreds of tiny least-squares fits: more BLAS threads only contend for them (on a busy
     # two-core machine they made the fits several times slower; benchmarks/README.md, lattice seeding).
+    limit = None
     with threadpool_limits(limits=1, user_api="blas"):
+        if uses_limit(scenario) and (use_lattice or ("clearance" in scenario.measures
+                                                     and scenario.reference_point is None)):
+            Progress("limit", 1, quiet=options.quiet).message(
+                "limit: the exact shortest paths that keep each clearance level")
+            limit = scenario_limit(scenario)
         if (use_lattice or scenario.control_points == AUTO or scenario.monotone
                 or scenario.reference_point is None):
             Progress("lattice", 1, quiet=options.quiet).message("lattice: the Pareto front of 16-connected grid paths")
             lattice = lattice_plans(scenario)
             check_monotone_route(scenario, lattice)
-            scenario = with_reference(scenario, lattice)
-        if scenario.control_points == AUTO:  # the same for every seeding arm: it rests on the lattice alone
-            scenario = size_representation(scenario, lattice)
+            scenario = with_reference(scenario, lattice, limit)
+        if scenario.control_points == AUTO:  # the same for every seeding arm: it rests on the lattice (and limit)
+            scenario = size_representation(scenario, lattice, sizing_plans(limit))
             choice = scenario.representation_choice
             Progress("sizing", 1, quiet=options.quiet).message(
                 f"representation: {scenario.control_points} free control points ({choice['reason']})")
-        initial = initial_population(scenario, options, pop_size, rng, lattice)
+        initial = initial_population(scenario, options, pop_size, rng, lattice, limit)
     seconds["seeding"] = time.perf_counter() - t0
 
     reference = scenario.hv_reference()
@@ -370,7 +509,8 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
                else f"front members ({options.refinement.select}) with CasADi/IPOPT")
         Progress("refine", 1, quiet=options.quiet).message(f"refining {how}")
         scenario, solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement,
-                                                       result.evaluations)
+                                                       result.evaluations, limit=limit if "clearance" in
+                                                       scenario.measures else None)
         seconds["refine"] = time.perf_counter() - t0
 
     classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))

@@ -129,15 +129,20 @@ def to_minimised(natural: np.ndarray, senses: Sequence[str]) -> np.ndarray:
 REFERENCE_MARGIN = 0.1
 
 
-def reference_beyond(values: np.ndarray, senses: Sequence[str]) -> tuple[float, ...]:
+def reference_beyond(values: np.ndarray, senses: Sequence[str],
+                     known_worst: Sequence[float | None] | None = None) -> tuple[float, ...]:
     """A reference point in natural units just beyond the worst of `values (K, M)` in every objective:
     1.1 x the largest of a minimised one (the rule the paper cases' points follow), 0.9 x the smallest
     of a maximised one. A minimised objective whose worst is 0 (every path clear of every obstacle) gets
-    1: a reference at 0 would give every front the hypervolume 0."""
+    1: a reference at 0 would give every front the hypervolume 0. An objective whose natural worst is
+    known (`known_worst[m]` not None: a feasible path's clearance is never below the vehicle's radius)
+    gets that worst, so that no feasible path falls outside the reference."""
     values = np.asarray(values, dtype=np.float64)
     point = []
-    for column, sense in zip(values.T, senses):
-        if sense == "min":
+    for m, (column, sense) in enumerate(zip(values.T, senses)):
+        if known_worst is not None and known_worst[m] is not None:
+            point.append(float(known_worst[m]))
+        elif sense == "min":
             worst = float(column.max())
             point.append((1.0 + REFERENCE_MARGIN) * worst if worst > 0 else 1.0)
         else:

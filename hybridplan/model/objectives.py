@@ -33,6 +33,14 @@ SAFETY_MEASURES = ("potential", "hindrance", "visibility", "clearance")
 RADIUS_MARGIN = 0.002
 SENSE = {"length": "min", "potential": "min", "hindrance": "min", "visibility": "max", "clearance": "max"}
 PENALTY_MODES = ("penalty", "constraint")
+
+
+def natural_worst(measure: str, radius: float) -> float | None:
+    """The worst value a feasible path can have in `measure`, where it is known: a feasible path keeps at
+    least the vehicle's `radius` (cells), and can keep exactly that, so the clearance's worst is the radius
+    (0 for a point). None for the measures whose worst depends on the map."""
+    return float(radius) if measure == "clearance" else None
+
 @dataclass(frozen=True)
 class Metrics:
     """Per-path values for a batch, each (B,) but `safeties`."""
@@ -119,6 +127,11 @@ class ObjectiveModel:
     def safety(self) -> str:
         """The first safety measure."""
         return self.measures[0]
+
+    @property
+    def search_radius(self) -> float:
+        """The clearance this model's feasible paths keep at its samples: the radius, and the margin."""
+        return self._search_radius
 
     @property
     def n_obj(self) -> int:

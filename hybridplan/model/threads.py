@@ -47,12 +47,12 @@ def thread_count() -> int:
     return max(1, min(MAX_THREADS, len(os.sched_getaffinity(0))))
 
 
-def over_rows(count: int, work: Callable[[int, int], None]) -> None:
+def over_rows(count: int, work: Callable[[int, int], None], min_rows: int = MIN_ROWS) -> None:
     """Call `work(lo, hi)` on contiguous ranges that cover rows 0 .. count - 1 once each, the last in this
     thread and the others in the pool's, and return when all are done (a range's exception is raised here).
-    `work` must write only its own rows of the outputs."""
+    `work` must write only its own rows of the outputs. `min_rows`: the fewest rows worth a thread."""
     # too few rows for two ranges (a refit's single curve, thousands of calls a run): no thread count to look up
-    threads = 1 if count < 2 * MIN_ROWS else min(thread_count(), count // MIN_ROWS)
+    threads = 1 if count < 2 * min_rows else min(thread_count(), count // min_rows)
     if threads <= 1:
         work(0, count)
         return

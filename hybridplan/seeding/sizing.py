@@ -74,15 +74,18 @@ def _ladder(scenario: Scenario) -> tuple[tuple[int, ...], str]:
     return within, f" for a y(x) curve (one waypoint per cell of the task's x extent, {extent:g})"
 
 
-def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
+def size_representation(scenario: Scenario, plans: LatticePlans, more: tuple[np.ndarray, ...] = ()) -> Scenario:
     """The scenario with `control_points` chosen on AUTO_LADDER and the choice recorded in
-    `representation_choice` (chosen, reason, the largest deviation at each count tried, seconds)."""
+    `representation_choice` (chosen, reason, the largest deviation at each count tried, seconds). `more`:
+    other plans the curve must follow as well (the limit's, which keep their clearance only where the
+    curve follows them: the lattice front of a max-min measure can be a single path)."""
     started = time.perf_counter()
     if not plans.polylines:
         return replace(scenario, control_points=FALLBACK, representation_choice={
             "control_points": "auto", "chosen": FALLBACK, "tried": [],
             "reason": f"no lattice path to size from; the fallback {FALLBACK}", "seconds": 0.0})
     tests = [(plans.polylines[k], *_sampled(plans.polylines[k])) for k in plans.spread(SIZING_PLANS)]
+    tests += [(plan, *_sampled(plan)) for plan in more]
     ladder, cap = _ladder(scenario)
     cap_rep = replace(scenario, control_points=ladder[-1]).representation()
     plan, path, tree = tests[0]  # the shortest plan
@@ -105,8 +108,10 @@ def size_representation(scenario: Scenario, plans: LatticePlans) -> Scenario:
                 break
         tried.append({"control_points": count, "deviation": round(worst, 3)})
         if worst <= DEVIATION:
-            reason = (f"the smallest count on the ladder whose least-squares fits of {len(tests)} lattice paths "
-                      f"spread along the front stay within {DEVIATION} cell of them (largest {worst:.2f})")
+            what = f"{len(tests) - len(more)} lattice paths spread along the front" + (
+                f" and {len(more)} of the limit's" if more else "")
+            reason = (f"the smallest count on the ladder whose least-squares fits of {what} stay within "
+                      f"{DEVIATION} cell of them (largest {worst:.2f})")
             break
     else:
         reason = (f"the cap{cap}: at {count} free points a fit of a lattice path still strays {worst:.2f} cell "

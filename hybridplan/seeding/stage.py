@@ -11,6 +11,7 @@ from scipy.optimize import least_squares
 from scipy.sparse import csr_matrix
 
 from hybridplan.io.scenario import Scenario
+from hybridplan.model.clearance import nearest_obstacle_points
 from hybridplan.model.curves import Representation, resample_polyline
 from hybridplan.model.curves.fitting import FIT_ROUNDS
 from hybridplan.model.grid import Grid
@@ -18,12 +19,18 @@ from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans
+from hybridplan.seeding.limit import LimitPlans
 from hybridplan.seeding.planners import PLAN_ITERATIONS, PlanStats, plan_once
 
 # Clearance margins (cells) of the hinge refits, one retry each. With 0.15-0.6, a fit was hardly ever
 # feasible before the last two; these give more feasible seeds and better fronts (benchmarks/README.md,
 # seeding: `benchmarks/seed_margins.py`).
 FIT_MARGINS = (0.45, 0.6, 0.75, 0.9)
+# A fit that must keep a clearance (a limit path's level, `fit_seed(keep=...)`): its hinge is on the exact
+# clearance, at these margins beyond the level in turn, and a fit keeps the level when its exact clearance
+# is at least KEEP_SHARE of it (the least-squares balance leaves the hinge a little short of its margin).
+KEEP_MARGINS = (0.01, 0.04)
+KEEP_SHARE = 0.99
 DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
 FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a long route (fit_sample_counts)
 # A refit whose dense Jacobian has rows x genes^2 above this (its SVD, ~4 rows genes^2 flops, about 25 ms here)
@@ -63,6 +70,11 @@ class Seed:
     feasible: bool
     same_class: bool  # the fitted curve kept its plan's class
     retries: int
+    clearance: float = float("nan")  # the fitted curve's exact clearance, when the fit had one to keep
+
+    def good(self, keep: float | None) -> bool:
+        """Feasible, in its plan's class, and keeping `keep` (KEEP_SHARE of it) if given."""
+        return self.feasible and self.same_class and (keep is None or self.clearance >= KEEP_SHARE * keep)
 
 
 @dataclass(frozen=True)
@@ -77,6 +89,7 @@ class SeedingReport:
     seconds_planning: float
     seconds_fitting: float
     lattice: dict | None = None  # the lattice source: front, proxy, front_size, members_fitted, feasible, ...
+    limit: dict | None = None  # the limit source: levels, lengths, widest, corners, feasible, kept, seconds...
     iterations: int = 0  # OMPL's planner iterations, over all plans
     stopped_by: str = ""  # what ended planning (find_classes): classes | tries | iterations | time guard
 
@@ -137,16 +150,18 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 
 
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
-             first_retry: int = 1, rounds: int = FIT_ROUNDS) -> Seed:
+             first_retry: int = 1, rounds: int = FIT_ROUNDS, keep: float | None = None) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
     obstacle or changes class, fit again with obstacles in the objective: deviation from the plan plus
     a hinge on the curve's clearance (signed distance) below a margin beyond the vehicle's radius, growing
     the margin each retry.
     `first_retry` > 1 starts the retries at that margin of FIT_MARGINS; `rounds`: the first fit's
-    tangent-distance rounds."""
+    tangent-distance rounds. `keep`: a clearance the fit must keep too (the level of a limit path, which
+    keeps it): then the hinge is on the exact clearance (clearance.nearest_obstacle_points), at KEEP_MARGINS
+    beyond the level, and the fit is retried until it keeps it."""
     genes = rep.fit(cls.polyline, rounds=rounds)
-    seed = _judge(rep, model, genes, cls, centres, 0)
-    if seed.feasible and seed.same_class:
+    seed = _judge(rep, model, genes, cls, centres, 0, keep)
+    if seed.good(keep):
         return seed
     tried = [seed]
     fit_count, check_count = fit_sample_counts(cls.length)
@@ -157,9 +172,17 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         a_fit, a_check = rep.basis_at(u_fit), rep.basis_at(u_check)
     if sparse:  # the bases' non-zeros, for every retry's sparse Jacobian
         fit_entries, check_entries = _entries(a_fit), _entries(a_check)
-    # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
-    margins = [margin + model.radius for margin in FIT_MARGINS]
-    for retry, margin in list(enumerate(margins, start=1))[first_retry - 1:]:
+    exact = keep is not None
+    if exact:
+        # the refit stays near the least-squares curve itself, at its own parameters, and moves it out
+        # where it comes nearer than the level: the plan's points at even parameters would pull the
+        # curve along the route as well as across it
+        ctrl0 = rep.control_points(genes[None])[0]
+        pts = a_fit @ ctrl0 if rep.linear else rep.evaluate(ctrl0, u_fit)
+        margins = [keep + margin for margin in KEEP_MARGINS]
+    else:  # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
+        margins = [margin + model.radius for margin in FIT_MARGINS][first_retry - 1:]
+    for retry, margin in enumerate(margins, start=1 if exact else first_retry):
         def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
             if rep.linear:
@@ -167,14 +190,14 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
             else:
                 on_fit, on_check = rep.evaluate(ctrl, u_fit), rep.evaluate(ctrl, u_check)
             deviation = (on_fit - pts).ravel()
-            clearance = grid.clearance_at(on_check)
+            clearance = _exact_clearance(grid, on_check)[0] if exact else grid.clearance_at(on_check)
             return np.concatenate([DEVIATION_WEIGHT * deviation, HINGE_WEIGHT * np.maximum(0.0, margin - clearance)])
 
         def jacobian(g: np.ndarray, margin: float = margin) -> np.ndarray:
-            return _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
+            return _fit_jacobian(rep, grid, g, a_fit, a_check, margin, exact)
 
         def sparse_jacobian(g: np.ndarray, margin: float = margin) -> csr_matrix:
-            return _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin)
+            return _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin, exact)
 
         # Loose tolerances: over case_b-e x 5 seeds, 1e-3 gives as many feasible seeds as 1e-5 (98) with
         # 44% fewer evaluations; 1e-2 loses some (94).
@@ -184,12 +207,26 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
             solver = {"jac": sparse_jacobian, "tr_solver": "lsmr", "tr_options": {"atol": 1e-10, "btol": 1e-10}}
         genes = least_squares(residuals, genes, **solver, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var,
                               ftol=1e-3, xtol=1e-3).x
-        seed = _judge(rep, model, genes, cls, centres, retry)
-        if seed.feasible and seed.same_class:
+        seed = _judge(rep, model, genes, cls, centres, retry, keep)
+        if seed.good(keep):
             return seed
         tried.append(seed)
+    usable = [s for s in tried if s.feasible and s.same_class] if exact else []
+    if usable:  # none kept the level: the one that came nearest
+        return max(usable, key=lambda s: s.clearance)
     feasible = [s for s in tried if s.feasible]
     return feasible[-1] if feasible else tried[-1]
+
+
+def _exact_clearance(grid: Grid, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(the exact clearance (M,), its slope in x and y (2, M)) at `points (M, 2)`: the distance to the nearest
+    obstacle square or the map's edge and the unit vector from that nearest point (zero inside a square)."""
+    reach = float(grid.width + grid.height)
+    distance, nearest = nearest_obstacle_points(grid.occupancy, grid.centre_distance,
+                                                np.ascontiguousarray(points, dtype=np.float64), reach)
+    away = points - nearest
+    slopes = away / np.where(distance > 0.0, distance, np.inf)[:, None]
+    return distance, slopes.T
 
 
 def fit_sample_counts(length: float) -> tuple[int, int]:
@@ -200,12 +237,12 @@ def fit_sample_counts(length: float) -> tuple[int, int]:
 
 
 def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndarray, a_check: np.ndarray,
-                  margin: float) -> np.ndarray:
+                  margin: float, exact: bool = False) -> np.ndarray:
     """The Jacobian of fit_seed's residuals: the deviation rows are linear in the control points; the
     hinge rows take the clearance's gradient by central differences in the plane. Cheaper than
     least_squares' own finite differences in the genes (a residual evaluation per gene): one clearance
     lookup in all."""
-    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin)
+    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin, exact)
     n_dev = 2 * len(a_fit)
     jac = np.zeros((n_dev + len(a_check), rep.n_var))
     for c in (0, 1):  # deviation row 2i + c is coordinate c of fit point i
@@ -215,16 +252,20 @@ def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndar
     return jac
 
 
-def _hinge_slopes(rep: Representation, grid: Grid, g: np.ndarray, a_check: np.ndarray, margin: float
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _hinge_slopes(rep: Representation, grid: Grid, g: np.ndarray, a_check: np.ndarray, margin: float,
+                  exact: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(the basis column of each gene's control point (n,), which check points' hinges are active (C,), the
-    clearance's slope in x and y at each check point (2, C))."""
+    clearance's slope in x and y at each check point (2, C)): of the signed distance's interpolant by central
+    differences, or with `exact`, of the exact clearance."""
     free = g.reshape(rep.n_free, 2)
     order = np.argsort(free[:, 0], kind="stable") if rep.monotone else np.arange(rep.n_free)
     position = np.empty(rep.n_free, dtype=np.int64)
     position[order] = np.arange(rep.n_free)
     columns = 1 + position  # the basis column of each gene's control point (after start)
     q = a_check @ rep.control_points(g[None])[0]
+    if exact:
+        clearance, slopes = _exact_clearance(grid, q)
+        return columns, margin - clearance > 0.0, slopes
     step = 1e-4
     shifts = np.array([[0.0, 0.0], [step, 0.0], [-step, 0.0], [0.0, step], [0.0, -step]])
     clearance = grid.clearance_at(q[None, :, :] + shifts[:, None, :])  # one lookup for all five
@@ -240,11 +281,11 @@ def _entries(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _sparse_fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndarray, a_check: np.ndarray,
-                         fit_entries: tuple, check_entries: tuple, margin: float) -> csr_matrix:
+                         fit_entries: tuple, check_entries: tuple, margin: float, exact: bool = False) -> csr_matrix:
     """`_fit_jacobian` as a sparse matrix, assembled from the bases' non-zeros (`_entries`) and the active
     hinges alone: the same entries and values, in the same order, as the dense one converted (that
     conversion scanned every entry of a 14,500 x 192 matrix at each step of a refit on a 4096 x 4096 map)."""
-    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin)
+    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin, exact)
     point_of = np.full(rep.n_free + 2, -1, dtype=np.int64)  # the gene point of each basis column; -1: an end
     point_of[columns] = np.arange(rep.n_free)
     rows, cols, values = [], [], []
@@ -272,11 +313,13 @@ def _sparse_fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: 
     return jac
 
 
-def _judge(rep, model, genes, cls, centres, retry) -> Seed:
+def _judge(rep, model, genes, cls, centres, retry, keep: float | None = None) -> Seed:
     metrics = model.measure_genes(rep, genes[None])
     # Counted crossings are exact on any polyline: the written path's (within 0.001 of the curve) will do.
-    sig = signature(rep.polyline(genes), centres)
-    return Seed(genes, sig, bool(metrics.feasible[0]), sig == cls.signature, retry)
+    polyline = rep.polyline(genes)
+    sig = signature(polyline, centres)
+    clearance = model.clearance(polyline) if keep is not None else float("nan")
+    return Seed(genes, sig, bool(metrics.feasible[0]), sig == cls.signature, retry, clearance)
 
 
 def is_x_monotone(polyline: np.ndarray) -> bool:
@@ -311,11 +354,25 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int,
     return chosen, fits
 
 
+def fit_limit(scenario: Scenario, plans: LimitPlans, rounds: int = FIT_ROUNDS,
+              keep: bool = False) -> tuple[list[ClassPath], list[Seed]]:
+    """Fit the limit's paths into the scenario's representation: (the plans, their fits). With `keep`,
+    each fit is made to keep its path's level as well (fit_seed's `keep`)."""
+    rep = scenario.representation()
+    model = scenario.objective_model()
+    centres = representative_points(scenario.grid)
+    chosen = [ClassPath(signature(polyline, centres), polyline, float(length))
+              for polyline, length in zip(plans.polylines, plans.lengths)]
+    return chosen, [fit_seed(rep, model, scenario.grid, plan, centres, rounds=rounds,
+                             keep=float(level) if keep else None) for plan, level in zip(chosen, plans.levels)]
+
+
 def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rng: np.random.Generator, seed: int,
-                      options: SeedOptions, quiet: bool = True, lattice: LatticePlans | None = None
+                      options: SeedOptions, quiet: bool = True, lattice: LatticePlans | None = None,
+                      limit: LimitPlans | None = None
                       ) -> tuple[np.ndarray, tuple[str, ...], SeedingReport, ClassRegistry]:
-    """Initial genes (pop_size, 2n) and their sources: fitted seeds (OMPL `planner`'s classes, then the
-    `lattice` front's members, either may be absent), perturbed copies, then random."""
+    """Initial genes (pop_size, 2n) and their sources: fitted seeds (OMPL `planner`'s classes, the
+    `lattice` front's members, the `limit`'s paths, any may be absent), perturbed copies, then random."""
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
@@ -345,6 +402,19 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
             "members_fitted": len(fits), "feasible": sum(s.feasible for s in fits), "kept": len(kept),
             "seconds_front": round(lattice.seconds, 4), "seconds_fitting": round(time.perf_counter() - t2, 4),
         }
+    limit_report = None
+    if limit is not None:
+        t3 = time.perf_counter()
+        if len(limit.polylines):
+            Progress("seeding (limit)", 1, quiet=quiet).message(
+                f"seeding (limit): the shortest paths that keep {len(limit.levels)} clearance levels, up to "
+                f"{limit.widest[0]:.4g} cells; fitting them")
+        limit_fitted, fits = fit_limit(scenario, limit, options.fit_rounds)
+        kept = [s for s in fits if s.feasible and s.same_class]
+        seeds += [(s, "limit") for s in kept]
+        plans_fitted += limit_fitted
+        limit_report = {**limit.as_dict(), "feasible": sum(s.feasible for s in fits), "kept": len(kept),
+                        "seconds_fitting": round(time.perf_counter() - t3, 4)}
     registry = ClassRegistry()
     for c in sorted(classes + plans_fitted, key=lambda c: c.length):  # H1 is the shortest plan's class
         registry.label(c.signature)
@@ -372,6 +442,6 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
         seeds_feasible=sum(s.feasible for s in ompl_seeds), seeds_kept_class=sum(s.same_class for s in ompl_seeds),
         plans_not_monotone=sum(not is_x_monotone(c.polyline) for c in classes) if scenario.monotone else 0,
         seconds_planning=t1 - t0, seconds_fitting=t2 - t1, lattice=lattice_report, iterations=planning.iterations,
-        stopped_by=planning.stopped_by,
+        stopped_by=planning.stopped_by, limit=limit_report,
     )
     return np.array(genes), tuple(sources), report, registry

@@ -1,0 +1,322 @@
+"""The clearance's max-min NLPs in CasADi, in epigraph form, with the exact distance to the squares.
+
+A path's clearance is a minimum over its points, so one point decides it and it has no gradient anywhere
+else: a descent or a variation moves it only by chance. In epigraph form the minimum is a variable t and
+every point's distance a constraint, over the free control points P of a linear representation (the curve
+and its derivative are basis @ control points):
+- safer: maximise t subject to the curve keeping t from every obstacle square and the map's edge, and its
+  length at most a bound;
+- shorter: minimise the length subject to the curve keeping a level t.
+
+The distance to a square is convex outside it, but the set of points that keep t from it is not; so a step
+is solved as a sequence of convex programs (a convex feasible set, as in Liu, Lin and Tomizuka's CFS): at
+the current curve, a point's distance to each obstacle near it (a square, or the map's edge) is replaced by
+the distance to the obstacle's supporting line at the point's nearest point of it, n . (C(u) - q) >= t. The
+obstacle lies behind that line, so a curve that keeps the line keeps the obstacle, and the current curve
+keeps its lines exactly: each program's feasible set lies inside the true one (at the points held, for the
+obstacles listed) and holds the current curve. The points held are the objectives' own samples of the curve
+(clearance.span_steps, at most 0.05 cell apart), every STRIDE-th of those that could come near an obstacle
+in the program, and every local minimum of their clearance (where the curve comes nearest between them).
+The length (Gauss-Legendre quadrature of the speed on every span: exact for a straight span, and it sees a
+wiggle that samples would not) enters by its exact second-order model at the current curve, which is convex:
+so every program is a convex quadratic program, solved by CasADi's `conic` interface (QP_PLUGIN; the
+matrices are passed as numbers, so nothing is differentiated symbolically). The safer step's length bound is
+taken to first order, aimed a little inside (AIM), with the length's curvature weighted by the last
+program's multiplier of that row, as in SQP; the next program corrects what the second order adds. Control
+points move at most TRUST cells a program, so only the SLOTS obstacles nearest a point can come near it. A
+step keeps the best iterate within its epsilon-constraint; every result is a candidate, which the caller
+scores exactly and keeps only if the exact objectives confirm it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from hybridplan.model.clearance import nearest_obstacle_points, nearest_squares
+from hybridplan.model.curves import SAMPLE_SPACING, Representation
+from hybridplan.model.grid import Grid
+
+LENGTH_NODES = 4  # Gauss-Legendre nodes per span of the length's quadrature
+SLOTS = 3  # obstacles (squares or the map's edge) listed per point: its nearest, by exact distance
+STRIDE = 4  # of the objectives' samples near an obstacle, every STRIDE-th is held (0.2 cell apart), and the minima
+TRUST = 0.25  # cells a control point coordinate moves in one program, at most
+PROGRAMS = 4  # convex programs per step, at most
+STOP = 2e-4  # relative change of the step's objective that ends it
+PROXIMAL = 1e-3  # weight of the squared move of the variables in each program's objective: strictly convex
+# The safer step's first program weighs the length's curvature by this (then by its own multiplier): about
+# the clearance a cell of length buys along a front (0.5 cell of clearance for 3.6 cells on random-64-64-20's)
+INITIAL_MULTIPLIER = 0.1
+AIM = 1e-3  # the safer step's programs hold the length to this much (relative) under its bound
+QP_PLUGIN = "osqp"
+QP_OPTIONS = {"osqp": {"osqp": {"verbose": False}},
+              "highs": {"highs": {"output_flag": False}},
+              "ipqp": {"print_iter": False, "print_info": False, "print_header": False},
+              "nlpsol": {"nlpsol": "ipopt", "print_time": False,
+                         "nlpsol_options": {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False}}}
+
+
+@dataclass(frozen=True)
+class EpigraphResult:
+    genes: np.ndarray  # (2n,) the step's result (the start's when no iterate was better within the constraint)
+    level: float  # its clearance, as the objectives measure it
+    length: float  # its length, by the quadrature
+    programs: int  # convex programs solved
+    status: str  # the QP solver's status of the last program
+    seconds: float
+
+
+class ClearanceNLP:
+    """The epigraph NLPs of one map and representation (a linear one: not the y(x) PP-spline)."""
+
+    def __init__(self, grid: Grid, rep: Representation, radius: float = 0.0):
+        if not rep.linear:
+            raise ValueError("the clearance NLP needs a linear representation (not the y(x) PP-spline)")
+        self.grid = grid
+        self.rep = rep
+        self.radius = float(radius)
+        spans = rep.spans  # (S, 4, N): on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points
+        self.spans = spans
+        # each span's control points (the basis columns it uses) and its matrix on them (S, 4, width)
+        used = np.abs(spans).max(axis=1) > 0.0
+        width = int(used.sum(axis=1).max())
+        self.span_columns = np.sort(np.argsort(~used, axis=1, kind="stable")[:, :width], axis=1)
+        self.span_band = np.take_along_axis(spans, self.span_columns[:, None, :], axis=2)
+        nodes, weights = np.polynomial.legendre.leggauss(LENGTH_NODES)
+        nodes = 0.5 * (nodes + 1.0)
+        slopes = np.column_stack([np.zeros_like(nodes), np.ones_like(nodes), 2.0 * nodes, 3.0 * nodes ** 2])
+        self.speed = np.einsum("kr,srn->skn", slopes, spans).reshape(-1, spans.shape[2])  # (Q, N): C' at the nodes
+        self.speed_weights = np.tile(0.5 * weights, len(spans))
+
+    def length(self, ctrl: np.ndarray) -> float:
+        """The length of the curve with control points `ctrl (N, 2)` (the quadrature)."""
+        return float(self.speed_weights @ np.linalg.norm(self.speed @ ctrl, axis=1))
+
+    def samples(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The curve with control points `ctrl (N, 2)` sampled as the objectives sample it (each span in
+        equal parameter steps at most 0.05 cell apart, clearance.span_steps, and the goal): (each sample's
+        span (P,), its parameter in the span (P,), its point (P, 2), its exact clearance (P,))."""
+        coef = np.einsum("srn,nc->src", self.spans, ctrl)  # (S, 4, 2)
+        bound = np.max([np.linalg.norm(coef[:, 1], axis=1), np.linalg.norm(coef[:, 1] + coef[:, 2], axis=1),
+                        np.linalg.norm(coef[:, 1] + 2.0 * coef[:, 2] + 3.0 * coef[:, 3], axis=1)], axis=0)
+        counts = np.maximum(1, np.ceil(bound / SAMPLE_SPACING).astype(np.int64))
+        span = np.repeat(np.arange(len(counts)), counts)
+        tau = (np.arange(len(span)) - np.repeat(np.cumsum(counts) - counts, counts)) / counts[span]
+        span, tau = np.append(span, len(counts) - 1), np.append(tau, 1.0)
+        points = np.einsum("pr,prc->pc", np.vander(tau, 4, increasing=True), coef[span])
+        distance, _ = nearest_obstacle_points(self.grid.occupancy, self.grid.centre_distance,
+                                              np.ascontiguousarray(points), float(self.grid.width + self.grid.height))
+        return span, tau, points, distance
+
+    def level(self, ctrl: np.ndarray) -> float:
+        """The clearance of the curve with control points `ctrl (N, 2)`, as the objectives measure it."""
+        return float(self.samples(ctrl)[3].min())
+
+    def lines(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """The supporting lines of the SLOTS obstacles nearest each of `points (M, 2)` within `reach`: the
+        squares (the line through the nearest point, normal to the way to it) and the map's four edges,
+        the same line once. (normals (M, S, 2), offsets (M, S)): a point x keeps t from the line when
+        normal . x - t >= offset; an unused slot has a zero normal and an offset of -inf. A point inside a
+        square (distance 0) gets no line from it: the exact scoring rejects such a curve."""
+        m = len(points)
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        distance, nearest = nearest_squares(self.grid.occupancy, pts, float(reach), SLOTS)
+        away = pts[:, None, :] - nearest
+        norm = np.linalg.norm(away, axis=2)
+        normal = away / np.where(norm > 0.0, norm, 1.0)[:, :, None]
+        offset = (normal * nearest).sum(axis=2)
+        distance = np.where(norm > 0.0, distance, np.inf)
+        w, h = float(self.grid.width), float(self.grid.height)
+        edge = np.column_stack([pts[:, 0], w - pts[:, 0], pts[:, 1], h - pts[:, 1]])
+        edge_normal = np.broadcast_to(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]), (m, 4, 2))
+        edge_offset = np.broadcast_to(np.array([0.0, -w, 0.0, -h]), (m, 4))
+        distances = np.concatenate([distance, np.where(edge <= reach, edge, np.inf)], axis=1)
+        normals = np.concatenate([normal, edge_normal], axis=1)
+        offsets = np.concatenate([offset, edge_offset], axis=1)
+        # the same line twice (a wall of squares side by side) would make two constraints one
+        for a in range(distances.shape[1]):
+            for b in range(a + 1, distances.shape[1]):
+                same = (np.abs(normals[:, a] - normals[:, b]).max(axis=1) < 1e-9) & \
+                    (np.abs(offsets[:, a] - offsets[:, b]) < 1e-9)
+                distances[same, b] = np.inf
+        order = np.argsort(distances, axis=1, kind="stable")[:, :SLOTS]
+        rows = np.arange(m)[:, None]
+        used = np.isfinite(distances[rows, order])
+        return normals[rows, order] * used[:, :, None], np.where(used, offsets[rows, order], -np.inf)
+
+    def solve(self, genes0: np.ndarray, mode: str, bound: float, deadline: float | None = None) -> EpigraphResult:
+        """One epsilon-constraint step from `genes0 (2n,)`: `mode` "safer" maximises the clearance with the
+        length at most `bound`; "shorter" minimises the length keeping `bound` cells of clearance."""
+        if mode not in ("safer", "shorter"):
+            raise ValueError(f"unknown mode {mode!r}")
+        # The programs' matrices are small: more BLAS threads only contend for them, and with another
+        # process on the other core, BLAS's spinning threads made a step ten times slower.
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._solve(genes0, mode, float(bound), deadline)
+
+    def _solve(self, genes0: np.ndarray, mode: str, bound: float, deadline: float | None) -> EpigraphResult:
+        t0 = time.perf_counter()
+        rep = self.rep
+        safer = mode == "safer"
+
+        def within(level: float, length: float) -> bool:  # the step's epsilon-constraint
+            return length <= bound * (1.0 + 1e-7) if safer else level >= bound - 1e-7
+
+        ctrl = rep.control_points(np.asarray(genes0, dtype=np.float64)[None])[0]
+        sampled = self.samples(ctrl)
+        level, length = float(sampled[3].min()), self.length(ctrl)
+        start = best = (ctrl, level, length)
+        found = within(level, length)
+        programs, status = 0, "not run"
+        multiplier = INITIAL_MULTIPLIER if safer else 0.0
+        for _ in range(PROGRAMS):
+            if deadline is not None and time.perf_counter() > deadline:
+                break
+            move, status, multiplier = self._program(ctrl, sampled, length, mode, bound, multiplier)
+            programs += 1
+            if move is None:
+                break
+            ctrl = ctrl.copy()
+            ctrl[1:-1] += move
+            sampled = self.samples(ctrl)
+            previous = (level, length)
+            level, length = float(sampled[3].min()), self.length(ctrl)
+            if within(level, length) and (not found or (level > best[1] if safer else length < best[2])):
+                best, found = (ctrl, level, length), True
+            change = (level - previous[0]) / max(abs(previous[0]), 1e-3) if safer else \
+                (previous[1] - length) / max(previous[1], 1e-9)
+            if within(level, length) and abs(change) < STOP:
+                break
+        ctrl, level, length = best if found else start
+        return EpigraphResult(rep.genes_of(ctrl[1:-1]), level, length, programs, status, time.perf_counter() - t0)
+
+    def _program(self, ctrl: np.ndarray, sampled: tuple, length: float, mode: str, bound: float,
+                 multiplier: float) -> tuple[np.ndarray | None, str, float]:
+        """One convex program at control points `ctrl (N, 2)`, whose samples are `sampled` (`samples`): (the
+        free points' move (n, 2), or None when the solver gives none, its status, the length row's
+        multiplier). Variables: the move's x (n), its y (n), then t. Rows: one per (held point, obstacle
+        line), then the length's first-order row."""
+        import casadi
+
+        rep = self.rep
+        n = rep.n_free
+        safer = mode == "safer"
+        span, tau, points, distance = sampled
+        level = float(distance.min())
+        # a program moves a point at most TRUST (its basis weights sum to 1), so only obstacles within the
+        # level it may reach plus TRUST can come nearer than that level
+        reach = (level if safer else bound) + 2.0 * TRUST
+        near = np.flatnonzero(distance <= reach)
+        minima = near[_local_minima(distance)[near]]
+        held = np.union1d(near[::STRIDE], minima)
+        normals, offsets = self.lines(points[held], reach)
+        point, slot = np.nonzero(np.isfinite(offsets))
+        k = held[point]
+        # each row: nx B dx + ny B dy - t >= offset - n . C(u), B the point's basis row on its span's points
+        weights = np.einsum("pr,prw->pw", np.vander(tau[k], 4, increasing=True), self.span_band[span[k]])
+        columns = self.span_columns[span[k]] - 1  # as free points (start and goal are 0 and N - 1)
+        inside = (columns >= 0) & (columns < n)
+        nx, ny = normals[point, slot, 0], normals[point, slot, 1]
+        rows = np.repeat(np.arange(len(k)), inside.sum(axis=1))
+        cols = columns[inside]
+        values = weights[inside]
+        a_rows = np.concatenate([rows, rows, np.arange(len(k)), np.full(2 * n, len(k))])
+        a_cols = np.concatenate([cols, cols + n, np.full(len(k), 2 * n), np.arange(2 * n)])
+        # the length's gradient and Hessian in the free points, from the velocity at the quadrature's nodes
+        velocity = self.speed @ ctrl  # (Q, 2)
+        speed = np.maximum(np.linalg.norm(velocity, axis=1), 1e-12)
+        unit = velocity / speed[:, None]
+        s = self.speed[:, 1:-1]
+        gradient = np.concatenate([s.T @ (self.speed_weights * unit[:, 0]), s.T @ (self.speed_weights * unit[:, 1])])
+        a_values = np.concatenate([np.repeat(nx, inside.sum(axis=1)) * values, np.repeat(ny, inside.sum(axis=1)) * values,
+                                   -np.ones(len(k)), gradient])
+        lower = offsets[point, slot] - (nx * points[k, 0] + ny * points[k, 1])
+        hessian = np.zeros((2 * n + 1, 2 * n + 1))
+        length_weight = multiplier if safer else 1.0
+        if length_weight > 0.0:  # the Hessian of w |v| in v is (w / |v|) (I - u u^T)
+            curvature = length_weight * self.speed_weights / speed
+            for (i, j), c in (((0, 0), 1.0 - unit[:, 0] ** 2), ((0, 1), -unit[:, 0] * unit[:, 1]),
+                              ((1, 1), 1.0 - unit[:, 1] ** 2)):
+                block = s.T @ (s * (curvature * c)[:, None])
+                hessian[i * n:(i + 1) * n, j * n:(j + 1) * n] = block
+                hessian[j * n:(j + 1) * n, i * n:(i + 1) * n] = block.T
+        hessian[np.arange(2 * n + 1), np.arange(2 * n + 1)] += 2.0 * PROXIMAL
+        # -t + PROXIMAL (t - level)^2 in the safer step; the length's model in the shorter one (t is held)
+        g = np.append(np.zeros(2 * n), -1.0 - 2.0 * PROXIMAL * level) if safer else np.append(gradient, 0.0)
+        # aimed a little inside the bound: the iterates come to it from above, by the second order
+        uba = np.append(np.full(len(k), np.inf), bound * (1.0 - AIM) - length if safer else np.inf)
+        t_lo, t_hi = (self.radius, np.inf) if safer else (bound, bound)
+        free = ctrl[1:-1]
+        lbx = np.concatenate([np.maximum(-TRUST, rep.lower[0] - free[:, 0]),
+                              np.maximum(-TRUST, rep.lower[1] - free[:, 1]), [t_lo]])
+        ubx = np.concatenate([np.minimum(TRUST, rep.upper[0] - free[:, 0]),
+                              np.minimum(TRUST, rep.upper[1] - free[:, 1]), [t_hi]])
+        h_rows, h_cols = np.nonzero(hessian)
+        h = casadi.DM(casadi.Sparsity.triplet(2 * n + 1, 2 * n + 1, h_rows.tolist(), h_cols.tolist()),
+                      hessian.T[np.nonzero(hessian.T)])  # a DM's non-zeros are column-major
+        order = np.lexsort((a_rows, a_cols))
+        a = casadi.DM(casadi.Sparsity.triplet(len(k) + 1, 2 * n + 1, a_rows[order].tolist(), a_cols[order].tolist()),
+                      a_values[order])
+        solver = casadi.conic("epigraph", QP_PLUGIN, {"h": h.sparsity(), "a": a.sparsity()},
+                              {**QP_OPTIONS[QP_PLUGIN], "error_on_fail": False})
+        result = solver(h=h, g=g, a=a, lba=np.append(lower, -np.inf), uba=uba, lbx=lbx, ubx=ubx,
+                        x0=np.append(np.zeros(2 * n), min(max(t_lo, level), t_hi)))
+        stats = solver.stats()
+        status = str(stats.get("return_status", "?"))
+        value = np.asarray(result["x"]).ravel()
+        if not stats.get("success", False) or not np.all(np.isfinite(value)):
+            return None, status, multiplier
+        return np.column_stack([value[:n], value[n:2 * n]]), status, abs(float(np.asarray(result["lam_a"]).ravel()[-1]))
+
+
+def _local_minima(values: np.ndarray) -> np.ndarray:
+    """(P,) bool: where `values` is no larger than its neighbours along the curve."""
+    minimum = np.ones(len(values), dtype=bool)
+    minimum[1:] &= values[1:] <= values[:-1]
+    minimum[:-1] &= values[:-1] <= values[1:]
+    return minimum
+
+
+# The default pipeline's polish of a clearance front (refine_front): the safest member made as safe as
+# the limit's widest level allows, at that level's length and a little more, the shortest made shorter at
+# its clearance, and SPREAD members between made safer at their own length.
+WIDEST_SLACK = 3e-3  # the safest member's length bound: the limit's widest path's, this much longer
+SPREAD = 3
+
+
+@dataclass(frozen=True)
+class PolishStep:
+    member: int  # index of the front member (sorted by length) the step started from
+    mode: str
+    bound: float
+    before: tuple[float, float]  # (length, clearance), exact
+    after: tuple[float, float]
+    accepted: bool
+    programs: int
+    seconds: float
+
+    def as_dict(self) -> dict:
+        return {"member": self.member, "mode": self.mode, "bound": round(self.bound, 6),
+                "before": [round(float(v), 6) for v in self.before], "after": [round(float(v), 6) for v in self.after],
+                "accepted": self.accepted, "programs": self.programs, "seconds": round(self.seconds, 4)}
+
+
+def polish_plan(values: np.ndarray, widest_length: float | None, spread: int = SPREAD) -> list[tuple[int, str, float]]:
+    """The steps for a front of natural (length, clearance) `values (K, 2)` sorted by length: (member,
+    mode, bound) for the safest (safer, to the limit's widest path's length `widest_length` and a little
+    more, or its own length if longer), the shortest (shorter, at its own clearance) and `spread` members
+    evenly between them (safer, at their own length)."""
+    k = len(values)
+    if k == 0:
+        return []
+    safest = int(np.argmax(values[:, 1]))
+    reach = float(values[safest, 0]) if widest_length is None else max(float(values[safest, 0]),
+                                                                       widest_length * (1.0 + WIDEST_SLACK))
+    plan = [(safest, "safer", reach), (0, "shorter", float(values[0, 1]))]
+    for member in np.linspace(0, k - 1, spread + 2)[1:-1].round().astype(int):
+        if int(member) not in (0, safest):
+            plan.append((int(member), "safer", float(values[member, 0])))
+    return plan

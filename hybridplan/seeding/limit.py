@@ -1,0 +1,518 @@
+"""The exact length-clearance limit: for a clearance level c, the shortest path that keeps c from every
+obstacle cell (a closed unit square) and from the map's edge, in exact geometry.
+
+A path that keeps c is a path of a point in the free space F_c: the map shrunk by c, minus every obstacle
+square grown by c. The grown squares' union is the obstacle cells' union grown by c, whose boundary is
+made of the cells' edges offset by c and of arcs of radius c around the union's convex corners (an
+obstacle cell's corner where the three other cells that meet there are free). A shortest path in F_c is
+taut: straight segments tangent to those arcs, and stretches along them. So it is a shortest path in the
+tangent graph: its nodes are the tangent points, on each corner's outward quarter circle, of the segments
+tangent to two arcs (four per pair of equal circles: two outer, two crossing) or from the start or the goal
+to an arc; its edges are those segments that keep c, and the arcs between consecutive tangent points of a
+corner that keep c. Dijkstra's algorithm on it gives L(c) exactly, up to the tolerance of the tests.
+
+Two graphs bracket L(c) (`shortest_keeping`):
+- `relaxed`: arcs of radius c, a segment or arc kept if it keeps c - TOLERANCE (an arc sampled at most
+  ARC_SPACING apart: the samples of a curve that keeps c keep it). It holds every piece of the true
+  shortest path and maybe some more, which can only shorten: its length is a lower bound.
+- otherwise: arcs of radius c + TOLERANCE, a segment kept if it keeps c exactly and an arc if its samples
+  keep c + ARC_SPACING / 2 (distance is 1-Lipschitz along the arc): a path of lines and arcs that keeps c,
+  whose length is an upper bound. This is the path the seeding fits.
+Corners whose quarter circle no point of keeps c are dropped first; on large maps the pair loop is
+O(corners^2), which is why `MAX_CORNERS` bounds it (the caller falls back, and says so).
+
+The test of a segment is exact: it steps along the segment where the distance transform proves a disc
+around the point clear, and measures the segment's exact distance to the obstacle squares (clearance.py)
+in one-cell pieces where it does not.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from hybridplan.model.clearance import SQRT2, point_clearance, segment_clearance
+from hybridplan.model.grid import Grid
+from hybridplan.model.threads import over_rows
+
+TOLERANCE = 1e-7  # cells: how much the two graphs relax and tighten the level
+ARC_SPACING = 0.02  # cells between the samples of an arc's test
+ARC_STEP = math.pi / 32  # radians between the points of an arc in a written path (its chords stay within
+# c (1 - cos(pi / 64)) = 0.0012 c of it)
+# widest_level first tries this much (relative) under the ends' clearance: a task whose ends sit in the
+# middle of a corridor as wide as the route's narrowest passage keeps exactly that, and the graphs' tolerance
+# would otherwise miss it
+TOP_SLACK = 1e-5
+MAX_CORNERS = 6000  # the pair loop's size: about 18 million pairs, a few seconds
+# corner quarters: the outward quarter of an obstacle cell's corner, by the signs (sx, sy) of its directions
+QUARTERS = ((1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0))
+
+
+def convex_corners(occupancy: np.ndarray) -> np.ndarray:
+    """(N, 5) float rows (x, y, sx, sy, cell): each convex corner of the obstacle cells' union, the signs of
+    its outward quarter's directions, and the flat index (j W + i) of the obstacle cell it is a corner of.
+    A corner is convex when the other three cells that meet at it are free (cells off the map count as
+    free); at a pinch (two diagonally opposite obstacle cells) neither cell's corner is convex."""
+    occ = np.asarray(occupancy, dtype=bool)
+    h, w = occ.shape
+    padded = np.zeros((h + 2, w + 2), dtype=bool)
+    padded[1:-1, 1:-1] = occ
+    rows = []
+    # the corner point (x, y) of cell (i, j) = (x - 1 + (sx < 0), ...): the cell lies opposite its quarter
+    for sx, sy in QUARTERS:
+        di, dj = (1 if sx > 0 else 0), (1 if sy > 0 else 0)  # the corner, from the cell's lower-left
+        jj, ii = np.nonzero(occ)
+        # the three other cells at the corner, in padded indices (cell (i, j) is padded[j + 1, i + 1])
+        ox, oy = int(sx), int(sy)
+        free = (~padded[jj + 1, ii + 1 + ox]) & (~padded[jj + 1 + oy, ii + 1]) & (~padded[jj + 1 + oy, ii + 1 + ox])
+        ii, jj = ii[free], jj[free]
+        rows.append(np.column_stack([ii + di, jj + dj, np.full(len(ii), sx), np.full(len(ii), sy), jj * w + ii]))
+    return np.vstack(rows).astype(np.float64) if rows else np.zeros((0, 5))
+
+
+@njit(cache=True, nogil=True)
+def _clearance_except(occ, x, y, reach, own):
+    """min(reach, distance from (x, y) to the map's edge and to every obstacle square but cell `own`)."""
+    h, w = occ.shape
+    d = min(reach, x, w - x, y, h - y)
+    if d <= 0.0:
+        return d
+    squared = d * d
+    for cj in range(max(int(math.floor(y - d)), 0), min(int(math.floor(y + d)), h - 1) + 1):
+        dy = max(cj - y, 0.0, y - (cj + 1.0))
+        if dy * dy >= squared:
+            continue
+        for ci in range(max(int(math.floor(x - d)), 0), min(int(math.floor(x + d)), w - 1) + 1):
+            if occ[cj, ci] and cj * w + ci != own:
+                dx = max(ci - x, 0.0, x - (ci + 1.0))
+                squared = min(squared, dx * dx + dy * dy)
+    return min(d, math.sqrt(squared))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _angle_in(theta, phi0, phi1):
+    """Whether the angle theta lies in [phi0, phi1] (phi1 - phi0 at most pi), taken modulo 2 pi."""
+    t = (theta - phi0 + math.pi) % (2.0 * math.pi) - math.pi + phi0
+    return phi0 <= t <= phi1
+
+
+@njit(cache=True, nogil=True)
+def _arc_square(cx, cy, r, phi0, phi1, i, j):
+    """The exact distance from the arc of radius r about (cx, cy) from angle phi0 to phi1 (phi0 <= phi1 <=
+    phi0 + pi) to the closed square [i, i + 1] x [j, j + 1]. The closest pair of an arc and a convex
+    polygon that do not meet has an end of the arc (its distance to the square), or a point of the arc
+    radially in line with a corner of the square or with the foot of the centre's perpendicular on an edge
+    (the distance along that ray); they meet where the circle crosses an edge within the arc."""
+    best = math.inf
+    for phi in (phi0, phi1):
+        x, y = cx + r * math.cos(phi), cy + r * math.sin(phi)
+        dx = max(i - x, 0.0, x - (i + 1.0))
+        dy = max(j - y, 0.0, y - (j + 1.0))
+        best = min(best, math.sqrt(dx * dx + dy * dy))
+    if best == 0.0:
+        return 0.0
+    for k in range(4):  # edges: y = j (k 0), y = j + 1 (1), x = i (2), x = i + 1 (3)
+        horizontal = k < 2
+        fixed = (j + k) if horizontal else (i + k - 2)
+        lo = float(i) if horizontal else float(j)
+        offset = (fixed - cy) if horizontal else (fixed - cx)
+        centre_along = cx if horizontal else cy
+        # where the circle crosses the edge's line: along = centre_along +- sqrt(r^2 - offset^2)
+        rest = r * r - offset * offset
+        if rest >= 0.0:
+            root = math.sqrt(rest)
+            for along in (centre_along - root, centre_along + root):
+                if lo <= along <= lo + 1.0:
+                    px, py = (along, fixed) if horizontal else (fixed, along)
+                    if _angle_in(math.atan2(py - cy, px - cx), phi0, phi1):
+                        return 0.0
+        # the foot of the centre's perpendicular on the edge
+        foot = min(max(centre_along, lo), lo + 1.0)
+        for along in (foot, lo, lo + 1.0):  # the foot, and the edge's two ends (the square's corners)
+            px, py = (along, fixed) if horizontal else (fixed, along)
+            if _angle_in(math.atan2(py - cy, px - cx), phi0, phi1):
+                best = min(best, abs(math.sqrt((px - cx) ** 2 + (py - cy) ** 2) - r))
+    return best
+
+
+@njit(cache=True, nogil=True)
+def _arc_keeps(occ, cx, cy, radius, phi0, phi1, own, keep):
+    """Whether the arc of `radius` about (cx, cy) from angle phi0 to phi1 keeps `keep` from every obstacle
+    square but cell `own` (exactly, _arc_square) and from the map's edge."""
+    h, w = occ.shape
+    # the map's edge: the arc's extremes in x and y lie at its ends or where it crosses an axis direction
+    for phi in (phi0, phi1, 0.0, 0.5 * math.pi, math.pi, 1.5 * math.pi):
+        if phi == phi0 or phi == phi1 or _angle_in(phi, phi0, phi1):
+            x, y = cx + radius * math.cos(phi), cy + radius * math.sin(phi)
+            if min(x, w - x, y, h - y) < keep:
+                return False
+    reach = radius + keep  # a square farther than this from the centre keeps `keep` from every arc point
+    for cj in range(max(int(math.floor(cy - reach)), 0), min(int(math.floor(cy + reach)), h - 1) + 1):
+        dy = max(cj - cy, 0.0, cy - (cj + 1.0))
+        for ci in range(max(int(math.floor(cx - reach)), 0), min(int(math.floor(cx + reach)), w - 1) + 1):
+            if not occ[cj, ci] or cj * w + ci == own:
+                continue
+            dx = max(ci - cx, 0.0, cx - (ci + 1.0))
+            if dx * dx + dy * dy < reach * reach and _arc_square(cx, cy, radius, phi0, phi1, ci, cj) < keep:
+                return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _meets_obstacle(occ, x0, y0, x1, y1):
+    """Whether the segment (on the map) meets an obstacle cell: the cells of its pieces between grid lines,
+    a cell walk (a piece on a grid line is given to the cell above or to the right; either way it touches
+    an obstacle where this says so). A quick test that rejects most segments before the exact one."""
+    h, w = occ.shape
+    dx, dy = x1 - x0, y1 - y0
+    # the parameters where the segment crosses vertical and horizontal grid lines, merged in order
+    tx, ty = math.inf, math.inf
+    stepx, stepy = math.inf, math.inf
+    if dx != 0.0:
+        stepx = 1.0 / abs(dx)
+        tx = ((math.floor(x0) + 1.0 - x0) if dx > 0 else (x0 - math.ceil(x0) + 1.0)) * stepx
+    if dy != 0.0:
+        stepy = 1.0 / abs(dy)
+        ty = ((math.floor(y0) + 1.0 - y0) if dy > 0 else (y0 - math.ceil(y0) + 1.0)) * stepy
+    t = 0.0
+    while t < 1.0:
+        tn = min(tx, ty, 1.0)
+        if tn > t:
+            tm = 0.5 * (t + tn)
+            i = min(max(int(math.floor(x0 + tm * dx)), 0), w - 1)
+            j = min(max(int(math.floor(y0 + tm * dy)), 0), h - 1)
+            if occ[j, i]:
+                return True
+        if tn == tx:
+            tx += stepx
+        if tn == ty:
+            ty += stepy
+        t = tn
+    return False
+
+
+@njit(cache=True, nogil=True)
+def segment_keeps(occ, centre_distance, x0, y0, x1, y1, keep):
+    """Whether the segment keeps at least `keep` from every obstacle square and from the map's edge, exactly.
+    Where the distance transform proves a disc around a point clear (its cell's centre distance less
+    sqrt(2) bounds every point's clearance there from below), it steps past the disc; elsewhere it measures
+    the next piece of at most one cell exactly."""
+    h, w = occ.shape
+    if min(x0, w - x0, y0, h - y0, x1, w - x1, y1, h - y1) < keep:  # the edge: nearest at an end
+        return False
+    length = math.sqrt((x1 - x0) ** 2 + (y1 - y0) ** 2)
+    if length == 0.0:
+        return point_clearance(occ, centre_distance, x0, y0, keep + 1.0) >= keep
+    if keep > 0.0 and _meets_obstacle(occ, x0, y0, x1, y1):
+        return False
+    ux, uy = (x1 - x0) / length, (y1 - y0) / length
+    t = 0.0
+    while t < length:
+        px, py = x0 + t * ux, y0 + t * uy
+        free = centre_distance[min(int(py), h - 1), min(int(px), w - 1)] - SQRT2 - keep
+        if free > 0.5:
+            t += free
+            continue
+        t1 = min(t + 1.0, length)
+        if segment_clearance(occ, centre_distance, px, py, x0 + t1 * ux, y0 + t1 * uy, keep + 1.0) < keep:
+            return False
+        t = t1
+    return True
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _in_quarter(mx, my, sx, sy):
+    return sx * mx >= -1e-9 and sy * my >= -1e-9
+
+
+@njit(cache=True, nogil=True)
+def live_corners(occ, centre_distance, corners, radius, keep):
+    """(N,) bool: whether some point of each corner's outward quarter circle of `radius` may keep `keep`
+    from every other obstacle square and from the edge (a corner with none cannot be on a path that keeps
+    it; one that may is kept, so that the relaxed graph drops no corner of the true path)."""
+    out = np.zeros(len(corners), dtype=np.bool_)
+    for k in range(len(corners)):
+        x, y, sx, sy, own = corners[k, 0], corners[k, 1], corners[k, 2], corners[k, 3], int(corners[k, 4])
+        a = math.atan2(sy, sx) - 0.25 * math.pi  # the quarter [a, a + pi/2]
+        steps = max(1, int(math.ceil(0.5 * math.pi * radius / ARC_SPACING)))
+        for q in range(steps + 1):
+            phi = a + 0.5 * math.pi * q / steps
+            # distance is 1-Lipschitz along the arc: a point between samples keeps at most half a step more
+            if _clearance_except(occ, x + radius * math.cos(phi), y + radius * math.sin(phi), keep + 1.0,
+                                 own) >= keep - 0.5 * ARC_SPACING:
+                out[k] = True
+                break
+    return out
+
+
+@njit(cache=True, nogil=True)
+def tangent_edges(occ, centre_distance, corners, ends, radius, keep):
+    """The tangent graph's segments at arcs of `radius`, kept where they keep `keep`: rows (a, b, x0, y0,
+    x1, y1) with a, b the corner indices of the two ends (-1 the start, -2 the goal; `ends (2, 2)`)."""
+    n = len(corners)
+    out = np.empty((1024, 6))
+    used = 0
+    for p in range(-2, n):
+        for q in range(p + 1, n):
+            if q < 0:  # the straight line from the start to the goal
+                if segment_keeps(occ, centre_distance, ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1], keep):
+                    out[used, 0], out[used, 1] = -2.0, -1.0
+                    out[used, 2], out[used, 3], out[used, 4], out[used, 5] = ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1]
+                    used += 1
+                continue
+            if p < 0:  # an end to a corner (p = -2 the start, -1 the goal)
+                ex, ey = ends[p + 2, 0], ends[p + 2, 1]
+                cx, cy, sx, sy = corners[q, 0], corners[q, 1], corners[q, 2], corners[q, 3]
+                dx, dy = ex - cx, ey - cy
+                d = math.sqrt(dx * dx + dy * dy)
+                if d < radius * (1.0 - 1e-12):
+                    continue
+                beta = math.acos(min(1.0, radius / d))
+                base = math.atan2(dy, dx)
+                count = 0
+                cand = np.empty((2, 4))
+                for s in (-1.0, 1.0):
+                    mx, my = math.cos(base + s * beta), math.sin(base + s * beta)
+                    if _in_quarter(mx, my, sx, sy):
+                        cand[count, 0], cand[count, 1] = ex, ey
+                        cand[count, 2], cand[count, 3] = cx + radius * mx, cy + radius * my
+                        count += 1
+                for c in range(count):
+                    if segment_keeps(occ, centre_distance, cand[c, 0], cand[c, 1], cand[c, 2], cand[c, 3], keep):
+                        if used == len(out):
+                            out = np.concatenate((out, np.empty((len(out), 6))))
+                        out[used, 0], out[used, 1] = p + 0.0, q + 0.0
+                        out[used, 2:] = cand[c]
+                        used += 1
+                continue
+            px, py, psx, psy = corners[p, 0], corners[p, 1], corners[p, 2], corners[p, 3]
+            qx, qy, qsx, qsy = corners[q, 0], corners[q, 1], corners[q, 2], corners[q, 3]
+            dx, dy = qx - px, qy - py
+            dist = math.sqrt(dx * dx + dy * dy)
+            if dist == 0.0:
+                continue
+            ux, uy = dx / dist, dy / dist
+            nx, ny = -uy, ux
+            for kind in range(4):
+                s = 1.0 if kind % 2 == 0 else -1.0
+                if kind < 2:  # outer: both tangent points on the same side
+                    mx, my = s * nx, s * ny
+                    tx, ty = -1.0, -1.0  # the second point's normal is the same
+                    qmx, qmy = mx, my
+                else:  # crossing: normals opposite, m . u = 2 r / dist
+                    ratio = 2.0 * radius / dist
+                    if ratio >= 1.0:
+                        continue
+                    side = math.sqrt(1.0 - ratio * ratio)
+                    mx, my = ratio * ux + s * side * nx, ratio * uy + s * side * ny
+                    qmx, qmy = -mx, -my
+                if not (_in_quarter(mx, my, psx, psy) and _in_quarter(qmx, qmy, qsx, qsy)):
+                    continue
+                x0, y0 = px + radius * mx, py + radius * my
+                x1, y1 = qx + radius * qmx, qy + radius * qmy
+                if segment_keeps(occ, centre_distance, x0, y0, x1, y1, keep):
+                    if used == len(out):
+                        out = np.concatenate((out, np.empty((len(out), 6))))
+                    out[used, 0], out[used, 1] = p + 0.0, q + 0.0
+                    out[used, 2], out[used, 3], out[used, 4], out[used, 5] = x0, y0, x1, y1
+                    used += 1
+    return out[:used].copy()
+
+
+@dataclass(frozen=True)
+class LimitPath:
+    """The shortest path that keeps `level` (upper: a path of lines and arcs that keeps it; relaxed: a
+    lower bound on its length, `polyline` then only its route)."""
+
+    level: float
+    length: float
+    polyline: np.ndarray  # (M, 2): the segments' ends and each arc's points ARC_STEP apart
+
+
+def shortest_keeping(grid: Grid, start, goal, level: float, relaxed: bool = False,
+                     corners: np.ndarray | None = None) -> LimitPath | None:
+    """The shortest path from `start` to `goal` that keeps `level` (cells) from every obstacle square and
+    the map's edge (the module's docstring: `relaxed` gives the lower bound), or None if there is none.
+    `corners`: convex_corners(grid.occupancy), when the caller has them."""
+    occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
+    distance = grid.centre_distance
+    if corners is None:
+        corners = convex_corners(occ)
+    level = float(level)
+    if relaxed:
+        radius, keep, arc_keep = level, level - TOLERANCE, level - TOLERANCE
+    else:
+        radius, keep, arc_keep = level + TOLERANCE, level, level
+    ends = np.array([start, goal], dtype=np.float64)
+    for x, y in ends:
+        if point_clearance(occ, distance, float(x), float(y), keep + 1.0) < keep:
+            return None
+    corners = corners[live_corners(occ, distance, corners, radius, keep)] if len(corners) else corners
+    if len(corners) > MAX_CORNERS:
+        raise LimitTooLarge(len(corners))
+    edges = tangent_edges(occ, distance, np.ascontiguousarray(corners), ends, radius, keep)
+    return _route(occ, corners, edges, radius, arc_keep, level, ends)
+
+
+class LimitTooLarge(Exception):
+    """More live corners than MAX_CORNERS: the exact construction would take too long."""
+
+    def __init__(self, corners: int):
+        super().__init__(f"{corners} corners keep the level (at most {MAX_CORNERS} are measured)")
+        self.corners = corners
+
+
+@njit(cache=True, nogil=True)
+def _arc_edges(occ, corners, vertex_corner, phi, order, radius, arc_keep):
+    """The arcs between consecutive tangent points of each corner: rows (u, v, length) for vertices u, v
+    (`order`: the corners' vertices sorted by corner, then by angle `phi` within the corner's quarter),
+    kept where the arc keeps `arc_keep`; coinciding points are joined at length 0."""
+    out = np.empty((len(order), 3))
+    used = 0
+    for k in range(len(order) - 1):
+        u, v = order[k], order[k + 1]
+        c = vertex_corner[u]
+        if c < 0 or vertex_corner[v] != c:
+            continue
+        if phi[v] - phi[u] > 0.0 and not _arc_keeps(occ, corners[c, 0], corners[c, 1], radius, phi[u], phi[v],
+                                                     int(corners[c, 4]), arc_keep):
+            continue
+        out[used, 0], out[used, 1], out[used, 2] = u, v, radius * (phi[v] - phi[u])
+        used += 1
+    return out[:used]
+
+
+def _route(occ, corners, edges, radius, arc_keep, level, ends) -> LimitPath | None:
+    """Dijkstra's shortest path on the tangent graph of `edges` (tangent_edges' rows), with each corner's
+    arcs between its consecutive tangent points that keep `arc_keep`."""
+    # vertices: 0 the start, 1 the goal, then the two ends of segment e (2 + 2e, 3 + 2e)
+    m = len(edges)
+    count = 2 + 2 * m
+    vertex_corner = np.concatenate([[-2, -1], edges[:, :2].ravel()]).astype(np.int64)
+    points = np.vstack([ends, edges[:, 2:].reshape(-1, 2)])
+    centre = corners[np.maximum(vertex_corner, 0), :2] if len(corners) else points
+    quarter = (np.arctan2(corners[:, 3], corners[:, 2]) - 0.25 * np.pi) if len(corners) else np.zeros(0)
+    start_angle = quarter[np.maximum(vertex_corner, 0)] if len(corners) else np.zeros(count)
+    # the angle of each tangent point about its corner, within [a - pi, a + pi) of its quarter's start a
+    raw = np.arctan2(points[:, 1] - centre[:, 1], points[:, 0] - centre[:, 0])
+    phi = np.mod(raw - start_angle + np.pi, 2 * np.pi) - np.pi + start_angle
+    order = np.lexsort((phi, vertex_corner))
+    arcs = _arc_edges(occ, corners, vertex_corner, phi, order, radius, arc_keep)
+    segment = np.arange(m)
+    # an end of a segment at the start or the goal is that vertex itself: joined to it at length 0
+    at_end = np.flatnonzero(vertex_corner < 0)[2:]
+    rows = np.concatenate([2 + 2 * segment, arcs[:, 0], at_end])
+    cols = np.concatenate([3 + 2 * segment, arcs[:, 1], vertex_corner[at_end] + 2])
+    weights = np.concatenate([np.hypot(edges[:, 4] - edges[:, 2], edges[:, 5] - edges[:, 3]), arcs[:, 2],
+                              np.zeros(len(at_end))])
+    # csgraph takes an explicit zero for no edge: a tiny weight stands in for length 0
+    graph = coo_matrix((np.maximum(weights, 1e-300), (rows.astype(np.int64), cols.astype(np.int64))),
+                       shape=(count, count)).tocsr()
+    dist, pred = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
+    if not np.isfinite(dist[1]):
+        return None
+    route = [1]
+    while route[-1] != 0:
+        route.append(int(pred[route[-1]]))
+    route.reverse()
+    polyline = [points[0]]
+    for u, v in zip(route[:-1], route[1:]):
+        c = vertex_corner[u]
+        if c >= 0 and vertex_corner[v] == c and phi[u] != phi[v]:  # along the corner's arc
+            steps = max(1, int(math.ceil(abs(phi[v] - phi[u]) / ARC_STEP)))
+            t = phi[u] + (phi[v] - phi[u]) * np.arange(1, steps) / steps
+            polyline.extend(corners[c, :2] + radius * np.column_stack([np.cos(t), np.sin(t)]))
+        polyline.append(points[v])
+    polyline = np.array(polyline)
+    distinct = np.concatenate([[True], np.any(np.abs(np.diff(polyline, axis=0)) > 1e-12, axis=1)])
+    return LimitPath(level, float(dist[1]), polyline[distinct])
+
+
+def end_clearance(grid: Grid, start, goal) -> float:
+    """The most any path can keep: the smaller of the start's and the goal's exact clearance."""
+    occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
+    reach = float(grid.width + grid.height)
+    return min(float(point_clearance(occ, grid.centre_distance, float(x), float(y), reach)) for x, y in (start, goal))
+
+
+def widest_level(grid: Grid, start, goal, corners: np.ndarray | None = None, steps: int = 8,
+                 floor: float = 0.0) -> tuple[float, float]:
+    """(lo, hi): a level some path keeps (lo, its path found by `shortest_keeping`) and one no path keeps
+    more than (hi, from the relaxed graph), bracketing the largest clearance a path from `start` to
+    `goal` can keep. No path keeps more than its ends do; below that, bisection, `steps` halvings of the
+    bracket. `floor`: a level known to be kept (the vehicle's radius)."""
+    if corners is None:
+        corners = convex_corners(grid.occupancy)
+    top = end_clearance(grid, start, goal)
+    lo, hi = floor, top
+    # just under the ends' clearance, so that the upper graph's arcs (TOLERANCE wider) pass where a gap
+    # leaves exactly that much (a one-cell gap for an end at a cell's centre beside an obstacle)
+    below = max(top * (1.0 - TOP_SLACK) - 10.0 * TOLERANCE, floor)
+    if shortest_keeping(grid, start, goal, below, corners=corners) is not None:
+        return below, top
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        if shortest_keeping(grid, start, goal, mid, corners=corners) is not None:
+            lo = mid
+        elif shortest_keeping(grid, start, goal, mid, relaxed=True, corners=corners) is None:
+            hi = mid
+        else:  # within the two graphs' tolerance of the widest: as tight as they can tell
+            return mid, mid + 2.0 * TOLERANCE
+    return lo, hi
+
+
+LIMIT_LEVELS = 8  # the limit seeding source's clearance levels (seeds), from just above R to the widest
+
+
+@dataclass(frozen=True)
+class LimitPlans:
+    """The limit seeding source: the shortest path that keeps each of `levels`, exactly (shortest_keeping's
+    upper paths: lines and arcs that keep the level), sorted by level. Empty, with `why`, when the exact
+    construction was too large or no level above the vehicle's radius is kept."""
+
+    levels: np.ndarray  # (K,) clearance kept, cells
+    lengths: np.ndarray  # (K,)
+    polylines: tuple[np.ndarray, ...]
+    widest: tuple[float, float]  # a level some path keeps, and one no path keeps more than
+    corners: int  # convex corners of the obstacle cells
+    seconds: float
+    why: str = ""  # why there are no plans
+
+    def as_dict(self) -> dict:
+        """The source's summary for front.json's run.seeding."""
+        out = {"levels": [round(float(v), 6) for v in self.levels],
+               "lengths": [round(float(v), 4) for v in self.lengths],
+               "widest": [round(float(v), 6) for v in self.widest], "corners": self.corners,
+               "seconds": round(self.seconds, 4)}
+        return {**out, "why": self.why} if self.why else out
+
+
+def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT_LEVELS) -> LimitPlans:
+    """The shortest paths that keep `count` clearance levels evenly spread above `radius` up to the widest
+    any path keeps (widest_level), the last one that widest."""
+    t0 = time.perf_counter()
+    corners = convex_corners(grid.occupancy)
+    empty = np.zeros(0)
+    try:
+        lo, hi = widest_level(grid, start, goal, corners, floor=radius)
+        levels = np.linspace(radius, lo, count + 1)[1:] if lo > radius else empty
+        paths: list[LimitPath | None] = [None] * len(levels)
+
+        def some(first: int, last: int) -> None:  # the levels are independent: one a thread (nogil kernels)
+            for k in range(first, last):
+                paths[k] = shortest_keeping(grid, start, goal, float(levels[k]), corners=corners)
+
+        over_rows(len(levels), some, min_rows=1)
+    except LimitTooLarge as error:
+        return LimitPlans(empty, empty, (), (radius, radius), len(corners), time.perf_counter() - t0,
+                          f"not computed: {error}; the lattice and OMPL seeds alone")
+    kept = [(c, p) for c, p in zip(levels, paths) if p is not None]
+    why = "" if kept else f"no path keeps more than the vehicle's radius ({radius:.4g} cells)"
+    return LimitPlans(np.array([c for c, _ in kept]), np.array([p.length for _, p in kept]),
+                      tuple(p.polyline for _, p in kept), (lo, hi), len(corners), time.perf_counter() - t0, why)
