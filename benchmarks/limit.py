@@ -1,7 +1,7 @@
 """How close to the best possible: the length-clearance front against its exact continuous limit.
 
-    python benchmarks/limit.py [--seeds 1 2 3] [--jobs 2] [--maps NAME ...] [--trees PATH ...]
-                               [--out benchmarks/results/limit.json]
+    python benchmarks/limit.py [--part clearance|potential] [--seeds 1 2 3] [--jobs 2] [--maps NAME ...]
+                               [--trees PATH ...] [--out benchmarks/results/limit.json]
 
 The limit. A path that keeps clearance c from every obstacle cell (a closed unit square) and from the map's
 edge is a path among the squares grown by c; its shortest length L(c) is exact in the tangent graph of the
@@ -59,6 +59,14 @@ MADE = ("street-128", "warehouse-96", "maze-64-w4")
 OTHERS = ("turtlebot3", "case_e")
 TUNED = ("random-32-32-20", "room-32-32-4", "maze-32-32-2")
 MAPS = MOVINGAI + OTHERS + MADE
+# The potential's maps: the two built-in cluttered cases and four cluttered maps of benchmarks/lattice.py's
+# kinds (single cells, 2 x 2 and 3 x 3 blobs; (side, blocked fraction, blob, seed), start and goal in opposite
+# corners), and a Moving AI random map, all with the paper's potential.
+BUILT_IN = ("case_b", "case_e")
+CLUTTERED = {"clutter-48-s12": (48, 0.12, 1, 11), "clutter-48-b18": (48, 0.18, 2, 12),
+             "heldout-56-b16": (56, 0.16, 2, 22), "heldout-64-c18": (64, 0.18, 3, 24)}
+POTENTIAL_MAPS = (*BUILT_IN, *CLUTTERED, "random-64-64-20")
+REFINED = (3, 5)  # the refined lattices' factors (odd: cell centres stay lattice points)
 GAP = 1e-3  # the hypervolume bracket's relative width that ends its refinement
 MAX_LEVELS = 160
 LOWEST = 1e-6  # the lowest level at R = 0
@@ -133,15 +141,37 @@ def maze_map(cells: int = 12, corridor: int = 4, seed: int = 3) -> np.ndarray:
     return occ
 
 
-def task(name: str, folder: Path) -> tuple[Path, dict]:
-    """(a scenario TOML for `name` with the clearance as its safety, what the limit needs: occupancy,
-    start, goal in cells, R in cells)."""
+def cluttered_map(side: int, fraction: float, blob: int, seed: int) -> np.ndarray:
+    """benchmarks/lattice.py's cluttered maps: `blob` x `blob` blocks at random until `fraction` is blocked,
+    the 3 x 3 corners (start and goal) kept free."""
+    rng = np.random.default_rng(seed)
+    occ = np.zeros((side, side), dtype=bool)
+    while occ.mean() < fraction:
+        i, j = rng.integers(0, side - blob + 1, size=2)
+        occ[j:j + blob, i:i + blob] = True
+    occ[:3, :3] = occ[-3:, -3:] = False
+    return occ
+
+
+def task(name: str, folder: Path, safety: str = "clearance") -> tuple[Path, dict]:
+    """(a scenario TOML for `name` with `safety` as its safety measure, and what the limit and the
+    refined lattices need: the grid, start, goal in cells, R in cells). The built-in cases with the
+    potential are themselves (their own representation, budget and reference point)."""
     from hybridplan.io.maps import load_map, load_scen, occupancy_to_rows
     from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
     from hybridplan.model.grid import Grid
 
     lines = []
-    if name in MOVINGAI:
+    if safety == "potential" and name in BUILT_IN:
+        scen = load_scenario(name)
+        path = ROOT / "scenarios" / f"{name}.toml"
+        return path, {"grid": scen.grid, "start": scen.start, "goal": scen.goal, "radius": scen.radius}
+    if name in CLUTTERED:
+        occ = cluttered_map(*CLUTTERED[name])
+        h, w = occ.shape
+        lines = ["[map]\nrows = [" + ", ".join(f'"{r}"' for r in occupancy_to_rows(occ)) + "]",
+                 f"[task]\nstart = [0.5, 0.5]\ngoal = [{w - 0.5}, {h - 0.5}]"]
+    elif name in MOVINGAI:
         occ = load_map(DATA / "movingai" / f"{name}.map").occupancy
         grid = Grid(occ)
         queries = [q for q in load_scen(next((DATA / "movingai").glob(f"{name}-*.scen")))[:10]
@@ -162,8 +192,8 @@ def task(name: str, folder: Path) -> tuple[Path, dict]:
         scen = load_scenario("case_e")
         lines = [f'[map]\nfile = "{ROOT / "scenarios" / "case_e.map"}"',
                  f"[task]\nstart = {list(scen.start)}\ngoal = {list(scen.goal)}"]
-    text = f'name = "{name}"\n' + "\n".join(lines) + '\n[objectives]\nsafety = "clearance"\n'
-    path = folder / f"{name}.toml"
+    text = f'name = "{name}"\n' + "\n".join(lines) + f'\n[objectives]\nsafety = "{safety}"\n'
+    path = folder / f"{name}-{safety}.toml"
     path.write_text(text)
     scen = scenario_from_dict(__import__("tomllib").loads(text), str(path), folder)
     return path, {"grid": scen.grid, "start": scen.start, "goal": scen.goal, "radius": scen.radius,
@@ -206,6 +236,23 @@ def limit_bracket(grid, start, goal, radius: float, reference_length: float) -> 
         values.insert(k + 1, lengths(middle))
     return {"levels": levels, "low": low.tolist(), "up": up.tolist(), "widest": [c_lo, c_hi],
             "hv_upper": upper, "hv_lower": lower, "euclidean": float(low[0]), "corners": len(corners)}
+
+
+def refined_lattice(grid, start, goal, factor: int) -> np.ndarray:
+    """(K, 2) natural (length, potential) of the exact front of the lattice refined `factor` times: the
+    16-connected lattice of the centres of cells 1 / factor wide, moves through no obstacle cell and no
+    pinch, each costed by the exact line integral of the paper's cell-constant potential (the map's field
+    on the refined cells: a field constant on each cell is so on its parts, so the integral is the same);
+    BOA* with no label limit (hybridplan/seeding/lattice.py). With an odd factor the cell centres are
+    points of it, so its front is at least as good as the plain lattice's."""
+    from hybridplan.model.grid import Grid
+    from hybridplan.seeding.lattice import build_lattice, exact_front
+
+    block = np.ones((factor, factor))
+    fine = Grid(np.kron(grid.occupancy, block).astype(bool))
+    lattice = build_lattice(fine, np.kron(grid.potential, block))
+    scaled = lambda p: (p[0] * factor, p[1] * factor)  # noqa: E731
+    return exact_front(lattice, scaled(start), scaled(goal), max_labels=1 << 40).values / factor
 
 
 # --- the runs ---------------------------------------------------------------------------------------
@@ -274,15 +321,73 @@ def summarise_run(name: str, run: dict, bracket: dict, info: dict) -> dict:
         "rechecked_smallest_clearance": float(min(checked["clearances"])) if checked["clearances"] else math.nan,
         "rechecked_length_error": float(max((abs(a - b) for a, b in zip(checked["lengths"], values[:, 0])),
                                             default=0.0)),
-        "seconds": seconds, "limit_seconds": float(limit.get("seconds", 0.0)) + float(limit.get("seconds_fitting", 0.0)),
+        "seconds": seconds,
+        "limit_seconds": float(limit.get("seconds", 0.0)) + float(limit.get("seconds_fitting", 0.0)),
         "nlp_seconds": float((refinement.get("nlp") or {}).get("seconds", 0.0))
         + float((refinement.get("limit_members") or {}).get("seconds", 0.0)),
         "reference": reference,
     }
 
 
+def potential_part(args, trees: list[str], work: Path) -> dict:
+    """The paper's potential: each front against the exact fronts of the lattices refined REFINED times, at
+    the run's own reference point, and against the other trees' fronts of the same map and seed."""
+    from hybridplan.model.metrics import natural_hypervolume
+
+    maps = args.maps if args.maps != list(MAPS) else list(POTENTIAL_MAPS)
+    tasks = {name: task(name, work, "potential") for name in maps}
+    jobs = [(str(tasks[name][0]), tree, seed, str(work / f"{name}-potential-{seed}-{k}"))
+            for name in maps for seed in args.seeds for k, tree in enumerate(trees)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.jobs) as pool:
+        runs = dict(zip([(j[0], j[1], j[2]) for j in jobs], pool.map(run_pipeline, jobs)))
+    print(f"pipelines: {time.perf_counter() - t0:.0f} s", flush=True)
+    rows, refined = [], {}
+    senses = ("min", "min")
+
+    def values(front: dict) -> np.ndarray:
+        return np.array([[s["objectives"]["length"], s["objectives"]["potential"]] for s in front["solutions"]
+                         if s["feasible"]]).reshape(-1, 2)
+
+    for name in maps:
+        toml, info = tasks[name]
+        t1 = time.perf_counter()
+        refined[name] = {f: refined_lattice(info["grid"], info["start"], info["goal"], f) for f in (1, *REFINED)}
+        print(f"{name}: refined lattices {time.perf_counter() - t1:.0f} s "
+              f"({', '.join(f'{f}x {len(v)} paths' for f, v in refined[name].items())})", flush=True)
+        for seed in args.seeds:
+            mine = runs[(str(toml), trees[0], seed)]
+            front = mine["front"]
+            reference = [front["reference_point"]["length"], front["reference_point"]["potential"]]
+            hv = natural_hypervolume(values(front), senses, reference)
+            row = {"map": name, "seed": seed, "wall": mine["wall"], "feasible": len(values(front)),
+                   "shortest": float(values(front)[:, 0].min()), "reference": reference,
+                   **{f"hv_over_{f}x": hv / natural_hypervolume(v, senses, reference)
+                      for f, v in refined[name].items()},
+                   **{f"shortest_over_{f}x": float(values(front)[:, 0].min() / v[:, 0].min())
+                      for f, v in refined[name].items()}}
+            for tree in trees[1:]:
+                other = runs[(str(toml), tree, seed)]
+                row[f"hv_over_{Path(tree).name}"] = hv / natural_hypervolume(values(other["front"]), senses, reference)
+                row[f"wall_over_{Path(tree).name}"] = mine["wall"] / other["wall"]
+            rows.append(row)
+    others = [Path(t).name for t in trees[1:]]
+    print("| map | HV / 1x lattice | HV / 3x lattice | HV / 5x lattice | shortest / 3x's | feasible | wall s |"
+          + "".join(f" HV / {o}'s | wall / {o}'s |" for o in others))
+    print("|---|---|---|---|---|---|---|" + "---|---|" * len(others))
+    for name in maps:
+        mine = [r for r in rows if r["map"] == name]
+        med = {key: float(np.median([r[key] for r in mine])) for key in mine[0] if key not in ("map", "reference")}
+        print(f"| {name} | {med['hv_over_1x']:.3f} | {med['hv_over_3x']:.3f} "
+              f"(min {min(r['hv_over_3x'] for r in mine):.3f}) | {med['hv_over_5x']:.3f} | "
+              f"{med['shortest_over_3x']:.4f} | {med['feasible']:.0f} | {med['wall']:.1f} |"
+              + "".join(f" {med[f'hv_over_{o}']:.3f} | {med[f'wall_over_{o}']:.2f} |" for o in others))
+    return {"rows": rows, "refined": {k: {str(f): v.tolist() for f, v in d.items()} for k, d in refined.items()}}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--part", choices=("clearance", "potential"), default="clearance")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--maps", nargs="+", default=list(MAPS))
@@ -292,8 +397,15 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "limit.json"))
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="hybridplan-limit-"))
-    tasks = {name: task(name, work) for name in args.maps}
     trees = [str(Path(t).resolve()) for t in args.trees]
+    if args.part == "potential":
+        result = potential_part(args, trees, work)
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({"machine": platform.machine(), "trees": trees, "seeds": args.seeds, **result},
+                                  indent=1) + "\n")
+        return
+    tasks = {name: task(name, work) for name in args.maps}
     # every tree's run of a map and seed one after another, so that they meet the same load
     jobs = [(str(tasks[name][0]), tree, seed, str(work / f"{name}-{seed}-{k}"))
             for name in args.maps for seed in args.seeds for k, tree in enumerate(trees)]

@@ -36,7 +36,7 @@ from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
 from hybridplan.seeding.limit import LimitPlans, limit_plans
 from hybridplan.seeding.planners import PLANNERS
 from hybridplan.seeding.sizing import size_representation
-from hybridplan.seeding.stage import SeedOptions, fit_limit, seeded_population
+from hybridplan.seeding.stage import SeedOptions, seeded_population
 
 # random; lattice alone; an OMPL planner with the lattice (the default hybrid); an OMPL planner alone
 SEEDERS = ("random", "lattice", *PLANNERS, *(f"{p}-only" for p in PLANNERS))
@@ -74,9 +74,11 @@ class PipelineOptions:
     operators: dict = field(default_factory=dict)
 
 
-# A limit path fitted for refinement is made safer at its own length and this much more (relative): the
-# representation cannot follow its arcs exactly, and a little length buys back what that costs
-LIMIT_SLACK = 2e-3
+# A limit seed in the refined representation is made safer at its own length and this much more (relative):
+# its fit cut its path's corners, and a little length buys back what that cost
+LIMIT_SLACK = 3e-3
+LIMIT_FIT_ROUNDS = 4  # the fits' tangent-distance rounds (fitting.fit_linear)
+SEED_PROGRAMS = 8  # the epigraph NLP programs that take a seed there (each moves its control points at most 0.25 cell)
 
 # The run when the user names neither a seeding nor a pipeline: the hybrid (OMPL and the lattice, refinement).
 DEFAULT_PIPELINE = "hybrid"
@@ -215,17 +217,19 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 
 
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
-                 options: RefineOptions, search_evaluations: int,
-                 subdivide: bool = True, limit: LimitPlans | None = None) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                 options: RefineOptions, search_evaluations: int, subdivide: bool = True,
+                 limit: LimitPlans | None = None) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Refine the front: (the scenario whose representation the new front's control points use, the
     new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
     bounds the descent's own evaluations. Without `subdivide`, descent keeps the front's control points
-    (a replan, whose kept members are at that count). `limit`: the limit's paths, fitted in the refined
-    representation to join the front before the descent."""
+    (a replan, whose kept members are at that count). With the clearance, the `limit`'s paths join the
+    front in the refined representation, made as safe as the epigraph NLP can at their length, before the
+    descent; after it the front's ends and a few members between are polished by the same NLP."""
     polish = "clearance" in scenario.measures and len(scenario.measures) == 1
     if options.method == "nlp":
         if polish:  # the clearance's epigraph NLPs: the other smooth surrogates would gain it nothing
-            return (scenario, *_polish_clearance(scenario, solutions, classes, limit, time.perf_counter() + options.seconds))
+            deadline = time.perf_counter() + options.seconds
+            return (scenario, *_polish_clearance(scenario, solutions, classes, limit, deadline))
         return (scenario, *_refine_by_nlp(scenario, solutions, classes, options))
     t0 = time.perf_counter()
     fine, solutions, summary = _refine_by_descent(scenario, solutions, classes, options, search_evaluations,
@@ -241,7 +245,8 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
                        ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Every member descends on the exact objectives (descent.py), in a representation with free points
     about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves
-    (and `subdivide`). The limit's paths, fitted in that representation, descend beside them."""
+    (and `subdivide`). The limit's paths, fitted in that representation and made safer (_limit_members),
+    descend beside them."""
     t0 = time.perf_counter()
     summary = {"method": "descent", "front_members": len(solutions), "accepted": 0, "refined_on_front": 0}
     if not solutions or not all(s.feasible for s in solutions):
@@ -287,25 +292,22 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
 
 
 def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float) -> np.ndarray:
-    """Genes (L, 2n) of the limit's paths fitted in the refined representation `fine`, each then made as
-    safe as the epigraph NLP can at its path's length and a little more (LIMIT_SLACK), those feasible to
-    the search's model (which the descent keeps). A least-squares fit cuts the path's corners and loses a
-    tenth or more of its clearance where it counts; the NLP gives it back."""
+    """The limit's paths fitted in the refined representation `fine` (least squares alone: a fit that
+    crosses an obstacle is left out), each made as safe as the epigraph NLP can at its path's length and a
+    little more (LIMIT_SLACK): those feasible to the search's model (which the descent keeps). A fit cuts
+    its path's corners and loses a tenth or more of its clearance where it counts; the NLP gives it back."""
     rep = fine.representation()
     model = fine.objective_model(search=True)
-    _, fits = fit_limit(fine, limit)
-    good = [(s.genes, float(length)) for s, length in zip(fits, limit.lengths) if s.feasible and s.same_class]
-    if not good:
-        return np.zeros((0, rep.n_var))
-    genes = np.array([g for g, _ in good])
+    genes = np.array([rep.fit(polyline, rounds=LIMIT_FIT_ROUNDS) for polyline in limit.polylines])
+    usable = model.measure_genes(rep, genes).feasible
+    genes, lengths = genes[usable], limit.lengths[usable]
     if rep.linear:
         nlp = ClearanceNLP(fine.grid, rep, model.search_radius)
-        for k, (start, length) in enumerate(good):
+        for k in range(len(genes)):
             if time.perf_counter() > deadline:
                 break
-            genes[k] = nlp.solve(start, "safer", length * (1.0 + LIMIT_SLACK), deadline).genes
-    feasible = model.measure_genes(rep, genes).feasible
-    return genes[feasible]
+            genes[k] = nlp.solve(genes[k], "safer", lengths[k] * (1.0 + LIMIT_SLACK), deadline, SEED_PROGRAMS).genes
+    return genes[model.measure_genes(rep, genes).feasible]
 
 
 def _subdivided(scenario: Scenario, ctrl: np.ndarray, route: float) -> tuple[Scenario, np.ndarray]:
@@ -341,11 +343,11 @@ def _polish_clearance(scenario: Scenario, solutions: tuple[Solution, ...], class
     nlp = ClearanceNLP(scenario.grid, rep, model.search_radius)
     kept, origins = [], []
     front = to_minimised(values, model.senses)
-    for member, mode, bound in polish_plan(values, widest):
+    for member, mode, bound, programs in polish_plan(values, widest):
         if time.perf_counter() > deadline:
             summary["stopped_by"] = "time guard"
             break
-        result = nlp.solve(genes[member], mode, bound, deadline)
+        result = nlp.solve(genes[member], mode, bound, deadline, programs)
         metrics = model.measure_genes(rep, result.genes[None])
         after = model.natural(metrics)[0]
         point = to_minimised(after[None], model.senses)[0]
@@ -508,9 +510,13 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
         how = ("every member by exact-gradient descent" if options.refinement.method == "descent"
                else f"front members ({options.refinement.select}) with CasADi/IPOPT")
         Progress("refine", 1, quiet=options.quiet).message(f"refining {how}")
-        scenario, solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement,
-                                                       result.evaluations, limit=limit if "clearance" in
-                                                       scenario.measures else None)
+        # The descent's products are of a front's gradients, the fits' and NLP's smaller: more BLAS threads
+        # than one only contend for them, and with another process on the other core they made the stage
+        # two to four times slower (benchmarks/README.md, "How close to the best possible").
+        with threadpool_limits(limits=1, user_api="blas"):
+            scenario, solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement,
+                                                           result.evaluations, limit=limit if "clearance" in
+                                                           scenario.measures else None)
         seconds["refine"] = time.perf_counter() - t0
 
     classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))

@@ -24,6 +24,8 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from hybridplan.io.builtins import builtin_folder
+
 # Each job is a command line, with {tmp} the warm-up's scratch folder. Budgets are tiny: the types a kernel
 # is compiled for do not depend on them.
 _TINY = ["--pop-size", "8", "--generations", "2", "--no-report", "--quiet", "--seed-time", "2"]
@@ -35,6 +37,8 @@ JOBS: tuple[tuple[str, ...], ...] = (
     ("pipeline", "case_b_three", "--seed-with", "rrt", *_TINY, "--out", "{tmp}/case_b_three"),
     ("pipeline", "warehouse", "--seed-with", "rrt", "--radius", "0.6", *_TINY, "--out", "{tmp}/warehouse"),
     ("pipeline", "case_e", "--seed-with", "rrt", "--radius", "0.5", *_TINY, "--out", "{tmp}/case_e_radius"),
+    # the clearance: the limit's tangent graph and the epigraph NLP's kernels
+    ("pipeline", "{tmp}/clearance.toml", *_TINY, "--out", "{tmp}/clearance"),
 )
 # Jobs that read a folder the jobs above wrote.
 FOLLOW_UPS: tuple[tuple[str, ...], ...] = (
@@ -46,6 +50,9 @@ FOLLOW_UPS: tuple[tuple[str, ...], ...] = (
 # Free cells on case_e's one route over the T-shaped block (cell (37, 44) lies on 164 of the 186 paths of a
 # full run's front), for the replan job: members break, and it repairs them.
 _OBSTACLES_TOML = 'frame = "cells"\ncells = [[36, 44], [37, 44], [38, 44]]\n'
+# case_b's map with the clearance as its safety (no built-in scenario has it)
+_CLEARANCE_TOML = 'name = "clearance"\n[map]\nfile = "{map}"\n[task]\nstart = [0.5, 0.5]\ngoal = [63.5, 63.5]\n' \
+    '[objectives]\nsafety = "clearance"\n'
 
 
 def _run(main: Callable[[list[str]], int], job: tuple[str, ...], tmp: str) -> tuple[str, int, float]:
@@ -68,6 +75,8 @@ def warm_up(main: Callable[[list[str]], int], quiet: bool = False, jobs: int = 2
     failed = []
     with tempfile.TemporaryDirectory(prefix="hybridplan-warm-up-") as tmp:
         (Path(tmp) / "obstacles.toml").write_text(_OBSTACLES_TOML)
+        case_b = Path(str(builtin_folder("scenarios") / "case_b.map"))
+        (Path(tmp) / "clearance.toml").write_text(_CLEARANCE_TOML.format(map=case_b.as_posix()))
         # spawn: a fresh interpreter per worker, as a command is (no state forked from this one).
         with multiprocessing.get_context("spawn").Pool(jobs) as pool:
             for batch in (JOBS, FOLLOW_UPS):

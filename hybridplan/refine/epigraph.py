@@ -147,17 +147,20 @@ class ClearanceNLP:
         used = np.isfinite(distances[rows, order])
         return normals[rows, order] * used[:, :, None], np.where(used, offsets[rows, order], -np.inf)
 
-    def solve(self, genes0: np.ndarray, mode: str, bound: float, deadline: float | None = None) -> EpigraphResult:
+    def solve(self, genes0: np.ndarray, mode: str, bound: float, deadline: float | None = None,
+              programs: int = PROGRAMS) -> EpigraphResult:
         """One epsilon-constraint step from `genes0 (2n,)`: `mode` "safer" maximises the clearance with the
-        length at most `bound`; "shorter" minimises the length keeping `bound` cells of clearance."""
+        length at most `bound`; "shorter" minimises the length keeping `bound` cells of clearance; at most
+        `programs` convex programs."""
         if mode not in ("safer", "shorter"):
             raise ValueError(f"unknown mode {mode!r}")
         # The programs' matrices are small: more BLAS threads only contend for them, and with another
         # process on the other core, BLAS's spinning threads made a step ten times slower.
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._solve(genes0, mode, float(bound), deadline)
+            return self._solve(genes0, mode, float(bound), deadline, programs)
 
-    def _solve(self, genes0: np.ndarray, mode: str, bound: float, deadline: float | None) -> EpigraphResult:
+    def _solve(self, genes0: np.ndarray, mode: str, bound: float, deadline: float | None,
+               most: int) -> EpigraphResult:
         t0 = time.perf_counter()
         rep = self.rep
         safer = mode == "safer"
@@ -172,10 +175,12 @@ class ClearanceNLP:
         found = within(level, length)
         programs, status = 0, "not run"
         multiplier = INITIAL_MULTIPLIER if safer else 0.0
-        for _ in range(PROGRAMS):
+        margin = 0.0  # the shorter step's: how far the last program's curve came under the level it held
+        for _ in range(most):
             if deadline is not None and time.perf_counter() > deadline:
                 break
-            move, status, multiplier = self._program(ctrl, sampled, length, mode, bound, multiplier)
+            target = bound if safer else bound + margin
+            move, status, multiplier = self._program(ctrl, sampled, length, mode, target, multiplier)
             programs += 1
             if move is None:
                 break
@@ -184,6 +189,9 @@ class ClearanceNLP:
             sampled = self.samples(ctrl)
             previous = (level, length)
             level, length = float(sampled[3].min()), self.length(ctrl)
+            # between its points the curve dips below what they hold, the more the tighter it is pulled: the
+            # next program holds that much more
+            margin = max(margin, target - level) if not safer else 0.0
             if within(level, length) and (not found or (level > best[1] if safer else length < best[2])):
                 best, found = (ctrl, level, length), True
             change = (level - previous[0]) / max(abs(previous[0]), 1e-3) if safer else \
@@ -211,7 +219,8 @@ class ClearanceNLP:
         reach = (level if safer else bound) + 2.0 * TRUST
         near = np.flatnonzero(distance <= reach)
         minima = near[_local_minima(distance)[near]]
-        held = np.union1d(near[::STRIDE], minima)
+        # the shorter step pulls the curve tight round the corners: there it holds every point near one
+        held = np.union1d(near[::STRIDE if safer else 1], minima)
         normals, offsets = self.lines(points[held], reach)
         point, slot = np.nonzero(np.isfinite(offsets))
         k = held[point]
@@ -231,8 +240,9 @@ class ClearanceNLP:
         unit = velocity / speed[:, None]
         s = self.speed[:, 1:-1]
         gradient = np.concatenate([s.T @ (self.speed_weights * unit[:, 0]), s.T @ (self.speed_weights * unit[:, 1])])
-        a_values = np.concatenate([np.repeat(nx, inside.sum(axis=1)) * values, np.repeat(ny, inside.sum(axis=1)) * values,
-                                   -np.ones(len(k)), gradient])
+        per_row = inside.sum(axis=1)
+        a_values = np.concatenate([np.repeat(nx, per_row) * values, np.repeat(ny, per_row) * values, -np.ones(len(k)),
+                                   gradient])
         lower = offsets[point, slot] - (nx * points[k, 0] + ny * points[k, 1])
         hessian = np.zeros((2 * n + 1, 2 * n + 1))
         length_weight = multiplier if safer else 1.0
@@ -284,7 +294,8 @@ def _local_minima(values: np.ndarray) -> np.ndarray:
 # the limit's widest level allows, at that level's length and a little more, the shortest made shorter at
 # its clearance, and SPREAD members between made safer at their own length.
 WIDEST_SLACK = 3e-3  # the safest member's length bound: the limit's widest path's, this much longer
-SPREAD = 3
+SPREAD = 0  # members between the ends, made safer at their own length (they gained nothing on the benchmark: 0)
+END_PROGRAMS = 8  # the front's two ends are where the most is to gain: their steps may take more programs
 
 
 @dataclass(frozen=True)
@@ -304,19 +315,20 @@ class PolishStep:
                 "accepted": self.accepted, "programs": self.programs, "seconds": round(self.seconds, 4)}
 
 
-def polish_plan(values: np.ndarray, widest_length: float | None, spread: int = SPREAD) -> list[tuple[int, str, float]]:
+def polish_plan(values: np.ndarray, widest_length: float | None,
+                spread: int = SPREAD) -> list[tuple[int, str, float, int]]:
     """The steps for a front of natural (length, clearance) `values (K, 2)` sorted by length: (member,
-    mode, bound) for the safest (safer, to the limit's widest path's length `widest_length` and a little
-    more, or its own length if longer), the shortest (shorter, at its own clearance) and `spread` members
-    evenly between them (safer, at their own length)."""
+    mode, bound, programs) for the safest (safer, to the limit's widest path's length `widest_length` and a
+    little more, or its own length if longer), the shortest (shorter, at its own clearance) and `spread`
+    members evenly between them (safer, at their own length)."""
     k = len(values)
     if k == 0:
         return []
     safest = int(np.argmax(values[:, 1]))
     reach = float(values[safest, 0]) if widest_length is None else max(float(values[safest, 0]),
                                                                        widest_length * (1.0 + WIDEST_SLACK))
-    plan = [(safest, "safer", reach), (0, "shorter", float(values[0, 1]))]
+    plan = [(safest, "safer", reach, END_PROGRAMS), (0, "shorter", float(values[0, 1]), END_PROGRAMS)]
     for member in np.linspace(0, k - 1, spread + 2)[1:-1].round().astype(int):
         if int(member) not in (0, safest):
-            plan.append((int(member), "safer", float(values[member, 0])))
+            plan.append((int(member), "safer", float(values[member, 0]), PROGRAMS))
     return plan

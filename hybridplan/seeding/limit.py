@@ -252,76 +252,85 @@ def live_corners(occ, centre_distance, corners, radius, keep):
 
 
 @njit(cache=True, nogil=True)
-def tangent_edges(occ, centre_distance, corners, ends, radius, keep):
+def _append(out, used, a, b, x0, y0, x1, y1):
+    """Row `used` of the growing `out (R, 6)` set to (a, b, x0, y0, x1, y1): (out, used + 1)."""
+    if used == len(out):
+        out = np.concatenate((out, np.empty((len(out), 6))))
+    out[used, 0], out[used, 1], out[used, 2], out[used, 3], out[used, 4], out[used, 5] = a, b, x0, y0, x1, y1
+    return out, used + 1
+
+
+@njit(cache=True, nogil=True)
+def _pair_segments(occ, centre_distance, corners, p, q, radius, keep, out, used):
+    """The segments tangent to the arcs of corners p and q (two outer, two crossing) at the corners'
+    outward quarters that keep `keep`, appended to `out`: (out, used)."""
+    px, py, psx, psy = corners[p, 0], corners[p, 1], corners[p, 2], corners[p, 3]
+    qx, qy, qsx, qsy = corners[q, 0], corners[q, 1], corners[q, 2], corners[q, 3]
+    dx, dy = qx - px, qy - py
+    dist = math.sqrt(dx * dx + dy * dy)
+    if dist == 0.0:
+        return out, used
+    ux, uy = dx / dist, dy / dist
+    nx, ny = -uy, ux
+    for kind in range(4):
+        s = 1.0 if kind % 2 == 0 else -1.0
+        if kind < 2:  # outer: both tangent points on the same side, the normals alike
+            mx, my = s * nx, s * ny
+            qmx, qmy = mx, my
+        else:  # crossing: normals opposite, m . u = 2 r / dist
+            ratio = 2.0 * radius / dist
+            if ratio >= 1.0:
+                continue
+            side = math.sqrt(1.0 - ratio * ratio)
+            mx, my = ratio * ux + s * side * nx, ratio * uy + s * side * ny
+            qmx, qmy = -mx, -my
+        if not (_in_quarter(mx, my, psx, psy) and _in_quarter(qmx, qmy, qsx, qsy)):
+            continue
+        x0, y0 = px + radius * mx, py + radius * my
+        x1, y1 = qx + radius * qmx, qy + radius * qmy
+        if segment_keeps(occ, centre_distance, x0, y0, x1, y1, keep):
+            out, used = _append(out, used, p + 0.0, q + 0.0, x0, y0, x1, y1)
+    return out, used
+
+
+@njit(cache=True, nogil=True)
+def tangent_edges(occ, centre_distance, corners, live, ends, radius, keep, starts, others):
     """The tangent graph's segments at arcs of `radius`, kept where they keep `keep`: rows (a, b, x0, y0,
-    x1, y1) with a, b the corner indices of the two ends (-1 the start, -2 the goal; `ends (2, 2)`)."""
+    x1, y1) with a, b the corner indices of the two ends (-2 the start, -1 the goal; `ends (2, 2)`). Only
+    corners with `live[k]` take part. The pairs of corners measured: every pair when `starts` is empty,
+    else corner p with others[starts[p]:starts[p + 1]] (candidates, each pair once)."""
     n = len(corners)
     out = np.empty((1024, 6))
     used = 0
-    for p in range(-2, n):
-        for q in range(p + 1, n):
-            if q < 0:  # the straight line from the start to the goal
-                if segment_keeps(occ, centre_distance, ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1], keep):
-                    out[used, 0], out[used, 1] = -2.0, -1.0
-                    out[used, 2], out[used, 3], out[used, 4], out[used, 5] = ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1]
-                    used += 1
+    if segment_keeps(occ, centre_distance, ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1], keep):
+        out, used = _append(out, used, -2.0, -1.0, ends[0, 0], ends[0, 1], ends[1, 0], ends[1, 1])
+    for e in range(2):  # an end to a corner's arc: its two tangents
+        ex, ey = ends[e, 0], ends[e, 1]
+        for q in range(n):
+            if not live[q]:
                 continue
-            if p < 0:  # an end to a corner (p = -2 the start, -1 the goal)
-                ex, ey = ends[p + 2, 0], ends[p + 2, 1]
-                cx, cy, sx, sy = corners[q, 0], corners[q, 1], corners[q, 2], corners[q, 3]
-                dx, dy = ex - cx, ey - cy
-                d = math.sqrt(dx * dx + dy * dy)
-                if d < radius * (1.0 - 1e-12):
-                    continue
-                beta = math.acos(min(1.0, radius / d))
-                base = math.atan2(dy, dx)
-                count = 0
-                cand = np.empty((2, 4))
-                for s in (-1.0, 1.0):
-                    mx, my = math.cos(base + s * beta), math.sin(base + s * beta)
-                    if _in_quarter(mx, my, sx, sy):
-                        cand[count, 0], cand[count, 1] = ex, ey
-                        cand[count, 2], cand[count, 3] = cx + radius * mx, cy + radius * my
-                        count += 1
-                for c in range(count):
-                    if segment_keeps(occ, centre_distance, cand[c, 0], cand[c, 1], cand[c, 2], cand[c, 3], keep):
-                        if used == len(out):
-                            out = np.concatenate((out, np.empty((len(out), 6))))
-                        out[used, 0], out[used, 1] = p + 0.0, q + 0.0
-                        out[used, 2:] = cand[c]
-                        used += 1
+            cx, cy, sx, sy = corners[q, 0], corners[q, 1], corners[q, 2], corners[q, 3]
+            d = math.sqrt((ex - cx) ** 2 + (ey - cy) ** 2)
+            if d < radius * (1.0 - 1e-12):
                 continue
-            px, py, psx, psy = corners[p, 0], corners[p, 1], corners[p, 2], corners[p, 3]
-            qx, qy, qsx, qsy = corners[q, 0], corners[q, 1], corners[q, 2], corners[q, 3]
-            dx, dy = qx - px, qy - py
-            dist = math.sqrt(dx * dx + dy * dy)
-            if dist == 0.0:
-                continue
-            ux, uy = dx / dist, dy / dist
-            nx, ny = -uy, ux
-            for kind in range(4):
-                s = 1.0 if kind % 2 == 0 else -1.0
-                if kind < 2:  # outer: both tangent points on the same side
-                    mx, my = s * nx, s * ny
-                    tx, ty = -1.0, -1.0  # the second point's normal is the same
-                    qmx, qmy = mx, my
-                else:  # crossing: normals opposite, m . u = 2 r / dist
-                    ratio = 2.0 * radius / dist
-                    if ratio >= 1.0:
-                        continue
-                    side = math.sqrt(1.0 - ratio * ratio)
-                    mx, my = ratio * ux + s * side * nx, ratio * uy + s * side * ny
-                    qmx, qmy = -mx, -my
-                if not (_in_quarter(mx, my, psx, psy) and _in_quarter(qmx, qmy, qsx, qsy)):
-                    continue
-                x0, y0 = px + radius * mx, py + radius * my
-                x1, y1 = qx + radius * qmx, qy + radius * qmy
-                if segment_keeps(occ, centre_distance, x0, y0, x1, y1, keep):
-                    if used == len(out):
-                        out = np.concatenate((out, np.empty((len(out), 6))))
-                    out[used, 0], out[used, 1] = p + 0.0, q + 0.0
-                    out[used, 2], out[used, 3], out[used, 4], out[used, 5] = x0, y0, x1, y1
-                    used += 1
+            beta = math.acos(min(1.0, radius / d))
+            base = math.atan2(ey - cy, ex - cx)
+            for s in (-1.0, 1.0):
+                mx, my = math.cos(base + s * beta), math.sin(base + s * beta)
+                tx, ty = cx + radius * mx, cy + radius * my
+                if _in_quarter(mx, my, sx, sy) and segment_keeps(occ, centre_distance, ex, ey, tx, ty, keep):
+                    out, used = _append(out, used, e - 2.0, q + 0.0, ex, ey, tx, ty)
+    for p in range(n):
+        if not live[p]:
+            continue
+        if len(starts) == 0:
+            for q in range(p + 1, n):
+                if live[q]:
+                    out, used = _pair_segments(occ, centre_distance, corners, p, q, radius, keep, out, used)
+        else:
+            for k in range(starts[p], starts[p + 1]):
+                if live[others[k]]:
+                    out, used = _pair_segments(occ, centre_distance, corners, p, others[k], radius, keep, out, used)
     return out[:used].copy()
 
 
@@ -336,10 +345,13 @@ class LimitPath:
 
 
 def shortest_keeping(grid: Grid, start, goal, level: float, relaxed: bool = False,
-                     corners: np.ndarray | None = None) -> LimitPath | None:
+                     corners: np.ndarray | None = None, candidates: Candidates | None = None) -> LimitPath | None:
     """The shortest path from `start` to `goal` that keeps `level` (cells) from every obstacle square and
     the map's edge (the module's docstring: `relaxed` gives the lower bound), or None if there is none.
-    `corners`: convex_corners(grid.occupancy), when the caller has them."""
+    `corners`: convex_corners(grid.occupancy), when the caller has them. `candidates`: the pairs of corners
+    to measure (those joined at a lower level, `Candidates.of`), instead of every pair: the free space
+    shrinks as the level grows, so a segment that keeps this level keeps any lower one nearly where it
+    is; the path is still one that keeps the level, but it may miss a pair the lower level did not join."""
     occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
     distance = grid.centre_distance
     if corners is None:
@@ -353,11 +365,31 @@ def shortest_keeping(grid: Grid, start, goal, level: float, relaxed: bool = Fals
     for x, y in ends:
         if point_clearance(occ, distance, float(x), float(y), keep + 1.0) < keep:
             return None
-    corners = corners[live_corners(occ, distance, corners, radius, keep)] if len(corners) else corners
-    if len(corners) > MAX_CORNERS:
-        raise LimitTooLarge(len(corners))
-    edges = tangent_edges(occ, distance, np.ascontiguousarray(corners), ends, radius, keep)
+    live = live_corners(occ, distance, corners, radius, keep)
+    if candidates is None and live.sum() > MAX_CORNERS:
+        raise LimitTooLarge(int(live.sum()))
+    starts, others = (candidates.starts, candidates.others) if candidates is not None else (_NONE, _NONE)
+    edges = tangent_edges(occ, distance, np.ascontiguousarray(corners), live, ends, radius, keep, starts, others)
     return _route(occ, corners, edges, radius, arc_keep, level, ends)
+
+
+_NONE = np.zeros(0, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Pairs of corners, each once, as compressed rows: corner p with others[starts[p]:starts[p + 1]]."""
+
+    starts: np.ndarray  # (N + 1,) int64
+    others: np.ndarray  # (P,) int64
+
+    @classmethod
+    def of(cls, edges: np.ndarray, corners: int) -> Candidates:
+        """The pairs of corners that the segments `edges` (tangent_edges' rows) join."""
+        pairs = edges[:, :2].astype(np.int64)
+        pairs = np.unique(np.sort(pairs[(pairs >= 0).all(axis=1)], axis=1), axis=0)
+        starts = np.searchsorted(pairs[:, 0], np.arange(corners + 1)) if len(pairs) else np.zeros(corners + 1, np.int64)
+        return cls(starts.astype(np.int64), np.ascontiguousarray(pairs[:, 1]) if len(pairs) else _NONE)
 
 
 class LimitTooLarge(Exception):
@@ -442,11 +474,12 @@ def end_clearance(grid: Grid, start, goal) -> float:
 
 
 def widest_level(grid: Grid, start, goal, corners: np.ndarray | None = None, steps: int = 8,
-                 floor: float = 0.0) -> tuple[float, float]:
+                 floor: float = 0.0, candidates: Candidates | None = None) -> tuple[float, float]:
     """(lo, hi): a level some path keeps (lo, its path found by `shortest_keeping`) and one no path keeps
     more than (hi, from the relaxed graph), bracketing the largest clearance a path from `start` to
     `goal` can keep. No path keeps more than its ends do; below that, bisection, `steps` halvings of the
-    bracket. `floor`: a level known to be kept (the vehicle's radius)."""
+    bracket. `floor`: a level known to be kept (the vehicle's radius); `candidates`: as shortest_keeping's
+    (the upper graph's then, the relaxed graph measures every pair)."""
     if corners is None:
         corners = convex_corners(grid.occupancy)
     top = end_clearance(grid, start, goal)
@@ -454,11 +487,11 @@ def widest_level(grid: Grid, start, goal, corners: np.ndarray | None = None, ste
     # just under the ends' clearance, so that the upper graph's arcs (TOLERANCE wider) pass where a gap
     # leaves exactly that much (a one-cell gap for an end at a cell's centre beside an obstacle)
     below = max(top * (1.0 - TOP_SLACK) - 10.0 * TOLERANCE, floor)
-    if shortest_keeping(grid, start, goal, below, corners=corners) is not None:
+    if shortest_keeping(grid, start, goal, below, corners=corners, candidates=candidates) is not None:
         return below, top
     for _ in range(steps):
         mid = 0.5 * (lo + hi)
-        if shortest_keeping(grid, start, goal, mid, corners=corners) is not None:
+        if shortest_keeping(grid, start, goal, mid, corners=corners, candidates=candidates) is not None:
             lo = mid
         elif shortest_keeping(grid, start, goal, mid, relaxed=True, corners=corners) is None:
             hi = mid
@@ -468,6 +501,20 @@ def widest_level(grid: Grid, start, goal, corners: np.ndarray | None = None, ste
 
 
 LIMIT_LEVELS = 8  # the limit seeding source's clearance levels (seeds), from just above R to the widest
+CANDIDATE_LEVEL = 1e-3  # cells above R: where limit_plans measures every pair of corners
+
+
+def joined_pairs(grid: Grid, start, goal, level: float, corners: np.ndarray) -> Candidates:
+    """The pairs of corners that a segment keeping `level` joins in the upper graph (Candidates.of)."""
+    occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
+    radius = level + TOLERANCE
+    live = live_corners(occ, grid.centre_distance, corners, radius, level)
+    if live.sum() > MAX_CORNERS:
+        raise LimitTooLarge(int(live.sum()))
+    ends = np.array([start, goal], dtype=np.float64)
+    edges = tangent_edges(occ, grid.centre_distance, np.ascontiguousarray(corners), live, ends, radius, level,
+                          _NONE, _NONE)
+    return Candidates.of(edges, len(corners))
 
 
 @dataclass(frozen=True)
@@ -495,18 +542,26 @@ class LimitPlans:
 
 def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT_LEVELS) -> LimitPlans:
     """The shortest paths that keep `count` clearance levels evenly spread above `radius` up to the widest
-    any path keeps (widest_level), the last one that widest."""
+    any path keeps (widest_level), the last one that widest, and one more at half the first level's height
+    above the radius."""
     t0 = time.perf_counter()
     corners = convex_corners(grid.occupancy)
     empty = np.zeros(0)
     try:
-        lo, hi = widest_level(grid, start, goal, corners, floor=radius)
-        levels = np.linspace(radius, lo, count + 1)[1:] if lo > radius else empty
+        # every pair of corners measured once, just above the radius; the levels above measure the pairs
+        # joined there (shortest_keeping's candidates): on a 64 x 64 random map 1,700 corners make 1.5
+        # million pairs, of which some 5,000 are joined
+        candidates = joined_pairs(grid, start, goal, radius + CANDIDATE_LEVEL, corners)
+        lo, hi = widest_level(grid, start, goal, corners, floor=radius, candidates=candidates)
+        # evenly spread above the radius, and one at half the first step: the front's short end
+        levels = radius + (lo - radius) * np.append(0.5 / count, np.arange(1, count + 1) / count) if lo > radius \
+            else empty
         paths: list[LimitPath | None] = [None] * len(levels)
 
         def some(first: int, last: int) -> None:  # the levels are independent: one a thread (nogil kernels)
             for k in range(first, last):
-                paths[k] = shortest_keeping(grid, start, goal, float(levels[k]), corners=corners)
+                paths[k] = shortest_keeping(grid, start, goal, float(levels[k]), corners=corners,
+                                            candidates=candidates)
 
         over_rows(len(levels), some, min_rows=1)
     except LimitTooLarge as error:

@@ -11,7 +11,6 @@ from scipy.optimize import least_squares
 from scipy.sparse import csr_matrix
 
 from hybridplan.io.scenario import Scenario
-from hybridplan.model.clearance import nearest_obstacle_points
 from hybridplan.model.curves import Representation, resample_polyline
 from hybridplan.model.curves.fitting import FIT_ROUNDS
 from hybridplan.model.grid import Grid
@@ -26,11 +25,6 @@ from hybridplan.seeding.planners import PLAN_ITERATIONS, PlanStats, plan_once
 # feasible before the last two; these give more feasible seeds and better fronts (benchmarks/README.md,
 # seeding: `benchmarks/seed_margins.py`).
 FIT_MARGINS = (0.45, 0.6, 0.75, 0.9)
-# A fit that must keep a clearance (a limit path's level, `fit_seed(keep=...)`): its hinge is on the exact
-# clearance, at these margins beyond the level in turn, and a fit keeps the level when its exact clearance
-# is at least KEEP_SHARE of it (the least-squares balance leaves the hinge a little short of its margin).
-KEEP_MARGINS = (0.01, 0.04)
-KEEP_SHARE = 0.99
 DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
 FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a long route (fit_sample_counts)
 # A refit whose dense Jacobian has rows x genes^2 above this (its SVD, ~4 rows genes^2 flops, about 25 ms here)
@@ -70,11 +64,6 @@ class Seed:
     feasible: bool
     same_class: bool  # the fitted curve kept its plan's class
     retries: int
-    clearance: float = float("nan")  # the fitted curve's exact clearance, when the fit had one to keep
-
-    def good(self, keep: float | None) -> bool:
-        """Feasible, in its plan's class, and keeping `keep` (KEEP_SHARE of it) if given."""
-        return self.feasible and self.same_class and (keep is None or self.clearance >= KEEP_SHARE * keep)
 
 
 @dataclass(frozen=True)
@@ -150,18 +139,16 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 
 
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
-             first_retry: int = 1, rounds: int = FIT_ROUNDS, keep: float | None = None) -> Seed:
+             first_retry: int = 1, rounds: int = FIT_ROUNDS) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
     obstacle or changes class, fit again with obstacles in the objective: deviation from the plan plus
     a hinge on the curve's clearance (signed distance) below a margin beyond the vehicle's radius, growing
     the margin each retry.
     `first_retry` > 1 starts the retries at that margin of FIT_MARGINS; `rounds`: the first fit's
-    tangent-distance rounds. `keep`: a clearance the fit must keep too (the level of a limit path, which
-    keeps it): then the hinge is on the exact clearance (clearance.nearest_obstacle_points), at KEEP_MARGINS
-    beyond the level, and the fit is retried until it keeps it."""
+    tangent-distance rounds."""
     genes = rep.fit(cls.polyline, rounds=rounds)
-    seed = _judge(rep, model, genes, cls, centres, 0, keep)
-    if seed.good(keep):
+    seed = _judge(rep, model, genes, cls, centres, 0)
+    if seed.feasible and seed.same_class:
         return seed
     tried = [seed]
     fit_count, check_count = fit_sample_counts(cls.length)
@@ -172,17 +159,9 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         a_fit, a_check = rep.basis_at(u_fit), rep.basis_at(u_check)
     if sparse:  # the bases' non-zeros, for every retry's sparse Jacobian
         fit_entries, check_entries = _entries(a_fit), _entries(a_check)
-    exact = keep is not None
-    if exact:
-        # the refit stays near the least-squares curve itself, at its own parameters, and moves it out
-        # where it comes nearer than the level: the plan's points at even parameters would pull the
-        # curve along the route as well as across it
-        ctrl0 = rep.control_points(genes[None])[0]
-        pts = a_fit @ ctrl0 if rep.linear else rep.evaluate(ctrl0, u_fit)
-        margins = [keep + margin for margin in KEEP_MARGINS]
-    else:  # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
-        margins = [margin + model.radius for margin in FIT_MARGINS][first_retry - 1:]
-    for retry, margin in enumerate(margins, start=1 if exact else first_retry):
+    # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
+    margins = [margin + model.radius for margin in FIT_MARGINS]
+    for retry, margin in list(enumerate(margins, start=1))[first_retry - 1:]:
         def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
             if rep.linear:
@@ -190,14 +169,14 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
             else:
                 on_fit, on_check = rep.evaluate(ctrl, u_fit), rep.evaluate(ctrl, u_check)
             deviation = (on_fit - pts).ravel()
-            clearance = _exact_clearance(grid, on_check)[0] if exact else grid.clearance_at(on_check)
+            clearance = grid.clearance_at(on_check)
             return np.concatenate([DEVIATION_WEIGHT * deviation, HINGE_WEIGHT * np.maximum(0.0, margin - clearance)])
 
         def jacobian(g: np.ndarray, margin: float = margin) -> np.ndarray:
-            return _fit_jacobian(rep, grid, g, a_fit, a_check, margin, exact)
+            return _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
 
         def sparse_jacobian(g: np.ndarray, margin: float = margin) -> csr_matrix:
-            return _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin, exact)
+            return _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin)
 
         # Loose tolerances: over case_b-e x 5 seeds, 1e-3 gives as many feasible seeds as 1e-5 (98) with
         # 44% fewer evaluations; 1e-2 loses some (94).
@@ -207,26 +186,12 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
             solver = {"jac": sparse_jacobian, "tr_solver": "lsmr", "tr_options": {"atol": 1e-10, "btol": 1e-10}}
         genes = least_squares(residuals, genes, **solver, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var,
                               ftol=1e-3, xtol=1e-3).x
-        seed = _judge(rep, model, genes, cls, centres, retry, keep)
-        if seed.good(keep):
+        seed = _judge(rep, model, genes, cls, centres, retry)
+        if seed.feasible and seed.same_class:
             return seed
         tried.append(seed)
-    usable = [s for s in tried if s.feasible and s.same_class] if exact else []
-    if usable:  # none kept the level: the one that came nearest
-        return max(usable, key=lambda s: s.clearance)
     feasible = [s for s in tried if s.feasible]
     return feasible[-1] if feasible else tried[-1]
-
-
-def _exact_clearance(grid: Grid, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(the exact clearance (M,), its slope in x and y (2, M)) at `points (M, 2)`: the distance to the nearest
-    obstacle square or the map's edge and the unit vector from that nearest point (zero inside a square)."""
-    reach = float(grid.width + grid.height)
-    distance, nearest = nearest_obstacle_points(grid.occupancy, grid.centre_distance,
-                                                np.ascontiguousarray(points, dtype=np.float64), reach)
-    away = points - nearest
-    slopes = away / np.where(distance > 0.0, distance, np.inf)[:, None]
-    return distance, slopes.T
 
 
 def fit_sample_counts(length: float) -> tuple[int, int]:
@@ -237,12 +202,12 @@ def fit_sample_counts(length: float) -> tuple[int, int]:
 
 
 def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndarray, a_check: np.ndarray,
-                  margin: float, exact: bool = False) -> np.ndarray:
+                  margin: float) -> np.ndarray:
     """The Jacobian of fit_seed's residuals: the deviation rows are linear in the control points; the
     hinge rows take the clearance's gradient by central differences in the plane. Cheaper than
     least_squares' own finite differences in the genes (a residual evaluation per gene): one clearance
     lookup in all."""
-    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin, exact)
+    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin)
     n_dev = 2 * len(a_fit)
     jac = np.zeros((n_dev + len(a_check), rep.n_var))
     for c in (0, 1):  # deviation row 2i + c is coordinate c of fit point i
@@ -252,20 +217,16 @@ def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndar
     return jac
 
 
-def _hinge_slopes(rep: Representation, grid: Grid, g: np.ndarray, a_check: np.ndarray, margin: float,
-                  exact: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _hinge_slopes(rep: Representation, grid: Grid, g: np.ndarray, a_check: np.ndarray, margin: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(the basis column of each gene's control point (n,), which check points' hinges are active (C,), the
-    clearance's slope in x and y at each check point (2, C)): of the signed distance's interpolant by central
-    differences, or with `exact`, of the exact clearance."""
+    clearance's slope in x and y at each check point (2, C))."""
     free = g.reshape(rep.n_free, 2)
     order = np.argsort(free[:, 0], kind="stable") if rep.monotone else np.arange(rep.n_free)
     position = np.empty(rep.n_free, dtype=np.int64)
     position[order] = np.arange(rep.n_free)
     columns = 1 + position  # the basis column of each gene's control point (after start)
     q = a_check @ rep.control_points(g[None])[0]
-    if exact:
-        clearance, slopes = _exact_clearance(grid, q)
-        return columns, margin - clearance > 0.0, slopes
     step = 1e-4
     shifts = np.array([[0.0, 0.0], [step, 0.0], [-step, 0.0], [0.0, step], [0.0, -step]])
     clearance = grid.clearance_at(q[None, :, :] + shifts[:, None, :])  # one lookup for all five
@@ -281,11 +242,11 @@ def _entries(basis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _sparse_fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndarray, a_check: np.ndarray,
-                         fit_entries: tuple, check_entries: tuple, margin: float, exact: bool = False) -> csr_matrix:
+                         fit_entries: tuple, check_entries: tuple, margin: float) -> csr_matrix:
     """`_fit_jacobian` as a sparse matrix, assembled from the bases' non-zeros (`_entries`) and the active
     hinges alone: the same entries and values, in the same order, as the dense one converted (that
     conversion scanned every entry of a 14,500 x 192 matrix at each step of a refit on a 4096 x 4096 map)."""
-    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin, exact)
+    columns, active, slopes = _hinge_slopes(rep, grid, g, a_check, margin)
     point_of = np.full(rep.n_free + 2, -1, dtype=np.int64)  # the gene point of each basis column; -1: an end
     point_of[columns] = np.arange(rep.n_free)
     rows, cols, values = [], [], []
@@ -313,13 +274,11 @@ def _sparse_fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: 
     return jac
 
 
-def _judge(rep, model, genes, cls, centres, retry, keep: float | None = None) -> Seed:
+def _judge(rep, model, genes, cls, centres, retry) -> Seed:
     metrics = model.measure_genes(rep, genes[None])
     # Counted crossings are exact on any polyline: the written path's (within 0.001 of the curve) will do.
-    polyline = rep.polyline(genes)
-    sig = signature(polyline, centres)
-    clearance = model.clearance(polyline) if keep is not None else float("nan")
-    return Seed(genes, sig, bool(metrics.feasible[0]), sig == cls.signature, retry, clearance)
+    sig = signature(rep.polyline(genes), centres)
+    return Seed(genes, sig, bool(metrics.feasible[0]), sig == cls.signature, retry)
 
 
 def is_x_monotone(polyline: np.ndarray) -> bool:
@@ -354,17 +313,14 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int,
     return chosen, fits
 
 
-def fit_limit(scenario: Scenario, plans: LimitPlans, rounds: int = FIT_ROUNDS,
-              keep: bool = False) -> tuple[list[ClassPath], list[Seed]]:
-    """Fit the limit's paths into the scenario's representation: (the plans, their fits). With `keep`,
-    each fit is made to keep its path's level as well (fit_seed's `keep`)."""
+def fit_limit(scenario: Scenario, plans: LimitPlans, rounds: int = FIT_ROUNDS) -> tuple[list[ClassPath], list[Seed]]:
+    """Fit the limit's paths into the scenario's representation: (the plans, their fits)."""
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
     chosen = [ClassPath(signature(polyline, centres), polyline, float(length))
               for polyline, length in zip(plans.polylines, plans.lengths)]
-    return chosen, [fit_seed(rep, model, scenario.grid, plan, centres, rounds=rounds,
-                             keep=float(level) if keep else None) for plan, level in zip(chosen, plans.levels)]
+    return chosen, [fit_seed(rep, model, scenario.grid, plan, centres, rounds=rounds) for plan in chosen]
 
 
 def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rng: np.random.Generator, seed: int,

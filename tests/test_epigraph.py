@@ -1,0 +1,120 @@
+"""The clearance's epigraph NLPs (hybridplan/refine/epigraph.py), and what the pipeline does with them and with
+the limit: the safe end at the limit, the reference point at the vehicle's radius. Every clearance and length
+here is measured independently (shapely on a fine sampling of the curve; the scipy curve of helpers.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from helpers import scipy_curve
+
+import hybridplan.refine.epigraph as epigraph
+from hybridplan.io.scenario_file import scenario_from_dict
+from hybridplan.pipeline import pipeline_options, run_pipeline, with_reference
+from hybridplan.refine.epigraph import ClearanceNLP
+from hybridplan.seeding.limit import limit_plans
+
+
+def _rows() -> list[str]:
+    """20 x 10 cells with a 3 x 3 block, [8, 11] x [3, 6]: a route from the left to the right goes round it."""
+    rows = [["."] * 20 for _ in range(10)]
+    for j in range(3, 6):
+        for i in range(8, 11):
+            rows[9 - j][i] = "@"
+    return ["".join(r) for r in rows]
+
+
+def _scenario(**objectives):
+    data = {"map": {"rows": _rows()}, "task": {"start": [2.5, 5.0], "goal": [17.5, 5.0]},
+            "objectives": {"safety": "clearance", **objectives},
+            "representation": {"kind": "bspline", "control_points": 12, "monotone": False},
+            "nsga2": {"pop_size": 30, "generations": 30}}
+    return scenario_from_dict(data, "test", None)
+
+
+def _measured(scenario, genes) -> tuple[float, float]:
+    """(length, clearance) of the curve of `genes`, from the scipy curve alone: its chord length on 20,001
+    points, and shapely's distance from that polyline to the block and to the map's edge."""
+    rep = scenario.representation()
+    curve = scipy_curve("bspline", False, rep.control_points(genes[None])[0])
+    line = shapely.linestrings(curve)
+    block = shapely.box(8, 3, 11, 6)
+    edge = min(curve[:, 0].min(), 20 - curve[:, 0].max(), curve[:, 1].min(), 10 - curve[:, 1].max())
+    return float(np.linalg.norm(np.diff(curve, axis=0), axis=1).sum()), min(float(shapely.distance(line, block)), edge)
+
+
+def _close_above(scenario) -> np.ndarray:
+    """Genes of a curve that passes the block's top 0.1 cell above it."""
+    rep = scenario.representation()
+    return rep.fit(np.array([[2.5, 5.0], [7.0, 6.1], [8.0, 6.1], [11.0, 6.1], [12.0, 6.1], [17.5, 5.0]]))
+
+
+@pytest.mark.parametrize("plugin", ["osqp", "nlpsol"])  # nlpsol: each convex program solved by IPOPT
+def test_safer_then_shorter(monkeypatch, plugin):
+    monkeypatch.setattr(epigraph, "QP_PLUGIN", plugin)
+    scenario = _scenario()
+    genes = _close_above(scenario)
+    length0, clearance0 = _measured(scenario, genes)
+    assert clearance0 < 0.2
+    nlp = ClearanceNLP(scenario.grid, scenario.representation())
+    # safer, the length held at 2% more: the curve climbs away from the block
+    safer = nlp.solve(genes, "safer", 1.02 * length0, programs=12)
+    length1, clearance1 = _measured(scenario, safer.genes)
+    assert length1 <= 1.02 * length0 * (1 + 1e-4)
+    assert clearance1 > clearance0 + 0.3
+    assert safer.level == pytest.approx(clearance1, abs=2e-3)  # the objectives' sampling against the fine one
+    # shorter, keeping half that clearance: shorter than the safer curve, and keeping the level
+    shorter = nlp.solve(safer.genes, "shorter", 0.5 * clearance1, programs=12)
+    length2, clearance2 = _measured(scenario, shorter.genes)
+    assert length2 < length1 - 0.05
+    assert clearance2 >= 0.5 * clearance1 - 2e-3
+
+
+def test_ipopt_and_osqp_take_the_same_step(monkeypatch):
+    """The convex programs have one solution: IPOPT (through CasADi's nlpsol plugin) and OSQP agree on it."""
+    scenario = _scenario()
+    genes = _close_above(scenario)
+    length0, _ = _measured(scenario, genes)
+    levels = []
+    for plugin in ("osqp", "nlpsol"):
+        monkeypatch.setattr(epigraph, "QP_PLUGIN", plugin)
+        nlp = ClearanceNLP(scenario.grid, scenario.representation())
+        levels.append(nlp.solve(genes, "safer", 1.01 * length0, programs=3).level)
+    assert levels[0] == pytest.approx(levels[1], rel=0.02)
+
+
+def test_the_clearance_reference_is_the_vehicles_radius_and_reaches_past_the_limit():
+    for radius in (0.0, 0.3):
+        scenario = _scenario()
+        if radius:
+            from hybridplan.io.scenario import with_radius
+
+            scenario = with_radius(scenario, radius)
+        referenced = with_reference(scenario)
+        limit = limit_plans(scenario.grid, scenario.start, scenario.goal, scenario.radius)
+        assert referenced.reference_point[1] == radius
+        assert referenced.reference_point[0] >= 1.1 * limit.lengths.max() - 1e-9
+    # the potential's is still 10% beyond the lattice front's worst
+    potential = with_reference(_scenario(safety="potential"))
+    assert potential.reference_point[1] > 0.0
+
+
+def test_the_pipelines_safe_end_reaches_the_limit():
+    """The default pipeline on the clearance, a small budget: its safest path keeps at least 0.97 of the most
+    any path keeps (the limit's widest level, run.seeding.limit), exactly as written; the reference is at R."""
+    scenario = _scenario()
+    front = run_pipeline(scenario, pipeline_options(seed=1))
+    lo, hi = front.run["seeding"]["limit"]["widest"]
+    # half the gap between the block and the map's top edge (the ends keep 2.5 from the left and right edges),
+    # bracketed by the bisection's eight halvings of [0, 2.5]
+    widest = 2.0
+    assert lo <= widest <= hi and hi - lo <= 2.5 / 2 ** 8
+    feasible = [s for s in front.solutions if s.feasible]
+    block = shapely.box(8, 3, 11, 6)
+    written = [min(float(shapely.distance(shapely.linestrings(s.path), block)), float(s.path[:, 1].min()),
+                   10 - float(s.path[:, 1].max())) for s in feasible]
+    assert max(written) >= 0.97 * widest
+    assert min(written) >= 0.0
+    assert front.reference_point[1] == 0.0
+    assert any(s.source in ("limit", "seed:limit", "perturbed:limit", "refined") for s in feasible)
