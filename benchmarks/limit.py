@@ -385,9 +385,62 @@ def potential_part(args, trees: list[str], work: Path) -> dict:
     return {"rows": rows, "refined": {k: {str(f): v.tolist() for f, v in d.items()} for k, d in refined.items()}}
 
 
+def figure(path: Path, name: str = "room-64-64-8", seed: int = 1) -> None:
+    """The README's figure: a clearance front on a held-out map beside its limit, on the map and in
+    objective space (the limit's bracket L_low .. L_up at each level, and the widest level)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import tomllib
+
+    import matplotlib.pyplot as plt
+
+    from hybridplan.io.scenario_file import scenario_from_dict
+    from hybridplan.pipeline import pipeline_options, run_pipeline
+    from hybridplan.seeding.limit import limit_plans
+
+    folder = Path(tempfile.mkdtemp(prefix="hybridplan-limit-figure-"))
+    toml, info = task(name, folder)
+    scen = scenario_from_dict(tomllib.loads(toml.read_text()), str(toml), folder)
+    front = run_pipeline(scen, pipeline_options(seed=seed))
+    feasible = [s for s in front.solutions if s.feasible]
+    values = np.array([s.objectives for s in feasible])
+    bracket = limit_bracket(info["grid"], info["start"], info["goal"], info["radius"], front.reference_point[0])
+    plans = limit_plans(info["grid"], info["start"], info["goal"], info["radius"])
+    fig, (ax, axf) = plt.subplots(1, 2, figsize=(11, 5), gridspec_kw={"width_ratios": [1, 1.1]})
+    occ = info["grid"].occupancy
+    ax.imshow(occ, origin="lower", extent=(0, occ.shape[1], 0, occ.shape[0]), cmap="Greys", vmin=0, vmax=1.4,
+              interpolation="nearest")
+    colours = plt.cm.viridis(np.linspace(0.0, 1.0, len(feasible)))
+    for s, colour in zip(feasible, colours):
+        ax.plot(s.path[:, 0], s.path[:, 1], color=colour, linewidth=0.6)
+    for polyline in plans.polylines:
+        ax.plot(polyline[:, 0], polyline[:, 1], color="#D55E00", linewidth=0.8, linestyle=(0, (2, 2)))
+    ax.plot(*info["start"], "k^")
+    ax.plot(*info["goal"], "k*", markersize=10)
+    ax.set(aspect="equal", title=f"{name}: {len(feasible)} paths (colour: clearance), the limit's (dashed)")
+    levels = np.array(bracket["levels"])
+    axf.fill_betweenx(levels, bracket["low"], bracket["up"], color="#D55E00", alpha=0.4)
+    axf.plot(bracket["up"], levels, color="#D55E00", linewidth=1.0, label="the limit L(c) (exact; its bracket)")
+    axf.axhline(bracket["widest"][1], color="#D55E00", linestyle=":", linewidth=0.8,
+                label=f"the widest any path keeps: {bracket['widest'][1]:.3f}")
+    axf.scatter(values[:, 0], values[:, 1], s=10, c=colours, zorder=3, label="the front, exactly as written")
+    from hybridplan.model.metrics import natural_hypervolume
+
+    natural = natural_hypervolume(values, ("min", "max"), front.reference_point)
+    upper = bracket["hv_upper"]
+    axf.set(xlabel="length (cells)", ylabel="clearance (cells)",
+            title=f"hypervolume {natural / upper:.3f} of the limit's (at the reference point)")
+    axf.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--part", choices=("clearance", "potential"), default="clearance")
+    ap.add_argument("--figure", help="write the README's figure (a front beside its limit) to this PNG instead")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--maps", nargs="+", default=list(MAPS))
@@ -396,6 +449,9 @@ def main() -> None:
                          "the table is of, each other's wall time is set beside it")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "limit.json"))
     args = ap.parse_args()
+    if args.figure:
+        figure(Path(args.figure))
+        return
     work = Path(tempfile.mkdtemp(prefix="hybridplan-limit-"))
     trees = [str(Path(t).resolve()) for t in args.trees]
     if args.part == "potential":

@@ -135,6 +135,7 @@ def summary_lines(front: Front) -> list[str]:
         lines.append(f"seeding (lattice): {lattice['front']} front of {lattice['front_size']} grid paths "
                      f"({lattice['proxy']}); {lattice['members_fitted']} fitted, {lattice['feasible']} feasible, "
                      f"{lattice['kept']} kept (feasible and in their class)")
+    lines += _limit_lines(run)
     feasible = sum(s.feasible for s in front.solutions)
     values = front.values
     if not feasible:  # the outcome first: what follows describes paths that cross obstacles
@@ -150,6 +151,34 @@ def summary_lines(front: Front) -> list[str]:
         "seconds: " + ", ".join(f"{k} {v:.2f}" for k, v in seconds.items()),
         f"hybridplan {__version__}; report made {dt.datetime.now().isoformat(timespec='seconds')}",
     ]
+    return lines
+
+
+def _limit_lines(run: dict) -> list[str]:
+    """What the limit seeding source and the clearance's epigraph NLP did, and their share of the run's time."""
+    limit = (run.get("seeding") or {}).get("limit")
+    refinement = run.get("refinement") or {}
+    nlp = refinement.get("nlp") or (refinement if refinement.get("method") == "epigraph" else {})
+    members = refinement.get("limit_members") or {}
+    if not limit and not nlp:
+        return []
+    total = max(sum(run.get("seconds", {}).values()), 1e-9)
+    lines = []
+    if limit:
+        if limit.get("why"):
+            lines.append(f"seeding (limit): {limit['why']}")
+        else:
+            spent = limit["seconds"] + limit.get("seconds_fitting", 0.0)
+            lines.append(f"seeding (limit): the exact shortest paths keeping {len(limit['levels'])} clearance "
+                         f"levels, the widest {limit['widest'][0]:.4g} cells (no path keeps more than "
+                         f"{limit['widest'][1]:.4g}); {limit['kept']} kept as seeds; {spent:.2f} s, "
+                         f"{spent / total:.0%} of the run")
+    if nlp or members:
+        spent = float(nlp.get("seconds", 0.0)) + float(members.get("seconds", 0.0))
+        accepted = nlp.get("accepted", 0)
+        lines.append(f"refinement (clearance epigraph NLP): {members.get('count', 0)} limit paths made safer in the "
+                     f"refined representation, {len(nlp.get('steps', []))} front steps ({accepted} accepted); "
+                     f"{spent:.2f} s, {spent / total:.0%} of the run")
     return lines
 
 
