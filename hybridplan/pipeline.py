@@ -218,13 +218,15 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                  options: RefineOptions, search_evaluations: int, subdivide: bool = True,
-                 limit: LimitPlans | None = None) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                 limit: LimitPlans | None = None, join_limit: bool = False
+                 ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Refine the front: (the scenario whose representation the new front's control points use, the
     new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
     bounds the descent's own evaluations. Without `subdivide`, descent keeps the front's control points
-    (a replan, whose kept members are at that count). With the clearance, the `limit`'s paths join the
-    front in the refined representation, made as safe as the epigraph NLP can at their length, before the
-    descent; after it the front's ends and a few members between are polished by the same NLP."""
+    (a replan, whose kept members are at that count). With the clearance (alone), the front's two ends are
+    polished by the epigraph NLP after the descent, the safest up to the `limit`'s widest path's length;
+    with `join_limit` (the limit is a seed source) its paths join the front in the refined representation
+    first, made as safe as the NLP can at their length, and descend beside it."""
     polish = "clearance" in scenario.measures and len(scenario.measures) == 1
     if options.method == "nlp":
         if polish:  # the clearance's epigraph NLPs: the other smooth surrogates would gain it nothing
@@ -233,7 +235,7 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
         return (scenario, *_refine_by_nlp(scenario, solutions, classes, options))
     t0 = time.perf_counter()
     fine, solutions, summary = _refine_by_descent(scenario, solutions, classes, options, search_evaluations,
-                                                  subdivide, limit)
+                                                  subdivide, limit if join_limit and polish else None)
     if polish:
         solutions, summary["nlp"] = _polish_clearance(fine, solutions, classes, limit, t0 + options.seconds)
     return fine, solutions, summary
@@ -266,8 +268,8 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
         if len(added):
             genes = np.vstack([genes, added])
             row_sources += ["limit"] * len(added)
-            natural = fine.objective_model().natural(fine.objective_model().measure_genes(rep, added))
-            row_objectives += [tuple(float(v) for v in row) for row in natural]
+            exact = fine.objective_model()
+            row_objectives += [tuple(float(v) for v in row) for row in exact.natural(exact.measure_genes(rep, added))]
     reference = to_minimised(np.array([scenario.hv_reference()]), model.senses)[0]
     # the budget: a share of the search's work, each of its evaluations a coarse path of the search's spans
     search_spans = len(scenario.representation().breaks) - 1
@@ -327,10 +329,10 @@ def _subdivided(scenario: Scenario, ctrl: np.ndarray, route: float) -> tuple[Sce
 
 def _polish_clearance(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                       limit: LimitPlans | None, deadline: float) -> tuple[tuple[Solution, ...], dict]:
-    """The clearance front's epigraph NLPs (refine/epigraph.py): its safest member made as safe as the
-    limit's widest level allows, its shortest shorter, and a few between safer (epigraph.polish_plan). A
-    result joins the front when, scored exactly, it is feasible and no member dominates it; the front keeps
-    its non-dominated members."""
+    """The clearance front's epigraph NLPs (refine/epigraph.py): its safest member made as safe as it can at
+    up to the limit's widest path's length (or its own, without the limit), its shortest shorter at its
+    clearance (epigraph.polish_plan). A result joins the front when, scored exactly, it is feasible and no
+    member dominates it; the front keeps its non-dominated members."""
     t0 = time.perf_counter()
     rep = scenario.representation()
     summary: dict = {"method": "epigraph", "steps": [], "accepted": 0}
@@ -507,7 +509,9 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     searched = scenario  # refinement may subdivide the representation; the search's operators are this one's
     if options.refine:
         t0 = time.perf_counter()
+        clearance = "clearance" in scenario.measures
         how = ("every member by exact-gradient descent" if options.refinement.method == "descent"
+               else "the front's ends with the clearance's epigraph NLP" if clearance
                else f"front members ({options.refinement.select}) with CasADi/IPOPT")
         Progress("refine", 1, quiet=options.quiet).message(f"refining {how}")
         # The descent's products are of a front's gradients, the fits' and NLP's smaller: more BLAS threads
@@ -515,8 +519,8 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
         # two to four times slower (benchmarks/README.md, "How close to the best possible").
         with threadpool_limits(limits=1, user_api="blas"):
             scenario, solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement,
-                                                           result.evaluations, limit=limit if "clearance" in
-                                                           scenario.measures else None)
+                                                           result.evaluations, limit=limit if clearance else None,
+                                                           join_limit=use_lattice)
         seconds["refine"] = time.perf_counter() - t0
 
     classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))

@@ -16,6 +16,19 @@ from hybridplan.refine.epigraph import ClearanceNLP
 from hybridplan.seeding.limit import limit_plans
 
 
+def test_clearance_of_points_is_point_clearance():
+    """The NLP's samples are measured by clearance.clearance_of_points: each point's exact clearance."""
+    from hybridplan.model.clearance import clearance_of_points, point_clearance
+    from hybridplan.model.grid import Grid
+
+    rng = np.random.default_rng(3)
+    for fraction in (0.02, 0.2, 0.5):
+        grid = Grid(rng.random((30, 45)) < fraction)
+        points = rng.random((500, 2)) * [45, 30]
+        expected = [point_clearance(grid.occupancy, grid.centre_distance, x, y, 1e3) for x, y in points]
+        assert np.array_equal(clearance_of_points(grid.occupancy, grid.centre_distance, points), expected)
+
+
 def _rows() -> list[str]:
     """20 x 10 cells with a 3 x 3 block, [8, 11] x [3, 6]: a route from the left to the right goes round it."""
     rows = [["."] * 20 for _ in range(10)]

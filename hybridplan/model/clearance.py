@@ -325,44 +325,15 @@ def min_clearance_of_curves(occ, centre_distance, coefs, spacing, out):
 
 
 @njit(cache=True, nogil=True)
-def nearest_obstacle_points(occ, centre_distance, points, reach):
-    """For each of `points (M, 2)`: its exact clearance (min(reach, distance to the nearest obstacle square
-    or the map's edge), as point_clearance) and the nearest point of that square or edge, (distance (M,),
-    nearest (M, 2)). Where nothing is within `reach` the nearest point is the point itself. Off the map the
-    distance is negative (to the edge). The clearance's gradient at a point is (point - nearest) / distance."""
-    h, w = occ.shape
-    distance = np.empty(len(points))
-    nearest = np.empty((len(points), 2))
+def clearance_of_points(occ, centre_distance, points):
+    """(M,) the exact clearance of each of `points (M, 2)` (point_clearance, each scanned only as far as its
+    cell's bound: the nearest obstacle centre lies within its centre distance plus half a diagonal)."""
+    out = np.empty(len(points))
     for k in range(len(points)):
         x, y = points[k, 0], points[k, 1]
-        # the map's edge: the nearest of the four lines
-        d, nx, ny = x, 0.0, y
-        for e, ex, ey in ((w - x, float(w), y), (y, x, 0.0), (h - y, x, float(h))):
-            if e < d:
-                d, nx, ny = e, ex, ey
-        if d > reach:
-            d, nx, ny = reach, x, y
-        if d > 0.0:
-            i, j = min(int(x), w - 1), min(int(y), h - 1)
-            if centre_distance[j, i] - SQRT2 < d:
-                # an obstacle lies within its cell's centre distance plus half a diagonal: scan no wider (the
-                # bound a little wider, so that an obstacle at it is found)
-                r = min(d, centre_distance[j, i] + 0.5 * SQRT2 + 1e-9)
-                squared = r * r
-                for cj in range(max(int(math.floor(y - r)), 0), min(int(math.floor(y + r)), h - 1) + 1):
-                    qy = min(max(y, float(cj)), cj + 1.0)
-                    if (qy - y) ** 2 >= squared:
-                        continue
-                    for ci in range(max(int(math.floor(x - r)), 0), min(int(math.floor(x + r)), w - 1) + 1):
-                        if occ[cj, ci]:
-                            qx = min(max(x, float(ci)), ci + 1.0)
-                            s = (qx - x) ** 2 + (qy - y) ** 2
-                            if s < squared:
-                                squared, nx, ny = s, qx, qy
-                d = min(d, math.sqrt(squared))
-        distance[k] = d
-        nearest[k, 0], nearest[k, 1] = nx, ny
-    return distance, nearest
+        reach = _upper_bound(occ, centre_distance, x, y)
+        out[k] = point_clearance(occ, centre_distance, x, y, reach + 1e-9) if reach > 0.0 else reach
+    return out
 
 
 @njit(cache=True, nogil=True)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from hybridplan.model.clearance import nearest_obstacle_points, nearest_squares
+from hybridplan.model.clearance import clearance_of_points, nearest_squares
 from hybridplan.model.curves import SAMPLE_SPACING, Representation
 from hybridplan.model.grid import Grid
 
@@ -107,13 +107,8 @@ class ClearanceNLP:
         tau = (np.arange(len(span)) - np.repeat(np.cumsum(counts) - counts, counts)) / counts[span]
         span, tau = np.append(span, len(counts) - 1), np.append(tau, 1.0)
         points = np.einsum("pr,prc->pc", np.vander(tau, 4, increasing=True), coef[span])
-        distance, _ = nearest_obstacle_points(self.grid.occupancy, self.grid.centre_distance,
-                                              np.ascontiguousarray(points), float(self.grid.width + self.grid.height))
+        distance = clearance_of_points(self.grid.occupancy, self.grid.centre_distance, np.ascontiguousarray(points))
         return span, tau, points, distance
-
-    def level(self, ctrl: np.ndarray) -> float:
-        """The clearance of the curve with control points `ctrl (N, 2)`, as the objectives measure it."""
-        return float(self.samples(ctrl)[3].min())
 
     def lines(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
         """The supporting lines of the SLOTS obstacles nearest each of `points (M, 2)` within `reach`: the

@@ -12,18 +12,18 @@ to an arc; its edges are those segments that keep c, and the arcs between consec
 corner that keep c. Dijkstra's algorithm on it gives L(c) exactly, up to the tolerance of the tests.
 
 Two graphs bracket L(c) (`shortest_keeping`):
-- `relaxed`: arcs of radius c, a segment or arc kept if it keeps c - TOLERANCE (an arc sampled at most
-  ARC_SPACING apart: the samples of a curve that keeps c keep it). It holds every piece of the true
-  shortest path and maybe some more, which can only shorten: its length is a lower bound.
-- otherwise: arcs of radius c + TOLERANCE, a segment kept if it keeps c exactly and an arc if its samples
-  keep c + ARC_SPACING / 2 (distance is 1-Lipschitz along the arc): a path of lines and arcs that keeps c,
-  whose length is an upper bound. This is the path the seeding fits.
-Corners whose quarter circle no point of keeps c are dropped first; on large maps the pair loop is
-O(corners^2), which is why `MAX_CORNERS` bounds it (the caller falls back, and says so).
+- `relaxed`: arcs of radius c, a segment or arc kept if it keeps c - TOLERANCE. It holds every piece of the
+  true shortest path and maybe some more, which can only shorten: its length is a lower bound.
+- otherwise: arcs of radius c + TOLERANCE, a segment or arc kept if it keeps c: a path of lines and arcs that
+  keeps c, whose length is an upper bound. This is the path the seeding fits.
+Corners no point of whose quarter circle can keep c are dropped first (sampled ARC_SPACING apart, with the
+slack a 1-Lipschitz distance leaves between samples); the pair loop is O(corners^2), which is why
+`MAX_CORNERS` bounds it (the caller falls back, and says so), and why `limit_plans` measures every pair
+once, just above R, and at the levels above only the pairs joined there (`Candidates`).
 
-The test of a segment is exact: it steps along the segment where the distance transform proves a disc
-around the point clear, and measures the segment's exact distance to the obstacle squares (clearance.py)
-in one-cell pieces where it does not.
+Every test is exact. A segment: it steps along where the distance transform proves a disc around the
+point clear, and measures its exact distance to the obstacle squares (clearance.py) in one-cell pieces
+where it does not. An arc: its exact distance to each square near it (`_arc_square`).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from hybridplan.model.grid import Grid
 from hybridplan.model.threads import over_rows
 
 TOLERANCE = 1e-7  # cells: how much the two graphs relax and tighten the level
-ARC_SPACING = 0.02  # cells between the samples of an arc's test
+ARC_SPACING = 0.02  # cells between the samples of a corner's quarter circle in `live_corners`
 ARC_STEP = math.pi / 32  # radians between the points of an arc in a written path (its chords stay within
 # c (1 - cos(pi / 64)) = 0.0012 c of it)
 # widest_level first tries this much (relative) under the ends' clearance: a task whose ends sit in the
