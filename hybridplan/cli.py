@@ -119,6 +119,10 @@ def cmd_pipeline(args: argparse.Namespace) -> int:
         from hybridplan.io.scenario import with_radius
 
         scenario = with_radius(scenario, args.radius)
+    if args.turning_radius is not None:
+        from hybridplan.io.scenario import with_turning_radius
+
+        scenario = with_turning_radius(scenario, args.turning_radius)
     seeding = SeedOptions(classes=args.seed_classes, iterations=args.seed_iterations, seconds=args.seed_time,
                           fraction=args.seed_fraction, lattice_members=args.lattice_members)
     refinement = RefineOptions(method=args.refine_method, select=args.refine_select, seconds=args.refine_time,
@@ -390,6 +394,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--radius", type=_non_negative_float, metavar="R",
                    help="the vehicle's radius: every feasible path keeps R from obstacles and the map's edge; "
                         "cells, or metres for a map with a resolution (default: the scenario's [vehicle] radius, 0)")
+    p.add_argument("--turning-radius", type=_non_negative_float, metavar="r",
+                   help="the tightest turn a path may make: cells, or metres for a map with a resolution; 0 = no "
+                        "bound (default: the scenario's [vehicle] min_turning_radius, else max(R, 0.5 cell); none "
+                        "with --pipeline paper)")
     p.add_argument("--pipeline", help="a named configuration from pipelines/ (paper, hybrid)")
     p.add_argument("--seed-with", choices=SEED_WITH, default=None,
                    help="random; lattice (Pareto grid paths alone); an OMPL planner with the lattice (rrt, ...); "

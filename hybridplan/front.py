@@ -92,14 +92,24 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
                            "monotone": scenario.monotone,
                            **({"auto": scenario.representation_choice} if scenario.representation_choice else {})},
         "constants": asdict(scenario.grid.constants),
-        "max_curvature": scenario.max_curvature,
-        # the vehicle's radius in cells (and in metres, for a map with a resolution): every feasible path keeps it
-        "vehicle": {"radius": scenario.radius,
-                    **({"radius_m": scenario.radius * scenario.map_frame.resolution}
+        "max_curvature": scenario.max_curvature,  # the turning bound in force, 1/cell (null: none)
+        # the vehicle's radius and turning bound in cells (and metres, for a map with a resolution): every
+        # feasible path keeps the radius and turns no tighter than the bound (0 / null: no bound)
+        "vehicle": {"radius": scenario.radius, "min_turning_radius": scenario.turning_radius,
+                    "max_curvature": scenario.max_curvature, "turning_source": scenario.turning_source,
+                    **({"radius_m": scenario.radius * scenario.map_frame.resolution,
+                        "min_turning_radius_m": None if scenario.turning_radius is None
+                        else scenario.turning_radius * scenario.map_frame.resolution,
+                        "max_curvature_m": None if scenario.max_curvature is None
+                        else scenario.max_curvature / scenario.map_frame.resolution}
                        if scenario.map_frame is not None else {})},
         "resolution": scenario.resolution,  # world units per cell: every point here is in cells
         **({"map_frame": scenario.map_frame.as_dict()} if scenario.map_frame is not None else {}),
         **({"octile_optimum": scenario.octile_optimum} if scenario.octile_optimum is not None else {}),
+        # the task's headings in the cells' frame (radians from +x), where given: the curve leaves and arrives
+        # along them
+        **{key: value for key, value in (("start_yaw", scenario.start_yaw), ("goal_yaw", scenario.goal_yaw))
+           if value is not None},
         # the hypervolume reference (also the top-level reference_point) and where it came from
         "hv_reference": {"point": list(scenario.hv_reference()), "source": scenario.reference_source},
         "description": scenario.description,
@@ -108,6 +118,11 @@ def scenario_summary(scenario: Scenario) -> dict[str, Any]:
 
 # A path is within 0.0009 cell of its curve (curves.PATH_TOLERANCE); 4 decimals keep it within 0.001.
 PATH_DIGITS = 4
+
+
+def _finite(value: float | None) -> float | None:
+    """`value` as a float, or None where it is missing or infinite (JSON has no infinity)."""
+    return None if value is None or not np.isfinite(value) else float(value)
 
 
 def front_to_dict(front: Front) -> dict[str, Any]:
@@ -130,8 +145,10 @@ def front_to_dict(front: Front) -> dict[str, Any]:
                 "source": s.source,
                 "homotopy": s.homotopy,
                 "refined_from": None if s.refined_from is None else dict(zip(names, s.refined_from)),
-                "max_curvature": None if s.max_curvature is None or not np.isfinite(s.max_curvature)
-                else float(s.max_curvature),
+                "max_curvature": _finite(s.max_curvature),  # 1/cell, exact (null: a cusp)
+                **({"max_curvature_m": None if _finite(s.max_curvature) is None
+                    else s.max_curvature / front.scenario["map_frame"]["resolution"]}
+                   if "map_frame" in front.scenario else {}),
                 "certified": s.certified,
                 "shape_clearance": s.shape_clearance,
                 "clearance": s.clearance,

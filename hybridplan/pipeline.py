@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -72,6 +73,9 @@ class PipelineOptions:
     # (crossover, mutation, mutation_rate, algorithm): the paper's method runs the paper's operators.
     pipeline: str | None = None
     operators: dict = field(default_factory=dict)
+    # A scenario that sets no turning bound gets max(R, 0.5 cell) (with_turning_bound); the paper's method
+    # (pipelines/paper.toml) keeps the paper's paths, with no bound.
+    default_turning_bound: bool = True
 
 
 # A limit seed in the refined representation is made safer at its own length and this much more (relative):
@@ -98,7 +102,7 @@ def pipeline_options(pipeline: str | None = None, **fields) -> PipelineOptions:
         if pipeline not in known:
             raise InputError(f"--pipeline {pipeline}: unknown pipeline (known: {', '.join(known)})")
         data = tomllib.loads((folder / f"{pipeline}.toml").read_text())
-        named = {k: data[k] for k in ("seed_with", "refine") if k in data}
+        named = {k: data[k] for k in ("seed_with", "refine", "default_turning_bound") if k in data}
         named["operators"] = {k: v for k, v in data.get("operators", {}).items() if k in PIPELINE_OPERATORS}
     return PipelineOptions(**{**named, "pipeline": pipeline, **fields})
 
@@ -457,7 +461,31 @@ def with_reference(scenario: Scenario, lattice: LatticePlans | None = None, limi
     return replace(scenario, reference_point=tuple(point), reference_source=source)
 
 
+# The default turning bound (cells) of a vehicle of radius R: max(R, DEFAULT_TURNING_RADIUS). A path that
+# turns no tighter than half a cell has no cusp, and a disc turns about its own centre no tighter than R.
+DEFAULT_TURNING_RADIUS = 0.5
+
+
+def with_turning_bound(scenario: Scenario, default: bool) -> Scenario:
+    """The scenario with its turning bound in force: the scenario's (or --turning-radius's) when set, else
+    max(R, DEFAULT_TURNING_RADIUS) when `default` (every pipeline but the paper's method), else none."""
+    if scenario.turning_radius is not None:
+        return scenario
+    if not default:
+        return replace(scenario, turning_radius=0.0, max_curvature=None,
+                       turning_source="none: the paper's method (set [vehicle] min_turning_radius for one)")
+    cells = max(scenario.radius, DEFAULT_TURNING_RADIUS)
+    return replace(scenario, turning_radius=cells, max_curvature=1.0 / cells,
+                   turning_source=f"the default: max(R, {DEFAULT_TURNING_RADIUS:g} cell)")
+
+
 def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
+    scenario = with_turning_bound(scenario, options.default_turning_bound)
+    if scenario.radius >= 1.0 and "potential" in scenario.measures and scenario.grid.constants.potential_model \
+            == "paper":
+        print(f"hybridplan: {scenario.name}: the vehicle's radius ({scenario.radius:g} cells) reaches past the paper's "
+              "one-cell potential field, so no feasible path meets it and the front is the shortest path alone; "
+              "use [objectives] potential_model = \"inflation\" or safety = \"clearance\"", file=sys.stderr)
     if options.operators:
         scenario = replace(scenario, operators=replace(scenario.operators, **options.operators))
     pop_size = options.pop_size or scenario.pop_size

@@ -96,6 +96,9 @@ def scenario_of(front: Front, where: str) -> Scenario:
                     penalty_mode=run.get("penalty_mode", "penalty"), reference_point=tuple(front.reference_point),
                     reference_source=s.get("hv_reference", {}).get("source", "the previous run"),
                     max_curvature=s.get("max_curvature"), radius=float(s.get("vehicle", {}).get("radius", 0.0)),
+                    # the previous run's bound in force (none before bounds were recorded): a replan keeps it
+                    turning_radius=1.0 / s["max_curvature"] if s.get("max_curvature") else 0.0,
+                    turning_source="the previous run", start_yaw=s.get("start_yaw"), goal_yaw=s.get("goal_yaw"),
                     resolution=float(s.get("resolution", 1.0)),
                     map_frame=MapFrame.from_dict(s["map_frame"]) if "map_frame" in s else None)
 

@@ -9,6 +9,7 @@ import pytest
 from scipy.interpolate import BSpline
 
 from hybridplan.cli import main
+from hybridplan.io.scenario import with_turning_radius
 from hybridplan.io.scenario_file import load_scenario, scenario_from_dict
 from hybridplan.model.curves import Representation
 from hybridplan.model.metrics import hypervolume, thin_front
@@ -113,7 +114,8 @@ def test_descent_straightens_a_wiggly_curve_on_an_empty_map():
 
 
 def test_descent_keeps_to_its_evaluation_budget_and_front_size():
-    scen = load_scenario("case_a")
+    # without a turning bound: at this tiny budget, a bounded front of case_a's 16 x 16 has a member or two
+    scen = with_turning_radius(load_scenario("case_a"), 0.0)
     rep, model = scen.representation(), scen.objective_model()
     front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=2, pop_size=20, generations=10, refine=False))
     genes = np.array([s.control_points[1:-1].reshape(-1) for s in front.solutions])

@@ -151,7 +151,12 @@ def test_on_the_turtlebot_map_every_feasible_path_keeps_the_burgers_radius(turtl
     obstacles = _obstacles(occ)
     feasible = [s for s in data["solutions"] if s["feasible"]]
     assert len(feasible) >= 20
-    assert data["scenario"]["vehicle"] == {"radius": pytest.approx(0.105 / 0.05), "radius_m": pytest.approx(0.105)}
+    # the default turning bound: max(R, 0.5 cell) = R here, in cells and metres
+    assert data["scenario"]["vehicle"] == {
+        "radius": pytest.approx(0.105 / 0.05), "radius_m": pytest.approx(0.105),
+        "min_turning_radius": pytest.approx(0.105 / 0.05), "min_turning_radius_m": pytest.approx(0.105),
+        "max_curvature": pytest.approx(0.05 / 0.105), "max_curvature_m": pytest.approx(1.0 / 0.105),
+        "turning_source": "the default: max(R, 0.5 cell)"}
     for s in feasible:
         exact = _exact_clearance(np.array(s["path"]), occ, obstacles)
         assert exact * 0.05 >= 0.105  # metres

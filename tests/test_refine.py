@@ -75,8 +75,9 @@ def test_refinement_keeps_feasibility_never_loses_hypervolume_and_accepts_only_i
         assert m.feasible[0] and independent_crossings(sol.path, s.grid.occupancy) == 0
         # The written path is sampled otherwise than the curve's 0.05 spans, and the potential is constant
         # on each cell: at each of the hundred or more cell edges a path crosses, the two samplings may
-        # put up to 0.05 cell of it on either side. The largest difference seen was 0.11%; within 0.2%.
-        np.testing.assert_allclose(model.natural(m)[0], sol.objectives, rtol=2e-3)
+        # put up to 0.05 cell of it on either side. The largest difference seen was 0.11%; within 0.2%, or
+        # 1e-4 where a path's potential is small (0.0195: 0.35% of it, under a default turning bound).
+        np.testing.assert_allclose(model.natural(m)[0], sol.objectives, rtol=2e-3, atol=1e-4)
         after, before = np.array(sol.objectives), np.array(sol.refined_from)
         assert not (np.all(before <= after) and np.any(before < after))
         assert np.any(after < before)

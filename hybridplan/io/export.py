@@ -66,7 +66,11 @@ def poses(front: Front, spacing_m: float | None) -> list[tuple[np.ndarray, np.nd
         u = np.interp(targets, arc, u_fine)
         points = rep.evaluate(ctrl, u)
         points[0], points[-1] = ctrl[0], ctrl[-1]
-        out.append((frame.to_map(points), frame.yaw_to_map(rep.headings(ctrl, u))))
+        yaw = rep.headings(ctrl, u)
+        for end, given in ((0, scen.get("start_yaw")), (-1, scen.get("goal_yaw"))):
+            if given is not None:  # the task's own heading there (the curve's tangent, but for rounding)
+                yaw[end] = given
+        out.append((frame.to_map(points), frame.yaw_to_map(yaw)))
     return out
 
 

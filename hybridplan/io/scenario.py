@@ -59,13 +59,20 @@ class Scenario:
     reference_point: tuple[float, ...] | None = None  # natural units, one per objective; None = derived (see below)
     reference_source: str = "the scenario file"  # where reference_point came from (front.json records it)
     unknown_is_free: bool = False
-    max_curvature: float | None = None  # [vehicle] 1 / turning radius, in 1/cell; None: no limit
+    max_curvature: float | None = None  # the turning bound in force, 1/cell (1 / turning_radius); None: no bound
+    # [vehicle] min_turning_radius in cells (0: no bound); None: not set, and a run takes its pipeline's
+    # default (pipeline.with_turning_bound: max(R, 0.5 cell), none in the paper's method)
+    turning_radius: float | None = None
+    turning_source: str = "the scenario"  # where the bound in force came from (front.json's scenario.vehicle)
     radius: float = 0.0  # [vehicle] radius, in cells: every feasible path keeps it from obstacles and the boundary
     resolution: float = 1.0  # world units per cell ([map] resolution); everything here is in cells
     shapes: Any = None  # shapely geometry of the [[obstacles]] (their union), rasterised into the grid
     representation_choice: dict | None = None  # how "auto" control points were chosen (seeding/sizing.py)
     map_frame: MapFrame | None = None  # metres of a map with a resolution (ROS maps; [map] resolution)
     octile_optimum: float | None = None  # a .scen task's optimal 8-connected length (its line's last field)
+    # [task] start_yaw, goal_yaw in the cells' frame (radians from +x): the path leaves and arrives along them
+    start_yaw: float | None = None
+    goal_yaw: float | None = None
 
     @property
     def safety(self) -> str:
@@ -85,19 +92,20 @@ class Scenario:
             raise ValueError("control_points is 'auto': size the representation first (seeding/sizing.py)")
         return Representation(self.kind, self.control_points, self.start, self.goal,
                               float(self.width), float(self.height),
-                              self.monotone if monotone is None else monotone)
+                              self.monotone if monotone is None else monotone,
+                              end_headings=(self.start_yaw, self.goal_yaw))
 
     def objective_model(self, search: bool = False) -> ObjectiveModel:
         """The scenario's objectives; `search`: the model the search and refinement steer by, which keeps
-        a little more than the vehicle's radius (objectives.RADIUS_MARGIN), so that their feasible paths are
-        feasible as written too."""
+        a little more than the vehicle's radius (objectives.RADIUS_MARGIN) and a curvature a little inside the
+        bound at samples (objectives.CURVATURE_MARGIN), so that their feasible paths are feasible as written too."""
         margin = 0.0
         if search and self.radius > 0.0:  # no more than the start and the goal keep: every path passes there
             ends = min(point_clearance(self.grid.occupancy, self.grid.centre_distance, x, y, self.radius + 1.0)
                        for x, y in (self.start, self.goal))
             margin = max(0.0, min(RADIUS_MARGIN, ends - self.radius))
         return ObjectiveModel(self.grid, self.measures, self.penalty_mode, self.penalty_weight, self.max_curvature,
-                              self.radius, margin)
+                              self.radius, margin, exact_curvature=not search)
 
     def hv_reference(self) -> tuple[float, ...]:
         """The fixed hypervolume reference point in natural units (length, then each safety measure).
@@ -170,3 +178,12 @@ def with_radius(scenario: Scenario, radius: float, what: str = "--radius") -> Sc
     if constants.potential_model == "inflation" and constants.inscribed_radius != cells:
         grid = Grid(grid.occupancy, replace(constants, inscribed_radius=cells))
     return replace(scenario, radius=cells, grid=grid)
+
+
+def with_turning_radius(scenario: Scenario, radius: float, what: str = "--turning-radius") -> Scenario:
+    """The scenario with a turning bound of `radius`: cells, or metres (world units) for a map with a
+    resolution, as `[vehicle] min_turning_radius` reads it; 0 = no bound."""
+    metres_per_cell = scenario.map_frame.resolution if scenario.map_frame is not None else 1.0
+    cells = float(radius) / metres_per_cell
+    return replace(scenario, turning_radius=cells, max_curvature=1.0 / cells if cells > 0.0 else None,
+                   turning_source=what)

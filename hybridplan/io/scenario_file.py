@@ -269,9 +269,15 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     n.finish()
 
     v = tables["vehicle"]
-    max_curvature = v.get("max_curvature", None, "a number > 0 (1 / turning radius; in 1/cell, or 1/world unit "
-                          "with map.resolution)",
+    turning = v.get("min_turning_radius", None, "a number >= 0 (the tightest turn a path may make: cells, or "
+                    "metres on a map with a resolution; 0 = no bound; default max(radius, 0.5 cell))",
+                    _num_at_least(0.0))
+    max_curvature = v.get("max_curvature", None, "a number > 0 (1 / min_turning_radius, in the same units: 1/cell, "
+                          "or 1/metre on a map with a resolution)",
                           lambda x: _is_num(x) and x > 0)
+    if turning is not None and max_curvature is not None:
+        raise InputError(f"{where}: keys 'vehicle.min_turning_radius' and 'vehicle.max_curvature' are one setting "
+                         "(max_curvature = 1 / min_turning_radius); keep one")
     radius = v.get("radius", 0.0, "a number >= 0 (the vehicle's radius: cells, or metres for a map with a "
                    "resolution)", _num_at_least(0.0))
     v.finish()
@@ -290,7 +296,16 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         goal = t.get("goal", _REQUIRED, "[x, y], a world point in cell units", _is_point)
     frame = t.get("frame", "cells", "'cells' or 'map' (metres in the map frame, for maps with a resolution)",
                   _one_of(("cells", "map")))
+    yaws = {key: t.get(key, None, "a number (radians from +x; in the map frame on a map with a resolution)", _is_num)
+            for key in ("start_yaw", "goal_yaw")}
     t.finish()
+    given_yaws = [key for key, value in yaws.items() if value is not None]
+    if given_yaws and (kind != "bspline" or monotone):
+        raise InputError(f"{where}: key 'task.{given_yaws[0]}' needs representation.kind = \"bspline\" and monotone = "
+                         "false (the clamped B-spline's end tangents point at its neighbour control points)")
+    if len(given_yaws) == 2 and control_points != AUTO and control_points < 2:
+        raise InputError(f"{where}: keys 'task.start_yaw' and 'task.goal_yaw' need representation.control_points "
+                         ">= 2 (one free point beside each end)")
     if frame == "map" and scen is not None:
         raise InputError(f"{where}: key 'task.frame' = \"map\" does not apply to a .scen task (its lines are cells)")
     if frame == "map" and map_frame is None:
@@ -301,6 +316,11 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
     check_fits(where, occupancy.size, 2 + (AUTO_LADDER_TOP if control_points == AUTO else control_points))
     # a ROS map's or a shape map's radius is in metres (world units), like its task in the map frame
     radius_cells = float(radius) / map_frame.resolution if map_frame is not None else float(radius)
+    # the turning bound too (CONTRACT section 6): metres on a map with a resolution, cells otherwise
+    world_per_cell = map_frame.resolution if map_frame is not None else 1.0
+    if max_curvature is not None:
+        turning = 1.0 / float(max_curvature)
+    turning_cells = None if turning is None else float(turning) / world_per_cell
     grid = Grid(occupancy, replace(constants, inscribed_radius=radius_cells))
     if frame == "map":
         start_pt, goal_pt = (tuple(float(v) for v in map_frame.to_cells(p)) for p in (start, goal))
@@ -325,9 +345,13 @@ def scenario_from_dict(data: dict, where: str, base: Path) -> Scenario:
         penalty_mode=penalty_mode, penalty_weight=penalty_weight,
         reference_point=None if reference is None else tuple(float(v) for v in reference),
         unknown_is_free=(unknown == "free"),
-        max_curvature=None if max_curvature is None else float(max_curvature) / to_cells,
+        max_curvature=1.0 / turning_cells if turning_cells else None, turning_radius=turning_cells,
         resolution=1.0 / to_cells, map_frame=map_frame, octile_optimum=octile_optimum,
         shapes=shapes, radius=radius_cells,
+        # the map frame's yaw is its origin's rotation from the cells' frame (frames.MapFrame)
+        **{key: None if value is None else math.remainder(float(value) - (map_frame.origin[2] if map_frame else 0.0),
+                                                          2.0 * math.pi)
+           for key, value in yaws.items()},
     )
 
 

@@ -22,6 +22,7 @@ from hybridplan.model.clearance import (
     polyline_clearance,
 )
 from hybridplan.model.curves import SAMPLE_SPACING, Representation
+from hybridplan.model.curves.curvature import exact_max_curvature, sampled_max_curvature
 from hybridplan.model.grid import Grid, read_only
 from hybridplan.model.metrics import to_minimised
 from hybridplan.model.threads import over_rows
@@ -31,6 +32,10 @@ SAFETY_MEASURES = ("potential", "hindrance", "visibility", "clearance")
 # written path is within 0.001 cell of the curve, and between samples 0.05 cell apart the clearance dips
 # below theirs by at most about 0.025^2 / (2 x the radius) near a corner.
 RADIUS_MARGIN = 0.002
+# The search's curvature (ObjectiveModel(exact_curvature=False)): samples a span, and how far inside the bound
+# it holds them, so that what it calls feasible is feasible by the exact maximum too (a peak between samples)
+SEARCH_CURVATURE_SAMPLES = 17
+CURVATURE_MARGIN = 0.02
 SENSE = {"length": "min", "potential": "min", "hindrance": "min", "visibility": "max", "clearance": "max"}
 PENALTY_MODES = ("penalty", "constraint")
 
@@ -95,7 +100,7 @@ class ObjectiveModel:
 
     def __init__(self, grid: Grid, safety: str | Sequence[str], penalty_mode: str = "penalty",
                  penalty_weight: float = 100.0, max_curvature: float | None = None, radius: float = 0.0,
-                 margin: float = 0.0):
+                 margin: float = 0.0, exact_curvature: bool = True):
         measures = (safety,) if isinstance(safety, str) else tuple(safety)
         for m in measures:
             if m not in SAFETY_MEASURES:
@@ -109,6 +114,9 @@ class ObjectiveModel:
         self.penalty_mode = penalty_mode
         self.penalty_weight = float(penalty_weight)
         self.max_curvature = max_curvature  # 1/cell; None: no turning limit
+        # Exact: the largest curvature of every span (curvature.exact_max_curvature, what a front is certified
+        # by). Otherwise the search's form: SEARCH_CURVATURE_SAMPLES a span, held CURVATURE_MARGIN inside.
+        self.exact_curvature = exact_curvature
         self.radius = float(radius)  # the vehicle's, in cells: feasible paths keep it from obstacles and the boundary
         # The sampled scoring keeps `margin` more than the radius (the search's and refinement's models,
         # RADIUS_MARGIN), so that what they call feasible keeps the radius exactly as written too (`certify`).
@@ -197,12 +205,13 @@ class ObjectiveModel:
         segments are still cut exactly at cell boundaries, only the chord's distance from the curve grows.
         """
         coefs = np.ascontiguousarray(rep.coefficients(rep.control_points(genes)), dtype=np.float64)
-        length, safety, crossings, overshoot, intrusion = self._score_curves(coefs, spacing, self.radius > 0.0)
+        length, safety, crossings, overshoot, intrusion, kappa = self._score_curves(
+            coefs, spacing, self.radius > 0.0, self.max_curvature is not None)
         excess = None
         if self.max_curvature is not None:
+            bound = self.max_curvature if self.exact_curvature else self.max_curvature / (1.0 + CURVATURE_MARGIN)
             # Relative excess, so that it weighs like a fraction of a crossed cell; a cusp counts as 1000.
-            ratio = np.minimum(rep.max_curvature(genes) / self.max_curvature, 1001.0)
-            excess = np.maximum(ratio - 1.0, 0.0)
+            excess = np.maximum(np.minimum(kappa / bound, 1001.0) - 1.0, 0.0)
         return Metrics(length, safety, crossings, overshoot, excess, intrusion)
 
     def measure_coefficients(self, coefs: np.ndarray, spacing: float = SAMPLE_SPACING
@@ -211,12 +220,15 @@ class ObjectiveModel:
         (`Representation.coefficients`), sampled at most `spacing` apart; no curvature check."""
         return self._score_curves(np.ascontiguousarray(coefs, dtype=np.float64), spacing, False)[:4]
 
-    def _score_curves(self, coefs: np.ndarray, spacing: float, with_intrusion: bool) -> tuple:
-        """(length, safeties, crossings, overshoot, intrusion or None) of the curves `coefs (B, S, 4, 2)`: every
-        kernel on each thread's rows (threads.over_rows)."""
+    def _score_curves(self, coefs: np.ndarray, spacing: float, with_intrusion: bool,
+                      with_curvature: bool = False) -> tuple:
+        """(length, safeties, crossings, overshoot, intrusion or None, largest curvature or None) of the curves
+        `coefs (B, S, 4, 2)`: every kernel on each thread's rows (threads.over_rows); the curvature exact or
+        sampled as `exact_curvature` says."""
         length, safety, crossings, overshoot = self._outputs(len(coefs))
         clearance = np.empty(len(coefs)) if self._clearance_column is not None else None
         intrusion = np.empty(len(coefs)) if with_intrusion else None
+        curvature = np.empty(len(coefs)) if with_curvature else None
         spacing = float(spacing)
 
         def rows(lo: int, hi: int) -> None:
@@ -229,11 +241,16 @@ class ObjectiveModel:
                 min_clearance_of_curves(self._occ, self.grid.centre_distance, part, spacing, clearance[lo:hi])
             if intrusion is not None:
                 intrusion_of_curves(self._occ, *self._near, part, spacing, self._search_radius, intrusion[lo:hi])
+            if curvature is not None:
+                if self.exact_curvature:
+                    exact_max_curvature(part, curvature[lo:hi])
+                else:
+                    sampled_max_curvature(part, SEARCH_CURVATURE_SAMPLES, curvature[lo:hi])
 
         over_rows(len(coefs), rows)
         if clearance is not None:
             safety[:, self._clearance_column] = clearance
-        return length, safety, crossings, overshoot, intrusion
+        return length, safety, crossings, overshoot, intrusion, curvature
 
     def minimised(self, metrics: Metrics) -> np.ndarray:
         """(B, 1 + K) objectives as the optimiser minimises them, without penalties."""

@@ -81,6 +81,13 @@ def _vehicle_text(scen: dict) -> str:
     radius = vehicle.get("radius", 0.0)
     text = (f"vehicle radius {radius:.4g} cells" + (f" ({vehicle['radius_m']:.4g} m)" if "radius_m" in vehicle else "")
             if radius else "vehicle: a point (radius 0)")
+    turning = vehicle.get("min_turning_radius")
+    if turning:  # the bound in force (none: recorded as 0, or absent in older fronts)
+        text += (f"; turns no tighter than {turning:.4g} cells"
+                 + (f" ({vehicle['min_turning_radius_m']:.4g} m)" if vehicle.get("min_turning_radius_m") else "")
+                 + f" ({vehicle.get('turning_source', 'the scenario')})")
+    elif turning is not None:
+        text += "; no turning bound"
     constants = scen.get("constants", {})
     if constants.get("potential_model") == "inflation":
         metres = scen.get("map_frame", {}).get("resolution")

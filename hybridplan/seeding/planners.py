@@ -35,6 +35,10 @@ PLAN_ITERATIONS = 250_000
 PLAN_GUARD_SECONDS = 60.0  # a guard only: a plan stopped by it is not reproducible (PlanStats.guard)
 RRTSTAR_ITERATIONS = (1000, 3000, 12000)  # successive budgets on the same tree
 PRM_SAMPLES = 800  # per round
+DUBINS_PLANNERS = ("rrt", "rrtconnect")  # the planners plan_once runs in DubinsStateSpace for a turning bound
+DUBINS_SLACK = 1.25  # the Dubins plans turn no tighter than this x the bound (dubins_plan)
+DUBINS_GOAL_HEADINGS, DUBINS_GOAL_DISTANCE = 16, 0.5  # the goal poses a Dubins plan may end near, and how near
+DUBINS_SPACING = 0.25  # cells between the points of a Dubins plan's polyline
 PRM_ROUNDS = 4
 
 
@@ -71,10 +75,14 @@ class PlanStats:
 
 def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float], planner: str, seed: int,
               max_seconds: float = PLAN_GUARD_SECONDS, radius: float = 0.0, max_iterations: int = PLAN_ITERATIONS,
-              stats: PlanStats | None = None) -> np.ndarray | None:
+              stats: PlanStats | None = None, turning_radius: float = 0.0) -> np.ndarray | None:
     """One OMPL plan: a simplified polyline (K, 2) from start exactly to goal, or None if none was found.
     Every state and motion of it keeps `radius` cells from obstacles and the map's edge. The tree planners
-    stop after `max_iterations`; `max_seconds` is a guard. `stats`, if given, is filled in."""
+    stop after `max_iterations`; `max_seconds` is a guard. `stats`, if given, is filled in.
+    With a `turning_radius` (cells), RRT and RRT-Connect plan in OMPL's DubinsStateSpace instead (dubins_plan)."""
+    stats = PlanStats() if stats is None else stats
+    if turning_radius > 0.0 and planner in DUBINS_PLANNERS:
+        return dubins_plan(grid, start, goal, seed, max_seconds, radius, max_iterations, stats, turning_radius)
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
@@ -115,8 +123,7 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
     g = space.allocState()
     g[0], g[1] = goal
     setup.setStartAndGoalStates(s, g, GOAL_TOLERANCE)
-    deadline = time.perf_counter() + max_seconds
-    stats = PlanStats() if stats is None else stats  # its iterations count every solve() of this plan
+    deadline = time.perf_counter() + max_seconds  # stats' iterations count every solve() of this plan
 
     def past_guard() -> bool:
         stats.guard = stats.guard or time.perf_counter() > deadline
@@ -166,6 +173,82 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
         polyline = np.array([[path.getState(k)[0], path.getState(k)[1]] for k in range(path.getStateCount())])
     if polyline is None:
         return None
+    polyline[0] = start
+    if np.linalg.norm(polyline[-1] - np.asarray(goal)) > 1e-9:
+        if not _segment_free(grid, polyline[-1], np.asarray(goal, dtype=np.float64), radius):
+            return None
+        polyline = np.vstack([polyline, goal])
+    return polyline
+
+
+def dubins_plan(grid: Grid, start: tuple[float, float], goal: tuple[float, float], seed: int, max_seconds: float,
+                radius: float, max_iterations: int, stats: PlanStats, turning_radius: float) -> np.ndarray | None:
+    """plan_once's RRT in OMPL's DubinsStateSpace: forward only, turning no tighter than DUBINS_SLACK x
+    `turning_radius` cells, from the start heading straight at the goal to within DUBINS_GOAL_DISTANCE (the
+    space's distance) of the goal at one of DUBINS_GOAL_HEADINGS headings. States keep `radius` exactly;
+    OMPL checks the arcs and lines between them every CHECK_STEP (the fit's judge decides exactly). The
+    simplified path, interpolated every DUBINS_SPACING cell, ends with a checked straight segment to the
+    exact goal, as plan_once's plans do. The slack leaves the fitted B-spline room: where an arc meets a line
+    the curvature jumps, and a C2 curve that follows it overshoots the arc's."""
+    import math
+
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    _quiet_ompl()
+    ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
+    w, h = grid.width, grid.height
+    occ, distance = grid.occupancy, grid.centre_distance
+    space = ob.DubinsStateSpace(DUBINS_SLACK * float(turning_radius), False)
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0, 0.0)
+    bounds.setHigh(0, float(w))
+    bounds.setLow(1, 0.0)
+    bounds.setHigh(1, float(h))
+    space.setBounds(bounds)
+    setup = og.SimpleSetup(space)
+
+    def is_valid(state) -> bool:
+        x, y = state.getX(), state.getY()
+        if not (0.0 <= x < w and 0.0 <= y < h) or occ[int(y), int(x)]:
+            return False
+        return radius <= 0.0 or point_clearance(occ, distance, x, y, radius) >= radius
+
+    setup.setStateValidityChecker(is_valid)
+    info = setup.getSpaceInformation()
+    info.setStateValidityCheckingResolution(CHECK_STEP / space.getMaximumExtent())
+    first = space.allocState()
+    first.setX(float(start[0]))
+    first.setY(float(start[1]))
+    first.setYaw(math.atan2(goal[1] - start[1], goal[0] - start[0]))
+    goals = ob.GoalStates(info)
+    for k in range(DUBINS_GOAL_HEADINGS):
+        g = space.allocState()
+        g.setX(float(goal[0]))
+        g.setY(float(goal[1]))
+        g.setYaw(-math.pi + 2.0 * math.pi * k / DUBINS_GOAL_HEADINGS)
+        goals.addState(g)
+    goals.setThreshold(DUBINS_GOAL_DISTANCE)
+    setup.setStartState(first)
+    setup.setGoal(goals)
+    setup.setPlanner(og.RRT(info))  # RRT-Connect would need a single goal state
+    setup.setup()
+    solved = setup.getProblemDefinition()
+    deadline = time.perf_counter() + max_seconds
+
+    def stop() -> bool:
+        stats.iterations += 1
+        stats.guard = stats.guard or time.perf_counter() > deadline
+        return solved.hasExactSolution() or stats.iterations > max_iterations or stats.guard
+
+    setup.solve(ob.PlannerTerminationCondition(stop))
+    if not setup.haveExactSolutionPath():
+        return None
+    path = setup.getSolutionPath()
+    og.PathSimplifier(info).simplifyMax(path)
+    path.interpolate(max(2, int(math.ceil(path.length() / DUBINS_SPACING))))
+    polyline = np.array([[path.getState(k).getX(), path.getState(k).getY()] for k in range(path.getStateCount())])
     polyline[0] = start
     if np.linalg.norm(polyline[-1] - np.asarray(goal)) > 1e-9:
         if not _segment_free(grid, polyline[-1], np.asarray(goal, dtype=np.float64), radius):

@@ -4,11 +4,11 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse import csr_matrix
+from scipy.sparse import csr_matrix, vstack
 
 from hybridplan.io.scenario import Scenario
 from hybridplan.model.curves import Representation, resample_polyline
@@ -19,13 +19,16 @@ from hybridplan.progress import Progress
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans
 from hybridplan.seeding.limit import LimitPlans
-from hybridplan.seeding.planners import PLAN_ITERATIONS, PlanStats, plan_once
+from hybridplan.seeding.planners import DUBINS_PLANNERS, PLAN_ITERATIONS, PlanStats, plan_once
 
 # Clearance margins (cells) of the hinge refits, one retry each. With 0.15-0.6, a fit was hardly ever
 # feasible before the last two; these give more feasible seeds and better fronts (benchmarks/README.md,
 # seeding: `benchmarks/seed_margins.py`).
 FIT_MARGINS = (0.45, 0.6, 0.75, 0.9)
 DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
+# With a turning bound, the refits also hinge the curvature above CURVATURE_AIM x the bound (so that it holds
+# between their points too) at BEND_SAMPLES points a span, weighted per unit of relative excess
+CURVATURE_WEIGHT, CURVATURE_AIM, BEND_SAMPLES = 3.0, 0.9, 4
 FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a long route (fit_sample_counts)
 # A refit whose dense Jacobian has rows x genes^2 above this (its SVD, ~4 rows genes^2 flops, about 25 ms here)
 # takes its trust-region steps by LSMR on the Jacobian as a sparse matrix (a row has at most 8 non-zeros: four
@@ -64,6 +67,15 @@ class Seed:
     feasible: bool
     same_class: bool  # the fitted curve kept its plan's class
     retries: int
+    over_bound: bool = False  # it turns tighter than the vehicle's bound (and may break more)
+    # infeasible only because it turns tighter than the vehicle's bound: a start that the search smooths (with
+    # a penalty of its relative excess), where an obstacle's crossing would stay
+    turns_too_tight: bool = False
+
+    @property
+    def usable(self) -> bool:
+        """In its plan's class and feasible, or infeasible only by the turning bound."""
+        return self.same_class and (self.feasible or self.turns_too_tight)
 
 
 @dataclass(frozen=True)
@@ -79,6 +91,7 @@ class SeedingReport:
     seconds_fitting: float
     lattice: dict | None = None  # the lattice source: front, proxy, front_size, members_fitted, feasible, ...
     limit: dict | None = None  # the limit source: levels, lengths, widest, corners, feasible, kept, seconds...
+    dubins: dict | None = None  # the Dubins plans made when no seed turned within the bound: classes, feasible...
     iterations: int = 0  # OMPL's planner iterations, over all plans
     stopped_by: str = ""  # what ended planning (find_classes): classes | tries | iterations | time guard
 
@@ -101,11 +114,12 @@ class Planning:
 
 
 def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: int, centres: np.ndarray,
-                 progress: Progress) -> tuple[list[ClassPath], Planning]:
+                 progress: Progress, turning_radius: float = 0.0) -> tuple[list[ClassPath], Planning]:
     """Plan repeatedly (each try with its own derived seed) until `options.classes` classes, `options.tries`
     plans or `options.iterations` planner iterations in all; keep the shortest plan per homotopy class.
     Every stop is a count, so the same seed gives the same plans however loaded the machine is; the
-    `options.seconds` guard (for a planner that never finishes) is the exception, and says so."""
+    `options.seconds` guard (for a planner that never finishes) is the exception, and says so.
+    `turning_radius` > 0: the plans turn no tighter (plan_once's Dubins plans)."""
     best: dict[tuple[int, ...], ClassPath] = {}
     deadline = time.perf_counter() + options.seconds
     tries, iterations, stopped_by = 0, 0, "tries"
@@ -123,7 +137,8 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
         stats = PlanStats()
         polyline = plan_once(scenario.grid, scenario.start, scenario.goal, planner, seed * 1009 + attempt,
                              max_seconds=max(deadline - time.perf_counter(), 0.0), radius=scenario.radius,
-                             max_iterations=min(PLAN_ITERATIONS, options.iterations - iterations), stats=stats)
+                             max_iterations=min(PLAN_ITERATIONS, options.iterations - iterations), stats=stats,
+                             turning_radius=turning_radius)
         iterations += stats.iterations
         if stats.guard:  # this plan was cut short by the clock: the loop stops at its next check
             stopped_by = "time guard"
@@ -141,9 +156,10 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
              first_retry: int = 1, rounds: int = FIT_ROUNDS) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
-    obstacle or changes class, fit again with obstacles in the objective: deviation from the plan plus
-    a hinge on the curve's clearance (signed distance) below a margin beyond the vehicle's radius, growing
-    the margin each retry.
+    obstacle, turns tighter than the vehicle's bound or changes class, fit again with obstacles in the
+    objective: deviation from the plan plus a hinge on the curve's clearance (signed distance) below a margin
+    beyond the vehicle's radius, growing the margin each retry, and (with a turning bound, a linear
+    representation) a hinge on its curvature.
     `first_retry` > 1 starts the retries at that margin of FIT_MARGINS; `rounds`: the first fit's
     tangent-distance rounds."""
     genes = rep.fit(cls.polyline, rounds=rounds)
@@ -161,6 +177,11 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         fit_entries, check_entries = _entries(a_fit), _entries(a_check)
     # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
     margins = [margin + model.radius for margin in FIT_MARGINS]
+    turning = None  # (C' basis, C'' basis, the hinge's curvature) at BEND_SAMPLES points a span
+    if seed.over_bound and rep.linear:  # only where the plain fit broke the bound: the others' refits stay
+        bend_count = BEND_SAMPLES * (len(rep.breaks) - 1) + 1
+        turning = (rep.derivative_basis(bend_count, 1), rep.derivative_basis(bend_count, 2),
+                   CURVATURE_AIM * model.max_curvature)
     for retry, margin in list(enumerate(margins, start=1))[first_retry - 1:]:
         def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
@@ -170,13 +191,28 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
                 on_fit, on_check = rep.evaluate(ctrl, u_fit), rep.evaluate(ctrl, u_check)
             deviation = (on_fit - pts).ravel()
             clearance = grid.clearance_at(on_check)
-            return np.concatenate([DEVIATION_WEIGHT * deviation, HINGE_WEIGHT * np.maximum(0.0, margin - clearance)])
+            parts = [DEVIATION_WEIGHT * deviation, HINGE_WEIGHT * np.maximum(0.0, margin - clearance)]
+            if turning is not None:
+                parts.append(_curvature_hinge(ctrl, *turning)[0])
+            return np.concatenate(parts)
 
         def jacobian(g: np.ndarray, margin: float = margin) -> np.ndarray:
-            return _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
+            jac = _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
+            if turning is None:
+                return jac
+            rows, block = _curvature_jacobian(rep, g, turning)
+            bend = np.zeros((len(turning[0]), rep.n_var))
+            bend[rows] = block
+            return np.vstack([jac, bend])
 
         def sparse_jacobian(g: np.ndarray, margin: float = margin) -> csr_matrix:
-            return _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin)
+            jac = _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin)
+            if turning is None:
+                return jac
+            rows, block = _curvature_jacobian(rep, g, turning)
+            r, c = np.nonzero(block)
+            bend = csr_matrix((block[r, c], (rows[r], c)), shape=(len(turning[0]), rep.n_var))
+            return vstack([jac, bend], format="csr")
 
         # Loose tolerances: over case_b-e x 5 seeds, 1e-3 gives as many feasible seeds as 1e-5 (98) with
         # 44% fewer evaluations; 1e-2 loses some (94).
@@ -190,8 +226,13 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         if seed.feasible and seed.same_class:
             return seed
         tried.append(seed)
+        if seed.turns_too_tight and seed.same_class and tried[-2].turns_too_tight:
+            break  # clear of obstacles twice running: a wider obstacle margin would not loosen the turn
     feasible = [s for s in tried if s.feasible]
-    return feasible[-1] if feasible else tried[-1]
+    if feasible:
+        return feasible[-1]
+    usable = [s for s in tried if s.usable]
+    return usable[-1] if usable else tried[-1]
 
 
 def fit_sample_counts(length: float) -> tuple[int, int]:
@@ -217,15 +258,49 @@ def _fit_jacobian(rep: Representation, grid: Grid, g: np.ndarray, a_fit: np.ndar
     return jac
 
 
-def _hinge_slopes(rep: Representation, grid: Grid, g: np.ndarray, a_check: np.ndarray, margin: float
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(the basis column of each gene's control point (n,), which check points' hinges are active (C,), the
-    clearance's slope in x and y at each check point (2, C))."""
+def _gene_columns(rep: Representation, g: np.ndarray) -> np.ndarray:
+    """(n,) the basis column of each gene's control point (after the start; sorted by x when monotone)."""
     free = g.reshape(rep.n_free, 2)
     order = np.argsort(free[:, 0], kind="stable") if rep.monotone else np.arange(rep.n_free)
     position = np.empty(rep.n_free, dtype=np.int64)
     position[order] = np.arange(rep.n_free)
-    columns = 1 + position  # the basis column of each gene's control point (after start)
+    return 1 + position
+
+
+def _curvature_hinge(ctrl: np.ndarray, d1: np.ndarray, d2: np.ndarray, bound: float) -> tuple:
+    """(residuals (C,), and for the Jacobian: C' (C, 2), C'' (C, 2), |C'|^2 (C,), the signed curvature (C,),
+    active (C,)) of the curvature hinge CURVATURE_WEIGHT x max(0, |k| / bound - 1) at C parameters, for the
+    curve with control points `ctrl (N, 2)` (`d1`, `d2`: its derivative bases there)."""
+    v, a = d1 @ ctrl, d2 @ ctrl
+    speed2 = np.maximum((v ** 2).sum(axis=1), 1e-18)
+    kappa = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / speed2 ** 1.5
+    excess = np.minimum(np.abs(kappa) / bound, 1001.0) - 1.0  # a cusp weighs as 1000, as in the objectives
+    return CURVATURE_WEIGHT * np.maximum(excess, 0.0), v, a, speed2, kappa, excess > 0.0
+
+
+def _curvature_jacobian(rep: Representation, g: np.ndarray, turning: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """(the hinge's active points (A,), its Jacobian's rows there (A, 2n)): k = (x'y'' - y'x'') / s^1.5
+    with s = |C'|^2, so dk/dx' = y'' / s^1.5 - 3 k x' / s, dk/dy' = -x'' / s^1.5 - 3 k y' / s,
+    dk/dx'' = -y' / s^1.5, dk/dy'' = x' / s^1.5; C' and C'' are the bases times the control points."""
+    d1, d2, bound = turning
+    columns = _gene_columns(rep, g)
+    _, v, a, speed2, kappa, active = _curvature_hinge(rep.control_points(g[None])[0], d1, d2, bound)
+    rows = np.flatnonzero(active)
+    v, a, s, k = v[rows], a[rows], speed2[rows], kappa[rows]
+    root = s ** -1.5
+    scale = (CURVATURE_WEIGHT * np.sign(k) / bound)[:, None]
+    b1, b2 = d1[rows][:, columns], d2[rows][:, columns]
+    block = np.zeros((len(rows), rep.n_var))
+    block[:, 0::2] = scale * ((a[:, 1] * root - 3.0 * k * v[:, 0] / s)[:, None] * b1 - (v[:, 1] * root)[:, None] * b2)
+    block[:, 1::2] = scale * ((-a[:, 0] * root - 3.0 * k * v[:, 1] / s)[:, None] * b1 + (v[:, 0] * root)[:, None] * b2)
+    return rows, block
+
+
+def _hinge_slopes(rep: Representation, grid: Grid, g: np.ndarray, a_check: np.ndarray, margin: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(the basis column of each gene's control point (n,), which check points' hinges are active (C,), the
+    clearance's slope in x and y at each check point (2, C))."""
+    columns = _gene_columns(rep, g)
     q = a_check @ rep.control_points(g[None])[0]
     step = 1e-4
     shifts = np.array([[0.0, 0.0], [step, 0.0], [-step, 0.0], [0.0, step], [0.0, -step]])
@@ -278,7 +353,10 @@ def _judge(rep, model, genes, cls, centres, retry) -> Seed:
     metrics = model.measure_genes(rep, genes[None])
     # Counted crossings are exact on any polyline: the written path's (within 0.001 of the curve) will do.
     sig = signature(rep.polyline(genes), centres)
-    return Seed(genes, sig, bool(metrics.feasible[0]), sig == cls.signature, retry)
+    feasible = bool(metrics.feasible[0])
+    over = metrics.curvature_excess is not None and bool(metrics.curvature_excess[0] > 0.0)
+    too_tight = over and bool(replace(metrics, curvature_excess=None).feasible[0])
+    return Seed(genes, sig, feasible, sig == cls.signature, retry, over, too_tight)
 
 
 def is_x_monotone(polyline: np.ndarray) -> bool:
@@ -350,12 +428,13 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
             f"seeding (lattice): {len(lattice.polylines)} paths on the {lattice.method} lattice front; fitting "
             f"{min(members, len(lattice.polylines))} of them")
         plans_fitted, fits = fit_lattice(scenario, lattice, members, options.fit_rounds)
-        kept = [s for s in fits if s.feasible and s.same_class]  # every lattice seed: feasible, in its class
+        kept = [s for s in fits if s.usable]  # every lattice seed in its class, feasible but perhaps for a turn
         seeds += [(s, "lattice") for s in kept]
         lattice_report = {
             "front": lattice.method, "why": lattice.why, "work": lattice.work, "proxy": lattice.proxy,
             "front_size": len(lattice.polylines),
             "members_fitted": len(fits), "feasible": sum(s.feasible for s in fits), "kept": len(kept),
+            "turns_too_tight": sum(s.turns_too_tight for s in kept),
             "seconds_front": round(lattice.seconds, 4), "seconds_fitting": round(time.perf_counter() - t2, 4),
         }
     limit_report = None
@@ -366,11 +445,26 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
                 f"seeding (limit): the shortest paths that keep {len(limit.levels)} clearance levels, up to "
                 f"{limit.widest[0]:.4g} cells; fitting them")
         limit_fitted, fits = fit_limit(scenario, limit, options.fit_rounds)
-        kept = [s for s in fits if s.feasible and s.same_class]
+        kept = [s for s in fits if s.usable]
         seeds += [(s, "limit") for s in kept]
         plans_fitted += limit_fitted
         limit_report = {**limit.as_dict(), "feasible": sum(s.feasible for s in fits), "kept": len(kept),
+                        "turns_too_tight": sum(s.turns_too_tight for s in kept),
                         "seconds_fitting": round(time.perf_counter() - t3, 4)}
+    dubins_report = None
+    if planner in DUBINS_PLANNERS and scenario.turning_radius and not any(s.feasible for s, _ in seeds):
+        # No seed turns within the bound (a wide turning radius: the plane plans' corners are too sharp to
+        # fit): plan the classes again in OMPL's DubinsStateSpace, whose plans turn no tighter
+        t4 = time.perf_counter()
+        progress = Progress(f"seeding ({planner}, Dubins)", options.tries, quiet=quiet)
+        turned, turned_planning = find_classes(scenario, planner, options, seed, centres, progress,
+                                               turning_radius=scenario.turning_radius)
+        fits = [fit_seed(rep, model, scenario.grid, c, centres, rounds=options.fit_rounds) for c in turned]
+        seeds += [(s, f"{planner}-dubins") for s in fits]
+        plans_fitted += turned
+        dubins_report = {"why": "no seed turned within the bound", "classes": len(turned),
+                         "tries": turned_planning.tries, "iterations": turned_planning.iterations,
+                         "feasible": sum(s.feasible for s in fits), "seconds": round(time.perf_counter() - t4, 4)}
     registry = ClassRegistry()
     for c in sorted(classes + plans_fitted, key=lambda c: c.length):  # H1 is the shortest plan's class
         registry.label(c.signature)
@@ -398,6 +492,6 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
         seeds_feasible=sum(s.feasible for s in ompl_seeds), seeds_kept_class=sum(s.same_class for s in ompl_seeds),
         plans_not_monotone=sum(not is_x_monotone(c.polyline) for c in classes) if scenario.monotone else 0,
         seconds_planning=t1 - t0, seconds_fitting=t2 - t1, lattice=lattice_report, iterations=planning.iterations,
-        stopped_by=planning.stopped_by, limit=limit_report,
+        stopped_by=planning.stopped_by, limit=limit_report, dubins=dubins_report,
     )
     return np.array(genes), tuple(sources), report, registry

@@ -19,8 +19,10 @@ import numpy as np
 from numba import njit
 
 from hybridplan.model.curves import fitting
+from hybridplan.model.curves.curvature import exact_max_curvature
 
 KINDS = ("bspline", "ppspline")
+HEADING_REACH = 0.05  # cells: the least distance of a heading's neighbour point from its end (a zero speed is a cusp)
 SAMPLE_SPACING = 0.05  # CONTRACT section 2: paths are sampled at most this far apart
 # CONTRACT section 5: a written path stays within 0.001 cell of its curve. Chords keep within this much; the
 # rest of the 0.001 is for writing coordinates to 4 decimals (at most 0.00005 x sqrt(2) off).
@@ -80,6 +82,9 @@ class Representation:
     height: float
     monotone: bool = True
     _bases: dict = field(default_factory=dict, repr=False)
+    # (start, goal) headings in radians, or None: the curve leaves the start along the first and arrives at the
+    # goal along the second (_along_headings); a clamped B-spline's end tangents point at its neighbour points
+    end_headings: tuple[float | None, float | None] = (None, None)
 
     # What a kind says about itself (class attributes, set by each subclass).
     linear: ClassVar[bool] = False  # the curve is `basis @ control points` for a fixed basis (LinearRepresentation)
@@ -143,7 +148,23 @@ class Representation:
         b = len(genes)
         start = np.broadcast_to(np.asarray(self.start, dtype=np.float64), (b, 1, 2))
         goal = np.broadcast_to(np.asarray(self.goal, dtype=np.float64), (b, 1, 2))
-        return self._decoded(np.concatenate([start, free, goal], axis=1))
+        ctrl = self._decoded(np.concatenate([start, free, goal], axis=1))
+        return ctrl if self.end_headings == (None, None) else self._along_headings(ctrl)
+
+    def _along_headings(self, ctrl: np.ndarray) -> np.ndarray:
+        """`ctrl (B, N, 2)` with the start's neighbour projected onto the ray from the start along its heading,
+        and the goal's onto the ray that reaches the goal along its own, each at least HEADING_REACH away:
+        a clamped B-spline's tangent at an end points from the end to its neighbour, so the curve leaves and
+        arrives along the headings whatever the genes (a projection: the search and the fits move the free
+        point, the curve follows the ray)."""
+        for heading, end, neighbour, sign in ((self.end_headings[0], self.start, 1, 1.0),
+                                              (self.end_headings[1], self.goal, -2, -1.0)):
+            if heading is None:
+                continue
+            direction = sign * np.array([np.cos(heading), np.sin(heading)])
+            reach = np.maximum((ctrl[:, neighbour] - np.asarray(end)) @ direction, HEADING_REACH)
+            ctrl[:, neighbour] = np.asarray(end) + reach[:, None] * direction
+        return ctrl
 
     def _decoded(self, ctrl: np.ndarray) -> np.ndarray:
         """The control points (B, N, 2) as this kind uses them, from the sorted, clipped ones (a new array
@@ -203,11 +224,11 @@ class Representation:
         span polynomials (for a linear representation the same curve as `basis_at(u) @ ctrl`)."""
         return self.points(np.asarray(ctrl, dtype=np.float64)[None], u)[0]
 
-    def max_curvature(self, genes: np.ndarray, samples_per_span: int = 65) -> np.ndarray:
-        """(B,) the largest curvature |x'y'' - y'x''| / |C'|^3 (1/cell) of each curve, from the exact
-        span polynomials sampled `samples_per_span` times per span; a cusp (|C'| = 0) counts as infinite."""
-        coef = self.coefficients(self.control_points(genes))  # (B, S, 4, 2): a0 .. a3 per span
-        return _max_curvature(coef, np.linspace(0.0, 1.0, samples_per_span))
+    def max_curvature(self, genes: np.ndarray) -> np.ndarray:
+        """(B,) the largest curvature (1/cell) of each curve, exactly, from its span polynomials
+        (curvature.exact_max_curvature); a cusp counts as infinite."""
+        coef = np.ascontiguousarray(self.coefficients(self.control_points(genes)), dtype=np.float64)
+        return exact_max_curvature(coef, np.empty(len(coef)))
 
     def curve(self, ctrl: np.ndarray, m: int) -> np.ndarray:
         """control points (B, N, 2) -> points (B, m, 2) at evenly spaced parameters, from the span
@@ -369,28 +390,8 @@ def representation_of(scenario: dict[str, Any], control_points: np.ndarray) -> R
     (representation kind and monotone, start, goal, size)."""
     rep_info = scenario["representation"]
     return Representation(rep_info["kind"], len(control_points) - 2, tuple(scenario["start"]),
-                          tuple(scenario["goal"]), scenario["width"], scenario["height"], rep_info["monotone"])
-
-
-@njit(cache=True)
-def _max_curvature(coef: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """(B,) max over spans and parameters `t` of |x'y'' - y'x''| / |C'|^3 for span coefficients
-    `coef (B, S, 4, 2)`; infinite where |C'| <= 1e-9 (a cusp). A loop: the vectorised form made
-    (B, S, T, 2) temporaries, a sixth of a refinement's time at 190 curves of 93 spans."""
-    out = np.zeros(coef.shape[0])
-    for b in range(coef.shape[0]):
-        worst = 0.0
-        for s in range(coef.shape[1]):
-            for tk in t:
-                dx = coef[b, s, 1, 0] + 2.0 * coef[b, s, 2, 0] * tk + 3.0 * coef[b, s, 3, 0] * tk * tk
-                dy = coef[b, s, 1, 1] + 2.0 * coef[b, s, 2, 1] * tk + 3.0 * coef[b, s, 3, 1] * tk * tk
-                ddx = 2.0 * coef[b, s, 2, 0] + 6.0 * coef[b, s, 3, 0] * tk
-                ddy = 2.0 * coef[b, s, 2, 1] + 6.0 * coef[b, s, 3, 1] * tk
-                speed = np.sqrt(dx * dx + dy * dy)
-                kappa = np.inf if speed <= 1e-9 else abs(dx * ddy - dy * ddx) / speed**3
-                worst = max(worst, kappa)
-        out[b] = worst
-    return out
+                          tuple(scenario["goal"]), scenario["width"], scenario["height"], rep_info["monotone"],
+                          end_headings=(scenario.get("start_yaw"), scenario.get("goal_yaw")))
 
 
 @njit(cache=True)

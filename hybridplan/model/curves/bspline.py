@@ -44,7 +44,7 @@ class ClampedBSpline(LinearRepresentation):
         u = np.linspace(0.0, 1.0, m)
         n, degree = self.n_points, self._degree
         knots = _uniform_clamped_knots(n, degree)
-        return np.column_stack([BSpline(knots, np.eye(n)[k], degree).derivative(order)(u) for k in range(n)])
+        return BSpline(knots, np.eye(n), degree).derivative(order)(u)  # every basis function in one call
 
     def subdivided(self) -> tuple[ClampedBSpline, np.ndarray]:
         """(the B-spline with every span split at its middle, `matrix (2n + 3, n + 2)`): 2n - 1 free
