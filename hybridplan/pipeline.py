@@ -300,15 +300,18 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
 def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float) -> np.ndarray:
     """The limit's paths fitted in the refined representation `fine` (least squares alone: a fit that
     crosses an obstacle is left out), each made as safe as the epigraph NLP can at its path's length and a
-    little more (LIMIT_SLACK): those feasible to the search's model (which the descent keeps). A fit cuts
-    its path's corners and loses a tenth or more of its clearance where it counts; the NLP gives it back."""
+    little more (LIMIT_SLACK), within the turning bound: those feasible to the search's model (which the
+    descent keeps). A fit cuts its path's corners and loses a tenth or more of its clearance where it
+    counts; the NLP gives it back."""
     rep = fine.representation()
     model = fine.objective_model(search=True)
     genes = np.array([rep.fit(polyline, rounds=LIMIT_FIT_ROUNDS) for polyline in limit.polylines])
-    usable = model.measure_genes(rep, genes).feasible
+    # clear of obstacles: a fit that turns too tight (a level's arcs are tighter than the bound below it) is
+    # the NLP's to loosen, which holds the bound
+    usable = replace(model.measure_genes(rep, genes), curvature_excess=None).feasible
     genes, lengths = genes[usable], limit.lengths[usable]
     if rep.linear:
-        nlp = ClearanceNLP(fine.grid, rep, model.search_radius)
+        nlp = ClearanceNLP(fine.grid, rep, model.search_radius, model.max_curvature)
         for k in range(len(genes)):
             if time.perf_counter() > deadline:
                 break
@@ -346,7 +349,7 @@ def _polish_clearance(scenario: Scenario, solutions: tuple[Solution, ...], class
     values = np.array([s.objectives for s in solutions])
     genes = np.array([s.control_points[1:-1].reshape(-1) for s in solutions])
     widest = float(limit.lengths[-1]) if limit is not None and len(limit.lengths) else None
-    nlp = ClearanceNLP(scenario.grid, rep, model.search_radius)
+    nlp = ClearanceNLP(scenario.grid, rep, model.search_radius, model.max_curvature)
     kept, origins = [], []
     front = to_minimised(values, model.senses)
     for member, mode, bound, programs in polish_plan(values, widest):

@@ -84,6 +84,34 @@ def test_safer_then_shorter(monkeypatch, plugin):
     assert clearance2 >= 0.5 * clearance1 - 2e-3
 
 
+def test_with_a_turning_bound_the_steps_keep_it():
+    """The shorter step pulls the curve tight round the block's corners; with a bound of radius 1 cell its
+    programs hold the curvature, and its result turns within it (scipy's derivatives), where the unbounded
+    step's does not."""
+    from scipy.interpolate import BSpline
+
+    def largest_curvature(genes: np.ndarray) -> float:
+        ctrl = scenario.representation().control_points(genes[None])[0]
+        n = len(ctrl)
+        spline = BSpline(np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, n - 2), np.ones(3)]), ctrl, 3)
+        u = np.linspace(0.0, 1.0, 100_001)
+        d1, d2 = spline.derivative(1)(u), spline.derivative(2)(u)
+        return float((np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / ((d1 ** 2).sum(axis=1)) ** 1.5).max())
+
+    scenario = _scenario()
+    genes = _close_above(scenario)
+    safe = ClearanceNLP(scenario.grid, scenario.representation()).solve(genes, "safer", 1.05 * _measured(
+        scenario, genes)[0], programs=12).genes
+    free = ClearanceNLP(scenario.grid, scenario.representation()).solve(safe, "shorter", 0.1, programs=12)
+    bounded = ClearanceNLP(scenario.grid, scenario.representation(), max_curvature=1.0).solve(
+        safe, "shorter", 0.1, programs=12)
+    assert largest_curvature(free.genes) > 1.0  # the bound binds
+    assert largest_curvature(bounded.genes) <= 1.0 / 1.02 + 1e-9
+    length_safe, _ = _measured(scenario, safe)
+    length_bounded, clearance_bounded = _measured(scenario, bounded.genes)
+    assert length_bounded < length_safe - 0.05 and clearance_bounded >= 0.1 - 2e-3
+
+
 def test_ipopt_and_osqp_take_the_same_step(monkeypatch):
     """The convex programs have one solution: IPOPT (through CasADi's nlpsol plugin) and OSQP agree on it."""
     scenario = _scenario()

@@ -25,7 +25,9 @@ taken to first order, aimed a little inside (AIM), with the length's curvature w
 program's multiplier of that row, as in SQP; the next program corrects what the second order adds. Control
 points move at most TRUST cells a program, so only the SLOTS obstacles nearest a point can come near it. A
 step keeps the best iterate within its epsilon-constraint; every result is a candidate, which the caller
-scores exactly and keeps only if the exact objectives confirm it.
+scores exactly and keeps only if the exact objectives confirm it. With a vehicle's turning bound every
+program also holds the curvature's first-order model at points along each span, and a step keeps only
+iterates whose exact largest curvature is within the bound.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ from threadpoolctl import threadpool_limits
 from hybridplan.model.clearance import clearance_of_points, nearest_squares
 from hybridplan.model.curves import SAMPLE_SPACING, Representation
 from hybridplan.model.grid import Grid
+from hybridplan.model.objectives import CURVATURE_MARGIN
 
 LENGTH_NODES = 4  # Gauss-Legendre nodes per span of the length's quadrature
 SLOTS = 3  # obstacles (squares or the map's edge) listed per point: its nearest, by exact distance
@@ -51,6 +54,9 @@ PROXIMAL = 1e-3  # weight of the squared move of the variables in each program's
 # the clearance a cell of length buys along a front (0.5 cell of clearance for 3.6 cells on random-64-64-20's)
 INITIAL_MULTIPLIER = 0.1
 AIM = 1e-3  # the safer step's programs hold the length to this much (relative) under its bound
+# With a turning bound: the curvature's first-order model held within TURN_AIM x the bound at BEND_POINTS a
+# span (between them and beyond the first order it may rise: a step keeps only iterates within the bound)
+TURN_AIM, BEND_POINTS = 0.85, 8
 QP_PLUGIN = "osqp"
 QP_OPTIONS = {"osqp": {"osqp": {"verbose": False}},
               "highs": {"highs": {"output_flag": False}},
@@ -72,12 +78,18 @@ class EpigraphResult:
 class ClearanceNLP:
     """The epigraph NLPs of one map and representation (a linear one: not the y(x) PP-spline)."""
 
-    def __init__(self, grid: Grid, rep: Representation, radius: float = 0.0):
+    def __init__(self, grid: Grid, rep: Representation, radius: float = 0.0, max_curvature: float | None = None):
         if not rep.linear:
             raise ValueError("the clearance NLP needs a linear representation (not the y(x) PP-spline)")
         self.grid = grid
         self.rep = rep
         self.radius = float(radius)
+        # A turning bound (1/cell): each program holds the curvature's first-order model within TURN_AIM x it
+        # at BEND_POINTS a span (C' and C'' there are these bases times the control points)
+        self.max_curvature = max_curvature
+        if max_curvature is not None:
+            count = BEND_POINTS * (len(rep.breaks) - 1) + 1
+            self.bend_bases = (rep.derivative_basis(count, 1), rep.derivative_basis(count, 2))
         spans = rep.spans  # (S, 4, N): on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points
         self.spans = spans
         # each span's control points (the basis columns it uses) and its matrix on them (S, 4, width)
@@ -160,14 +172,15 @@ class ClearanceNLP:
         rep = self.rep
         safer = mode == "safer"
 
-        def within(level: float, length: float) -> bool:  # the step's epsilon-constraint
-            return length <= bound * (1.0 + 1e-7) if safer else level >= bound - 1e-7
+        def within(level: float, length: float, ctrl: np.ndarray) -> bool:  # the step's epsilon-constraint
+            held = length <= bound * (1.0 + 1e-7) if safer else level >= bound - 1e-7
+            return held and self.turns_within(ctrl)
 
         ctrl = rep.control_points(np.asarray(genes0, dtype=np.float64)[None])[0]
         sampled = self.samples(ctrl)
         level, length = float(sampled[3].min()), self.length(ctrl)
         start = best = (ctrl, level, length)
-        found = within(level, length)
+        found = within(level, length, ctrl)
         programs, status = 0, "not run"
         multiplier = INITIAL_MULTIPLIER if safer else 0.0
         margin = 0.0  # the shorter step's: how far the last program's curve came under the level it held
@@ -187,21 +200,53 @@ class ClearanceNLP:
             # between its points the curve dips below what they hold, the more the tighter it is pulled: the
             # next program holds that much more
             margin = max(margin, target - level) if not safer else 0.0
-            if within(level, length) and (not found or (level > best[1] if safer else length < best[2])):
+            ok = within(level, length, ctrl)
+            if ok and (not found or (level > best[1] if safer else length < best[2])):
                 best, found = (ctrl, level, length), True
             change = (level - previous[0]) / max(abs(previous[0]), 1e-3) if safer else \
                 (previous[1] - length) / max(previous[1], 1e-9)
-            if within(level, length) and abs(change) < STOP:
+            if ok and abs(change) < STOP:
                 break
         ctrl, level, length = best if found else start
         return EpigraphResult(rep.genes_of(ctrl[1:-1]), level, length, programs, status, time.perf_counter() - t0)
+
+    def turns_within(self, ctrl: np.ndarray) -> bool:
+        """Whether the curve with control points `ctrl (N, 2)` turns within the bound as the search holds it
+        (objectives.CURVATURE_MARGIN inside), by its exact largest curvature: an iterate that does not is
+        no result of a step."""
+        if self.max_curvature is None:
+            return True
+        kappa = self.rep.max_curvature(self.rep.genes_of(ctrl[1:-1])[None])[0]
+        return bool(kappa <= self.max_curvature / (1.0 + CURVATURE_MARGIN))
+
+    def _turn_rows(self, ctrl: np.ndarray, first_row: int) -> tuple:
+        """The turning bound's rows of a program at control points `ctrl (N, 2)`, numbered from `first_row`:
+        (rows, columns, values, lower, upper) of -TURN_AIM k_max <= k + dk/dP . move <= TURN_AIM k_max at the
+        bend points, k the signed curvature and its gradient in the free points
+        from k = (x'y'' - y'x'') / s^1.5, s = |C'|^2 (dk/dx' = y'' / s^1.5 - 3 k x' / s, dk/dy' = -x'' / s^1.5
+        - 3 k y' / s, dk/dx'' = -y' / s^1.5, dk/dy'' = x' / s^1.5). No bound: no rows."""
+        empty = np.zeros(0, dtype=np.int64)
+        if self.max_curvature is None:
+            return empty, empty, np.zeros(0), np.zeros(0), np.zeros(0)
+        d1, d2 = self.bend_bases
+        v, a = d1 @ ctrl, d2 @ ctrl
+        s = np.maximum((v ** 2).sum(axis=1), 1e-18)
+        kappa = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / s ** 1.5
+        limit = TURN_AIM * self.max_curvature
+        k, root = kappa, s ** -1.5
+        b1, b2 = d1[:, 1:-1], d2[:, 1:-1]  # on the free points
+        gx = (a[:, 1] * root - 3.0 * k * v[:, 0] / s)[:, None] * b1 - (v[:, 1] * root)[:, None] * b2
+        gy = (-a[:, 0] * root - 3.0 * k * v[:, 1] / s)[:, None] * b1 + (v[:, 0] * root)[:, None] * b2
+        block = np.hstack([gx, gy])  # (W, 2n)
+        r, c = np.nonzero(block)
+        return first_row + r, c, block[r, c], -limit - k, limit - k
 
     def _program(self, ctrl: np.ndarray, sampled: tuple, length: float, mode: str, bound: float,
                  multiplier: float) -> tuple[np.ndarray | None, str, float]:
         """One convex program at control points `ctrl (N, 2)`, whose samples are `sampled` (`samples`): (the
         free points' move (n, 2), or None when the solver gives none, its status, the length row's
         multiplier). Variables: the move's x (n), its y (n), then t. Rows: one per (held point, obstacle
-        line), then the length's first-order row."""
+        line), then with a turning bound one per bend point (_turn_rows), then the length's first-order row."""
         import casadi
 
         rep = self.rep
@@ -227,8 +272,10 @@ class ClearanceNLP:
         rows = np.repeat(np.arange(len(k)), inside.sum(axis=1))
         cols = columns[inside]
         values = weights[inside]
-        a_rows = np.concatenate([rows, rows, np.arange(len(k)), np.full(2 * n, len(k))])
-        a_cols = np.concatenate([cols, cols + n, np.full(len(k), 2 * n), np.arange(2 * n)])
+        turn_rows, turn_cols, turn_values, turn_lower, turn_upper = self._turn_rows(ctrl, len(k))
+        n_rows = len(k) + len(turn_lower)  # the length's row comes last
+        a_rows = np.concatenate([rows, rows, np.arange(len(k)), turn_rows, np.full(2 * n, n_rows)])
+        a_cols = np.concatenate([cols, cols + n, np.full(len(k), 2 * n), turn_cols, np.arange(2 * n)])
         # the length's gradient and Hessian in the free points, from the velocity at the quadrature's nodes
         velocity = self.speed @ ctrl  # (Q, 2)
         speed = np.maximum(np.linalg.norm(velocity, axis=1), 1e-12)
@@ -237,8 +284,8 @@ class ClearanceNLP:
         gradient = np.concatenate([s.T @ (self.speed_weights * unit[:, 0]), s.T @ (self.speed_weights * unit[:, 1])])
         per_row = inside.sum(axis=1)
         a_values = np.concatenate([np.repeat(nx, per_row) * values, np.repeat(ny, per_row) * values, -np.ones(len(k)),
-                                   gradient])
-        lower = offsets[point, slot] - (nx * points[k, 0] + ny * points[k, 1])
+                                   turn_values, gradient])
+        lower = np.concatenate([offsets[point, slot] - (nx * points[k, 0] + ny * points[k, 1]), turn_lower])
         hessian = np.zeros((2 * n + 1, 2 * n + 1))
         length_weight = multiplier if safer else 1.0
         if length_weight > 0.0:  # the Hessian of w |v| in v is (w / |v|) (I - u u^T)
@@ -252,7 +299,8 @@ class ClearanceNLP:
         # -t + PROXIMAL (t - level)^2 in the safer step; the length's model in the shorter one (t is held)
         g = np.append(np.zeros(2 * n), -1.0 - 2.0 * PROXIMAL * level) if safer else np.append(gradient, 0.0)
         # aimed a little inside the bound: the iterates come to it from above, by the second order
-        uba = np.append(np.full(len(k), np.inf), bound * (1.0 - AIM) - length if safer else np.inf)
+        uba = np.concatenate([np.full(len(k), np.inf), turn_upper,
+                              [bound * (1.0 - AIM) - length if safer else np.inf]])
         t_lo, t_hi = (self.radius, np.inf) if safer else (bound, bound)
         free = ctrl[1:-1]
         lbx = np.concatenate([np.maximum(-TRUST, rep.lower[0] - free[:, 0]),
@@ -263,7 +311,7 @@ class ClearanceNLP:
         h = casadi.DM(casadi.Sparsity.triplet(2 * n + 1, 2 * n + 1, h_rows.tolist(), h_cols.tolist()),
                       hessian.T[np.nonzero(hessian.T)])  # a DM's non-zeros are column-major
         order = np.lexsort((a_rows, a_cols))
-        a = casadi.DM(casadi.Sparsity.triplet(len(k) + 1, 2 * n + 1, a_rows[order].tolist(), a_cols[order].tolist()),
+        a = casadi.DM(casadi.Sparsity.triplet(n_rows + 1, 2 * n + 1, a_rows[order].tolist(), a_cols[order].tolist()),
                       a_values[order])
         solver = casadi.conic("epigraph", QP_PLUGIN, {"h": h.sparsity(), "a": a.sparsity()},
                               {**QP_OPTIONS[QP_PLUGIN], "error_on_fail": False})

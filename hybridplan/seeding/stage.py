@@ -14,7 +14,7 @@ from hybridplan.io.scenario import Scenario
 from hybridplan.model.curves import Representation, resample_polyline
 from hybridplan.model.curves.fitting import FIT_ROUNDS
 from hybridplan.model.grid import Grid
-from hybridplan.model.objectives import ObjectiveModel
+from hybridplan.model.objectives import CURVATURE_MARGIN, ObjectiveModel
 from hybridplan.progress import Progress
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans
@@ -353,10 +353,13 @@ def _judge(rep, model, genes, cls, centres, retry) -> Seed:
     metrics = model.measure_genes(rep, genes[None])
     # Counted crossings are exact on any polyline: the written path's (within 0.001 of the curve) will do.
     sig = signature(rep.polyline(genes), centres)
-    feasible = bool(metrics.feasible[0])
-    over = metrics.curvature_excess is not None and bool(metrics.curvature_excess[0] > 0.0)
-    too_tight = over and bool(replace(metrics, curvature_excess=None).feasible[0])
-    return Seed(genes, sig, feasible, sig == cls.signature, retry, over, too_tight)
+    # Over the bound as the search holds it (CURVATURE_MARGIN inside): a seed between the two would be
+    # feasible as written but not to the search, which would drop it (a limit path's arcs of radius 0.5 sit
+    # exactly on the default bound)
+    over = model.max_curvature is not None and bool(
+        rep.max_curvature(genes[None])[0] > model.max_curvature / (1.0 + CURVATURE_MARGIN))
+    others_ok = bool(replace(metrics, curvature_excess=None).feasible[0])
+    return Seed(genes, sig, others_ok and not over, sig == cls.signature, retry, over, over and others_ok)
 
 
 def is_x_monotone(polyline: np.ndarray) -> bool:
