@@ -173,53 +173,18 @@ def dubins_rrtstar(job: tuple[str, float, int]) -> dict:
     valid path's length (None if it found none), re-evaluated exactly."""
     import math
 
-    from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
 
     from hybridplan.io.scenario_file import load_scenario
-    from hybridplan.model.clearance import point_clearance
+    from hybridplan.seeding.planners import dubins_setup
 
     toml, seconds, seed = job
     scen = load_scenario(toml)
-    grid, (sx, sy), (gx, gy), body = scen.grid, scen.start, scen.goal, scen.radius
-    occ, distance = grid.occupancy, grid.centre_distance
     ou.setLogLevel(ou.LOG_NONE)
     ou.RNG.setSeed(seed)
-    space = ob.DubinsStateSpace(scen.turning_radius, False)
-    bounds = ob.RealVectorBounds(2)
-    bounds.setLow(0, 0.0)
-    bounds.setHigh(0, float(grid.width))
-    bounds.setLow(1, 0.0)
-    bounds.setHigh(1, float(grid.height))
-    space.setBounds(bounds)
-    setup = og.SimpleSetup(space)
-
-    keep = body + PEER_MARGIN
-
-    def valid(state) -> bool:
-        x, y = state.getX(), state.getY()
-        if not (0.0 <= x < grid.width and 0.0 <= y < grid.height) or occ[int(y), int(x)]:
-            return False
-        return point_clearance(occ, distance, x, y, keep) >= keep
-
-    setup.setStateValidityChecker(valid)
-    info = setup.getSpaceInformation()
-    info.setStateValidityCheckingResolution(PEER_CHECK_STEP / space.getMaximumExtent())
-    start = space.allocState()
-    start.setX(sx)
-    start.setY(sy)
-    start.setYaw(math.atan2(gy - sy, gx - sx))
-    goals = ob.GoalStates(info)
-    for k in range(16):
-        g = space.allocState()
-        g.setX(gx)
-        g.setY(gy)
-        g.setYaw(-math.pi + k * math.pi / 8)
-        goals.addState(g)
-    goals.setThreshold(0.5)
-    setup.setStartState(start)
-    setup.setGoal(goals)
+    setup, info = dubins_setup(scen.grid, scen.start, scen.goal, scen.turning_radius, scen.radius + PEER_MARGIN,
+                               PEER_CHECK_STEP)
     setup.setPlanner(og.RRTstar(info))
     model = scen.objective_model()
     found = {"solutions": 0, "valid": 0, "length": None}

@@ -74,20 +74,11 @@ LOWEST = 1e-6  # the lowest level at R = 0
 
 # --- maps -------------------------------------------------------------------------------------------
 
-def street_map(side: int = 128, block: int = 18, street: int = 5, seed: int = 7) -> np.ndarray:
-    """City blocks of buildings between streets `street` cells wide; some blocks are open squares."""
-    rng = np.random.default_rng(seed)
-    occ = np.zeros((side, side), dtype=bool)
-    pitch = block + street
-    for y0 in range(street, side - block, pitch):
-        for x0 in range(street, side - block, pitch):
-            if rng.random() < 0.15:
-                continue
-            occ[y0:y0 + block, x0:x0 + block] = True
-            if rng.random() < 0.5:  # a yard through the block
-                k = int(rng.integers(4, block - 4))
-                occ[y0 + k:y0 + k + 2, x0:x0 + block] = False
-    return occ
+def street_map() -> np.ndarray:
+    """City blocks of 18 cells between streets 5 wide, some open squares (speed.py's street map, smaller)."""
+    from speed import street_map as city
+
+    return city(side=128, block=18, street=5, seed=7, yard_margin=4)
 
 
 def warehouse_map(side: int = 96, seed: int = 5) -> np.ndarray:

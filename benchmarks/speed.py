@@ -124,9 +124,10 @@ def floor_part(work: Path, repeats: int) -> dict:
             "ratio": round(float(np.median(used_by) / np.median(floor)), 3)}
 
 
-def street_map(side: int = 256, block: int = 24, street: int = 6, seed: int = 1) -> np.ndarray:
-    """(side, side) bool: city blocks of buildings (each block split into 1-4 buildings by yards) between
-    streets `street` cells wide, some blocks left open as squares."""
+def street_map(side: int = 256, block: int = 24, street: int = 6, seed: int = 1, yard_margin: int = 6) -> np.ndarray:
+    """(side, side) bool: city blocks of buildings (each block split into 1-4 buildings by yards, each at least
+    `yard_margin` cells from the block's edge) between streets `street` cells wide, some blocks left open as
+    squares."""
     rng = np.random.default_rng(seed)
     occ = np.zeros((side, side), dtype=bool)
     pitch = block + street
@@ -136,7 +137,7 @@ def street_map(side: int = 256, block: int = 24, street: int = 6, seed: int = 1)
                 continue  # a square
             occ[y0:y0 + block, x0:x0 + block] = True
             if rng.random() < 0.5:  # a yard across the block
-                k = int(rng.integers(6, block - 6))
+                k = int(rng.integers(yard_margin, block - yard_margin))
                 occ[y0 + k:y0 + k + 2, x0:x0 + block] = False
     return occ
 

@@ -92,12 +92,7 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
     w, h = grid.width, grid.height
     occ = grid.occupancy
     space = ob.RealVectorStateSpace(2)
-    bounds = ob.RealVectorBounds(2)
-    bounds.setLow(0, 0.0)
-    bounds.setHigh(0, float(w))
-    bounds.setLow(1, 0.0)
-    bounds.setHigh(1, float(h))
-    space.setBounds(bounds)
+    space.setBounds(_map_bounds(grid))
     setup = og.SimpleSetup(space)
 
     distance = grid.centre_distance
@@ -171,8 +166,24 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
         path = setup.getSolutionPath()
         og.PathSimplifier(info).simplifyMax(path)
         polyline = np.array([[path.getState(k)[0], path.getState(k)[1]] for k in range(path.getStateCount())])
-    if polyline is None:
-        return None
+    return None if polyline is None else _to_exact_ends(grid, polyline, start, goal, radius)
+
+
+def _map_bounds(grid: Grid):
+    """OMPL's bounds of a state's position: the map, [0, width] x [0, height] cells."""
+    from ompl import base as ob
+
+    bounds = ob.RealVectorBounds(2)
+    bounds.setLow(0, 0.0)
+    bounds.setHigh(0, float(grid.width))
+    bounds.setLow(1, 0.0)
+    bounds.setHigh(1, float(grid.height))
+    return bounds
+
+
+def _to_exact_ends(grid: Grid, polyline: np.ndarray, start, goal, radius: float) -> np.ndarray | None:
+    """A plan's polyline from the exact start, ending with a checked straight segment to the exact goal (the
+    planners stop within a tolerance of it); None if that segment is blocked."""
     polyline[0] = start
     if np.linalg.norm(polyline[-1] - np.asarray(goal)) > 1e-9:
         if not _segment_free(grid, polyline[-1], np.asarray(goal, dtype=np.float64), radius):
@@ -181,43 +192,32 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
     return polyline
 
 
-def dubins_plan(grid: Grid, start: tuple[float, float], goal: tuple[float, float], seed: int, max_seconds: float,
-                radius: float, max_iterations: int, stats: PlanStats, turning_radius: float) -> np.ndarray | None:
-    """plan_once's RRT in OMPL's DubinsStateSpace: forward only, turning no tighter than DUBINS_SLACK x
-    `turning_radius` cells, from the start heading straight at the goal to within DUBINS_GOAL_DISTANCE (the
-    space's distance) of the goal at one of DUBINS_GOAL_HEADINGS headings. States keep `radius` exactly;
-    OMPL checks the arcs and lines between them every CHECK_STEP (the fit's judge decides exactly). The
-    simplified path, interpolated every DUBINS_SPACING cell, ends with a checked straight segment to the
-    exact goal, as plan_once's plans do. The slack leaves the fitted B-spline room: where an arc meets a line
-    the curvature jumps, and a C2 curve that follows it overshoots the arc's."""
+def dubins_setup(grid: Grid, start, goal, turning_radius: float, keep: float, check_step: float):
+    """(OMPL's SimpleSetup, its SpaceInformation) of a forward-only car in DubinsStateSpace, turning no tighter
+    than `turning_radius` cells: from the start heading straight at the goal to within DUBINS_GOAL_DISTANCE
+    (the space's distance) of the goal at one of DUBINS_GOAL_HEADINGS headings; a state is valid in a free
+    cell keeping `keep` cells from obstacles and the map's edge (exactly), and OMPL checks the arcs and lines
+    between states every `check_step`. No planner set (dubins_plan's RRT; benchmarks/drivable.py's RRT*)."""
     import math
 
     from ompl import base as ob
     from ompl import geometric as og
-    from ompl import util as ou
 
-    _quiet_ompl()
-    ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
     w, h = grid.width, grid.height
     occ, distance = grid.occupancy, grid.centre_distance
-    space = ob.DubinsStateSpace(DUBINS_SLACK * float(turning_radius), False)
-    bounds = ob.RealVectorBounds(2)
-    bounds.setLow(0, 0.0)
-    bounds.setHigh(0, float(w))
-    bounds.setLow(1, 0.0)
-    bounds.setHigh(1, float(h))
-    space.setBounds(bounds)
+    space = ob.DubinsStateSpace(float(turning_radius), False)
+    space.setBounds(_map_bounds(grid))
     setup = og.SimpleSetup(space)
 
     def is_valid(state) -> bool:
         x, y = state.getX(), state.getY()
         if not (0.0 <= x < w and 0.0 <= y < h) or occ[int(y), int(x)]:
             return False
-        return radius <= 0.0 or point_clearance(occ, distance, x, y, radius) >= radius
+        return keep <= 0.0 or point_clearance(occ, distance, x, y, keep) >= keep
 
     setup.setStateValidityChecker(is_valid)
     info = setup.getSpaceInformation()
-    info.setStateValidityCheckingResolution(CHECK_STEP / space.getMaximumExtent())
+    info.setStateValidityCheckingResolution(check_step / space.getMaximumExtent())
     first = space.allocState()
     first.setX(float(start[0]))
     first.setY(float(start[1]))
@@ -232,6 +232,25 @@ def dubins_plan(grid: Grid, start: tuple[float, float], goal: tuple[float, float
     goals.setThreshold(DUBINS_GOAL_DISTANCE)
     setup.setStartState(first)
     setup.setGoal(goals)
+    return setup, info
+
+
+def dubins_plan(grid: Grid, start: tuple[float, float], goal: tuple[float, float], seed: int, max_seconds: float,
+                radius: float, max_iterations: int, stats: PlanStats, turning_radius: float) -> np.ndarray | None:
+    """plan_once's RRT in OMPL's DubinsStateSpace (dubins_setup), turning no tighter than DUBINS_SLACK x
+    `turning_radius` cells; states keep `radius` exactly, the arcs and lines between them are checked every
+    CHECK_STEP (the fit's judge decides exactly). The simplified path, interpolated every DUBINS_SPACING
+    cell, ends at the exact goal as plan_once's plans do. The slack leaves the fitted B-spline room: where an
+    arc meets a line the curvature jumps, and a C2 curve that follows it overshoots the arc's."""
+    import math
+
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    _quiet_ompl()
+    ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
+    setup, info = dubins_setup(grid, start, goal, DUBINS_SLACK * float(turning_radius), radius, CHECK_STEP)
     setup.setPlanner(og.RRT(info))  # RRT-Connect would need a single goal state
     setup.setup()
     solved = setup.getProblemDefinition()
@@ -249,12 +268,7 @@ def dubins_plan(grid: Grid, start: tuple[float, float], goal: tuple[float, float
     og.PathSimplifier(info).simplifyMax(path)
     path.interpolate(max(2, int(math.ceil(path.length() / DUBINS_SPACING))))
     polyline = np.array([[path.getState(k).getX(), path.getState(k).getY()] for k in range(path.getStateCount())])
-    polyline[0] = start
-    if np.linalg.norm(polyline[-1] - np.asarray(goal)) > 1e-9:
-        if not _segment_free(grid, polyline[-1], np.asarray(goal, dtype=np.float64), radius):
-            return None
-        polyline = np.vstack([polyline, goal])
-    return polyline
+    return _to_exact_ends(grid, polyline, start, goal, radius)
 
 
 def _prm_query(grid, setup, info, start, goal, past_guard, stats, ob, og, radius) -> np.ndarray | None:
