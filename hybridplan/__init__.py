@@ -6,7 +6,7 @@ first use, so that `import hybridplan` (and the command line's argument parsing)
 
 from hybridplan._version import __version__ as __version__  # (re-exported)
 
-__all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "replan",
+__all__ = ["Front", "PipelineOptions", "Planner", "Scenario", "load_scenario", "map_task", "plan", "replan",
            "scenario_from_array", "write_front_files"]
 
 

@@ -25,8 +25,9 @@ from hybridplan.io.maps import occupancy_to_rows
 from hybridplan.io.scenario import Scenario
 from hybridplan.io.scenario_file import load_scenario, map_task, scenario_from_dict
 from hybridplan.pipeline import PipelineOptions, pipeline_options, run_pipeline
+from hybridplan.planner import Planner
 
-__all__ = ["Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan", "replan",
+__all__ = ["Front", "PipelineOptions", "Planner", "Scenario", "load_scenario", "map_task", "plan", "replan",
            "scenario_from_array", "write_front_files"]
 
 

@@ -374,7 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", metavar="X,Y", help="a new start (a robot that has driven part of the way)")
     p.add_argument("--goal", metavar="X,Y", help="a new goal")
     p.add_argument("--generations", type=_positive_int, default=None,
-                   help="NSGA-II generations (default: 0.2 x the full run's, at least 20)")
+                   help="NSGA-II generations (default: 0.04 x the full run's, up to 0.3 x as the change "
+                        "leaves the kept paths short of the new front; at least 20)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--no-refine", dest="refine", action="store_false", help="skip refining the new members")
     p.add_argument("--out", default=None, help="output folder (default: DIR-replan beside DIR)")

@@ -222,7 +222,7 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                  options: RefineOptions, search_evaluations: int, subdivide: bool = True,
-                 limit: LimitPlans | None = None, join_limit: bool = False
+                 limit: LimitPlans | None = None, join_limit: bool = False, size: int = 0
                  ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Refine the front: (the scenario whose representation the new front's control points use, the
     new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
@@ -230,7 +230,8 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
     (a replan, whose kept members are at that count). With the clearance (alone), the front's two ends are
     polished by the epigraph NLP after the descent, the safest up to the `limit`'s widest path's length;
     with `join_limit` (the limit is a seed source) its paths join the front in the refined representation
-    first, made as safe as the NLP can at their length, and descend beside it."""
+    first, made as safe as the NLP can at their length, and descend beside it. `size`: the descent's front
+    may grow to that many members (descent.descend)."""
     polish = "clearance" in scenario.measures and len(scenario.measures) == 1
     if options.method == "nlp":
         if polish:  # the clearance's epigraph NLPs: the other smooth surrogates would gain it nothing
@@ -239,7 +240,7 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
         return (scenario, *_refine_by_nlp(scenario, solutions, classes, options))
     t0 = time.perf_counter()
     fine, solutions, summary = _refine_by_descent(scenario, solutions, classes, options, search_evaluations,
-                                                  subdivide, limit if join_limit and polish else None)
+                                                  subdivide, limit if join_limit and polish else None, size)
     if polish:
         solutions, summary["nlp"] = _polish_clearance(fine, solutions, classes, limit, t0 + options.seconds)
     return fine, solutions, summary
@@ -247,7 +248,7 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
 
 def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                        options: RefineOptions, search_evaluations: int,
-                       subdivide: bool = True, limit: LimitPlans | None = None
+                       subdivide: bool = True, limit: LimitPlans | None = None, size: int = 0
                        ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Every member descends on the exact objectives (descent.py), in a representation with free points
     about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves
@@ -279,7 +280,7 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     search_spans = len(scenario.representation().breaks) - 1
     search_work = search_evaluations * (path_cost(route, search_spans, SEARCH_SPACING) + SEARCH_OVERHEAD)
     result = descend(rep, model, genes, options.iterations, options.work_share * search_work, reference,
-                     deadline=t0 + options.seconds)
+                     deadline=t0 + options.seconds, size=size)
     summary.update({"iterations": result.iterations, "work": round(result.work), "search_work": round(search_work),
                     "moves": result.moves})
     if not result.changed.any() and len(genes) == len(solutions):  # nothing moved (a budget under one iteration)

@@ -9,18 +9,21 @@ search's settings are in front.json's scenario and run. The repair, in order:
 2. seed where a route may have changed: when cells were freed (a corridor may have opened), the start or
    goal moved, or members broke, the lattice front of the new map is searched, and its paths that no kept
    member dominates (the gaps the change left or opened: `gaps`) are fitted, REPLAN_LATTICE_MEMBERS of
-   them spread along the front; when no previous member is feasible any more, all of them, and OMPL's
-   seeds too (on a short budget); when every member is kept, no seeding.
+   them spread along the front (when nothing is kept, along the whole lattice front); when every member is
+   kept and no cell was freed, no seeding.
 3. search: NSGA-II at the count the previous run searched at (its coarse B-spline, of which the front's
-   is a subdivision: cheaper paths and fewer genes, as in a fresh run), from the previous members
-   projected onto that count (`project`): kept ones, the seeds, broken ones (the penalty grows with how far
-   they cross the new obstacles, so the search moves them out: the repair), and perturbed copies of the
-   kept ones; for REPLAN_SHARE of the full run's generations (at least MIN_GENERATIONS; after a chain of
-   replans, still of the run the chain started from).
+   is a subdivision: cheaper paths and fewer genes, as in a fresh run), from the seeds and the broken
+   members projected onto that count (`project`; their penalty grows with how far they cross the new
+   obstacles, so the search moves them out: the repair), and perturbed copies of both (`_population`: the
+   kept members stay out of it). Its generations: REPLAN_SHARE of the full run's, and SHORTFALL_SHARE more
+   for each unit of the new front the kept members miss (`shortfall_share`), at least MIN_GENERATIONS
+   (after a chain of replans, still of the run the chain started from).
 4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count,
-   descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget; a
-   kept member was already refined on a map that, near it, has not changed, and joins as it was.
-The final front is the non-dominated set of all of them, feasible on the new map as written.
+   descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget,
+   and may fill the front to the previous front's size; a kept member was already refined on a map that,
+   near it, has not changed, and joins as it was.
+The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
+previous front's size. `hybridplan.Planner` (planner.py) runs the same repair on grids it keeps warm.
 """
 
 from __future__ import annotations
@@ -42,7 +45,13 @@ from hybridplan.io.scenario import Operators, Scenario, check_radius, check_task
 from hybridplan.io.shapes import parse_obstacles, rasterise
 from hybridplan.model.curves import Representation
 from hybridplan.model.grid import FieldConstants, Grid
-from hybridplan.model.metrics import non_dominated, to_minimised, weakly_dominated
+from hybridplan.model.metrics import (
+    natural_hypervolume,
+    non_dominated,
+    thin_front,
+    to_minimised,
+    weakly_dominated,
+)
 from hybridplan.model.objectives import ObjectiveModel
 from hybridplan.pipeline import PipelineOptions, final_front, initial_population, refine_front
 from hybridplan.progress import Progress
@@ -55,13 +64,13 @@ from hybridplan.seeding.stage import SeedOptions
 # The budget. From a front that is nearly right the exact-gradient descent gains more hypervolume per second
 # than more generations: over the replan benchmark's changes, 100 generations and the descent at the replan's
 # own share gave 0.988 of a fresh run's hypervolume in 0.44 of its time, 25 generations and half the full run's
-# descent 0.995 in 0.36 (benchmarks/README.md, "Replanning").
+# descent 0.995 in 0.36 (benchmarks/README.md, "Replanning"). A change that leaves the kept members far from
+# the new front needs more: on a room map whose every member a block broke, 20 generations gave 0.846 of a
+# fresh run's hypervolume, 150 gave 0.978 ("Replanning on any map").
 REPLAN_SHARE = 0.04  # of the full run's generations, at least MIN_GENERATIONS (500 -> 20)
 MIN_GENERATIONS = 20
+SHORTFALL_SHARE = 0.26  # and this share more for each unit of the new front the kept members miss (500 -> 150)
 REPLAN_REFINE_SHARE = 0.5  # of the full run's refinement budget (RefineOptions.work_share of its search's work)
-# OMPL's budget when nothing is kept (the lattice is exact): plans and planner iterations (about 2 s on a 1024 x
-# 1024 map; on 64 x 64 maps 12 plans take a few thousand), counts so that a replan repeats
-REPLAN_SEED_TRIES, REPLAN_SEED_ITERATIONS = 12, 100_000
 # Lattice paths fitted, spread over the kept front's gaps (`gaps`), and each fit's tangent-distance rounds: the
 # fits were the largest part of a replan (0.05-0.1 s each); 8 gave the hypervolume of 24 (0.988 and 0.986 of
 # the fresh run's), and past the fourth round a fit's error falls by a few hundredths of a cell
@@ -72,17 +81,19 @@ PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies tha
 
 @dataclass(frozen=True)
 class ReplanOptions:
-    generations: int | None = None  # None: REPLAN_SHARE of the full run's
+    generations: int | None = None  # None: the module's rule (REPLAN_SHARE, SHORTFALL_SHARE)
     seed: int = 1
     refine: bool = True
     quiet: bool = True
 
 
-def scenario_of(front: Front, where: str) -> Scenario:
+def scenario_of(front: Front, where: str, grid: Grid | None = None) -> Scenario:
     """The scenario a front was planned on, rebuilt from front.json alone (map, task, representation at the
-    front's own control-point count, search settings, reference point, vehicle)."""
+    front's own control-point count, search settings, reference point, vehicle); `grid`: that map's grid,
+    already built (a Planner's, with its fields computed), in place of one from front.json's rows."""
     s, run = front.scenario, front.run
-    grid = Grid(rows_to_occupancy(s["rows"], f"{where} scenario.rows"), FieldConstants(**s.get("constants", {})))
+    if grid is None:
+        grid = Grid(rows_to_occupancy(s["rows"], f"{where} scenario.rows"), FieldConstants(**s.get("constants", {})))
     rep = s["representation"]
     ops = run.get("operators", {})
     operators = Operators(crossover=ops.get("crossover", "sbx"), mutation=ops.get("mutation", "pm"),
@@ -172,10 +183,12 @@ def new_occupancy(previous: Scenario, map_file: str | None, obstacles_file: str 
     return new
 
 
-def changed_scenario(previous: Scenario, occupancy: np.ndarray, start=None, goal=None) -> Scenario:
+def changed_scenario(previous: Scenario, occupancy: np.ndarray, start=None, goal=None, grid: Grid | None = None
+                     ) -> Scenario:
     """The previous scenario on the new map (and task), checked as a scenario file is: a start or goal in an
-    obstacle, within the vehicle's radius of one, or a goal no route reaches is an InputError."""
-    grid = Grid(occupancy, previous.grid.constants)
+    obstacle, within the vehicle's radius of one, or a goal no route reaches is an InputError. `grid`: the
+    new map's grid, already built (field_update.changed_grid), in place of a new one."""
+    grid = Grid(occupancy, previous.grid.constants) if grid is None else grid
     start = previous.start if start is None else start
     goal = previous.goal if goal is None else goal
     check_task(grid, start, goal, "replan")
@@ -225,8 +238,9 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     kept_classes = {previous.solutions[k].homotopy for k in kept}
     # Seeds only where a route may have changed: the lattice's (exact, and cheap at the search's count) when
     # cells were freed (a corridor may have opened), the start or goal moved, or members broke (their route
-    # narrowed or closed); OMPL's too when no previous member is feasible any more. A kept member is
-    # feasible, so the new front has a feasible path whenever a member was kept.
+    # narrowed or closed). A kept member is feasible, so the new front has a feasible path whenever a member
+    # was kept. OMPL's seeds, when nothing was kept, cost a room map 0.7 s of a 1.4 s replan and gained nothing
+    # the lattice's new front did not (benchmarks/README.md, "Replanning on any map").
     reasons = ([f"{removed} cell(s) freed"] if removed else []) + (["the start or goal moved"] if moved_ends else [])
     if broken:  # the routes those members used are narrowed or closed: another class may now be better
         reasons.append(f"{len(broken)} previous member(s) not feasible on the new map")
@@ -234,10 +248,9 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     rng = np.random.default_rng(options.seed)
     # the share is of the full budget: the previous run's, or the full run's that a chain of replans started from
     full = previous.run.get("replan", {}).get("budget", {}).get("full_generations", previous.run["generations"])
-    generations = options.generations or max(MIN_GENERATIONS, math.ceil(REPLAN_SHARE * full))
+    reference = scenario.hv_reference()
     # the descent's budget, in the search evaluations it is a share of (RefineOptions.work_share): the full run's
     refine_evaluations = round(REPLAN_REFINE_SHARE * full * pop_size)
-    reference = scenario.hv_reference()
     # The search runs at the count the previous run searched at (as a fresh run does, then subdivides and
     # descends): cheaper per path, and fewer genes to move. The previous members join it projected onto
     # that count; the kept ones also join the final front exactly as they were.
@@ -254,11 +267,16 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         if not plans.polylines:
             reasons.append("(the kept members dominate every lattice path: nothing to fit)")
     seeds, seed_sources, seeding_report = (
-        _seeds(coarse, plans, "rrt" if not kept else "lattice", pop_size, rng, options, reasons)
+        _seeds(coarse, plans, pop_size, rng, options, reasons)
         if plans is not None and plans.polylines else (np.zeros((0, coarse_rep.n_var)), [], None))
     seconds["seeding"] = time.perf_counter() - t0
+    # the search's budget grows with what the kept members miss of the new front
+    shortfall = shortfall_share(known, plans, reference, model.senses)
+    generations = options.generations or max(MIN_GENERATIONS,
+                                             math.ceil((REPLAN_SHARE + SHORTFALL_SHARE * shortfall) * full))
 
-    # The initial population: kept members, broken ones, seeds, then perturbed copies of the kept ones.
+    # The initial population: the seeds, the broken members (or, when none broke, the kept ones), perturbed
+    # copies of them.
     population, start_sources = _population(coarse_rep, projected, kept, broken, seeds, seed_sources, pop_size, rng,
                                             PERTURBATION * max(scenario.width, scenario.height))
     result = run_nsga2(coarse_rep, coarse.objective_model(search=True), scenario.operators, len(population),
@@ -284,9 +302,9 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         Progress("refine", 1, quiet=options.quiet).message(f"refining the {len(found)} new members")
         # at the front's own control-point count, which the kept members have
         _, found, refinement = refine_front(scenario, found, classes, RefineOptions(), refine_evaluations,
-                                            subdivide=False)
+                                            subdivide=False, size=len(previous.solutions))
         seconds["refine"] = time.perf_counter() - t0
-    solutions = _merged(model, scenario.grid, previous, kept, metrics, found, classes)
+    solutions = _merged(model, scenario.grid, previous, kept, metrics, found, classes, reference)
 
     on_front = {s.homotopy for s in solutions}
     kept_on_front = sum(s.source == "seed:previous" for s in solutions)
@@ -310,12 +328,30 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
             "budget": {"generations": generations, "full_generations": full,
                        "search_control_points": coarse.control_points,
                        "refine_evaluations": refine_evaluations,
-                       "rule": f"{REPLAN_SHARE:g} x the full run's generations ({full}), at least {MIN_GENERATIONS}; "
-                               f"the descent's budget {REPLAN_REFINE_SHARE:g} x the full run's"},
+                       "shortfall": round(shortfall, 4),
+                       "rule": f"({REPLAN_SHARE:g} + {SHORTFALL_SHARE:g} x the shortfall) x the full run's generations "
+                               f"({full}), at least {MIN_GENERATIONS}; the shortfall: the share of the hypervolume of "
+                               "the kept members and the new lattice front together that the kept members miss; the "
+                               f"descent's budget {REPLAN_REFINE_SHARE:g} x the full run's"},
         },
     }
     return Front(scenario_summary(scenario), dict(zip(model.names, model.senses)), solutions, run, reference,
                  result.history)
+
+
+def shortfall_share(kept: np.ndarray | None, plans: LatticePlans | None, reference: tuple[float, ...],
+                    senses: tuple[str, ...]) -> float:
+    """How much of the new map's front the kept members (`kept (K, M)`: their natural objectives there) miss:
+    1 - their hypervolume over that of them and the new lattice front's paths (`plans`: those no kept member
+    dominates) together, at `reference`. 0 when the change broke nothing that counts and opened nothing
+    better; 1 when nothing is kept."""
+    if kept is None or not len(kept):
+        return 1.0
+    held = natural_hypervolume(kept, senses, reference)
+    if plans is None or not len(plans.values):
+        return 0.0
+    both = natural_hypervolume(np.vstack([kept, plans.values]), senses, reference)
+    return float(min(max(1.0 - held / both, 0.0), 1.0)) if both > 0.0 else 0.0
 
 
 def project(fine: Representation, coarse: Representation, genes: np.ndarray) -> np.ndarray:
@@ -344,10 +380,13 @@ def subdivided_to(rep: Representation, ctrl: np.ndarray, n_free: int) -> np.ndar
 
 
 def _merged(model: ObjectiveModel, grid: Grid, previous: Front, kept: list[int], metrics, found: tuple[Solution, ...],
-            classes: ClassRegistry) -> tuple[Solution, ...]:
+            classes: ClassRegistry, reference: tuple[float, ...]) -> tuple[Solution, ...]:
     """The new front: the non-dominated set of the kept members (as they were written, rescored: their
-    objectives, clearance and class on the new map) and the search's members (`found`), sorted by length.
-    Only the feasible ones when any is. `model`, `grid`: the new map's; `metrics`: the previous members' on it."""
+    objectives, clearance and class on the new map) and the search's members (`found`), sorted by length,
+    thinned to the previous front's size by hypervolume contribution at `reference` (metrics.thin_front; the
+    descent fills the front to that size, and the kept members would otherwise add theirs to it, replan after
+    replan). Only the feasible ones when any is. `model`, `grid`: the new map's; `metrics`: the previous
+    members' on it."""
     natural = model.natural(metrics)
     # a search member identical to a kept one (where the search's count is the front's) is that member
     written = {previous.solutions[k].control_points.tobytes() for k in kept}
@@ -355,7 +394,10 @@ def _merged(model: ObjectiveModel, grid: Grid, previous: Front, kept: list[int],
     if not kept and not feasible_found:
         return found  # nothing feasible: the search's own front, as a run without a feasible path writes it
     values = np.array([tuple(natural[k]) for k in kept] + [s.objectives for s in feasible_found])
-    chosen = non_dominated(to_minimised(values, model.senses))
+    minimised = to_minimised(values, model.senses)
+    chosen = non_dominated(minimised)
+    chosen = chosen[thin_front(minimised[chosen], len(previous.solutions),
+                               to_minimised(np.array([reference]), model.senses)[0])]
     centres = representative_points(grid)
     solutions = []
     for k in chosen:
@@ -392,16 +434,14 @@ def gaps(plans: LatticePlans, kept: np.ndarray, senses: tuple[str, ...]) -> Latt
     return replace(plans, values=plans.values[keep], polylines=tuple(plans.polylines[k] for k in keep))
 
 
-def _seeds(coarse: Scenario, plans: LatticePlans, seed_with: str, pop_size: int, rng: np.random.Generator,
+def _seeds(coarse: Scenario, plans: LatticePlans, pop_size: int, rng: np.random.Generator,
            options: ReplanOptions, reasons: list[str]) -> tuple[np.ndarray, list[str], dict]:
-    """The seeding stage's seeds on the new map from the lattice `plans` (`seed_with` lattice, or rrt: OMPL
-    too, on a short budget), without its perturbed copies and random fill, fitted at the search's count
-    (`coarse`'s: fits cost with the points they fit)."""
+    """The seeding stage's seeds on the new map from the lattice `plans`, without its perturbed copies and
+    random fill, fitted at the search's count (`coarse`'s: fits cost with the points they fit)."""
     Progress("seeding", 1, quiet=options.quiet).message(f"seeding the new map ({'; '.join(reasons)})")
     with threadpool_limits(limits=1, user_api="blas"):
-        seeding = PipelineOptions(seed_with=seed_with, seed=options.seed, quiet=options.quiet,
-                                  seeding=SeedOptions(tries=REPLAN_SEED_TRIES, iterations=REPLAN_SEED_ITERATIONS,
-                                                      lattice_members=REPLAN_LATTICE_MEMBERS,
+        seeding = PipelineOptions(seed_with="lattice", seed=options.seed, quiet=options.quiet,
+                                  seeding=SeedOptions(lattice_members=REPLAN_LATTICE_MEMBERS,
                                                       fit_rounds=REPLAN_FIT_ROUNDS))
         initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, plans)
     chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
@@ -410,32 +450,28 @@ def _seeds(coarse: Scenario, plans: LatticePlans, seed_with: str, pop_size: int,
 
 def _population(rep, genes: np.ndarray, kept: list[int], broken: list[int], seeds: np.ndarray, seed_sources: list[str],
                 pop_size: int, rng: np.random.Generator, spread: float) -> tuple[np.ndarray, list[str]]:
-    """NSGA-II's start, `pop_size` rows of `genes` (the previous members at the search's count): up to half
-    of it kept members (spread along the front: every kept member joins the final front's candidates
-    anyway), the seeds, broken members (spread likewise), then copies of the kept members (of all, if none
-    is kept) perturbed by `spread` cells."""
-
-    def spread_out(members: list[int], room: int) -> list[int]:
-        if len(members) <= room:
-            return members
-        return [members[k] for k in np.linspace(0, len(members) - 1, max(room, 0)).round().astype(int)]
-
-    room = pop_size
-    kept_rows = spread_out(kept, pop_size // 2) if broken or len(seeds) else spread_out(kept, pop_size)
-    room -= len(kept_rows)
-    seeds, seed_sources = seeds[:room], seed_sources[:room]
-    room -= len(seeds)
-    broken_rows = spread_out(broken, room)
-    room -= len(broken_rows)
-    rows = [genes[kept_rows], seeds, genes[broken_rows]]
+    """NSGA-II's start, `pop_size` rows: the seeds, the broken members of `genes` (the previous members at the
+    search's count; spread along the front), then copies of both perturbed by `spread` cells; with neither
+    (nothing broke, nothing to seed), the kept members. Kept members stay out of a search that repairs or
+    explores: they join the final front as they are, and in the search they dominated the broken members and
+    the seeds of a new or lost class before these could move (the TurtleBot3 map: 0.40 of a fresh run's
+    hypervolume with them, 0.61 without; a door opened on a 64 x 64 map of scattered cells, 0.961 with them,
+    0.974 without; benchmarks/README.md, "Replanning on any map")."""
+    members = broken if broken else kept if not len(seeds) else []
+    seeds, seed_sources = seeds[:pop_size], list(seed_sources[:pop_size])
+    room = pop_size - len(seeds)
+    if len(members) > room:  # spread along the front (sorted by length)
+        members = [members[k] for k in np.linspace(0, len(members) - 1, max(room, 0)).round().astype(int)]
+    rows = [seeds, genes[members]]
     # the previous members are projections here (the search's count): perturbed, not the members themselves
-    sources = ["perturbed:previous"] * (len(kept_rows) + len(seeds) + len(broken_rows))
-    sources[len(kept_rows):len(kept_rows) + len(seeds)] = seed_sources
+    sources = seed_sources + ["perturbed:previous"] * len(members)
+    room -= len(members)
     if room > 0:
-        parents = genes[kept] if kept else genes
-        extra = parents[rng.integers(0, len(parents), room)]
-        rows.append(np.clip(extra + rng.normal(0, spread, extra.shape), rep.lower, rep.upper))
-        sources += ["perturbed:previous"] * room
+        parents = np.vstack([genes[members], seeds])
+        parent_sources = ["previous"] * len(members) + [src.partition(":")[2] for src in seed_sources]
+        picked = rng.integers(0, len(parents), room)
+        rows.append(np.clip(parents[picked] + rng.normal(0, spread, (room, parents.shape[1])), rep.lower, rep.upper))
+        sources += [f"perturbed:{parent_sources[k]}" for k in picked]
     return np.vstack(rows), sources
 
 

@@ -38,7 +38,7 @@ def test_a_notebook_user_plans_an_array_and_writes_the_files(tmp_path):
 
 
 def test_the_api_takes_names_and_map_files_and_its_names_are_all_public():
-    assert set(hybridplan.__all__) == {"Front", "PipelineOptions", "Scenario", "load_scenario", "map_task", "plan",
-                                       "replan", "scenario_from_array", "write_front_files"}
+    assert set(hybridplan.__all__) == {"Front", "PipelineOptions", "Planner", "Scenario", "load_scenario", "map_task",
+                                       "plan", "replan", "scenario_from_array", "write_front_files"}
     front = hybridplan.plan("case_a", pop_size=12, generations=4)
     assert front.values.shape[1] == 2 and front.scenario["name"] == "case_a"

@@ -257,12 +257,16 @@ def test_bad_headings_are_input_errors():
         small_clutter({"start_yaw": 0.5, "goal_yaw": 0.5}, {"control_points": 1})
 
 
-def test_a_wide_turn_seeds_from_ompl_s_dubins_plans(tmp_path, test_data):
-    """At 0.5 m (10 cells) on the TurtleBot3 world no plane plan fits within the bound: the seeding plans again in
-    OMPL's DubinsStateSpace, whose plans turn no tighter than 1.25 x the bound, and the front is feasible."""
+def test_a_wide_turn_seeds_from_ompl_s_dubins_plans(tmp_path, test_data, monkeypatch):
+    """At 0.5 m (10 cells) on the TurtleBot3 world, without the smoothed fits (which fit its plane plans within
+    that bound: the next test), no plane plan fits within the bound: the seeding plans again in OMPL's
+    DubinsStateSpace, whose plans turn no tighter than 1.25 x the bound, and the front is feasible."""
     from helpers import turtlebot3_scenario
 
+    from hybridplan.seeding import stage
     from hybridplan.seeding.planners import DUBINS_SLACK, plan_once
+
+    monkeypatch.setattr(stage, "SMOOTHING_SCALES", ())
 
     text = turtlebot3_scenario(tmp_path, test_data).read_text()
     wide = tmp_path / "wide.toml"
@@ -280,3 +284,28 @@ def test_a_wide_turn_seeds_from_ompl_s_dubins_plans(tmp_path, test_data):
     assert len(feasible) >= 5
     for sol in feasible:
         assert scipy_curvature("bspline", sol.control_points).max() / 0.05 <= 2.0 * (1.0 + 1e-9)
+
+
+def test_a_grid_plan_smoothed_to_a_wide_turn_fits_within_it_without_a_refit():
+    """A lattice-like plan with a right-angle corner in an L-shaped hall, and a turning radius of 3 cells: its
+    plain fit follows the corner too tightly; the fit of the plan smoothed to the radius turns within the bound
+    (scipy's derivatives of the control points), clears the walls and keeps the plan's class, with no hinged
+    refit (retries 0)."""
+    from hybridplan.seeding.homotopy import representative_points, signature
+    from hybridplan.seeding.stage import ClassPath, fit_seed, polyline_length
+
+    occ = np.zeros((30, 30), dtype=bool)
+    occ[8:30, 8:30] = True  # the hall: the bottom 8 rows and the left 8 columns
+    rows = ["".join("@" if c else "." for c in row) for row in occ[::-1]]
+    data = {"map": {"rows": rows}, "task": {"start": [28.5, 4.0], "goal": [4.0, 28.5]},
+            "representation": {"monotone": False, "control_points": 16}, "vehicle": {"min_turning_radius": 3.0}}
+    scen = scenario_from_dict(data, "hall", None)
+    rep, model = scen.representation(), scen.objective_model()
+    plan = np.array([[28.5, 4.0], [4.0, 4.0], [4.0, 28.5]])  # the grid plan's corner
+    centres = representative_points(scen.grid)
+    plain = rep.fit(plan)
+    assert rep.max_curvature(plain[None])[0] > 1.0 / 3.0
+    seed = fit_seed(rep, model, scen.grid, ClassPath(signature(plan, centres), plan, polyline_length(plan)), centres)
+    assert seed.feasible and seed.same_class and seed.retries == 0
+    ctrl = rep.control_points(seed.genes[None])[0]
+    assert scipy_curvature("bspline", ctrl).max() <= 1.0 / 3.0

@@ -139,6 +139,27 @@ def test_descent_keeps_to_its_evaluation_budget_and_front_size():
         assert hypervolume(result.values, point) >= hypervolume(before, point)
 
 
+def test_a_front_given_room_grows_to_that_size_and_covers_where_it_started():
+    """A replan's few new members (`size` above their count): the descent's front may grow to `size` rows
+    (its trade-off candidates fill the gaps), stays feasible and non-dominated, and keeps every member it
+    started from weakly dominated; without room it keeps its count."""
+    scen = with_turning_radius(load_scenario("case_a"), 0.0)
+    rep, model = scen.representation(), scen.objective_model()
+    front = run_pipeline(scen, PipelineOptions(seed_with="rrt", seed=2, pop_size=20, generations=10, refine=False))
+    genes = np.array([s.control_points[1:-1].reshape(-1) for s in front.solutions])[:3]
+    reference = np.array(scen.hv_reference())
+    before = model.minimised(model.measure_genes(rep, genes))
+    grown = descend(rep, model, genes, max_iterations=5, max_work=1e12, reference=reference, size=30)
+    kept = descend(rep, model, genes, max_iterations=5, max_work=1e12, reference=reference)
+    assert len(kept.genes) <= 2 * len(genes) and len(genes) < len(grown.genes) <= 30
+    assert model.measure_genes(rep, grown.genes).feasible.all()
+    for a, b in combinations(grown.values, 2):
+        assert not (np.all(a <= b) and np.any(a < b)) and not (np.all(b <= a) and np.any(b < a))
+    for member in before:
+        assert np.all(grown.values <= member, axis=1).any()
+    assert hypervolume(grown.values, reference) >= hypervolume(kept.values, reference) - 1e-9
+
+
 def test_a_bad_refine_method_is_a_usage_error(capsys):
     assert main(["pipeline", "case_a", "--refine-method", "newton", "--quiet"]) == 2
     assert "--refine-method" in capsys.readouterr().err

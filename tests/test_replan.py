@@ -209,3 +209,45 @@ def test_seeds_go_only_to_the_lattice_paths_the_kept_members_do_not_dominate():
     undominated = [k for k in range(30) if not any((kept[:, 0] <= values[k, 0]) & (kept[:, 1] <= values[k, 1]))]
     assert [int(p[0, 0]) for p in left.polylines] == undominated and np.array_equal(left.values, values[undominated])
     assert 0 < len(undominated) < 30
+
+
+def test_the_shortfall_is_the_share_of_the_new_front_the_kept_members_miss():
+    from hybridplan.replanning import shortfall_share
+    from hybridplan.seeding.lattice_seeds import LatticePlans
+
+    plans = LatticePlans(np.array([[8.0, 6.0]]), (np.zeros((2, 2)),), "exact", "potential", 0.0)
+    kept = np.array([[10.0, 5.0]])
+    # at (20, 10): the kept member holds 10 x 5 = 50; with the lattice path, 12 x 4 + 10 x 1 = 58
+    assert shortfall_share(kept, plans, (20.0, 10.0), ("min", "min")) == pytest.approx(1.0 - 50.0 / 58.0)
+    assert shortfall_share(None, plans, (20.0, 10.0), ("min", "min")) == 1.0  # nothing kept
+    empty = LatticePlans(np.zeros((0, 2)), (), "exact", "potential", 0.0)
+    assert shortfall_share(kept, empty, (20.0, 10.0), ("min", "min")) == 0.0
+    # a maximised safety (clearance): the same rectangles, mirrored
+    assert shortfall_share(np.array([[10.0, 5.0]]), replace_values(plans, [[8.0, 4.0]]), (20.0, 0.0),
+                           ("min", "max")) == pytest.approx(1.0 - 50.0 / 58.0)
+
+
+def replace_values(plans, values):  # the same plans with other objective values
+    from dataclasses import replace
+
+    return replace(plans, values=np.array(values))
+
+
+def test_the_search_starts_from_the_seeds_and_broken_members_not_the_kept_ones():
+    from hybridplan.model.curves import Representation
+    from hybridplan.replanning import _population
+
+    rep = Representation("bspline", 3, (0.5, 0.5), (19.5, 9.5), 20, 10, False)
+    genes = rep.lower + np.random.default_rng(4).random((10, rep.n_var)) * (rep.upper - rep.lower)
+    seeds = np.full((2, rep.n_var), 4.5)
+    rows, sources = _population(rep, genes, [0, 1, 2, 3], [4, 5, 6, 7, 8, 9], seeds, ["seed:lattice"] * 2, 12,
+                                np.random.default_rng(1), 0.1)
+    assert len(rows) == 12 and sources[:2] == ["seed:lattice"] * 2
+    assert np.array_equal(rows[:2], seeds) and np.array_equal(rows[2:8], genes[4:10])
+    kept_rows = {genes[k].tobytes() for k in range(4)}
+    assert not any(r.tobytes() in kept_rows for r in rows)
+    assert all(src.startswith("perturbed:") for src in sources[8:])
+    # nothing broken and nothing to seed: the kept members
+    rows, _ = _population(rep, genes, list(range(10)), [], np.zeros((0, rep.n_var)), [], 12,
+                          np.random.default_rng(1), 0.1)
+    assert np.array_equal(rows[:10], genes)

@@ -156,6 +156,14 @@ def near_obstacles(occ, radius, fine):
     Two shortcuts that list what decides the same depths: a sub-cell of an obstacle cell lists that cell
     alone (a point in it is at distance 0, whatever else is near), and a cell with no obstacle in its
     window (a summed-area count) is not scanned. Most of a map is one or the other."""
+    return near_obstacles_in(occ, radius, fine, 0, occ.shape[0], 0, occ.shape[1])
+
+
+@njit(cache=True)
+def near_obstacles_in(occ, radius, fine, row0, row1, col0, col1):
+    """`near_obstacles` of the sub-cells of the cells in rows [row0, row1) and columns [col0, col1) alone,
+    row-major over that window's sub-cells: a changed map's lists recomputed around the change
+    (field_update.changed_grid)."""
     h, w = occ.shape
     reach = int(math.ceil(radius)) + 1
     side = 1.0 / fine
@@ -164,14 +172,15 @@ def near_obstacles(occ, radius, fine):
     for j in range(h):
         for i in range(w):
             count[j + 1, i + 1] = count[j, i + 1] + count[j + 1, i] - count[j, i] + occ[j, i]
-    starts = np.zeros(h * fine * w * fine + 1, np.int64)
+    width = (col1 - col0) * fine
+    starts = np.zeros((row1 - row0) * fine * width + 1, np.int64)
     cells = np.empty(1024, np.int64)
     used = 0
-    for b in range(h * fine):
+    for b in range(row0 * fine, row1 * fine):
         y0 = b * side
         j = b // fine
         j0, j1 = max(j - reach, 0), min(j + reach, h - 1) + 1
-        for a in range(w * fine):
+        for a in range(col0 * fine, col1 * fine):
             x0 = a * side
             i = a // fine
             i0, i1 = max(i - reach, 0), min(i + reach, w - 1) + 1
@@ -189,7 +198,7 @@ def near_obstacles(occ, radius, fine):
                             if dx * dx + dy * dy < squared:
                                 cells[used] = cj * w + ci
                                 used += 1
-            starts[b * w * fine + a + 1] = used
+            starts[(b - row0 * fine) * width + (a - col0 * fine) + 1] = used
     return starts, cells[:used].copy()
 
 

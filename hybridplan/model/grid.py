@@ -143,14 +143,9 @@ class Grid:
         neighbour_potential x obstacle neighbours; by nav2's inflation model, with d the distance from the
         cell's centre to the nearest obstacle cell's (nav2's cell distance), 1 where d <= the inscribed
         radius, exp(-cost_scaling_factor x (d - inscribed)) where d <= inflation_radius, 0 beyond."""
-        k = self.constants
-        if k.potential_model == "inflation":
-            d = self.centre_distance
-            field_ = np.where(d <= k.inscribed_radius, 1.0, np.exp(-k.cost_scaling_factor * (d - k.inscribed_radius)))
-            field_[d > k.inflation_radius] = 0.0
-        else:
-            field_ = k.neighbour_potential * self.obstacle_neighbours.astype(np.float64)
-        field_[self.occupancy] = k.obstacle_potential
+        inflation = self.constants.potential_model == "inflation"
+        field_ = potential_field(self.constants, self.occupancy,
+                                 self.centre_distance if inflation else self.obstacle_neighbours)
         field_.setflags(write=False)
         return field_
 
@@ -198,11 +193,17 @@ class Grid:
         bilinear interpolation between a free and an adjacent obstacle centre is zero on their shared
         edge. A smooth guide for fitting and refinement; the exact objectives never use it.
         """
-        to_obstacle = self.centre_distance  # the same transform (1.2 s at 4096 x 4096): computed once
-        to_free = ndimage.distance_transform_edt(self.occupancy)
-        sdf = np.where(self.occupancy, -to_free + 0.5, to_obstacle - 0.5)
+        # the same transform as centre_distance (1.2 s at 4096 x 4096): computed once
+        sdf = signed_field(self.occupancy, self.centre_distance, self.free_distance)
         sdf.setflags(write=False)
         return sdf
+
+    @cached_property
+    def free_distance(self) -> np.ndarray:
+        """(H, W) float: from each obstacle cell's centre to the nearest free cell's (0 on free cells)."""
+        distance = ndimage.distance_transform_edt(self.occupancy)
+        distance.setflags(write=False)
+        return distance
 
     @cached_property
     def centre_distance(self) -> np.ndarray:
@@ -263,6 +264,25 @@ class Grid:
     def cell_of_clamped(self, point: tuple[float, float]) -> tuple[int, int]:
         i, j = self.cell_of(point)
         return min(max(i, 0), self.width - 1), min(max(j, 0), self.height - 1)
+
+
+def potential_field(constants: FieldConstants, occupancy: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """Grid.potential on `occupancy` (any window of a map) from its `source`: the centre distance for
+    nav2's inflation model, the obstacle neighbour counts for the paper's."""
+    k = constants
+    if k.potential_model == "inflation":
+        d = source
+        field_ = np.where(d <= k.inscribed_radius, 1.0, np.exp(-k.cost_scaling_factor * (d - k.inscribed_radius)))
+        field_[d > k.inflation_radius] = 0.0
+    else:
+        field_ = k.neighbour_potential * source.astype(np.float64)
+    field_[occupancy] = k.obstacle_potential
+    return field_
+
+
+def signed_field(occupancy: np.ndarray, to_obstacle: np.ndarray, to_free: np.ndarray) -> np.ndarray:
+    """Grid.signed_distance on `occupancy` (any window of a map) from its two distance transforms."""
+    return np.where(occupancy, -to_free + 0.5, to_obstacle - 0.5)
 
 
 @njit(cache=True, nogil=True)

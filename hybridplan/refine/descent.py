@@ -177,21 +177,22 @@ def directions(grad: np.ndarray) -> np.ndarray:
 
 
 def descend(rep: Representation, model: ObjectiveModel, genes: np.ndarray, max_iterations: int,
-            max_work: float, reference: np.ndarray, deadline: float = np.inf) -> DescentResult:
+            max_work: float, reference: np.ndarray, deadline: float = np.inf, size: int = 0) -> DescentResult:
     """Descend the feasible front `genes (K, 2n)` (every row feasible) for at most `max_iterations`;
     stop before an iteration that could take the work (`path_cost`'s units) past `max_work`, or once
     `time.perf_counter()` passes `deadline`. `thin_front` at the minimised `reference` keeps the K rows
     that lose least hypervolume, plus any row needed so that every member of the front as it came is
-    still weakly dominated: the hypervolume cannot fall at any reference point."""
-    cap = len(genes)
+    still weakly dominated: the hypervolume cannot fall at any reference point. With `size` above K, the
+    front may grow to that many rows (a replan's few new members fill the front a fresh run would have)."""
+    cap = max(len(genes), size)
     x = np.array(genes, dtype=np.float64)
     metrics = model.measure_genes(rep, x)  # scored once: the route the work is priced by, and the rows' values
     engine = FrontDescent(rep, model, float(np.median(metrics.length)))
     f = model.minimised(metrics)
-    engine.work += cap * engine.exact_cost
+    engine.work += len(x) * engine.exact_cost
     first = f.copy()  # the front as it came: every one of its members stays weakly dominated
-    step = np.full(cap, FIRST_STEP)
-    origin, changed = np.arange(cap), np.zeros(cap, dtype=bool)  # the front member each row comes from
+    step = np.full(len(x), FIRST_STEP)
+    origin, changed = np.arange(len(x)), np.zeros(len(x), dtype=bool)  # the front member each row comes from
     iterations = moves = 0
     # the candidates, (direction, fraction of the step): the common descent at the full step and a quarter
     # of it (nearly every move a row takes), each projected descent and each safety's plain descent at

@@ -142,33 +142,65 @@ def build_lattice(grid: Grid, cost_field: np.ndarray, monotone: int = 0, radius:
     start to a goal on that side of it; 0 keeps every move. With a vehicle `radius` (cells), a move is
     allowed only if its segment keeps that radius from every obstacle cell and the map's edge, exactly."""
     allowed = np.array([di * monotone >= 0 for di, _ in MOVES], dtype=np.bool_)
-    barred = np.zeros(0, dtype=np.uint16)
-    if radius > 0.0:
-        barred = _barred_moves(grid.occupancy, grid.centre_distance, float(radius))
+    # read-only either way: a kernel compiles once per argument type, and a writable array is another type
+    barred = barred_moves(grid, float(radius)) if radius > 0.0 else read_only(np.zeros(0, np.uint16), np.uint16)
     return Lattice(grid.occupancy, grid.pinches, read_only(cost_field), allowed, barred)
 
 
-@njit(cache=True)
-def _barred_moves(occ, distance, radius):
-    """(H * W,) uint16: bit m set where move m from a free cell's centre comes nearer than `radius` to an
-    obstacle cell or the map's edge (clearance.segment_clearance, exact). Each point of a move is within half
-    its length of an end, and an end's centre within sqrt(2)/2 of its cell's, so a move whose ends are far
-    from every obstacle is passed over on Grid.centre_distance alone."""
-    h, w = occ.shape
-    barred = np.zeros(h * w, np.uint16)
-    for v in range(h * w):
-        i, j = v % w, v // w
-        if occ[j, i]:
+def barred_moves(grid: Grid, radius: float) -> np.ndarray:
+    """(H * W,) uint16: the moves `radius` bars from each cell (_barred_moves), computed once per grid and
+    radius (a Planner's changed grids carry them over: carry_barred_moves)."""
+    cache = grid.__dict__.setdefault("_barred_moves", {})  # a frozen dataclass keeps its __dict__ open
+    if radius not in cache:
+        h, w = grid.occupancy.shape
+        cache[radius] = read_only(_barred_moves(grid.occupancy, grid.centre_distance, radius, 0, h, 0, w,
+                                                np.zeros(h * w, np.uint16)), np.uint16)
+    return cache[radius]
+
+
+def carry_barred_moves(old: Grid, new: Grid) -> None:
+    """Give `new` (the grid of a changed map) the barred moves `old` holds, recomputed only for the cells
+    whose moves can reach a changed cell: those within the radius and the longest move's length of one."""
+    changed = old.occupancy != new.occupancy
+    rows, cols = np.flatnonzero(changed.any(axis=1)), np.flatnonzero(changed.any(axis=0))
+    cache = new.__dict__.setdefault("_barred_moves", {})
+    h, w = new.occupancy.shape
+    longest = max(np.hypot(di, dj) for di, dj in MOVES)
+    for radius, barred in old.__dict__.get("_barred_moves", {}).items():
+        if not len(rows):
+            cache[radius] = barred
             continue
-        for m in range(len(_DI)):
-            ti, tj = i + _DI[m], j + _DJ[m]
-            if ti < 0 or ti >= w or tj < 0 or tj >= h:
+        reach = int(np.ceil(radius + longest)) + 1
+        j0, j1 = max(rows[0] - reach, 0), min(rows[-1] + 1 + reach, h)
+        i0, i1 = max(cols[0] - reach, 0), min(cols[-1] + 1 + reach, w)
+        cache[radius] = read_only(_barred_moves(new.occupancy, new.centre_distance, radius, j0, j1, i0, i1,
+                                                barred.copy()), np.uint16)
+
+
+@njit(cache=True)
+def _barred_moves(occ, distance, radius, row0, row1, col0, col1, barred):
+    """(H * W,) uint16 `barred` with its cells in rows [row0, row1) and columns [col0, col1) set anew: bit m
+    set where move m from a free cell's centre comes nearer than `radius` to an obstacle cell or the map's
+    edge (clearance.segment_clearance, exact). Each point of a move is within half its length of an end, and
+    an end's centre within sqrt(2)/2 of its cell's, so a move whose ends are far from every obstacle is
+    passed over on Grid.centre_distance alone."""
+    h, w = occ.shape
+    for j in range(row0, row1):
+        for i in range(col0, col1):
+            v = j * w + i
+            barred[v] = 0
+            if occ[j, i]:
                 continue
-            near = min(distance[j, i], distance[tj, ti]) - 0.5 * SQRT2 - 0.5 * np.hypot(_DI[m], _DJ[m])
-            edge = min(i + 0.5, w - i - 0.5, j + 0.5, h - j - 0.5, ti + 0.5, w - ti - 0.5, tj + 0.5, h - tj - 0.5)
-            if (near < radius or edge < radius) and segment_clearance(
-                    occ, distance, i + 0.5, j + 0.5, ti + 0.5, tj + 0.5, radius) < radius:
-                barred[v] |= np.uint16(1 << m)
+            for m in range(len(_DI)):
+                ti, tj = i + _DI[m], j + _DJ[m]
+                if ti < 0 or ti >= w or tj < 0 or tj >= h:
+                    continue
+                near = min(distance[j, i], distance[tj, ti]) - 0.5 * SQRT2 - 0.5 * np.hypot(_DI[m], _DJ[m])
+                edge = min(i + 0.5, w - i - 0.5, j + 0.5, h - j - 0.5, ti + 0.5, w - ti - 0.5, tj + 0.5,
+                           h - tj - 0.5)
+                if (near < radius or edge < radius) and segment_clearance(
+                        occ, distance, i + 0.5, j + 0.5, ti + 0.5, tj + 0.5, radius) < radius:
+                    barred[v] |= np.uint16(1 << m)
     return barred
 
 

@@ -7,6 +7,7 @@ import time
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 from scipy.optimize import least_squares
 from scipy.sparse import csr_matrix, vstack
 
@@ -37,6 +38,16 @@ FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a l
 # on a 4096 x 4096 one the lattice members' fits 34 -> 21 s, each ending as before. Every map up to 256 x 256
 # stays below it and keeps the SVD's steps (benchmarks/README.md, "Fits on long routes").
 SPARSE_REFIT_ABOVE = 5e7
+# With a turning radius of SMOOTHED_FROM cells or more, a plan whose plain fit turns tighter than the bound is
+# fitted again smoothed (smoothed_polyline) by a Gaussian of these multiples of the turning radius, before
+# the hinged refits: a lattice plan's 16-connected corners made its fits turn at 14-3500 per cell against a
+# bound of 0.48 on the TurtleBot3 map (R = 2.1 cells); smoothed by one to two radii, every one of eight fitted
+# within it, obstacle-free, without a refit. Under the default half-cell bound smoothing by a cell or two
+# cut the room map's doors (fresh fronts -2.3%): there the hinged refits stay (benchmarks/README.md,
+# "Replanning on any map").
+SMOOTHED_FROM = 1.0
+SMOOTHING_SCALES = (1.0, 2.0)
+SMOOTHING_SPACING = 0.25  # cells between the smoothed plan's points
 
 
 @dataclass(frozen=True)
@@ -167,6 +178,14 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     if seed.feasible and seed.same_class:
         return seed
     tried = [seed]
+    if seed.over_bound and 1.0 / model.max_curvature >= SMOOTHED_FROM:
+        # a plan's corners, followed too closely: fit the plan smoothed to the turning radius
+        for scale in SMOOTHING_SCALES:
+            smoothed = smoothed_polyline(cls.polyline, scale / model.max_curvature)
+            seed = _judge(rep, model, rep.fit(smoothed, rounds=rounds), cls, centres, 0)
+            if seed.feasible and seed.same_class:
+                return seed
+            tried.append(seed)
     fit_count, check_count = fit_sample_counts(cls.length)
     pts = resample_polyline(cls.polyline, fit_count)
     u_fit, u_check = np.linspace(0.0, 1.0, len(pts)), np.linspace(0.0, 1.0, check_count)
@@ -233,6 +252,17 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         return feasible[-1]
     usable = [s for s in tried if s.usable]
     return usable[-1] if usable else tried[-1]
+
+
+def smoothed_polyline(polyline: np.ndarray, sigma: float) -> np.ndarray:
+    """`polyline (K, 2)` resampled every SMOOTHING_SPACING cells and smoothed by a Gaussian of `sigma` cells
+    along its arc length, its ends kept: a grid plan's corners rounded to about that radius."""
+    length = polyline_length(polyline)
+    count = max(int(np.ceil(length / SMOOTHING_SPACING)) + 1, 3)
+    points = resample_polyline(polyline, count)
+    smoothed = gaussian_filter1d(points, sigma / (length / (count - 1)), axis=0, mode="nearest")
+    smoothed[0], smoothed[-1] = points[0], points[-1]
+    return smoothed
 
 
 def fit_sample_counts(length: float) -> tuple[int, int]:
