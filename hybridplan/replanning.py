@@ -260,8 +260,9 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     t0 = time.perf_counter()
     known = model.natural(metrics.rows(kept)) if kept else None
     # the lattice search itself skips what the kept members dominate, where it can (two objectives, exact BOA*)
-    plans = lattice_plans(coarse, beyond=known if known is not None and known.shape[1] == 2 else None) \
-        if reasons else None
+    previous_lattice = (previous.run.get("seeding") or {}).get("lattice") or {}
+    plans = lattice_plans(coarse, beyond=known if known is not None and known.shape[1] == 2 else None,
+                          exact="labels" not in previous_lattice.get("why", "")) if reasons else None
     if plans is not None and kept:
         plans = gaps(plans, known, model.senses)
         if not plans.polylines:
@@ -275,7 +276,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     generations = options.generations or max(MIN_GENERATIONS,
                                              math.ceil((REPLAN_SHARE + SHORTFALL_SHARE * shortfall) * full))
 
-    # The initial population: the seeds, the broken members (or, when none broke, the kept ones), perturbed
+    # The initial population: the seeds and the broken members (with neither, the kept ones), perturbed
     # copies of them.
     population, start_sources = _population(coarse_rep, projected, kept, broken, seeds, seed_sources, pop_size, rng,
                                             PERTURBATION * max(scenario.width, scenario.height))

@@ -85,10 +85,13 @@ def proxy_field(scenario: Scenario) -> tuple[np.ndarray, str]:
     return shortfall, "visibility below the best cell's"
 
 
-def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS, beyond: np.ndarray | None = None) -> LatticePlans:
+def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS, beyond: np.ndarray | None = None,
+                  exact: bool = True) -> LatticePlans:
     """The scenario's lattice front, scored exactly (`LatticePlans`); empty when no lattice path exists.
     With `beyond (K, 2)`, (length, potential) of paths known already (a replan's kept members), the exact
-    front holds only the paths none of them dominates (the supported front is searched whole)."""
+    front holds only the paths none of them dominates (the supported front is searched whole). Without
+    `exact`, the supported front alone (a replan whose previous map's exact front needed too many labels:
+    on a 256 x 256 map of rooms the attempt took 2 s of a 6 s replan)."""
     started = time.perf_counter()
     grid = scenario.grid
     field, proxy = proxy_field(scenario)
@@ -101,6 +104,8 @@ def lattice_plans(scenario: Scenario, max_labels: int = MAX_LABELS, beyond: np.n
         why = "supported front over an additive proxy (the measure is not a sum along the path)"
     elif large:
         why = f"supported front (the map has more than {EXACT_MAX_CELLS} cells)"
+    elif not exact:
+        why = f"supported front (the exact one needed more than {max_labels} labels on the map before the change)"
     else:
         front = exact_front(lattice, scenario.start, scenario.goal, max_labels, beyond)
         why = "exact front (BOA*)" if front is not None else \
