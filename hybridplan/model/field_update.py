@@ -1,7 +1,9 @@
 """A grid's fields after some cells changed, recomputed only in windows around the change: the distance
-transforms, the neighbour counts, the potential and the signed distance, each equal bit for bit to what
-the changed grid computes from scratch (tests/test_planner.py). A robot's map changes in a few cells at a
-time; on a 2048 x 2048 map a distance transform costs about half a second, its window a few milliseconds.
+transforms, the neighbour counts, the potential, the signed distance and the near-obstacle lists, each
+equal bit for bit to what the changed grid computes from scratch (tests/test_planner.py). A robot's map
+changes in a few cells at a time: on a 2048 x 2048 map the transforms and the potential took 1.2 s whole and
+0.3 s in windows (most of it copying the arrays), on a 1536 x 1536 one a radius's near-obstacle lists 0.71 s
+whole and 0.0025 s in a window.
 
 Why a window is exact, for a distance transform D (each cell's distance to the nearest source cell: an
 obstacle for the distance to obstacles, a free cell for the distance to free space):
@@ -158,14 +160,15 @@ def _spliced(old: np.ndarray, box: tuple[int, int, int, int] | None, compute) ->
 
 def changed_grid(old: Grid, occupancy: np.ndarray) -> Grid:
     """The grid of the changed map `occupancy`, with each field `old` has computed already (distance
-    transforms, neighbour counts, potential, signed distance) carried over and recomputed in windows around
-    the changed cells; the others are computed when first asked for, as on any grid."""
+    transforms, neighbour counts, potential, signed distance, near-obstacle lists per radius) carried over
+    and recomputed in windows around the changed cells; the others are computed when first asked for, as on
+    any grid. (The lattice's barred moves live in seeding: lattice.carry_barred_moves.)"""
     new = Grid(occupancy, old.constants)
     changed = old.occupancy != new.occupancy
     cache, fields = old.__dict__, new.__dict__
-    if not changed.any():
-        fields.update({k: v for k, v in cache.items() if k != "_near_obstacles"})
-        fields["_near_obstacles"] = dict(cache.get("_near_obstacles", {}))
+    if not changed.any():  # the same map: every field as it is (the per-radius caches in dictionaries of its own)
+        fields.update({k: dict(v) if isinstance(v, dict) else v for k, v in cache.items()
+                       if k not in ("occupancy", "constants")})
         return new
     occ = new.occupancy
     near = fields.setdefault("_near_obstacles", {})
