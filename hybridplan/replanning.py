@@ -17,7 +17,9 @@ search's settings are in front.json's scenario and run. The repair, in order:
    obstacles, so the search moves them out: the repair), and perturbed copies of both (`_population`: the
    kept members stay out of it). Its generations: REPLAN_SHARE of the full run's, and SHORTFALL_SHARE more
    for each unit of the new front the kept members miss (`shortfall_share`), at least MIN_GENERATIONS
-   (after a chain of replans, still of the run the chain started from).
+   (after a chain of replans, still of the run the chain started from). Seeds of a class that the search's
+   front lost search again among themselves (half the population, half the generations), and both
+   searches' members make its front.
 4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count,
    descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget,
    and may fill the front to the previous front's size; a kept member was already refined on a map that,
@@ -283,9 +285,26 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     result = run_nsga2(coarse_rep, coarse.objective_model(search=True), scenario.operators, len(population),
                        generations, options.seed, reference, initial=population, quiet=options.quiet)
     seconds["nsga2"] = result.seconds
-    t0 = time.perf_counter()
     origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
     found = final_front(coarse, result.genes, [origin.get(row.tobytes(), "nsga2") for row in result.genes], classes)
+    # Seeds of a class the search's front lost (dominated from the first generation by another class's members)
+    # search again among themselves, and the two searches' members make the front together
+    lost = _lost_class_seeds(coarse_rep, coarse.grid, seeds, found)
+    lost_search = None
+    if len(lost):
+        second_start, second_sources = _lost_class_population(
+            coarse_rep, seeds[lost], [seed_sources[k] for k in lost], max(pop_size // 2, len(lost)), rng,
+            PERTURBATION * max(scenario.width, scenario.height))
+        lost_generations = max(MIN_GENERATIONS, generations // 2)
+        second = run_nsga2(coarse_rep, coarse.objective_model(search=True), scenario.operators, len(second_start),
+                           lost_generations, options.seed + 1, reference, initial=second_start, quiet=options.quiet)
+        seconds["nsga2_lost_classes"] = second.seconds
+        origin.update({row.tobytes(): src for row, src in zip(second_start, second_sources)})
+        candidates = np.vstack([result.genes, second.genes])
+        found = final_front(coarse, candidates, [origin.get(row.tobytes(), "nsga2") for row in candidates], classes)
+        lost_search = {"seeds": len(lost), "pop_size": len(second_start), "generations": lost_generations,
+                       "evaluations": second.evaluations}
+    t0 = time.perf_counter()
     if found:  # the same curves at the front's count
         fine_ctrl = subdivided_to(coarse_rep, np.array([s.control_points for s in found]), rep.n_free)
         found = tuple(replace(s, control_points=c) for s, c in zip(found, fine_ctrl))
@@ -311,7 +330,8 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     kept_on_front = sum(s.source == "seed:previous" for s in solutions)
     run = {
         **{k: v for k, v in previous.run.items() if k not in ("seeding", "refinement", "seconds", "replan")},
-        "seed": options.seed, "generations": generations, "evaluations": result.evaluations,
+        "seed": options.seed, "generations": generations,
+        "evaluations": result.evaluations + (lost_search["evaluations"] if lost_search else 0),
         "seeding": seeding_report, "refinement": refinement,
         "homotopy_classes_on_front": sorted(on_front, key=lambda h: int(h[1:])),
         "seconds": {k: round(v, 4) for k, v in seconds.items()},
@@ -329,7 +349,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
             "budget": {"generations": generations, "full_generations": full,
                        "search_control_points": coarse.control_points,
                        "refine_evaluations": refine_evaluations,
-                       "shortfall": round(shortfall, 4),
+                       "shortfall": round(shortfall, 4), "lost_class_search": lost_search,
                        "rule": f"({REPLAN_SHARE:g} + {SHORTFALL_SHARE:g} x the shortfall) x the full run's generations "
                                f"({full}), at least {MIN_GENERATIONS}; the shortfall: the share of the hypervolume of "
                                "the kept members and the new lattice front together that the kept members miss; the "
@@ -338,6 +358,26 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     }
     return Front(scenario_summary(scenario), dict(zip(model.names, model.senses)), solutions, run, reference,
                  result.history)
+
+
+def _lost_class_seeds(rep: Representation, grid: Grid, seeds: np.ndarray, found: tuple[Solution, ...]) -> list[int]:
+    """The rows of `seeds` whose homotopy class no member of the search's front `found` has."""
+    if not len(seeds):
+        return []
+    centres = representative_points(grid)
+    on_front = {signature(s.path, centres) for s in found}
+    return [k for k, genes in enumerate(seeds) if signature(rep.polyline(genes), centres) not in on_front]
+
+
+def _lost_class_population(rep: Representation, seeds: np.ndarray, sources: list[str], size: int,
+                           rng: np.random.Generator, spread: float) -> tuple[np.ndarray, list[str]]:
+    """The lost classes' search's start: their seeds, then copies of them perturbed by `spread` cells, `size`
+    rows in all. On its own a lost class's seed is not dominated by another class's converged members: on a
+    room map whose every member a block broke, the two searches together gave 1.02 of a fresh run's
+    hypervolume where the one gave 0.95-0.98 (benchmarks/README.md, "Replanning on any map")."""
+    picked = rng.integers(0, len(seeds), size - len(seeds))
+    perturbed = np.clip(seeds[picked] + rng.normal(0, spread, (len(picked), seeds.shape[1])), rep.lower, rep.upper)
+    return np.vstack([seeds, perturbed]), list(sources) + [f"perturbed:{sources[k].partition(':')[2]}" for k in picked]
 
 
 def shortfall_share(kept: np.ndarray | None, plans: LatticePlans | None, reference: tuple[float, ...],

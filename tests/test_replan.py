@@ -251,3 +251,27 @@ def test_the_search_starts_from_the_seeds_and_broken_members_not_the_kept_ones()
     rows, _ = _population(rep, genes, list(range(10)), [], np.zeros((0, rep.n_var)), [], 12,
                           np.random.default_rng(1), 0.1)
     assert np.array_equal(rows[:10], genes)
+
+
+def test_the_seeds_of_a_class_the_search_lost_are_found_by_their_class():
+    """One obstacle in the middle: a seed passing above it and one below; a front with only the upper class
+    has lost the lower one's seed."""
+    from hybridplan.model.curves import Representation
+    from hybridplan.model.grid import Grid
+    from hybridplan.replanning import _lost_class_seeds
+
+    occ = np.zeros((20, 30), dtype=bool)
+    occ[8:12, 13:17] = True
+    grid = Grid(occ)
+    rep = Representation("bspline", 3, (0.5, 10.0), (29.5, 10.0), 30, 20, False)
+    above = np.array([8.0, 17.0, 15.0, 18.0, 22.0, 17.0])
+    below = np.array([8.0, 3.0, 15.0, 2.0, 22.0, 3.0])
+    seeds = np.array([above, below, above + 0.3])
+
+    class Member:  # what _lost_class_seeds reads of a front's solution
+        def __init__(self, genes):
+            self.path = rep.polyline(genes)
+
+    assert _lost_class_seeds(rep, grid, seeds, (Member(above + 0.1),)) == [1]
+    assert _lost_class_seeds(rep, grid, seeds, (Member(above), Member(below - 0.2))) == []
+    assert _lost_class_seeds(rep, grid, seeds[:0], ()) == []
