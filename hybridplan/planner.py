@@ -65,9 +65,9 @@ class Planner:
         if occupancy is not None:
             occ = np.array(occupancy, dtype=bool)  # a copy: the grid makes its array read-only, not the caller's
             if occ.shape != grid.occupancy.shape:
-                raise InputError(f"update: the new map is {occ.shape[1] if occ.ndim == 2 else '?'} x "
-                                 f"{occ.shape[0]} cells, the planner's {grid.width} x {grid.height}: an update keeps "
-                                 "the map's size")
+                given = " x ".join(str(n) for n in occ.shape[::-1]) or "a scalar"
+                raise InputError(f"update: the new map is {given} cells, the planner's {grid.width} x {grid.height}: "
+                                 "an update keeps the map's size")
             grid = changed_grid(grid, occ)
             carry_barred_moves(current.grid, grid)
         start = current.start if start is None else tuple(float(v) for v in start)

@@ -40,7 +40,7 @@ FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a l
 SPARSE_REFIT_ABOVE = 5e7
 # With a turning radius of SMOOTHED_FROM cells or more, a plan whose plain fit turns tighter than the bound is
 # fitted again smoothed (smoothed_polyline) by a Gaussian of these multiples of the turning radius, before
-# the hinged refits: a lattice plan's 16-connected corners made its fits turn at 14-3500 per cell against a
+# the hinged refits: a lattice plan's 16-connected corners made its fits turn at 80-3,600 per cell against a
 # bound of 0.48 on the TurtleBot3 map (R = 2.1 cells); smoothed by one to two radii, every one of eight fitted
 # within it, obstacle-free, without a refit. Under the default half-cell bound smoothing by a cell or two
 # cut the room map's doors (fresh fronts -2.3%): there the hinged refits stay (benchmarks/README.md,
@@ -197,7 +197,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
     margins = [margin + model.radius for margin in FIT_MARGINS]
     turning = None  # (C' basis, C'' basis, the hinge's curvature) at BEND_SAMPLES points a span
-    if seed.over_bound and rep.linear:  # only where the plain fit broke the bound: the others' refits stay
+    if tried[0].over_bound and rep.linear:  # only where the plain fit broke the bound: the others' refits stay
         bend_count = BEND_SAMPLES * (len(rep.breaks) - 1) + 1
         turning = (rep.derivative_basis(bend_count, 1), rep.derivative_basis(bend_count, 2),
                    CURVATURE_AIM * model.max_curvature)
