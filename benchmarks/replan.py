@@ -122,8 +122,14 @@ def warm() -> None:
         replan(front, changed_scenario(before, occ), ReplanOptions(generations=2), before)
 
 
-def fresh(job) -> dict:
+def _hv(front, reference) -> float:
+    """The hypervolume of the front's feasible members at `reference` (natural objectives)."""
     from hybridplan.model.metrics import natural_hypervolume
+
+    return natural_hypervolume([s.objectives for s in front.solutions if s.feasible], front.senses, reference)
+
+
+def fresh(job) -> dict:
     from hybridplan.pipeline import pipeline_options, run_pipeline
 
     scen, seed, *given = job
@@ -131,13 +137,11 @@ def fresh(job) -> dict:
     front = run_pipeline(scen, pipeline_options(seed=seed))
     wall = time.perf_counter() - t0
     feasible = [s for s in front.solutions if s.feasible]
-    return {"wall": wall, "hv": natural_hypervolume([s.objectives for s in feasible], front.senses,
-                                                    given[0] if given else scen.reference_point),
+    return {"wall": wall, "hv": _hv(front, given[0] if given else scen.reference_point),
             "feasible": len(feasible), "solutions": len(front.solutions), "front": front}
 
 
 def replanned(job) -> dict:
-    from hybridplan.model.metrics import natural_hypervolume
     from hybridplan.replanning import ReplanOptions, changed_scenario, replan, scenario_of
 
     previous, occupancy, seed, reference = job
@@ -146,7 +150,7 @@ def replanned(job) -> dict:
     front = replan(previous, changed_scenario(before, occupancy), ReplanOptions(seed=seed), before)
     wall = time.perf_counter() - t0
     feasible = [s for s in front.solutions if s.feasible]
-    return {"wall": wall, "hv": natural_hypervolume([s.objectives for s in feasible], front.senses, reference),
+    return {"wall": wall, "hv": _hv(front, reference),
             "feasible": len(feasible), "solutions": len(front.solutions), "front": front,
             "record": front.run["replan"], "seconds": front.run["seconds"]}
 
@@ -338,12 +342,6 @@ def heldout_change(scen, front, change: str) -> np.ndarray | None:
         if Grid(new).connected(scen.start, scen.goal):
             return new
     return None
-
-
-def _hv(front, reference) -> float:
-    from hybridplan.model.metrics import natural_hypervolume
-
-    return natural_hypervolume([s.objectives for s in front.solutions if s.feasible], front.senses, reference)
 
 
 def _write_map(occ: np.ndarray, path: Path) -> None:

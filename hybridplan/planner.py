@@ -23,10 +23,10 @@ import numpy as np
 
 from hybridplan.errors import InputError
 from hybridplan.front import Front
-from hybridplan.io.scenario import Scenario, check_radius, check_task
+from hybridplan.io.scenario import Scenario
 from hybridplan.model.field_update import changed_grid
 from hybridplan.pipeline import pipeline_options, run_pipeline, seed_sources
-from hybridplan.replanning import ReplanOptions, replan, scenario_of
+from hybridplan.replanning import ReplanOptions, changed_scenario, replan, scenario_of
 from hybridplan.seeding.lattice import carry_barred_moves
 
 
@@ -70,12 +70,9 @@ class Planner:
                                  "an update keeps the map's size")
             grid = changed_grid(grid, occ)
             carry_barred_moves(current.grid, grid)
-        start = current.start if start is None else tuple(float(v) for v in start)
-        goal = current.goal if goal is None else tuple(float(v) for v in goal)
-        check_task(grid, start, goal, "update")
-        metres = current.map_frame.resolution if current.map_frame is not None else None
-        check_radius(grid, start, goal, current.radius, "update", "the vehicle's radius", metres)
-        self._scenario = replace(current, grid=grid, start=start, goal=goal)
+        start = None if start is None else tuple(float(v) for v in start)
+        goal = None if goal is None else tuple(float(v) for v in goal)
+        self._scenario = changed_scenario(current, grid.occupancy, start, goal, grid=grid, where="update")
 
     def replan(self, **options: Any) -> Front:
         """The last front repaired for the changes since it was made (a fresh plan when there is none yet).

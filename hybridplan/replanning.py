@@ -185,17 +185,18 @@ def new_occupancy(previous: Scenario, map_file: str | None, obstacles_file: str 
     return new
 
 
-def changed_scenario(previous: Scenario, occupancy: np.ndarray, start=None, goal=None, grid: Grid | None = None
-                     ) -> Scenario:
+def changed_scenario(previous: Scenario, occupancy: np.ndarray, start=None, goal=None, grid: Grid | None = None,
+                     where: str = "replan") -> Scenario:
     """The previous scenario on the new map (and task), checked as a scenario file is: a start or goal in an
-    obstacle, within the vehicle's radius of one, or a goal no route reaches is an InputError. `grid`: the
-    new map's grid, already built (field_update.changed_grid), in place of a new one."""
+    obstacle, within the vehicle's radius of one, or a goal no route reaches is an InputError (its message
+    begins with `where`). `grid`: the new map's grid, already built (field_update.changed_grid), in place of
+    a new one."""
     grid = Grid(occupancy, previous.grid.constants) if grid is None else grid
     start = previous.start if start is None else start
     goal = previous.goal if goal is None else goal
-    check_task(grid, start, goal, "replan")
+    check_task(grid, start, goal, where)
     metres = previous.map_frame.resolution if previous.map_frame is not None else None
-    check_radius(grid, start, goal, previous.radius, "replan", "the vehicle's radius", metres)
+    check_radius(grid, start, goal, previous.radius, where, "the vehicle's radius", metres)
     return replace(previous, grid=grid, start=tuple(start), goal=tuple(goal))
 
 

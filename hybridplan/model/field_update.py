@@ -22,7 +22,7 @@ import numpy as np
 from scipy import ndimage
 
 from hybridplan.model.clearance import near_obstacles_in
-from hybridplan.model.grid import Grid, potential_field, signed_field
+from hybridplan.model.grid import Grid, neighbour_counts, potential_field, signed_field
 
 # The first window's margin around the affected cells, in cells, and its growth factor when a window's
 # transform cannot certify every affected cell
@@ -100,9 +100,7 @@ def updated_neighbours(old: np.ndarray, occupancy: np.ndarray, changed: np.ndarr
         return old
     j0, j1, i0, i1 = grown(box, 1, old.shape)  # the cells whose count can change
     c0, c1, d0, d1 = grown(box, 2, old.shape)  # and the cells their counts read
-    kernel = np.ones((3, 3), dtype=np.int64)
-    kernel[1, 1] = 0
-    local = ndimage.convolve(occupancy[c0:c1, d0:d1].astype(np.int64), kernel, mode="constant", cval=0)
+    local = neighbour_counts(occupancy[c0:c1, d0:d1])
     new = old.copy()
     new[j0:j1, i0:i1] = local[j0 - c0:j1 - c0, i0 - d0:i1 - d0]
     return new
@@ -135,10 +133,8 @@ def updated_near_obstacles(old: tuple[np.ndarray, np.ndarray, int], occupancy: n
     keep = ~replaced[owner]
     rank = np.arange(len(cells)) - starts[owner]
     out[new_starts[owner[keep]] + rank[keep]] = cells[keep]
-    window_owner = np.repeat(inside, np.diff(window_starts))
-    window_rank = np.arange(len(window_cells)) - window_starts[np.repeat(np.arange(len(inside)),
-                                                                        np.diff(window_starts))]
-    out[new_starts[window_owner] + window_rank] = window_cells
+    local_owner = np.repeat(np.arange(len(inside)), np.diff(window_starts))  # in the window's own order
+    out[new_starts[inside[local_owner]] + np.arange(len(window_cells)) - window_starts[local_owner]] = window_cells
     return new_starts, out, fine
 
 

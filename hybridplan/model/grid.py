@@ -132,10 +132,7 @@ class Grid:
     @cached_property
     def obstacle_neighbours(self) -> np.ndarray:
         """(H, W) int: obstacle cells among the 8 neighbours of each cell (cells off the map count as free)."""
-        occ = self.occupancy.astype(np.int64)
-        kernel = np.ones((3, 3), dtype=np.int64)
-        kernel[1, 1] = 0
-        return ndimage.convolve(occ, kernel, mode="constant", cval=0)
+        return neighbour_counts(self.occupancy)
 
     @cached_property
     def potential(self) -> np.ndarray:
@@ -264,6 +261,13 @@ class Grid:
     def cell_of_clamped(self, point: tuple[float, float]) -> tuple[int, int]:
         i, j = self.cell_of(point)
         return min(max(i, 0), self.width - 1), min(max(j, 0), self.height - 1)
+
+
+def neighbour_counts(occupancy: np.ndarray) -> np.ndarray:
+    """Grid.obstacle_neighbours of `occupancy` (any window of a map: cells beyond it count as free)."""
+    kernel = np.ones((3, 3), dtype=np.int64)
+    kernel[1, 1] = 0
+    return ndimage.convolve(occupancy.astype(np.int64), kernel, mode="constant", cval=0)
 
 
 def potential_field(constants: FieldConstants, occupancy: np.ndarray, source: np.ndarray) -> np.ndarray:

@@ -49,6 +49,15 @@ def _quiet_ompl() -> None:
 
 
 @njit(cache=True, nogil=True)
+def point_is_valid(occ, distance, radius, x, y) -> bool:
+    """Whether a vehicle of `radius` cells may stand at (x, y): inside the map, in a free cell, and keeping
+    the radius from every obstacle cell and the map's edge, exactly (clearance.point_clearance)."""
+    h, w = occ.shape
+    if not (0.0 <= x < w and 0.0 <= y < h) or occ[int(y), int(x)]:
+        return False
+    return radius <= 0.0 or point_clearance(occ, distance, x, y, radius) >= radius
+
+
 def motion_is_valid(occ, distance, radius, x0, y0, x1, y1):
     """Whether a vehicle of `radius` cells may move straight from (x0, y0) to (x1, y1): exactly, by the
     objective module's walk (no obstacle cell, no pinch, on the map) and, with a radius, the segment's
@@ -89,7 +98,6 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
 
     _quiet_ompl()
     ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)  # OMPL refuses seed 0
-    w, h = grid.width, grid.height
     occ = grid.occupancy
     space = ob.RealVectorStateSpace(2)
     space.setBounds(_map_bounds(grid))
@@ -97,11 +105,8 @@ def plan_once(grid: Grid, start: tuple[float, float], goal: tuple[float, float],
 
     distance = grid.centre_distance
 
-    def is_valid(state) -> bool:  # in a free cell, and keeping the radius (OMPL's clearance), exactly
-        x, y = state[0], state[1]
-        if not (0.0 <= x < w and 0.0 <= y < h) or occ[int(y), int(x)]:
-            return False
-        return radius <= 0.0 or point_clearance(occ, distance, x, y, radius) >= radius
+    def is_valid(state) -> bool:
+        return point_is_valid(occ, distance, radius, state[0], state[1])
 
     setup.setStateValidityChecker(is_valid)
     info = setup.getSpaceInformation()
@@ -203,17 +208,13 @@ def dubins_setup(grid: Grid, start, goal, turning_radius: float, keep: float, ch
     from ompl import base as ob
     from ompl import geometric as og
 
-    w, h = grid.width, grid.height
     occ, distance = grid.occupancy, grid.centre_distance
     space = ob.DubinsStateSpace(float(turning_radius), False)
     space.setBounds(_map_bounds(grid))
     setup = og.SimpleSetup(space)
 
     def is_valid(state) -> bool:
-        x, y = state.getX(), state.getY()
-        if not (0.0 <= x < w and 0.0 <= y < h) or occ[int(y), int(x)]:
-            return False
-        return keep <= 0.0 or point_clearance(occ, distance, x, y, keep) >= keep
+        return point_is_valid(occ, distance, keep, state.getX(), state.getY())
 
     setup.setStateValidityChecker(is_valid)
     info = setup.getSpaceInformation()

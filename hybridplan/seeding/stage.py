@@ -167,10 +167,11 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
              first_retry: int = 1, rounds: int = FIT_ROUNDS) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
-    obstacle, turns tighter than the vehicle's bound or changes class, fit again with obstacles in the
-    objective: deviation from the plan plus a hinge on the curve's clearance (signed distance) below a margin
-    beyond the vehicle's radius, growing the margin each retry, and (with a turning bound, a linear
-    representation) a hinge on its curvature.
+    obstacle, turns tighter than the vehicle's bound or changes class, fit again: first, when it turns too
+    tight under a turning radius of SMOOTHED_FROM cells or more, the plan smoothed to that radius
+    (smoothed_polyline); then with obstacles in the objective: deviation from the plan plus a hinge on the
+    curve's clearance (signed distance) below a margin beyond the vehicle's radius, growing the margin each
+    retry, and (with a turning bound, a linear representation) a hinge on its curvature.
     `first_retry` > 1 starts the retries at that margin of FIT_MARGINS; `rounds`: the first fit's
     tangent-distance rounds."""
     genes = rep.fit(cls.polyline, rounds=rounds)
