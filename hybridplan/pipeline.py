@@ -14,7 +14,7 @@ from hybridplan.errors import InputError
 from hybridplan.front import PATH_DIGITS, Front, Solution, scenario_summary
 from hybridplan.io.budget import check_fits
 from hybridplan.io.builtins import builtin_folder
-from hybridplan.io.scenario import AUTO, AUTO_LADDER_TOP, Scenario
+from hybridplan.io.scenario import AUTO, AUTO_LADDER_TOP, Scenario, check_headings
 from hybridplan.io.shapes import certify
 from hybridplan.model.curves import Representation
 from hybridplan.model.metrics import REFERENCE_MARGIN, non_dominated, reference_beyond, to_minimised
@@ -485,6 +485,7 @@ def with_turning_bound(scenario: Scenario, default: bool) -> Scenario:
 
 def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     scenario = with_turning_bound(scenario, options.default_turning_bound)
+    check_headings(scenario)
     if scenario.radius >= 1.0 and "potential" in scenario.measures and scenario.grid.constants.potential_model \
             == "paper":
         print(f"hybridplan: {scenario.name}: the vehicle's radius ({scenario.radius:g} cells) reaches past the paper's "

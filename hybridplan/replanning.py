@@ -43,7 +43,7 @@ from hybridplan.errors import InputError
 from hybridplan.front import Front, Solution, read_front, scenario_summary
 from hybridplan.io.frames import MapFrame
 from hybridplan.io.maps import load_map, rows_to_occupancy
-from hybridplan.io.scenario import Operators, Scenario, check_radius, check_task
+from hybridplan.io.scenario import Operators, Scenario, check_headings, check_radius, check_task
 from hybridplan.io.shapes import parse_obstacles, rasterise
 from hybridplan.model.curves import Representation
 from hybridplan.model.grid import FieldConstants, Grid
@@ -197,7 +197,9 @@ def changed_scenario(previous: Scenario, occupancy: np.ndarray, start=None, goal
     check_task(grid, start, goal, where)
     metres = previous.map_frame.resolution if previous.map_frame is not None else None
     check_radius(grid, start, goal, previous.radius, where, "the vehicle's radius", metres)
-    return replace(previous, grid=grid, start=tuple(start), goal=tuple(goal))
+    changed = replace(previous, grid=grid, start=tuple(start), goal=tuple(goal))
+    check_headings(changed, where)
+    return changed
 
 
 def _registry(previous: Front, scenario: Scenario, kept: list[int]) -> ClassRegistry:

@@ -16,6 +16,7 @@ from hybridplan.io.frames import MapFrame
 from hybridplan.model.clearance import point_clearance
 from hybridplan.model.curves import Representation
 from hybridplan.model.grid import Grid
+from hybridplan.model.leaving import cannot_leave
 from hybridplan.model.objectives import RADIUS_MARGIN, ObjectiveModel
 
 ALGORITHMS = ("nsga2", "nsga3")
@@ -165,6 +166,28 @@ def check_radius(grid: Grid, start: tuple[float, float], goal: tuple[float, floa
         if clearance < radius:
             raise InputError(f"{where}: key '{key}' = {list(point)} cells keeps only {amount(clearance)} from the "
                              f"nearest obstacle or the map's edge, less than {what} = {amount(radius)}")
+
+
+def check_headings(scenario: Scenario, where: str | None = None) -> None:
+    """With a turning bound in force, a path must be able to leave the start along start_yaw and reach the
+    goal along goal_yaw: a heading that is proven to allow none (model/leaving.py: every path turning no
+    tighter than the bound meets an obstacle, the map's edge or the vehicle's radius of them first) is an
+    InputError naming the key and the bound."""
+    if not scenario.max_curvature:
+        return
+    turning = 1.0 / scenario.max_curvature
+    metres = scenario.map_frame.resolution if scenario.map_frame is not None else None
+    bound = f"{turning:.4g} cells" + (f" ({turning * metres:.4g} m)" if metres else "")
+    ends = (("task.start_yaw", scenario.start, scenario.start_yaw, scenario.goal, "leaving the start", 0.0),
+            ("task.goal_yaw", scenario.goal, scenario.goal_yaw, scenario.start, "arriving at the goal", math.pi))
+    for key, point, yaw, other, doing, turned in ends:
+        if yaw is not None and cannot_leave(scenario.grid.occupancy, point, yaw + turned, turning, scenario.radius,
+                                            other):
+            at = f"[{point[0]:.4g}, {point[1]:.4g}] (cells)"
+            raise InputError(f"{where or scenario.source}: key '{key}': no path {doing} {at} along it can turn "
+                             f"within the turning radius of {bound} ({scenario.turning_source}) before it meets an "
+                             "obstacle or the map's edge; turn the heading or lower the bound "
+                             "([vehicle] min_turning_radius, --turning-radius)")
 
 
 def with_radius(scenario: Scenario, radius: float, what: str = "--radius") -> Scenario:
