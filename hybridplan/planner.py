@@ -23,9 +23,9 @@ import numpy as np
 
 from hybridplan.errors import InputError
 from hybridplan.front import Front
-from hybridplan.io.scenario import Scenario
+from hybridplan.io.scenario import Scenario, check_headings
 from hybridplan.model.field_update import changed_grid
-from hybridplan.pipeline import pipeline_options, run_pipeline, seed_sources
+from hybridplan.pipeline import pipeline_options, run_pipeline, seed_sources, with_turning_bound
 from hybridplan.replanning import ReplanOptions, changed_scenario, replan, scenario_of
 from hybridplan.seeding.lattice import carry_barred_moves
 
@@ -58,8 +58,8 @@ class Planner:
                goal: tuple[float, float] | None = None) -> None:
         """Apply a change: the new occupancy (H, W) of the same map (True = obstacle, as
         `scenario_from_array`'s), and/or a new start or goal (cells). Checked as a scenario is: a start or
-        goal in an obstacle or within the vehicle's radius of one, or a goal no route reaches, is an
-        InputError, and the planner keeps its state."""
+        goal in an obstacle or within the vehicle's radius of one, a goal no route reaches, or a start or goal
+        heading that the turning bound cannot meet there, is an InputError, and the planner keeps its state."""
         current = self._scenario
         grid = current.grid
         if occupancy is not None:
@@ -72,7 +72,10 @@ class Planner:
             carry_barred_moves(current.grid, grid)
         start = None if start is None else tuple(float(v) for v in start)
         goal = None if goal is None else tuple(float(v) for v in goal)
-        self._scenario = changed_scenario(current, grid.occupancy, start, goal, grid=grid, where="update")
+        changed = changed_scenario(current, grid.occupancy, start, goal, grid=grid, where="update")
+        # the headings against the bound a plan will hold (the pipeline's default when the scenario sets none)
+        check_headings(with_turning_bound(changed, self._options.default_turning_bound), "update")
+        self._scenario = changed
 
     def replan(self, **options: Any) -> Front:
         """The last front repaired for the changes since it was made (a fresh plan when there is none yet).

@@ -75,10 +75,10 @@ def test_no_pose_with_a_drivable_way_out_is_refused():
     horn: the proof is never contradicted. And some poses are refused, so this is not vacuous."""
     rng = np.random.default_rng(3)
     refused = 0
-    for trial in range(30):
+    for _ in range(30):
         occ = rng.random((12, 12)) < 0.3
         grid = Grid(occ)
-        for _ in range(8):
+        for _pose in range(8):
             radius = float(rng.choice([0.0, 0.2]))
             start = tuple(rng.uniform(1.0, 11.0, 2))
             if point_clearance(occ, grid.centre_distance, start[0], start[1], radius + 1.0) < radius + 1e-3:
@@ -110,3 +110,19 @@ def test_a_heading_the_bound_cannot_meet_is_exit_2(tmp_path, capsys):
     # --turning-radius 0.4 leaves room: the check passes and the run is not refused for it
     assert main(["pipeline", str(scenario), "--out", str(tmp_path / "out"), "--quiet", "--turning-radius",
                  "0.4"]) != 2
+
+
+def test_a_planner_update_that_moves_the_start_in_front_of_a_wall_is_refused():
+    from hybridplan import Planner
+    from hybridplan.errors import InputError
+    from hybridplan.io.scenario_file import scenario_from_dict
+
+    rows = ["..." + "@" + "......"] * 10
+    data = {"name": "wall", "map": {"rows": rows}, "task": {"start": [0.5, 0.5], "goal": [2.5, 9.5], "start_yaw": 0.0}}
+    planner = Planner(scenario_from_dict(data, "wall.toml", None), seed=1, quiet=True)
+    # the default bound, half a cell, does not fit between a start 0.3 before the wall and the wall
+    with pytest.raises(InputError, match="update: key 'task.start_yaw'.*the default"):
+        planner.update(start=(2.7, 5.0))
+    assert planner.scenario.start == (0.5, 0.5)
+    planner.update(start=(2.4, 5.0))  # 0.6 before it: room for a half-cell turn
+    assert planner.scenario.start == (2.4, 5.0)

@@ -13,9 +13,9 @@ vehicle's radius of them: the pose cannot meet the bound. A path arriving along 
 path driven back, leaving along the heading turned by pi.
 
 The free part is over-approximated, so that a "blocked" verdict is a proof: the horn by the chords of
-its arcs (they lie outside it), the obstacle cells grown by R by inscribed polygons and shrunk by
-SLACK (their union: neighbours stay joined), the map by its rectangle less R, plus SLACK. A solvable task is never refused; a pose that
-cannot be left in a subtler way (past the horn) is left to the planner, which then finds no feasible path.
+its arcs (they lie outside it), the obstacle cells' union grown by R by inscribed polygons and shrunk by
+SLACK, the map by its rectangle less R, plus SLACK. A solvable task is never refused; a pose that cannot
+be left in a subtler way (past the horn) is left to the planner, which then finds no feasible path.
 """
 
 from __future__ import annotations
