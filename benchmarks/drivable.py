@@ -19,12 +19,16 @@ the TurtleBot3 map, case_e.
 
     python benchmarks/drivable.py --part peer [--radii 1 2] [--peer-seconds 60 180] [--peer-seeds 1 2 3]
                                   [--maps NAME ...] [--out benchmarks/results/drivable_peer.json]
+                                  [--rrtstar-only] [--rrtstar-cache FILE]
 
 The peer: OMPL's RRT* in its Dubins state space (forward only, the turning radius r in cells; on the
-TurtleBot3 map r in metres), given each budget of seconds and each seed, from the start (heading straight
-at the goal) to within 0.5 of one of 16 goal headings; its states keep R + 0.01 cell, checked every 0.01
-along its curves; its solution every 10 s interpolated to 0.05 cell and re-evaluated exactly (the
-objectives' cell walk and the vehicle's radius, ObjectiveModel.certify), the shortest valid one taken.
+TurtleBot3 map r in metres), one run of each seed for the longest budget, from the start (heading
+straight at the goal) to within 0.5 of one of 16 goal headings; its states keep R + 0.01 cell, checked every
+0.01 along its curves; its solution every 10 s interpolated to 0.05 cell and re-evaluated exactly (the
+objectives' cell walk and the vehicle's radius, ObjectiveModel.certify); at each budget the shortest valid
+one found by then (RRT* is anytime: its first 60 s are a 60 s run). RRT*'s runs are slow (3 seeds x 180 s
+a map and radius), so each is kept in `--rrtstar-cache` (results/drivable_peer_rrtstar.json), keyed by map,
+radius, seed and budgets, and run only when missing; `--rrtstar-only` fills it and stops.
 Beside it our default pipeline with `min_turning_radius = r` (seed 1): its shortest feasible path over
 RRT*'s, and its hypervolume over our front without a bound (`min_turning_radius = 0`) at that front's
 reference point.
@@ -168,9 +172,9 @@ def peer_scenario(name: str, folder: Path, turning: float) -> Path:
     return out
 
 
-def dubins_rrtstar(job: tuple[str, float, int]) -> dict:
-    """OMPL's RRT* in DubinsStateSpace for `seconds`, on the scenario file's map and task: the shortest
-    valid path's length (None if it found none), re-evaluated exactly."""
+def dubins_rrtstar(job: tuple[str, tuple[float, ...], int]) -> dict:
+    """OMPL's RRT* in DubinsStateSpace for the longest of `budgets` seconds, on the scenario file's map and
+    task: at each budget the shortest valid path's length found by then (None if none), re-evaluated exactly."""
     import math
 
     from ompl import geometric as og
@@ -179,7 +183,7 @@ def dubins_rrtstar(job: tuple[str, float, int]) -> dict:
     from hybridplan.io.scenario_file import load_scenario
     from hybridplan.seeding.planners import dubins_setup
 
-    toml, seconds, seed = job
+    toml, budgets, seed = job
     scen = load_scenario(toml)
     ou.setLogLevel(ou.LOG_NONE)
     ou.RNG.setSeed(seed)
@@ -187,7 +191,7 @@ def dubins_rrtstar(job: tuple[str, float, int]) -> dict:
                                PEER_CHECK_STEP)
     setup.setPlanner(og.RRTstar(info))
     model = scen.objective_model()
-    found = {"solutions": 0, "valid": 0, "length": None}
+    found = {"solutions": 0, "valid": 0, "crossings": [], "length": None}
 
     def judge(states) -> None:
         """A solution of RRT*'s, its Dubins curves interpolated every 0.05 cell and checked exactly."""
@@ -198,7 +202,7 @@ def dubins_rrtstar(job: tuple[str, float, int]) -> dict:
         points = np.array([[path.getState(k).getX(), path.getState(k).getY()] for k in range(path.getStateCount())])
         found["solutions"] += 1
         walked = model.measure_paths(points[None])
-        found.setdefault("crossings", []).append(int(walked.crossings[0]))
+        found["crossings"].append(int(walked.crossings[0]))
         if model.certify(points):
             found["valid"] += 1
             length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
@@ -206,27 +210,60 @@ def dubins_rrtstar(job: tuple[str, float, int]) -> dict:
 
     # RRT*'s solution at every PEER_CHECKPOINT seconds of the same tree, not only its last: the shortest that
     # is valid exactly is its answer (the bindings take no intermediate-solution callback)
+    by_budget = {}
     t0 = time.perf_counter()
-    for _ in range(int(math.ceil(seconds / PEER_CHECKPOINT))):
+    for k in range(1, int(math.ceil(max(budgets) / PEER_CHECKPOINT)) + 1):
         setup.solve(PEER_CHECKPOINT)
         if setup.haveExactSolutionPath():
             path = setup.getSolutionPath()
-            judge([path.getState(k) for k in range(path.getStateCount())])
-    return {"seconds": seconds, "seed": seed, "wall": time.perf_counter() - t0, **found}
+            judge([path.getState(i) for i in range(path.getStateCount())])
+        for budget in budgets:
+            if budget not in by_budget and k * PEER_CHECKPOINT >= budget:
+                by_budget[budget] = found["length"]
+    return {"seed": seed, "wall": time.perf_counter() - t0, "lengths": {f"{b:g}": by_budget[b] for b in budgets},
+            **{k: v for k, v in found.items() if k != "length"}}
+
+
+def rrtstar_key(name: str, turning: float, seed: int, budgets: tuple[float, ...]) -> str:
+    return f"{name} r={turning:g} seed={seed} budgets={','.join(f'{b:g}' for b in budgets)}"
+
+
+def rrtstar_runs(args, work: Path, turnings: dict[str, tuple[float, ...]]) -> dict[str, dict]:
+    """RRT*'s runs of every map, radius and seed, from the cache file where it has them; the missing ones run
+    in a pool and are written to it as each finishes (a crash keeps what is done)."""
+    cache_file = Path(args.rrtstar_cache)
+    cache = json.loads(cache_file.read_text()) if cache_file.exists() else {}
+    budgets = tuple(sorted(args.peer_seconds))
+    missing = [(name, turning, seed) for name in args.maps for turning in turnings[name] for seed in args.peer_seeds
+               if rrtstar_key(name, turning, seed, budgets) not in cache]
+    jobs = [(str(peer_scenario(name, work, turning)), budgets, seed) for name, turning, seed in missing]
+    if jobs:
+        print(f"RRT*: {len(jobs)} runs of {max(budgets):g} s in {args.jobs} worker(s)", flush=True)
+    with ProcessPoolExecutor(args.jobs) as pool:
+        for (name, turning, seed), run in zip(missing, pool.map(dubins_rrtstar, jobs)):
+            cache[rrtstar_key(name, turning, seed, budgets)] = run
+            print(f"RRT* {name} r={turning:g} seed {seed}: {run['lengths']}", flush=True)
+            tmp = cache_file.with_suffix(".tmp")
+            tmp.write_text(json.dumps(cache, indent=1) + "\n")
+            tmp.replace(cache_file)
+    return {(name, turning, seed): cache[rrtstar_key(name, turning, seed, budgets)]
+            for name in args.maps for turning in turnings[name] for seed in args.peer_seeds}
 
 
 def peer_part(args, work: Path) -> dict:
     from pymoo.indicators.hv import HV
 
+    turnings = {name: TURTLEBOT_RADII if name == "turtlebot3" else tuple(args.radii) for name in args.maps}
+    runs = rrtstar_runs(args, work, turnings)
+    if args.rrtstar_only:
+        return {}
     rows = []
     for name in args.maps:
         free_file = peer_scenario(name, work, 0)
         free = limit.run_pipeline((str(free_file), str(ROOT), 1, str(work / f"{name}-free")))["front"]
-        for turning in (TURTLEBOT_RADII if name == "turtlebot3" else args.radii):
+        for turning in turnings[name]:
             toml = peer_scenario(name, work, turning)
-            jobs = [(str(toml), seconds, seed) for seconds in args.peer_seconds for seed in args.peer_seeds]
-            with ProcessPoolExecutor(args.jobs) as pool:
-                peers = list(pool.map(dubins_rrtstar, jobs))
+            peers = [runs[(name, turning, seed)] for seed in args.peer_seeds]
             ours = limit.run_pipeline((str(toml), str(ROOT), 1, str(work / f"{name}-r{turning}")))
             front = ours["front"]
             feasible = [s for s in front["solutions"] if s["feasible"]]
@@ -242,7 +279,7 @@ def peer_part(args, work: Path) -> dict:
                    "feasible": len(feasible), "hv_over_unbounded": volume(front) / max(volume(free), 1e-300),
                    "peers": peers}
             for seconds in args.peer_seconds:
-                found = [p["length"] for p in peers if p["seconds"] == seconds and p["length"] is not None]
+                found = [p["lengths"][f"{seconds:g}"] for p in peers if p["lengths"][f"{seconds:g}"] is not None]
                 row[f"rrtstar_{seconds:g}"] = min(found) if found else None
             rows.append(row)
             print(json.dumps({k: v for k, v in row.items() if k != "peers"}), flush=True)
@@ -272,6 +309,9 @@ def main() -> None:
     ap.add_argument("--trees", nargs="+", default=[str(ROOT)],
                     help="checkouts whose pipelines run side by side; ratios are against the first")
     ap.add_argument("--out", default=str(DEFAULT_OUT))
+    ap.add_argument("--rrtstar-cache", default=str(ROOT / "benchmarks" / "results" / "drivable_peer_rrtstar.json"),
+                    help="the peer part's RRT* runs, kept between runs (see above)")
+    ap.add_argument("--rrtstar-only", action="store_true", help="run only RRT*'s missing runs into the cache")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="hybridplan-drivable-"))
     if args.part == "peer":
@@ -279,6 +319,8 @@ def main() -> None:
             args.maps = list(PEER_MAPS)
         out = Path(args.out if args.out != str(DEFAULT_OUT) else ROOT / "benchmarks" / "results" / "drivable_peer.json")
         result = peer_part(args, work)
+        if args.rrtstar_only:
+            return
         out.write_text(json.dumps({"machine": platform.machine(), "radii": args.radii, **result}, indent=1) + "\n")
         return
     trees = [str(Path(t).resolve()) for t in args.trees]

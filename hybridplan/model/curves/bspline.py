@@ -4,7 +4,7 @@ when its control points' x are (monotone decoding sorts them)."""
 from __future__ import annotations
 
 from dataclasses import replace
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 from scipy.interpolate import BSpline
@@ -15,6 +15,28 @@ from hybridplan.model.curves.base import _MIN_SAMPLES, LinearRepresentation
 def _uniform_clamped_knots(n_points: int, degree: int) -> np.ndarray:
     inner = np.linspace(0.0, 1.0, n_points - degree + 1)
     return np.concatenate([np.zeros(degree), inner, np.ones(degree)])
+
+
+@lru_cache(maxsize=64)
+def _midpoint_insertion(n_points: int, degree: int, finer_degree: int) -> np.ndarray:
+    """(M, n_points) the control points of the clamped uniform B-spline whose every span is halved, as
+    combinations of the original's: Boehm's insertion of each span's middle knot, one after the other,
+    applied to the identity. Read-only: it is shared (cached) between calls."""
+    if degree != 3 or finer_degree != 3:  # three control points or fewer: one span, which stays one
+        matrix = np.eye(n_points)
+        matrix.setflags(write=False)
+        return matrix
+    knots = _uniform_clamped_knots(n_points, degree)
+    inner = np.unique(knots)
+    matrix = np.eye(n_points)
+    for x in 0.5 * (inner[:-1] + inner[1:]):
+        k = int(np.searchsorted(knots, x, side="right")) - 1  # knots[k] <= x < knots[k + 1]
+        i = np.arange(k - degree + 1, k + 1)
+        a = ((x - knots[i]) / (knots[i + degree] - knots[i]))[:, None]
+        matrix = np.vstack([matrix[:k - degree + 1], (1.0 - a) * matrix[i - 1] + a * matrix[i], matrix[k:]])
+        knots = np.insert(knots, k + 1, x)
+    matrix.setflags(write=False)
+    return matrix
 
 
 class ClampedBSpline(LinearRepresentation):
@@ -50,15 +72,11 @@ class ClampedBSpline(LinearRepresentation):
         """(the B-spline with every span split at its middle, `matrix (2n + 3, n + 2)`): 2n - 1 free
         points, and its control points = matrix @ these control points for the same curve.
 
-        Knot insertion: the curves with half the knot spacing include every curve of this one, so a
-        least-squares fit at more parameters than points reproduces a curve exactly (to rounding).
-        Each new point is an average of neighbouring old ones, so x-sorted free points stay sorted.
+        Knot insertion (Boehm's): each new knot's control points are convex combinations of neighbouring
+        old ones, so the curve is the same (to rounding) and x-sorted free points stay sorted.
         """
         finer = replace(self, n_free=2 * self.n_free - 1, _bases={})
-        u = np.linspace(0.0, 1.0, 8 * finer.n_points)
-        matrix, *_ = np.linalg.lstsq(finer.basis_at(u), self.basis_at(u), rcond=None)
-        matrix[np.abs(matrix) < 1e-12] = 0.0
-        return finer, matrix
+        return finer, _midpoint_insertion(self.n_points, self._degree, finer._degree)
 
     def _speed_bound(self, ctrl: np.ndarray) -> np.ndarray:
         """(B,) an upper bound of |dC/du| over u in [0, 1] for B-spline control points (B, N, 2)."""
