@@ -60,7 +60,11 @@ def cannot_leave(occupancy: np.ndarray, point: tuple[float, float], yaw: float, 
     reach = radius + 1.0
     i0, j0 = max(0, int(math.floor(x0 - reach))), max(0, int(math.floor(y0 - reach)))
     i1, j1 = min(width, int(math.ceil(x1 + reach))), min(height, int(math.ceil(y1 + reach)))
-    jj, ii = np.nonzero(occupancy[j0:j1, i0:i1])
+    window = np.pad(occupancy[j0:j1, i0:i1], 1)
+    # a cell whose four neighbours are obstacles adds nothing: without it, its square is a hole that the
+    # neighbours' union still encloses, so the free part joined to the point is the same
+    inner = window[1:-1, :-2] & window[1:-1, 2:] & window[:-2, 1:-1] & window[2:, 1:-1]
+    jj, ii = np.nonzero(window[1:-1, 1:-1] & ~inner)
     if len(ii):
         ii, jj = ii + i0, jj + j0
         cells = shapely.union_all(shapely.box(ii, jj, ii + 1.0, jj + 1.0))
