@@ -61,8 +61,8 @@ def cannot_leave(occupancy: np.ndarray, point: tuple[float, float], yaw: float, 
     i0, j0 = max(0, int(math.floor(x0 - reach))), max(0, int(math.floor(y0 - reach)))
     i1, j1 = min(width, int(math.ceil(x1 + reach))), min(height, int(math.ceil(y1 + reach)))
     window = np.pad(occupancy[j0:j1, i0:i1], 1)
-    # a cell whose four neighbours are obstacles adds nothing: without it, its square is a hole that the
-    # neighbours' union still encloses, so the free part joined to the point is the same
+    # leaving a cell out only adds free space (a refusal stays a proof); one whose four neighbours are
+    # obstacles would mostly add a hole that they enclose, and the union of thousands of squares is slow
     inner = window[1:-1, :-2] & window[1:-1, 2:] & window[:-2, 1:-1] & window[2:, 1:-1]
     jj, ii = np.nonzero(window[1:-1, 1:-1] & ~inner)
     if len(ii):
