@@ -259,7 +259,8 @@ def test_bad_headings_are_input_errors():
 
 def test_a_wide_turn_seeds_from_ompl_s_dubins_plans(tmp_path, test_data, monkeypatch):
     """At 0.5 m (10 cells) on the TurtleBot3 world, without the smoothed fits (which fit its plane plans within
-    that bound: the next test), no plane plan fits within the bound: the seeding plans again in OMPL's
+    that bound: the next test) and with the refits aimed as under a narrow bound (0.9 of it; the wide turn's
+    0.8 fits one too), no plane plan fits within the bound: the seeding plans again in OMPL's
     DubinsStateSpace, whose plans turn no tighter than 1.25 x the bound, and the front is feasible."""
     from helpers import turtlebot3_scenario
 
@@ -267,6 +268,7 @@ def test_a_wide_turn_seeds_from_ompl_s_dubins_plans(tmp_path, test_data, monkeyp
     from hybridplan.seeding.planners import DUBINS_SLACK, plan_once
 
     monkeypatch.setattr(stage, "SMOOTHING_SCALES", ())
+    monkeypatch.setattr(stage, "WIDE_TURN_AIM", stage.CURVATURE_AIM)
 
     text = turtlebot3_scenario(tmp_path, test_data).read_text()
     wide = tmp_path / "wide.toml"

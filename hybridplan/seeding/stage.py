@@ -28,8 +28,13 @@ from hybridplan.seeding.planners import DUBINS_PLANNERS, PLAN_ITERATIONS, PlanSt
 FIT_MARGINS = (0.45, 0.6, 0.75, 0.9)
 DEVIATION_WEIGHT, HINGE_WEIGHT = 0.3, 10.0  # fit_seed's residuals: distance from the plan, clearance hinge
 # With a turning bound, the refits also hinge the curvature above CURVATURE_AIM x the bound (so that it holds
-# between their points too) at BEND_SAMPLES points a span, weighted per unit of relative excess
-CURVATURE_WEIGHT, CURVATURE_AIM, BEND_SAMPLES = 3.0, 0.9, 4
+# between their points too) at BEND_SAMPLES points a span, weighted per unit of relative excess. From a turning
+# radius of SMOOTHED_FROM cells, WIDE_TURN_AIM: at 0.9 most refits of a lattice plan's corners still peaked
+# over the bound between the points (random-64-64-20 at one cell: 0 of 24 lattice seeds feasible, 11 at 0.8;
+# the front's shortest path 79.2 -> 74.3, maze-64-w4's hypervolume 0.948 -> 0.980 of the unbounded front's;
+# benchmarks/README.md, "Paths a vehicle can drive, checked again"). Under the default half-cell bound 0.8
+# was no better (room-64-64-8 -0.8%), so 0.9 stays there.
+CURVATURE_WEIGHT, CURVATURE_AIM, WIDE_TURN_AIM, BEND_SAMPLES = 3.0, 0.9, 0.8, 4
 FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a long route (fit_sample_counts)
 # A refit whose dense Jacobian has rows x genes^2 above this (its SVD, ~4 rows genes^2 flops, about 25 ms here)
 # takes its trust-region steps by LSMR on the Jacobian as a sparse matrix (a row has at most 8 non-zeros: four
@@ -200,8 +205,9 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     turning = None  # (C' basis, C'' basis, the hinge's curvature) at BEND_SAMPLES points a span
     if tried[0].over_bound and rep.linear:  # only where the plain fit broke the bound: the others' refits stay
         bend_count = BEND_SAMPLES * (len(rep.breaks) - 1) + 1
+        aim = WIDE_TURN_AIM if 1.0 / model.max_curvature >= SMOOTHED_FROM else CURVATURE_AIM
         turning = (rep.derivative_basis(bend_count, 1), rep.derivative_basis(bend_count, 2),
-                   CURVATURE_AIM * model.max_curvature)
+                   aim * model.max_curvature)
     for retry, margin in list(enumerate(margins, start=1))[first_retry - 1:]:
         def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
