@@ -55,15 +55,14 @@ def test_cells_meeting_at_a_corner_let_a_point_pass_and_neighbours_do_not():
 
 
 def clear_arc(grid: Grid, start, yaw: float, curvature: float, turning: float, radius: float) -> bool:
-    """An arc of constant `curvature` from the pose to the horn's far side (x = turning ahead) that keeps
-    radius + 1e-3 from every obstacle and the edge, checked every 0.005 cell: a drivable way out."""
-    s = np.arange(0.0, 0.5 * math.pi * turning, 0.005)
+    """An arc of constant `curvature` (at most 1 / turning) from the pose, a quarter turn of the bound long
+    (pi turning / 2: it ends at or past the horn's far side, x = turning ahead), that keeps radius + 1e-3
+    from every obstacle and the edge, checked every 0.005 cell or closer: a drivable way out."""
+    s = np.linspace(0.0, 0.5 * math.pi * turning, int(math.ceil(0.5 * math.pi * turning / 0.005)) + 1)
     if abs(curvature) < 1e-12:
         x, y = s, np.zeros_like(s)
     else:
         x, y = np.sin(curvature * s) / curvature, (1.0 - np.cos(curvature * s)) / curvature
-    inside = x <= turning
-    x, y = x[inside], y[inside]
     c, n = math.cos(yaw), math.sin(yaw)
     px, py = start[0] + c * x - n * y, start[1] + n * x + c * y
     return all(point_clearance(grid.occupancy, grid.centre_distance, float(a), float(b), radius + 1.0)
