@@ -72,9 +72,11 @@ class Planner:
             carry_barred_moves(current.grid, grid)
         start = None if start is None else tuple(float(v) for v in start)
         goal = None if goal is None else tuple(float(v) for v in goal)
+        # checks the headings against the scenario's own bound; with none, the pipeline's default is the one a
+        # plan will hold
         changed = changed_scenario(current, grid.occupancy, start, goal, grid=grid, where="update")
-        # the headings against the bound a plan will hold (the pipeline's default when the scenario sets none)
-        check_headings(with_turning_bound(changed, self._options.default_turning_bound), "update")
+        if changed.turning_radius is None:
+            check_headings(with_turning_bound(changed, self._options.default_turning_bound), "update")
         self._scenario = changed
 
     def replan(self, **options: Any) -> Front:

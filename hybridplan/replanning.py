@@ -188,9 +188,9 @@ def new_occupancy(previous: Scenario, map_file: str | None, obstacles_file: str 
 def changed_scenario(previous: Scenario, occupancy: np.ndarray, start=None, goal=None, grid: Grid | None = None,
                      where: str = "replan") -> Scenario:
     """The previous scenario on the new map (and task), checked as a scenario file is: a start or goal in an
-    obstacle, within the vehicle's radius of one, or a goal no route reaches is an InputError (its message
-    begins with `where`). `grid`: the new map's grid, already built (field_update.changed_grid), in place of
-    a new one."""
+    obstacle, within the vehicle's radius of one, a goal no route reaches, or a heading the scenario's turning
+    bound cannot meet (check_headings) is an InputError (its message begins with `where`). `grid`: the new
+    map's grid, already built (field_update.changed_grid), in place of a new one."""
     grid = Grid(occupancy, previous.grid.constants) if grid is None else grid
     start = previous.start if start is None else start
     goal = previous.goal if goal is None else goal
@@ -291,13 +291,16 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
     found = final_front(coarse, result.genes, [origin.get(row.tobytes(), "nsga2") for row in result.genes], classes)
     # Seeds of a class the search's front lost (dominated from the first generation by another class's members)
-    # search again among themselves, and the two searches' members make the front together
+    # search again among themselves, and the two searches' members make the front together: on its own a lost
+    # class's seed is not dominated by another class's converged members (a room map whose every member a block
+    # broke: 1.02 of a fresh run's hypervolume with both, 0.95-0.98 with one; benchmarks/README.md, "Replanning
+    # on any map"). Their start: the seeds and perturbed copies of them (_population with no members).
     lost = _lost_class_seeds(coarse_rep, coarse.grid, seeds, found)
     lost_search = None
     if len(lost):
-        second_start, second_sources = _lost_class_population(
-            coarse_rep, seeds[lost], [seed_sources[k] for k in lost], max(pop_size // 2, len(lost)), rng,
-            PERTURBATION * max(scenario.width, scenario.height))
+        second_start, second_sources = _population(
+            coarse_rep, seeds[lost], [], [], seeds[lost], [seed_sources[k] for k in lost],
+            max(pop_size // 2, len(lost)), rng, PERTURBATION * max(scenario.width, scenario.height))
         lost_generations = max(MIN_GENERATIONS, generations // 2)
         second = run_nsga2(coarse_rep, coarse.objective_model(search=True), scenario.operators, len(second_start),
                            lost_generations, options.seed + 1, reference, initial=second_start, quiet=options.quiet)
@@ -370,17 +373,6 @@ def _lost_class_seeds(rep: Representation, grid: Grid, seeds: np.ndarray, found:
     centres = representative_points(grid)
     on_front = {signature(s.path, centres) for s in found}
     return [k for k, genes in enumerate(seeds) if signature(rep.polyline(genes), centres) not in on_front]
-
-
-def _lost_class_population(rep: Representation, seeds: np.ndarray, sources: list[str], size: int,
-                           rng: np.random.Generator, spread: float) -> tuple[np.ndarray, list[str]]:
-    """The lost classes' search's start: their seeds, then copies of them perturbed by `spread` cells, `size`
-    rows in all. On its own a lost class's seed is not dominated by another class's converged members: on a
-    room map whose every member a block broke, the two searches together gave 1.02 of a fresh run's
-    hypervolume where the one gave 0.95-0.98 (benchmarks/README.md, "Replanning on any map")."""
-    picked = rng.integers(0, len(seeds), size - len(seeds))
-    perturbed = np.clip(seeds[picked] + rng.normal(0, spread, (len(picked), seeds.shape[1])), rep.lower, rep.upper)
-    return np.vstack([seeds, perturbed]), list(sources) + [f"perturbed:{sources[k].partition(':')[2]}" for k in picked]
 
 
 def shortfall_share(kept: np.ndarray | None, plans: LatticePlans | None, reference: tuple[float, ...],

@@ -56,7 +56,9 @@ def cannot_leave(occupancy: np.ndarray, point: tuple[float, float], yaw: float, 
     height, width = occupancy.shape
     region = region.intersection(shapely.box(radius - SLACK, radius - SLACK, width - radius + SLACK,
                                              height - radius + SLACK))
-    x0, y0, x1, y1 = region.bounds if not region.is_empty else (0.0, 0.0, 0.0, 0.0)
+    if region.is_empty:  # the point is not on the map less the radius (the scenario's checks refuse that first)
+        return True
+    x0, y0, x1, y1 = region.bounds
     reach = radius + 1.0
     i0, j0 = max(0, int(math.floor(x0 - reach))), max(0, int(math.floor(y0 - reach)))
     i1, j1 = min(width, int(math.ceil(x1 + reach))), min(height, int(math.ceil(y1 + reach)))

@@ -18,11 +18,11 @@ def _uniform_clamped_knots(n_points: int, degree: int) -> np.ndarray:
 
 
 @lru_cache(maxsize=64)
-def _midpoint_insertion(n_points: int, degree: int, finer_degree: int) -> np.ndarray:
+def _midpoint_insertion(n_points: int, degree: int) -> np.ndarray:
     """(M, n_points) the control points of the clamped uniform B-spline whose every span is halved, as
     combinations of the original's: Boehm's insertion of each span's middle knot, one after the other,
     applied to the identity. Read-only: it is shared (cached) between calls."""
-    if degree != 3 or finer_degree != 3:  # three control points or fewer: one span, which stays one
+    if degree != 3:  # three control points or fewer: one span, which stays one
         matrix = np.eye(n_points)
         matrix.setflags(write=False)
         return matrix
@@ -76,7 +76,7 @@ class ClampedBSpline(LinearRepresentation):
         old ones, so the curve is the same (to rounding) and x-sorted free points stay sorted.
         """
         finer = replace(self, n_free=2 * self.n_free - 1, _bases={})
-        return finer, _midpoint_insertion(self.n_points, self._degree, finer._degree)
+        return finer, _midpoint_insertion(self.n_points, self._degree)
 
     def _speed_bound(self, ctrl: np.ndarray) -> np.ndarray:
         """(B,) an upper bound of |dC/du| over u in [0, 1] for B-spline control points (B, N, 2)."""
