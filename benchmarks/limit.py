@@ -19,12 +19,15 @@ path's total turn of it. Independently of this construction, tests/test_limit.py
 the inscribed and circumscribed polygons of benchmarks/disc_shortest.py's bracket on Moving AI maps.
 
 Reported per map (medians over seeds): the front's hypervolume over the limit's upper bound, at the run's
-own reference point (1.1 x the longest of the lattice front and of the limit's paths; the vehicle's radius
+own reference point (1.1 x the longest of the lattice front and of the plain limit's paths; the vehicle's radius
 R for the clearance); the safest path's clearance over c_hi; the shortest path over L_low(R), the Euclidean
 shortest path (of the disc of radius R); the feasible count; every front's paths re-evaluated
 independently, exactly as written (shapely: each written polyline's distance to the obstacle squares and
 the map's edge must keep R, and its length is recomputed); wall seconds of the whole command
-(`hybridplan pipeline`, report included) and the shares of the limit seeds and the NLP.
+(`hybridplan pipeline`, report included) and the shares of the limit seeds and the NLP. Under the run's
+turning bound r: what the bound costs the limit at most, the staircase of the turning graph's paths (they
+keep the level and turn no tighter than r, an upper bound on the shortest such path) on the bracket's
+levels, over the limit's upper bound: a lower bound on the share of the limit a vehicle can reach.
 
 Maps: Moving AI maps of four kinds from tests/data (random, room, maze, game), each on the longest
 connected query among the first ten of its .scen file; the TurtleBot3 map (tests/data) at R = 0.105 m;
@@ -229,6 +232,26 @@ def limit_bracket(grid, start, goal, radius: float, reference_length: float) -> 
             "hv_upper": upper, "hv_lower": lower, "euclidean": float(low[0]), "corners": len(corners)}
 
 
+def turning_limit(grid, start, goal, radius: float, turning_radius: float, reference_length: float,
+                  levels: list[float]) -> dict:
+    """What the turning bound costs the limit, at most: at each of the bracket's `levels`, the turning
+    graph's path (hybridplan/seeding/limit.py: it keeps the level and turns no tighter than
+    `turning_radius`), an upper bound on the shortest such path's length; their staircase at (reference_length,
+    radius), a lower bound on the hypervolume of the limit under the bound."""
+    from hybridplan.seeding.limit import CANDIDATE_LEVEL, convex_corners, joined_pairs, shortest_keeping
+
+    corners = convex_corners(grid.occupancy)
+    candidates = joined_pairs(grid, start, goal, radius + CANDIDATE_LEVEL, corners)
+    lengths = []
+    for c in levels:
+        path = shortest_keeping(grid, start, goal, c, corners=corners, candidates=candidates,
+                                turning_radius=turning_radius)
+        lengths.append(path.length if path else math.inf)
+    up = np.array(lengths)
+    lower = float((np.diff(levels) * np.maximum(reference_length - up[1:], 0.0)).sum())
+    return {"turning_radius": turning_radius, "up": lengths, "hv_lower": lower}
+
+
 def refined_lattice(grid, start, goal, factor: int) -> np.ndarray:
     """(K, 2) natural (length, potential) of the exact front of the lattice refined `factor` times: the
     16-connected lattice of the centres of cells 1 / factor wide, moves through no obstacle cell and no
@@ -306,6 +329,8 @@ def summarise_run(name: str, run: dict, bracket: dict, info: dict) -> dict:
     return {
         "map": name, "seed": run["seed"], "wall": run["wall"], "feasible": int(len(values)),
         "hv": hv, "hv_over_limit": hv / bracket["hv_upper"] if bracket["hv_upper"] > 0 else float("nan"),
+        "turning_limit_over_limit": bracket["turning"]["hv_lower"] / bracket["hv_upper"] if "turning" in bracket
+        and bracket["hv_upper"] > 0 else float("nan"),
         "safest_over_limit": float(values[:, 1].max() / bracket["widest"][1]) if len(values) else 0.0,
         "shortest_over_euclidean": float(values[:, 0].min() / bracket["euclidean"]) if len(values) else math.inf,
         "all_feasible_as_written": bool(all(checked["feasible_as_written"])),
@@ -469,13 +494,19 @@ def main() -> None:
         t1 = time.perf_counter()
         bracket = limit_bracket(info["grid"], info["start"], info["goal"], info["radius"], reference_length)
         bracket["seconds"] = time.perf_counter() - t1
+        turning = mine[0]["front"]["scenario"]["vehicle"].get("min_turning_radius") or 0.0
+        if turning:
+            bracket["turning"] = turning_limit(info["grid"], info["start"], info["goal"], info["radius"], turning,
+                                               reference_length, bracket["levels"])
         brackets[name] = bracket
         for run in mine:  # every run's reference length is the same (it is derived before the search)
             assert abs(run["front"]["reference_point"]["length"] - reference_length) < 1e-9 * reference_length
             rows.append(summarise_run(name, run, bracket, info))
+        turned = (f"; under the turning bound ({bracket['turning']['turning_radius']:g} cell) at least "
+                  f"{bracket['turning']['hv_lower'] / bracket['hv_upper']:.4f} of it" if "turning" in bracket else "")
         print(f"{name}: limit {bracket['hv_lower'] / bracket['hv_upper']:.4f} of its upper bound "
               f"({len(bracket['levels'])} levels, {bracket['seconds']:.1f} s), widest "
-              f"{bracket['widest'][0]:.4f}..{bracket['widest'][1]:.4f}", flush=True)
+              f"{bracket['widest'][0]:.4f}..{bracket['widest'][1]:.4f}{turned}", flush=True)
     print_table(rows, args.maps, walls, trees)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -490,8 +521,9 @@ def main() -> None:
 def print_table(rows: list[dict], maps: list[str], walls: dict, trees: list[str]) -> None:
     others = " | ".join(f"wall vs {Path(t).name}" for t in trees[1:])
     print("| map | HV / limit's upper bound | safest / widest | shortest / Euclidean | feasible | "
-          f"all feasible as written | wall s | limit share | NLP share |{' ' + others + ' |' if others else ''}")
-    print("|---|---|---|---|---|---|---|---|---|" + "---|" * (len(trees) - 1))
+          "all feasible as written | wall s | limit share | NLP share | the bound's limit, at least |"
+          f"{' ' + others + ' |' if others else ''}")
+    print("|---|---|---|---|---|---|---|---|---|---|" + "---|" * (len(trees) - 1))
     for name in maps:
         mine = [r for r in rows if r["map"] == name]
         med = {k: float(np.median([r[k] for r in mine])) for k in
@@ -501,7 +533,8 @@ def print_table(rows: list[dict], maps: list[str], walls: dict, trees: list[str]
         tuned = " (tuned on)" if name in TUNED else ""
         print(f"| {name}{tuned} | {med['hv_over_limit']:.3f} (min {min(r['hv_over_limit'] for r in mine):.3f}) | "
               f"{med['safest_over_limit']:.3f} | {med['shortest_over_euclidean']:.4f} | {med['feasible']:.0f} | "
-              f"{all(r['all_feasible_as_written'] for r in mine)} | {med['wall']:.1f} | {share:.0%} | {nlp:.0%} |"
+              f"{all(r['all_feasible_as_written'] for r in mine)} | {med['wall']:.1f} | {share:.0%} | {nlp:.0%} | "
+              f"{mine[0]['turning_limit_over_limit']:.4f} |"
               + "".join(f" {np.median(np.array(walls[name][trees[0]]) / np.array(walls[name][t])):.2f} |"
                         for t in trees[1:]))
 

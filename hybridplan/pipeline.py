@@ -18,7 +18,7 @@ from hybridplan.io.scenario import AUTO, AUTO_LADDER_TOP, Scenario, check_headin
 from hybridplan.io.shapes import certify
 from hybridplan.model.curves import Representation
 from hybridplan.model.metrics import REFERENCE_MARGIN, non_dominated, reference_beyond, to_minimised
-from hybridplan.model.objectives import Metrics, ObjectiveModel, natural_worst
+from hybridplan.model.objectives import CURVATURE_MARGIN, Metrics, ObjectiveModel, natural_worst
 from hybridplan.progress import Progress
 from hybridplan.refine.descent import (
     FINE_SPACING,
@@ -83,6 +83,9 @@ class PipelineOptions:
 LIMIT_SLACK = 3e-3
 LIMIT_FIT_ROUNDS = 4  # the fits' tangent-distance rounds (fitting.fit_linear)
 SEED_PROGRAMS = 8  # the epigraph NLP programs that take a seed there (each moves its control points at most 0.25 cell)
+# ... and the WIDE_SEEDS widest levels' seeds: their fits lose most (a fit of the path keeping 0.49 cell on a
+# 64 x 64 random map keeps 0.34), and eight programs gave back only part of it (0.44; twenty: 0.45-0.46)
+WIDE_SEEDS, WIDE_SEED_PROGRAMS = 3, 20
 
 # The run when the user names neither a seeding nor a pipeline: the hybrid (OMPL and the lattice, refinement).
 DEFAULT_PIPELINE = "hybrid"
@@ -316,7 +319,8 @@ def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float) -> np.nda
         for k in range(len(genes)):
             if time.perf_counter() > deadline:
                 break
-            genes[k] = nlp.solve(genes[k], "safer", lengths[k] * (1.0 + LIMIT_SLACK), deadline, SEED_PROGRAMS).genes
+            programs = WIDE_SEED_PROGRAMS if k >= len(genes) - WIDE_SEEDS else SEED_PROGRAMS
+            genes[k] = nlp.solve(genes[k], "safer", lengths[k] * (1.0 + LIMIT_SLACK), deadline, programs).genes
     return genes[model.measure_genes(rep, genes).feasible]
 
 
@@ -416,16 +420,25 @@ def check_monotone_route(scenario: Scenario, lattice: LatticePlans) -> None:
                          "lattice has none); set monotone = false")
 
 
+# The limit's paths turn no tighter than the search's bound, just inside it (the turning graph's circles)
+LIMIT_TURN_MARGIN = (1.0 + CURVATURE_MARGIN) * 1.001
+
+
 def scenario_limit(scenario: Scenario) -> LimitPlans:
-    """The limit seeding source of a scenario: the exact shortest paths at its clearance levels."""
-    return limit_plans(scenario.grid, scenario.start, scenario.goal, scenario.radius)
+    """The limit seeding source of a scenario: the exact shortest paths at its clearance levels, turning
+    no tighter than its bound allows."""
+    return limit_plans(scenario.grid, scenario.start, scenario.goal, scenario.radius,
+                       turning_radius=(scenario.turning_radius or 0.0) * LIMIT_TURN_MARGIN)
 
 
 def sizing_plans(limit: LimitPlans | None) -> tuple[np.ndarray, ...]:
-    """The limit's paths "auto" sizing must follow as well: its lowest and widest levels'."""
+    """The limit's paths "auto" sizing must follow as well: its lowest level's and the plain limit's at the
+    widest level (the turning graph's path there may take a longer way round, which the search's size
+    need not follow: on a 64 x 64 room map it would make 20 free points 96)."""
     if limit is None or not limit.polylines:
         return ()
-    return tuple(limit.polylines[k] for k in sorted({0, len(limit.polylines) - 1}))
+    widest = limit.plain_widest if limit.plain_widest is not None else limit.polylines[-1]
+    return (limit.polylines[0], widest)
 
 
 def uses_limit(scenario: Scenario) -> bool:
@@ -458,8 +471,10 @@ def with_reference(scenario: Scenario, lattice: LatticePlans | None = None, limi
     if "clearance" in model.measures:
         if limit is None:
             limit = scenario_limit(scenario)
+        # the plain limit's longest path: where the limit's front ends (a turning path near the widest level
+        # may go a longer way round)
         if len(limit.lengths):
-            point[0] = max(point[0], (1.0 + REFERENCE_MARGIN) * float(limit.lengths.max()))
+            point[0] = max(point[0], (1.0 + REFERENCE_MARGIN) * (limit.plain_length or float(limit.lengths.max())))
             source = (f"10% beyond the longest of the lattice front ({lattice.method}, {len(lattice.values)} "
                       f"paths) and the limit ({len(limit.lengths)} levels); clearance: the vehicle's radius")
     return replace(scenario, reference_point=tuple(point), reference_source=source)

@@ -259,16 +259,20 @@ def test_bad_headings_are_input_errors():
 
 def test_a_wide_turn_seeds_from_ompl_s_dubins_plans(tmp_path, test_data, monkeypatch):
     """At 0.5 m (10 cells) on the TurtleBot3 world, without the smoothed fits (which fit its plane plans within
-    that bound: the next test) and with the refits aimed as under a narrow bound (0.9 of it; the wide turn's
-    0.8 fits one too), no plane plan fits within the bound: the seeding plans again in OMPL's
+    that bound: the next test), with the refits aimed as under a narrow bound (0.9 of it; the wide turn's
+    0.8 fits one too) and the limit's paths turning round corners at their levels (its turning graph's fit
+    within the bound: checked at the end), no plan fits within the bound: the seeding plans again in OMPL's
     DubinsStateSpace, whose plans turn no tighter than 1.25 x the bound, and the front is feasible."""
     from helpers import turtlebot3_scenario
 
+    from hybridplan import pipeline
     from hybridplan.seeding import stage
     from hybridplan.seeding.planners import DUBINS_SLACK, plan_once
 
     monkeypatch.setattr(stage, "SMOOTHING_SCALES", ())
     monkeypatch.setattr(stage, "WIDE_TURN_AIM", stage.CURVATURE_AIM)
+    turn_margin = pipeline.LIMIT_TURN_MARGIN
+    monkeypatch.setattr(pipeline, "LIMIT_TURN_MARGIN", 0.0)
 
     text = turtlebot3_scenario(tmp_path, test_data).read_text()
     wide = tmp_path / "wide.toml"
@@ -282,6 +286,15 @@ def test_a_wide_turn_seeds_from_ompl_s_dubins_plans(tmp_path, test_data, monkeyp
     front = run_pipeline(scen, pipeline_options(seed=1))
     dubins = front.run["seeding"]["dubins"]
     assert dubins["why"] == "no seed turned within the bound" and dubins["feasible"] >= 1
+    feasible = [s for s in front.solutions if s.feasible]
+    assert len(feasible) >= 5
+    for sol in feasible:
+        assert scipy_curvature("bspline", sol.control_points).max() / 0.05 <= 2.0 * (1.0 + 1e-9)
+    # the limit's turning paths (circles just over the bound) fit within it: no fallback is needed
+    monkeypatch.setattr(pipeline, "LIMIT_TURN_MARGIN", turn_margin)
+    front = run_pipeline(scen, pipeline_options(seed=1))
+    limit = front.run["seeding"]["limit"]
+    assert limit["turning_radius"] > 10.0 and limit["feasible"] >= 1 and front.run["seeding"]["dubins"] is None
     feasible = [s for s in front.solutions if s.feasible]
     assert len(feasible) >= 5
     for sol in feasible:

@@ -19,6 +19,7 @@ from hybridplan.seeding.limit import (
     convex_corners,
     limit_plans,
     shortest_keeping,
+    turning_corners,
     widest_level,
 )
 
@@ -71,6 +72,61 @@ def test_one_square_by_hand():
     arc = 0.5 * (math.pi / 2 + math.atan(0.25) - math.acos(1.0 / math.sqrt(17.0)))
     path = shortest_keeping(grid, (2.0, 4.5), (7.0, 4.5), 0.5)
     assert path.length == pytest.approx(2 * (2.0 + arc) + 1.0, abs=1e-6)
+
+
+def test_one_square_turning_no_tighter_than_rho_by_hand():
+    """The same square at level 0.2, turning no tighter than rho = 0.8: the bottom corners' circles of 0.8
+    sit a = (0.8 - 0.2) / sqrt 2 into the cell along its diagonals, at (4 + a, 4 + a) and (5 - a, 4 + a). A
+    tangent from the start to the first, its arc to its lowest point, the straight line y = 4 + a - 0.8
+    between the two lowest points (1 - 2a long, 0.8 - a = 0.38 below the cell), and the mirror image."""
+    grid = _grid(["." * 10] * 5 + ["....@....."] + ["." * 10] * 4)
+    level, rho = 0.2, 0.8
+    a = (rho - level) / math.sqrt(2.0)
+    dx, dy = 2.0 - (4.0 + a), 4.5 - (4.0 + a)  # the start from the first circle's centre
+    d = math.hypot(dx, dy)
+    tangent_angle = math.atan2(dy, dx) + math.acos(rho / d)  # the lower tangent point, past pi
+    arc = rho * (1.5 * math.pi - tangent_angle)
+    path = shortest_keeping(grid, (2.0, 4.5), (7.0, 4.5), level, turning_radius=rho)
+    assert path.length == pytest.approx(2 * (math.sqrt(d * d - rho * rho) + arc) + 1.0 - 2 * a, abs=1e-6)
+    assert path.polyline[:, 1].min() == pytest.approx(4.0 + a - rho, abs=1e-6)
+    # the circles hold the corners' circles of the level, touching them on the diagonals
+    corners = turning_corners(convex_corners(grid.occupancy), level, rho)
+    assert np.all(corners[:, 4] == -1)
+    original = convex_corners(grid.occupancy)
+    assert np.allclose(np.hypot(*(corners[:, :2] - original[:, :2]).T), rho - level)
+
+
+def _turns_no_tighter(polyline: np.ndarray, rho: float) -> bool:
+    """Whether the polyline's heading turns at most its length / rho at every vertex, against half the
+    adjacent pieces' length (a written arc of radius rho, chords pi / 32 apart, turns 1 + 4e-4 times that)."""
+    pieces = np.diff(polyline, axis=0)
+    lengths = np.hypot(pieces[:, 0], pieces[:, 1])
+    heading = np.arctan2(pieces[:, 1], pieces[:, 0])
+    turn = np.abs(np.mod(np.diff(heading) + np.pi, 2 * np.pi) - np.pi)
+    return bool(np.all(turn <= 0.5 * (lengths[:-1] + lengths[1:]) / rho * (1 + 1e-3) + 1e-12))
+
+
+def test_turning_limit_paths_keep_their_level_and_turn_no_tighter():
+    """On a Moving AI random map: at levels below rho the turning graph's paths keep the level (shapely,
+    as written: chords within rho (1 - cos(pi / 64)) of the arcs), turn no tighter than rho, and are at
+    least the relaxed graph's lower bound, and longer than the plain limit's path (whose arcs are tighter)
+    by little; at and above rho the two graphs' paths are the same."""
+    occ = load_map(DATA / "movingai" / "random-32-32-20.map").occupancy
+    grid = Grid(occ)
+    start, goal = (3.5, 0.5), (25.5, 23.5)
+    jj, ii = np.nonzero(occ)
+    squares = shapely.union_all(shapely.box(ii, jj, ii + 1.0, jj + 1.0))
+    rho = 0.55
+    chord = rho * (1.0 - math.cos(limit_module.ARC_STEP / 2))
+    for level in (0.05, 0.2, 0.35):
+        path = shortest_keeping(grid, start, goal, level, turning_radius=rho)
+        plain = shortest_keeping(grid, start, goal, level)
+        low = shortest_keeping(grid, start, goal, level, relaxed=True)
+        assert shapely.distance(shapely.linestrings(path.polyline), squares) >= level - chord - 1e-9
+        assert _turns_no_tighter(path.polyline, rho) and not _turns_no_tighter(plain.polyline, rho)
+        assert low.length - 1e-9 <= plain.length < path.length < 1.01 * plain.length
+    assert shortest_keeping(grid, start, goal, 0.3, turning_radius=0.3 - 1e-9).length == pytest.approx(
+        shortest_keeping(grid, start, goal, 0.3).length, abs=1e-12)
 
 
 def _polygon_bracket(occ: np.ndarray, start, goal, level: float, q: int = 8) -> tuple[float, float]:
@@ -143,6 +199,34 @@ def test_limit_plans_levels_lengths_and_their_paths():
         assert shapely.distance(shapely.linestrings(polyline), squares) >= level * math.cos(math.pi / 64) - 1e-9
         assert polyline[0] == pytest.approx(start) and polyline[-1] == pytest.approx(goal)
         assert length == pytest.approx(shortest_keeping(grid, start, goal, level, corners=corners).length, abs=1e-9)
+
+
+def test_limit_plans_under_a_turning_bound():
+    """With a turning radius the source's paths still keep their levels (shapely, as written), the turning
+    graph's paths turn no tighter than it, the widest level's plain path is kept for sizing (the plain
+    limit's path there), and the levels the bisection adds lie between the evenly spread ones' top two."""
+    occ = load_map(DATA / "movingai" / "room-32-32-4.map").occupancy
+    grid = Grid(occ)
+    start, goal = (2.5, 0.5), (19.5, 24.5)
+    rho = 0.51
+    plain = limit_plans(grid, start, goal)
+    plans = limit_plans(grid, start, goal, turning_radius=rho)
+    assert plans.widest == plain.widest and plans.turning_radius == rho
+    assert np.all(np.diff(plans.levels) > 0) and plans.levels[-1] == pytest.approx(plain.levels[-1])
+    assert set(np.round(plain.levels, 12)) <= set(np.round(plans.levels, 12))
+    added = sorted(set(np.round(plans.levels, 12)) - set(np.round(plain.levels, 12)))
+    assert all(plain.levels[-2] < c < plain.levels[-1] for c in added)
+    jj, ii = np.nonzero(occ)
+    squares = shapely.union_all(shapely.box(ii, jj, ii + 1.0, jj + 1.0))
+    chord = rho * (1.0 - math.cos(limit_module.ARC_STEP / 2))
+    for level, polyline in zip(plans.levels, plans.polylines):
+        assert shapely.distance(shapely.linestrings(polyline), squares) >= level - chord - 1e-9
+    turning = sum(_turns_no_tighter(p, rho) for p in plans.polylines)
+    assert turning >= plans.turned >= len(plain.levels) - 1  # all but perhaps the widest level's
+    assert np.array_equal(plans.plain_widest, plain.polylines[-1])
+    # each level's path is no shorter than the plain limit's there (a lower bound on any path keeping it)
+    for level, length in zip(plans.levels, plans.lengths):
+        assert length >= shortest_keeping(grid, start, goal, level, relaxed=True).length - 1e-9
 
 
 def test_too_many_corners_say_so_and_leave_no_plans(monkeypatch):

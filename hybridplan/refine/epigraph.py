@@ -54,9 +54,13 @@ PROXIMAL = 1e-3  # weight of the squared move of the variables in each program's
 # the clearance a cell of length buys along a front (0.5 cell of clearance for 3.6 cells on random-64-64-20's)
 INITIAL_MULTIPLIER = 0.1
 AIM = 1e-3  # the safer step's programs hold the length to this much (relative) under its bound
-# With a turning bound: the curvature's first-order model held within TURN_AIM x the bound at BEND_POINTS a
-# span (between them and beyond the first order it may rise: a step keeps only iterates within the bound)
+# With a turning bound: the curvature's first-order model held within an aim x the bound at BEND_POINTS a
+# span (between them and beyond the first order it may rise: a step keeps only iterates within the bound).
+# The aim starts at TURN_AIM and moves by TURN_AIM_STEP after each program, up while the iterates turn
+# within the bound, down when one does not, between TURN_AIM_LEAST and TURN_AIM_MOST: a fixed 0.85 held a
+# path keeping 0.49 cell round corners of a one-cell gap to radius 0.6, and so to 0.44 of clearance
 TURN_AIM, BEND_POINTS = 0.85, 8
+TURN_AIM_LEAST, TURN_AIM_MOST, TURN_AIM_STEP = 0.7, 0.97, 0.04
 QP_PLUGIN = "osqp"
 QP_OPTIONS = {"osqp": {"osqp": {"verbose": False}},
               "highs": {"highs": {"output_flag": False}},
@@ -172,23 +176,23 @@ class ClearanceNLP:
         rep = self.rep
         safer = mode == "safer"
 
-        def within(level: float, length: float, ctrl: np.ndarray) -> bool:  # the step's epsilon-constraint
-            held = length <= bound * (1.0 + 1e-7) if safer else level >= bound - 1e-7
-            return held and self.turns_within(ctrl)
+        def held(level: float, length: float) -> bool:  # the step's epsilon-constraint
+            return length <= bound * (1.0 + 1e-7) if safer else level >= bound - 1e-7
 
         ctrl = rep.control_points(np.asarray(genes0, dtype=np.float64)[None])[0]
         sampled = self.samples(ctrl)
         level, length = float(sampled[3].min()), self.length(ctrl)
         start = best = (ctrl, level, length)
-        found = within(level, length, ctrl)
+        found = held(level, length) and self.turns_within(ctrl)
         programs, status = 0, "not run"
         multiplier = INITIAL_MULTIPLIER if safer else 0.0
+        aim = TURN_AIM
         margin = 0.0  # the shorter step's: how far the last program's curve came under the level it held
         for _ in range(most):
             if deadline is not None and time.perf_counter() > deadline:
                 break
             target = bound if safer else bound + margin
-            move, status, multiplier = self._program(ctrl, sampled, length, mode, target, multiplier)
+            move, status, multiplier = self._program(ctrl, sampled, length, mode, target, multiplier, aim)
             programs += 1
             if move is None:
                 break
@@ -200,7 +204,9 @@ class ClearanceNLP:
             # between its points the curve dips below what they hold, the more the tighter it is pulled: the
             # next program holds that much more
             margin = max(margin, target - level) if not safer else 0.0
-            ok = within(level, length, ctrl)
+            turns = self.turns_within(ctrl)
+            ok = held(level, length) and turns
+            aim = min(TURN_AIM_MOST, aim + TURN_AIM_STEP) if turns else max(TURN_AIM_LEAST, aim - TURN_AIM_STEP)
             if ok and (not found or (level > best[1] if safer else length < best[2])):
                 best, found = (ctrl, level, length), True
             change = (level - previous[0]) / max(abs(previous[0]), 1e-3) if safer else \
@@ -219,9 +225,9 @@ class ClearanceNLP:
         kappa = self.rep.max_curvature(self.rep.genes_of(ctrl[1:-1])[None])[0]
         return bool(kappa <= self.max_curvature / (1.0 + CURVATURE_MARGIN))
 
-    def _turn_rows(self, ctrl: np.ndarray, first_row: int) -> tuple:
+    def _turn_rows(self, ctrl: np.ndarray, first_row: int, aim: float = TURN_AIM) -> tuple:
         """The turning bound's rows of a program at control points `ctrl (N, 2)`, numbered from `first_row`:
-        (rows, columns, values, lower, upper) of -TURN_AIM k_max <= k + dk/dP . move <= TURN_AIM k_max at the
+        (rows, columns, values, lower, upper) of -aim k_max <= k + dk/dP . move <= aim k_max at the
         bend points, k the signed curvature and its gradient in the free points
         from k = (x'y'' - y'x'') / s^1.5, s = |C'|^2 (dk/dx' = y'' / s^1.5 - 3 k x' / s, dk/dy' = -x'' / s^1.5
         - 3 k y' / s, dk/dx'' = -y' / s^1.5, dk/dy'' = x' / s^1.5). No bound: no rows."""
@@ -232,7 +238,7 @@ class ClearanceNLP:
         v, a = d1 @ ctrl, d2 @ ctrl
         s = np.maximum((v ** 2).sum(axis=1), 1e-18)
         kappa = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / s ** 1.5
-        limit = TURN_AIM * self.max_curvature
+        limit = aim * self.max_curvature
         k, root = kappa, s ** -1.5
         b1, b2 = d1[:, 1:-1], d2[:, 1:-1]  # on the free points
         gx = (a[:, 1] * root - 3.0 * k * v[:, 0] / s)[:, None] * b1 - (v[:, 1] * root)[:, None] * b2
@@ -242,7 +248,7 @@ class ClearanceNLP:
         return first_row + r, c, block[r, c], -limit - k, limit - k
 
     def _program(self, ctrl: np.ndarray, sampled: tuple, length: float, mode: str, bound: float,
-                 multiplier: float) -> tuple[np.ndarray | None, str, float]:
+                 multiplier: float, aim: float = TURN_AIM) -> tuple[np.ndarray | None, str, float]:
         """One convex program at control points `ctrl (N, 2)`, whose samples are `sampled` (`samples`): (the
         free points' move (n, 2), or None when the solver gives none, its status, the length row's
         multiplier). Variables: the move's x (n), its y (n), then t. Rows: one per (held point, obstacle
@@ -272,7 +278,7 @@ class ClearanceNLP:
         rows = np.repeat(np.arange(len(k)), inside.sum(axis=1))
         cols = columns[inside]
         values = weights[inside]
-        turn_rows, turn_cols, turn_values, turn_lower, turn_upper = self._turn_rows(ctrl, len(k))
+        turn_rows, turn_cols, turn_values, turn_lower, turn_upper = self._turn_rows(ctrl, len(k), aim)
         n_rows = len(k) + len(turn_lower)  # the length's row comes last
         a_rows = np.concatenate([rows, rows, np.arange(len(k)), turn_rows, np.full(2 * n, n_rows)])
         a_cols = np.concatenate([cols, cols + n, np.full(len(k), 2 * n), turn_cols, np.arange(2 * n)])

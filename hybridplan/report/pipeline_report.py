@@ -176,8 +176,10 @@ def _limit_lines(run: dict) -> list[str]:
             lines.append(f"seeding (limit): {limit['why']}")
         else:
             spent = limit["seconds"] + limit.get("seconds_fitting", 0.0)
+            turning = (f", {limit['turned']} of them turning no tighter than {limit['turning_radius']:.4g} cells"
+                       if limit.get("turning_radius") else "")
             lines.append(f"seeding (limit): the exact shortest paths keeping {len(limit['levels'])} clearance "
-                         f"levels, the widest {limit['widest'][0]:.4g} cells (no path keeps more than "
+                         f"levels{turning}, the widest {limit['widest'][0]:.4g} cells (no path keeps more than "
                          f"{limit['widest'][1]:.4g}); {limit['kept']} kept as seeds; {spent:.2f} s, "
                          f"{spent / total:.0%} of the run")
     if nlp or members:

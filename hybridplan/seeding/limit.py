@@ -24,6 +24,13 @@ once, just above R, and at the levels above only the pairs joined there (`Candid
 Every test is exact. A segment: it steps along where the distance transform proves a disc around the
 point clear, and measures its exact distance to the obstacle squares (clearance.py) in one-cell pieces
 where it does not. An arc: its exact distance to each square near it (`_arc_square`).
+
+A turning bound (`turning_radius` rho > c): the path's arcs of radius c turn tighter than a vehicle may.
+The same graph on circles of radius rho moved into their cells (`turning_corners`) gives a path of lines
+and arcs of radius rho that keeps c: a path that keeps c and turns no tighter than rho, so its length is an
+upper bound on the shortest such path's (L(c) stays a lower bound). On a 64 x 64 random map at rho = 0.51
+cell it is 0.05-0.1% longer than L(c) at levels up to 0.44 cell; under a half-cell bound its staircase
+keeps 0.976-0.997 of the plain limit's hypervolume on benchmarks/limit.py's 11 maps.
 """
 
 from __future__ import annotations
@@ -334,6 +341,22 @@ def tangent_edges(occ, centre_distance, corners, live, ends, radius, keep, start
     return out[:used].copy()
 
 
+def turning_corners(corners: np.ndarray, level: float, turning_radius: float) -> np.ndarray:
+    """convex_corners' rows with each corner's circle of radius `turning_radius` (> level) moved into its
+    cell along the corner's diagonal until it passes `level` from the corner: the circle holds the corner's
+    circle of radius `level`, touching it on the diagonal. Its arc over the corner's outward quarter keeps
+    `level` from the corner's own cell too: where it lies inside the quarter it holds the smaller circle;
+    beside the cell's edge it is nearest where it crosses the edge's line, at sqrt(rho^2 - a^2) - a >= level
+    from it (a = (rho - level) / sqrt 2), with equality only at level 0 and level rho. The cell column
+    says no cell (-1): the exact tests measure every square, the corner's own included."""
+    moved = corners.copy()
+    shift = (turning_radius - level) / SQRT2
+    moved[:, 0] -= shift * corners[:, 2]
+    moved[:, 1] -= shift * corners[:, 3]
+    moved[:, 4] = -1.0
+    return moved
+
+
 @dataclass(frozen=True)
 class LimitPath:
     """The shortest path that keeps `level` (upper: a path of lines and arcs that keeps it; relaxed: a
@@ -345,13 +368,16 @@ class LimitPath:
 
 
 def shortest_keeping(grid: Grid, start, goal, level: float, relaxed: bool = False,
-                     corners: np.ndarray | None = None, candidates: Candidates | None = None) -> LimitPath | None:
+                     corners: np.ndarray | None = None, candidates: Candidates | None = None,
+                     turning_radius: float = 0.0) -> LimitPath | None:
     """The shortest path from `start` to `goal` that keeps `level` (cells) from every obstacle square and
     the map's edge (the module's docstring: `relaxed` gives the lower bound), or None if there is none.
     `corners`: convex_corners(grid.occupancy), when the caller has them. `candidates`: the pairs of corners
     to measure (those joined at a lower level, `Candidates.of`), instead of every pair: the free space
     shrinks as the level grows, so a segment that keeps this level keeps any lower one nearly where it
-    is; the path is still one that keeps the level, but it may miss a pair the lower level did not join."""
+    is; the path is still one that keeps the level, but it may miss a pair the lower level did not join.
+    `turning_radius` above the level (not `relaxed`): the path turns no tighter than it (turning_corners),
+    and None means only that this construction found none."""
     occ = np.ascontiguousarray(grid.occupancy, dtype=np.bool_)
     distance = grid.centre_distance
     if corners is None:
@@ -359,6 +385,9 @@ def shortest_keeping(grid: Grid, start, goal, level: float, relaxed: bool = Fals
     level = float(level)
     if relaxed:
         radius, keep, arc_keep = level, level - TOLERANCE, level - TOLERANCE
+    elif turning_radius > level + TOLERANCE:
+        corners = turning_corners(corners, level + TOLERANCE, turning_radius)
+        radius, keep, arc_keep = float(turning_radius), level, level
     else:
         radius, keep, arc_keep = level + TOLERANCE, level, level
     ends = np.array([start, goal], dtype=np.float64)
@@ -422,8 +451,13 @@ def _arc_edges(occ, corners, vertex_corner, phi, order, radius, arc_keep):
 
 def _route(occ, corners, edges, radius, arc_keep, level, ends) -> LimitPath | None:
     """Dijkstra's shortest path on the tangent graph of `edges` (tangent_edges' rows), with each corner's
-    arcs between its consecutive tangent points that keep `arc_keep`."""
-    # vertices: 0 the start, 1 the goal, then the two ends of segment e (2 + 2e, 3 + 2e)
+    arcs between its consecutive tangent points that keep `arc_keep`. The graph is directed, on (tangent
+    point, sense of going round its circle): a segment leaves a circle in the sense it was gone round and
+    enters the next in the sense it meets it, and an arc is gone along in its sense. A taut path needs
+    none of it, but the turning graph's circles are not the free space's boundary, and there an undirected
+    path could run up a segment and back along an arc: a cusp."""
+    # vertices: 0 the start, 1 the goal, then the two ends of segment e (2 + 2e, 3 + 2e); the graph's nodes
+    # 2v (v gone round clockwise) and 2v + 1 (counterclockwise; the start and the goal: that node alone)
     m = len(edges)
     count = 2 + 2 * m
     vertex_corner = np.concatenate([[-2, -1], edges[:, :2].ravel()]).astype(np.int64)
@@ -436,34 +470,50 @@ def _route(occ, corners, edges, radius, arc_keep, level, ends) -> LimitPath | No
     phi = np.mod(raw - start_angle + np.pi, 2 * np.pi) - np.pi + start_angle
     order = np.lexsort((phi, vertex_corner))
     arcs = _arc_edges(occ, corners, vertex_corner, phi, order, radius, arc_keep)
-    segment = np.arange(m)
-    # an end of a segment at the start or the goal is that vertex itself: joined to it at length 0
-    at_end = np.flatnonzero(vertex_corner < 0)[2:]
-    rows = np.concatenate([2 + 2 * segment, arcs[:, 0], at_end])
-    cols = np.concatenate([3 + 2 * segment, arcs[:, 1], vertex_corner[at_end] + 2])
-    weights = np.concatenate([np.hypot(edges[:, 4] - edges[:, 2], edges[:, 5] - edges[:, 3]), arcs[:, 2],
-                              np.zeros(len(at_end))])
+    first, second = 2 + 2 * np.arange(m), 3 + 2 * np.arange(m)
+    direction = points[second] - points[first]
+    lengths = np.hypot(direction[:, 0], direction[:, 1])
+
+    def sense(v: np.ndarray) -> np.ndarray:  # 1 where going along `direction` at v goes round v's circle ccw
+        offset = points[v] - centre[v]
+        ccw = offset[:, 0] * direction[:, 1] - offset[:, 1] * direction[:, 0] > 0.0
+        return np.where(vertex_corner[v] >= 0, ccw.astype(np.int64), 1)
+
+    def flipped(v: np.ndarray, s: np.ndarray) -> np.ndarray:  # the other sense, at a corner
+        return np.where(vertex_corner[v] >= 0, 1 - s, 1)
+
+    s_first, s_second = sense(first), sense(second)
+    u, v = arcs[:, 0].astype(np.int64), arcs[:, 1].astype(np.int64)  # phi[u] <= phi[v]
+    # an end of a segment at the start or the goal is that vertex itself: joined to it at length 0 (from the
+    # start, into the goal)
+    at_start = np.flatnonzero(vertex_corner == -2)[1:]
+    at_goal = np.flatnonzero(vertex_corner == -1)[1:]
+    rows = np.concatenate([2 * first + s_first, 2 * second + flipped(second, s_second), 2 * u + 1, 2 * v,
+                           np.full(len(at_start), 1), 2 * at_goal + 1])
+    cols = np.concatenate([2 * second + s_second, 2 * first + flipped(first, s_first), 2 * v + 1, 2 * u,
+                           2 * at_start + 1, np.full(len(at_goal), 3)])
+    weights = np.concatenate([lengths, lengths, arcs[:, 2], arcs[:, 2], np.zeros(len(at_start) + len(at_goal))])
     # csgraph takes an explicit zero for no edge: a tiny weight stands in for length 0
     graph = coo_matrix((np.maximum(weights, 1e-300), (rows.astype(np.int64), cols.astype(np.int64))),
-                       shape=(count, count)).tocsr()
-    dist, pred = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
-    if not np.isfinite(dist[1]):
+                       shape=(2 * count, 2 * count)).tocsr()
+    dist, pred = dijkstra(graph, directed=True, indices=1, return_predecessors=True)
+    if not np.isfinite(dist[3]):
         return None
-    route = [1]
-    while route[-1] != 0:
-        route.append(int(pred[route[-1]]))
-    route.reverse()
+    nodes = [3]
+    while nodes[-1] != 1:
+        nodes.append(int(pred[nodes[-1]]))
+    route = [n // 2 for n in reversed(nodes)]
     polyline = [points[0]]
-    for u, v in zip(route[:-1], route[1:]):
-        c = vertex_corner[u]
-        if c >= 0 and vertex_corner[v] == c and phi[u] != phi[v]:  # along the corner's arc
-            steps = max(1, int(math.ceil(abs(phi[v] - phi[u]) / ARC_STEP)))
-            t = phi[u] + (phi[v] - phi[u]) * np.arange(1, steps) / steps
+    for a, b in zip(route[:-1], route[1:]):
+        c = vertex_corner[a]
+        if c >= 0 and vertex_corner[b] == c and phi[a] != phi[b]:  # along the corner's arc
+            steps = max(1, int(math.ceil(abs(phi[b] - phi[a]) / ARC_STEP)))
+            t = phi[a] + (phi[b] - phi[a]) * np.arange(1, steps) / steps
             polyline.extend(corners[c, :2] + radius * np.column_stack([np.cos(t), np.sin(t)]))
-        polyline.append(points[v])
+        polyline.append(points[b])
     polyline = np.array(polyline)
     distinct = np.concatenate([[True], np.any(np.abs(np.diff(polyline, axis=0)) > 1e-12, axis=1)])
-    return LimitPath(level, float(dist[1]), polyline[distinct])
+    return LimitPath(level, float(dist[3]), polyline[distinct])
 
 
 def end_clearance(grid: Grid, start, goal) -> float:
@@ -502,6 +552,8 @@ def widest_level(grid: Grid, start, goal, corners: np.ndarray | None = None, ste
 
 LIMIT_LEVELS = 8  # the limit seeding source's clearance levels (seeds), from just above R to the widest
 CANDIDATE_LEVEL = 1e-3  # cells above R: where limit_plans measures every pair of corners
+TURNING_STEPS = 5  # halvings of the bracket on the widest level of a turning path (limit_plans)
+DETOUR = 0.01  # a turning path at most this much longer than the widest level's plain path takes its route
 
 
 def joined_pairs(grid: Grid, start, goal, level: float, corners: np.ndarray) -> Candidates:
@@ -530,6 +582,10 @@ class LimitPlans:
     corners: int  # convex corners of the obstacle cells
     seconds: float
     why: str = ""  # why there are no plans
+    turning_radius: float = 0.0  # the turning graph's circles (0: none)
+    turned: int = 0  # how many of the paths turn no tighter than turning_radius (the others: plain limit's)
+    plain_widest: np.ndarray | None = None  # the plain limit's path at the widest level (its route)
+    plain_length: float = 0.0  # its length: the plain limit's longest (a turning path may go further round)
 
     def as_dict(self) -> dict:
         """The source's summary for front.json's run.seeding."""
@@ -537,13 +593,72 @@ class LimitPlans:
                "lengths": [round(float(v), 4) for v in self.lengths],
                "widest": [round(float(v), 6) for v in self.widest], "corners": self.corners,
                "seconds": round(self.seconds, 4)}
+        if self.turning_radius:
+            out.update(turning_radius=round(self.turning_radius, 6), turned=self.turned)
         return {**out, "why": self.why} if self.why else out
 
 
-def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT_LEVELS) -> LimitPlans:
+def _widest_turning(level_path, lo: float, hi: float, longest: float) -> tuple | None:
+    """(level, path): the widest level between `lo` and `hi` at which `level_path` gives a turning path at
+    most `longest` long, to TURNING_STEPS halvings; None if none is."""
+    best = None
+    for _ in range(TURNING_STEPS):
+        mid = 0.5 * (lo + hi)
+        path, turns, _ = level_path(mid, False)
+        if turns and path.length <= longest:
+            lo, best = mid, (mid, path)
+        else:
+            hi = mid
+    return best
+
+
+def _turning_tops(level_path, levels, paths, plains, turned) -> tuple:
+    """limit_plans' levels, paths, plain paths and turning flags with up to two more levels below the top
+    one (the widest): the widest level a turning path keeps on about the plain route (at most DETOUR longer
+    than the top's plain path, which no plain path below is) when the top's path is not one, and the widest
+    a turning path keeps by any route when the top's is plain. The longer way round can end beyond the
+    reference point (the plain limit's) and still pay: on a 32 x 32 random map its seed at 0.498 cell (49.7
+    cells long, the reference 38.5) became a front path keeping 0.499 at 38.0 (the front's HV +3.6%).
+    The two bisections run at once, one a thread."""
+    top = len(levels) - 1
+    plain_top = plains[top].length
+
+    def short(k: int) -> bool:
+        return turned[k] and paths[k].length <= plain_top * (1.0 + DETOUR)
+
+    searches = []
+    below = next((k for k in range(top - 1, -1, -1) if short(k)), None)
+    if not short(top) and below is not None:
+        searches.append((float(levels[below]), plain_top * (1.0 + DETOUR)))
+    below = next((k for k in range(top - 1, -1, -1) if turned[k]), None)
+    if not turned[top] and below is not None:
+        searches.append((float(levels[below]), math.inf))
+    found: list = [None] * len(searches)
+
+    def run(first: int, last: int) -> None:
+        for j in range(first, last):
+            found[j] = _widest_turning(level_path, searches[j][0], float(levels[top]), searches[j][1])
+
+    over_rows(len(searches), run, min_rows=1)
+    levels, paths, plains, turned = list(levels), list(paths), list(plains), list(turned)
+    for item in found:
+        if item is not None and item[0] not in levels:
+            levels.append(item[0])
+            paths.append(item[1])
+            plains.append(None)
+            turned.append(True)
+    order = np.argsort(levels, kind="stable")
+    return (np.array(levels)[order], [paths[k] for k in order], [plains[k] for k in order],
+            [turned[k] for k in order])
+
+
+def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT_LEVELS,
+                turning_radius: float = 0.0) -> LimitPlans:
     """The shortest paths that keep `count` clearance levels evenly spread above `radius` up to the widest
     any path keeps (widest_level), the last one that widest, and one more at half the first level's height
-    above the radius."""
+    above the radius. With a `turning_radius`, each level's path turns no tighter than it where the turning
+    graph finds one, else it is the plain limit's (whose fit the epigraph NLP loosens). Then up to two more
+    levels near the widest, found by bisection (_turning_tops)."""
     t0 = time.perf_counter()
     corners = convex_corners(grid.occupancy)
     empty = np.zeros(0)
@@ -557,17 +672,34 @@ def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT
         levels = radius + (lo - radius) * np.append(0.5 / count, np.arange(1, count + 1) / count) if lo > radius \
             else empty
         paths: list[LimitPath | None] = [None] * len(levels)
+        turned = [False] * len(levels)
+        plains: list[LimitPath | None] = [None] * len(levels)
+
+        def level_path(level: float, plain_too: bool) -> tuple:
+            """(the level's path, whether it turns no tighter than turning_radius (the turning graph's, or
+            the plain one at a level of at least that: its arcs' radius), the plain limit's path if computed:
+            when there is no turning path, or `plain_too`)"""
+            path = shortest_keeping(grid, start, goal, level, corners=corners, candidates=candidates,
+                                    turning_radius=turning_radius) if turning_radius > level else None
+            plain = shortest_keeping(grid, start, goal, level, corners=corners, candidates=candidates) \
+                if path is None or plain_too else None
+            if path is not None:
+                return path, True, plain
+            return plain, 0.0 < turning_radius <= level, plain
 
         def some(first: int, last: int) -> None:  # the levels are independent: one a thread (nogil kernels)
             for k in range(first, last):
-                paths[k] = shortest_keeping(grid, start, goal, float(levels[k]), corners=corners,
-                                            candidates=candidates)
+                paths[k], turned[k], plains[k] = level_path(float(levels[k]), k == len(levels) - 1)
 
         over_rows(len(levels), some, min_rows=1)
+        if turning_radius > 0.0 and len(levels):
+            levels, paths, plains, turned = _turning_tops(level_path, levels, paths, plains, turned)
     except LimitTooLarge as error:
         return LimitPlans(empty, empty, (), (radius, radius), len(corners), time.perf_counter() - t0,
                           f"not computed: {error}; the lattice and OMPL seeds alone")
-    kept = [(c, p) for c, p in zip(levels, paths) if p is not None]
+    kept = [k for k, p in enumerate(paths) if p is not None]
     why = "" if kept else f"no path keeps more than the vehicle's radius ({radius:.4g} cells)"
-    return LimitPlans(np.array([c for c, _ in kept]), np.array([p.length for _, p in kept]),
-                      tuple(p.polyline for _, p in kept), (lo, hi), len(corners), time.perf_counter() - t0, why)
+    return LimitPlans(levels[kept], np.array([paths[k].length for k in kept]),
+                      tuple(paths[k].polyline for k in kept), (lo, hi), len(corners), time.perf_counter() - t0, why,
+                      turning_radius, sum(turned[k] for k in kept), *(
+                          (plains[-1].polyline, plains[-1].length) if kept and plains[-1] is not None else ()))
