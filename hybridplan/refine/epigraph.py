@@ -58,7 +58,7 @@ AIM = 1e-3  # the safer step's programs hold the length to this much (relative) 
 # span (between them and beyond the first order it may rise: a step keeps only iterates within the bound).
 # The aim starts at TURN_AIM and moves by TURN_AIM_STEP after each program, up while the iterates turn
 # within the bound, down when one does not, between TURN_AIM_LEAST and TURN_AIM_MOST: a fixed 0.85 held a
-# path keeping 0.49 cell round corners of a one-cell gap to radius 0.6, and so to 0.44 of clearance
+# path keeping 0.49 cell round corners of a one-cell gap to radius 0.6, and so to 0.44 cell of clearance
 TURN_AIM, BEND_POINTS = 0.85, 8
 TURN_AIM_LEAST, TURN_AIM_MOST, TURN_AIM_STEP = 0.7, 0.97, 0.04
 QP_PLUGIN = "osqp"

@@ -621,6 +621,8 @@ def _turning_tops(level_path, levels, paths, plains, turned) -> tuple:
     cells long, the reference 38.5) became a front path keeping 0.499 at 38.0 (the front's HV +3.6%).
     The two bisections run at once, one a thread."""
     top = len(levels) - 1
+    if plains[top] is None:  # no path keeps the widest level (widest_level says one does): nothing to add
+        return levels, paths, plains, turned
     plain_top = plains[top].length
 
     def short(k: int) -> bool:
@@ -699,7 +701,8 @@ def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT
                           f"not computed: {error}; the lattice and OMPL seeds alone")
     kept = [k for k, p in enumerate(paths) if p is not None]
     why = "" if kept else f"no path keeps more than the vehicle's radius ({radius:.4g} cells)"
+    widest = plains[-1] if kept else None  # the plain limit's path at the widest level
     return LimitPlans(levels[kept], np.array([paths[k].length for k in kept]),
                       tuple(paths[k].polyline for k in kept), (lo, hi), len(corners), time.perf_counter() - t0, why,
-                      turning_radius, sum(turned[k] for k in kept), *(
-                          (plains[-1].polyline, plains[-1].length) if kept and plains[-1] is not None else ()))
+                      turning_radius, sum(turned[k] for k in kept), widest.polyline if widest else None,
+                      widest.length if widest else 0.0)
