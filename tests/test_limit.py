@@ -98,7 +98,9 @@ def test_one_square_turning_no_tighter_than_rho_by_hand():
 
 def _turns_no_tighter(polyline: np.ndarray, rho: float) -> bool:
     """Whether the polyline's heading turns at most its length / rho at every vertex, against half the
-    adjacent pieces' length (a written arc of radius rho, chords pi / 32 apart, turns 1 + 4e-4 times that)."""
+    adjacent pieces' length (a written arc of radius rho, chords pi / 32 apart, turns 1 + 4e-4 times that).
+    Not test_curvature's Menger curvature: three points of a path that runs up a segment and back are nearly
+    in line, so a cusp has almost none."""
     pieces = np.diff(polyline, axis=0)
     lengths = np.hypot(pieces[:, 0], pieces[:, 1])
     heading = np.arctan2(pieces[:, 1], pieces[:, 0])

@@ -612,18 +612,15 @@ def _widest_turning(level_path, lo: float, hi: float, longest: float) -> tuple |
     return best
 
 
-def _turning_tops(level_path, levels, paths, plains, turned) -> tuple:
-    """limit_plans' levels, paths, plain paths and turning flags with up to two more levels below the top
-    one (the widest): the widest level a turning path keeps on about the plain route (at most DETOUR longer
-    than the top's plain path, which no plain path below is) when the top's path is not one, and the widest
-    a turning path keeps by any route when the top's is plain. The longer way round can end beyond the
-    reference point (the plain limit's) and still pay: on a 32 x 32 random map its seed at 0.498 cell (49.7
-    cells long, the reference 38.5) became a front path keeping 0.499 at 38.0 (the front's HV +3.6%).
-    The two bisections run at once, one a thread."""
+def _turning_tops(level_path, levels, paths, turned, plain_top: float) -> tuple:
+    """limit_plans' levels, paths and turning flags with up to two more levels below the top one (the
+    widest, whose plain path is `plain_top` long): the widest level a turning path keeps on about the plain
+    route (at most DETOUR longer than the top's plain path, which no plain path below is) when the top's
+    path is not one, and the widest a turning path keeps by any route when the top's is plain. The longer
+    way round can end beyond the reference point (the plain limit's) and still pay: on a 32 x 32 random map
+    its seed at 0.498 cell (49.7 cells long, the reference 38.5) became a front path keeping 0.499 at 38.0
+    (the front's HV +3.6%). The two bisections run at once, one a thread."""
     top = len(levels) - 1
-    if plains[top] is None:  # no path keeps the widest level (widest_level says one does): nothing to add
-        return levels, paths, plains, turned
-    plain_top = plains[top].length
 
     def short(k: int) -> bool:
         return turned[k] and paths[k].length <= plain_top * (1.0 + DETOUR)
@@ -642,16 +639,14 @@ def _turning_tops(level_path, levels, paths, plains, turned) -> tuple:
             found[j] = _widest_turning(level_path, searches[j][0], float(levels[top]), searches[j][1])
 
     over_rows(len(searches), run, min_rows=1)
-    levels, paths, plains, turned = list(levels), list(paths), list(plains), list(turned)
+    levels, paths, turned = list(levels), list(paths), list(turned)
     for item in found:
         if item is not None and item[0] not in levels:
             levels.append(item[0])
             paths.append(item[1])
-            plains.append(None)
             turned.append(True)
     order = np.argsort(levels, kind="stable")
-    return (np.array(levels)[order], [paths[k] for k in order], [plains[k] for k in order],
-            [turned[k] for k in order])
+    return np.array(levels)[order], [paths[k] for k in order], [turned[k] for k in order]
 
 
 def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT_LEVELS,
@@ -675,7 +670,7 @@ def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT
             else empty
         paths: list[LimitPath | None] = [None] * len(levels)
         turned = [False] * len(levels)
-        plains: list[LimitPath | None] = [None] * len(levels)
+        widest: list[LimitPath | None] = [None]  # the plain limit's path at the widest level (its thread sets it)
 
         def level_path(level: float, plain_too: bool) -> tuple:
             """(the level's path, whether it turns no tighter than turning_radius (the turning graph's, or
@@ -691,18 +686,21 @@ def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT
 
         def some(first: int, last: int) -> None:  # the levels are independent: one a thread (nogil kernels)
             for k in range(first, last):
-                paths[k], turned[k], plains[k] = level_path(float(levels[k]), k == len(levels) - 1)
+                top = k == len(levels) - 1
+                paths[k], turned[k], plain = level_path(float(levels[k]), top)
+                if top:
+                    widest[0] = plain
 
         over_rows(len(levels), some, min_rows=1)
-        if turning_radius > 0.0 and len(levels):
-            levels, paths, plains, turned = _turning_tops(level_path, levels, paths, plains, turned)
+        if turning_radius > 0.0 and widest[0] is not None:
+            levels, paths, turned = _turning_tops(level_path, levels, paths, turned, widest[0].length)
     except LimitTooLarge as error:
         return LimitPlans(empty, empty, (), (radius, radius), len(corners), time.perf_counter() - t0,
                           f"not computed: {error}; the lattice and OMPL seeds alone")
     kept = [k for k, p in enumerate(paths) if p is not None]
     why = "" if kept else f"no path keeps more than the vehicle's radius ({radius:.4g} cells)"
-    widest = plains[-1] if kept else None  # the plain limit's path at the widest level
+    plain = widest[0]
     return LimitPlans(levels[kept], np.array([paths[k].length for k in kept]),
                       tuple(paths[k].polyline for k in kept), (lo, hi), len(corners), time.perf_counter() - t0, why,
-                      turning_radius, sum(turned[k] for k in kept), widest.polyline if widest else None,
-                      widest.length if widest else 0.0)
+                      turning_radius, sum(turned[k] for k in kept), plain.polyline if plain else None,
+                      plain.length if plain else 0.0)
