@@ -333,6 +333,10 @@ def summarise_run(name: str, run: dict, bracket: dict, info: dict) -> dict:
         and bracket["hv_upper"] > 0 else float("nan"),
         "safest_over_limit": float(values[:, 1].max() / bracket["widest"][1]) if len(values) else 0.0,
         "shortest_over_euclidean": float(values[:, 0].min() / bracket["euclidean"]) if len(values) else math.inf,
+        # under a turning bound: over the turning graph's shortest path (it keeps the lowest level), at most
+        # the bound's shortest, so a ratio below 1 beats that graph
+        "shortest_over_turning": float(values[:, 0].min() / bracket["turning"]["up"][0]) if len(values) and
+        "turning" in bracket else math.nan,
         "all_feasible_as_written": bool(all(checked["feasible_as_written"])),
         "rechecked_smallest_clearance": float(min(checked["clearances"])) if checked["clearances"] else math.nan,
         "rechecked_length_error": float(max((abs(a - b) for a, b in zip(checked["lengths"], values[:, 0])),
@@ -520,19 +524,21 @@ def main() -> None:
 
 def print_table(rows: list[dict], maps: list[str], walls: dict, trees: list[str]) -> None:
     others = " | ".join(f"wall vs {Path(t).name}" for t in trees[1:])
-    print("| map | HV / limit's upper bound | safest / widest | shortest / Euclidean | feasible | "
-          "all feasible as written | wall s | limit share | NLP share | the bound's limit, at least |"
+    print("| map | HV / limit's upper bound | safest / widest | shortest / Euclidean | shortest / turning graph's | "
+          "feasible | all feasible as written | wall s | limit share | NLP share | the bound's limit, at least |"
           f"{' ' + others + ' |' if others else ''}")
-    print("|---|---|---|---|---|---|---|---|---|---|" + "---|" * (len(trees) - 1))
+    print("|---|---|---|---|---|---|---|---|---|---|---|" + "---|" * (len(trees) - 1))
     for name in maps:
         mine = [r for r in rows if r["map"] == name]
         med = {k: float(np.median([r[k] for r in mine])) for k in
-               ("hv_over_limit", "safest_over_limit", "shortest_over_euclidean", "feasible", "wall")}
+               ("hv_over_limit", "safest_over_limit", "shortest_over_euclidean", "shortest_over_turning", "feasible",
+                "wall")}
         share = float(np.median([r["limit_seconds"] / r["wall"] for r in mine]))
         nlp = float(np.median([r["nlp_seconds"] / r["wall"] for r in mine]))
         tuned = " (tuned on)" if name in TUNED else ""
         print(f"| {name}{tuned} | {med['hv_over_limit']:.3f} (min {min(r['hv_over_limit'] for r in mine):.3f}) | "
-              f"{med['safest_over_limit']:.3f} | {med['shortest_over_euclidean']:.4f} | {med['feasible']:.0f} | "
+              f"{med['safest_over_limit']:.3f} | {med['shortest_over_euclidean']:.4f} | "
+              f"{med['shortest_over_turning']:.4f} | {med['feasible']:.0f} | "
               f"{all(r['all_feasible_as_written'] for r in mine)} | {med['wall']:.1f} | {share:.0%} | {nlp:.0%} | "
               f"{mine[0]['turning_limit_over_limit']:.4f} |"
               + "".join(f" {np.median(np.array(walls[name][trees[0]]) / np.array(walls[name][t])):.2f} |"

@@ -19,6 +19,7 @@ from hybridplan.io.shapes import certify
 from hybridplan.model.curves import Representation
 from hybridplan.model.metrics import REFERENCE_MARGIN, non_dominated, reference_beyond, to_minimised
 from hybridplan.model.objectives import CURVATURE_MARGIN, Metrics, ObjectiveModel, natural_worst
+from hybridplan.model.threads import each
 from hybridplan.progress import Progress
 from hybridplan.refine.descent import (
     FINE_SPACING,
@@ -86,6 +87,13 @@ SEED_PROGRAMS = 8  # the epigraph NLP programs that take a seed there (each move
 # ... and the WIDE_SEEDS widest levels' seeds: their fits lose most (a fit of the path keeping 0.49 cell on a
 # 64 x 64 random map keeps 0.34), and eight programs gave back only part of it (0.44; twenty: 0.45-0.46)
 WIDE_SEEDS, WIDE_SEED_PROGRAMS = 3, 20
+# The limit's widest paths pass one-cell gaps and turn at the bound between them, which a B-spline with free
+# points a cell or more apart cuts (random-64-64-20's widest path, 0.5 cell, fits to 0.37 with 63 free points,
+# 0.48 with 125 and 0.49 with 249). So the refined front's representation is subdivided again, at most
+# LIMIT_SUBDIVISIONS times and to MAX_FINE_POINTS, while the fit of the limit's widest path keeps less than
+# LIMIT_FIT_KEEPS of its level. Only the WIDE_SEEDS widest seeds are fitted there; the others, whose fits
+# were close already, are fitted and made safer in the coarser one and subdivided into the finer exactly.
+LIMIT_FIT_KEEPS, LIMIT_SUBDIVISIONS = 0.97, 2
 
 # The run when the user names neither a seeding nor a pipeline: the hybrid (OMPL and the lattice, refinement).
 DEFAULT_PIPELINE = "hybrid"
@@ -264,15 +272,21 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     route = float(np.median([s.objectives[0] for s in solutions]))
     ctrl = np.array([s.control_points for s in solutions])
     fine, ctrl = _subdivided(scenario, ctrl, route) if subdivide else (scenario, ctrl)
+    added = None
+    if limit is not None and limit.polylines:
+        t1 = time.perf_counter()
+        finer, matrix, keeps = _limit_representation(fine, limit) if subdivide else (fine, None, None)
+        added = _limit_members(fine, limit, t0 + options.seconds, finer, matrix)
+        if matrix is not None:  # the front's curves, the same, in the finer representation
+            fine, ctrl = finer, matrix[None] @ ctrl
+        summary["limit_members"] = {"count": len(added), "control_points": fine.control_points,
+                                    "widest_fit_keeps": keeps, "seconds": round(time.perf_counter() - t1, 4)}
     rep, model = fine.representation(), fine.objective_model(search=True)
     genes = ctrl[:, 1:-1].reshape(len(ctrl), -1)
     # each row's source and objectives, for the rows descended from it
     row_sources = [s.source for s in solutions]
     row_objectives = [s.objectives for s in solutions]
-    if limit is not None and limit.polylines:
-        t1 = time.perf_counter()
-        added = _limit_members(fine, limit, t0 + options.seconds)
-        summary["limit_members"] = {"count": len(added), "seconds": round(time.perf_counter() - t1, 4)}
+    if added is not None:
         if len(added):
             genes = np.vstack([genes, added])
             row_sources += ["limit"] * len(added)
@@ -301,27 +315,76 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     return fine, new, summary
 
 
-def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float) -> np.ndarray:
+def _limit_representation(fine: Scenario, limit: LimitPlans) -> tuple[Scenario, np.ndarray | None, float | None]:
+    """(the scenario whose representation the limit's widest seeds are fitted in, the matrix that takes
+    `fine`'s control points to its, or None when it is `fine`, the share of its level the widest path's fit
+    keeps there): `fine`'s B-spline subdivided while that fit keeps less than LIMIT_FIT_KEEPS, at most
+    LIMIT_SUBDIVISIONS times and to MAX_FINE_POINTS. Other representations: `fine`, None, None."""
+    if fine.kind != "bspline":
+        return fine, None, None
+    rep, matrix = fine.representation(), None
+    model = fine.objective_model(search=True)
+    widest, level = limit.polylines[-1], float(limit.levels[-1])
+    for step in range(LIMIT_SUBDIVISIONS + 1):
+        keeps = float(model.measure_genes(rep, rep.fit(widest, rounds=LIMIT_FIT_ROUNDS)[None]).safety[0]) / level
+        if keeps >= LIMIT_FIT_KEEPS or step == LIMIT_SUBDIVISIONS or 2 * rep.n_free - 1 > MAX_FINE_POINTS:
+            break
+        rep, once = rep.subdivided()
+        matrix = once if matrix is None else once @ matrix
+    return (fine if matrix is None else replace(fine, control_points=rep.n_free)), matrix, round(keeps, 4)
+
+
+def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float, finer: Scenario | None = None,
+                   matrix: np.ndarray | None = None) -> np.ndarray:
     """The limit's paths fitted in the refined representation `fine` (least squares alone: a fit that
     crosses an obstacle is left out), each made as safe as the epigraph NLP can at its path's length and a
     little more (LIMIT_SLACK), within the turning bound: those feasible to the search's model (which the
-    descent keeps). A fit cuts its path's corners and loses a tenth or more of its clearance where it
-    counts; the NLP gives it back."""
-    rep = fine.representation()
-    model = fine.objective_model(search=True)
-    genes = np.array([rep.fit(polyline, rounds=LIMIT_FIT_ROUNDS) for polyline in limit.polylines])
-    # clear of obstacles: a fit that turns too tight (a level's arcs are tighter than the bound below it) is
-    # the NLP's to loosen, which holds the bound
-    usable = replace(model.measure_genes(rep, genes), curvature_excess=None).feasible
-    genes, lengths = genes[usable], limit.lengths[usable]
-    if rep.linear:
-        nlp = ClearanceNLP(fine.grid, rep, model.search_radius, model.max_curvature)
-        for k in range(len(genes)):
-            if time.perf_counter() > deadline:
-                break
-            programs = WIDE_SEED_PROGRAMS if k >= len(genes) - WIDE_SEEDS else SEED_PROGRAMS
-            genes[k] = nlp.solve(genes[k], "safer", lengths[k] * (1.0 + LIMIT_SLACK), deadline, programs).genes
-    return genes[model.measure_genes(rep, genes).feasible]
+    descent keeps), as genes of `finer` (`fine` subdivided: its control points are `matrix` @ fine's) when
+    given. The WIDE_SEEDS widest are fitted in `finer` itself. A fit cuts its path's corners and loses a
+    tenth or more of its clearance where it counts; the NLP gives it back. The NLP steps are independent
+    and run on threads (model/threads.each: the same result on any count)."""
+    if finer is None or matrix is None:
+        finer = fine
+    count = len(limit.polylines)
+    wide = count - WIDE_SEEDS  # the seeds from here on are the widest
+    stages = {}  # each representation's (rep, model, nlp)
+    jobs = []  # (seed, its scenario, its fit's genes, the clearance the fit keeps)
+    for k, polyline in enumerate(limit.polylines):
+        where = finer if k >= wide else fine
+        if id(where) not in stages:
+            rep, model = where.representation(), where.objective_model(search=True)
+            nlp = ClearanceNLP(where.grid, rep, model.search_radius, model.max_curvature) if rep.linear else None
+            stages[id(where)] = (rep, model, nlp)
+        rep, model, _ = stages[id(where)]
+        genes = rep.fit(polyline, rounds=LIMIT_FIT_ROUNDS)
+        # clear of obstacles: a fit that turns too tight (a level's arcs are tighter than the bound below it) is
+        # the NLP's to loosen, which holds the bound
+        metrics = model.measure_genes(rep, genes[None])
+        if replace(metrics, curvature_excess=None).feasible[0]:
+            jobs.append((k, where, genes, float(metrics.safety[0])))
+
+    def polished(job: tuple[int, Scenario, np.ndarray, float]) -> np.ndarray:
+        k, where, genes, kept = job
+        nlp = stages[id(where)][2]
+        if nlp is None or time.perf_counter() > deadline:
+            return genes
+        if k == 0:  # the shortest path's: as short as it can be at the clearance its fit keeps
+            return nlp.solve(genes, "shorter", kept, deadline, SEED_PROGRAMS).genes
+        programs = WIDE_SEED_PROGRAMS if k >= wide else SEED_PROGRAMS
+        return nlp.solve(genes, "safer", limit.lengths[k] * (1.0 + LIMIT_SLACK), deadline, programs).genes
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        made = each(polished, jobs[::-1])[::-1]  # the widest, which take longest, first
+    rows = []
+    for (_, where, *_), genes in zip(jobs, made):
+        rep, model, _ = stages[id(where)]
+        if not model.measure_genes(rep, genes[None]).feasible[0]:
+            continue
+        if where is not finer:  # the same curve in the finer representation
+            ctrl = matrix @ rep.control_points(genes[None])[0]
+            genes = ctrl[1:-1].reshape(-1)
+        rows.append(genes)
+    return np.array(rows).reshape(len(rows), 2 * finer.control_points)
 
 
 def _subdivided(scenario: Scenario, ctrl: np.ndarray, route: float) -> tuple[Scenario, np.ndarray]:
@@ -357,11 +420,18 @@ def _polish_clearance(scenario: Scenario, solutions: tuple[Solution, ...], class
     nlp = ClearanceNLP(scenario.grid, rep, model.search_radius, model.max_curvature)
     kept, origins = [], []
     front = to_minimised(values, model.senses)
-    for member, mode, bound, programs in polish_plan(values, widest):
-        if time.perf_counter() > deadline:
+    plan = polish_plan(values, widest)
+
+    def step(planned: tuple[int, str, float, int]):  # the steps are independent: one a thread
+        member, mode, bound, programs = planned
+        return nlp.solve(genes[member], mode, bound, deadline, programs) if time.perf_counter() <= deadline else None
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        results = each(step, plan)
+    for (member, mode, bound, _), result in zip(plan, results):
+        if result is None:
             summary["stopped_by"] = "time guard"
             break
-        result = nlp.solve(genes[member], mode, bound, deadline, programs)
         metrics = model.measure_genes(rep, result.genes[None])
         after = model.natural(metrics)[0]
         point = to_minimised(after[None], model.senses)[0]

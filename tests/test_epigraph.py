@@ -159,3 +159,60 @@ def test_the_pipelines_safe_end_reaches_the_limit():
     assert min(written) >= 0.0
     assert front.reference_point[1] == 0.0
     assert any(s.source in ("limit", "seed:limit", "perturbed:limit", "refined") for s in feasible)
+
+
+def test_the_limits_widest_seeds_are_fitted_finer_where_the_refined_count_cuts_them(test_data):
+    """On a 64 x 64 random map the widest limit path threads one-cell gaps and turns at the bound between
+    them; with 63 free points its fit keeps under LIMIT_FIT_KEEPS of its level. _limit_representation
+    subdivides until it keeps that (or the subdivisions run out), the matrix it gives takes a curve to the
+    same curve, and the limit members made there are feasible as the search holds them and safer than those
+    of the coarser representation alone."""
+    import time
+
+    from hybridplan.io.maps import load_map, load_scen
+    from hybridplan.model.grid import Grid
+    from hybridplan.pipeline import (
+        LIMIT_FIT_KEEPS,
+        LIMIT_SUBDIVISIONS,
+        _limit_members,
+        _limit_representation,
+        scenario_limit,
+        with_turning_bound,
+    )
+
+    name = "random-64-64-20"
+    grid = Grid(load_map(test_data / "movingai" / f"{name}.map").occupancy)
+    queries = [q for q in load_scen(test_data / "movingai" / f"{name}-even-10.scen")[:10]
+               if grid.connected(q.start, q.goal)]
+    q = max(queries, key=lambda q: q.optimal_length)  # benchmarks/limit.py's query
+    data = {"map": {"file": f"{name}.map"},
+            "task": {"start": list(q.start), "goal": list(q.goal)}, "objectives": {"safety": "clearance"},
+            "representation": {"kind": "bspline", "control_points": 63, "monotone": False}}
+    coarse = with_turning_bound(scenario_from_dict(data, "test", test_data / "movingai"), True)
+    limit = scenario_limit(coarse)
+    rep, model = coarse.representation(), coarse.objective_model(search=True)
+    level = limit.levels[-1]
+    kept = model.measure_genes(rep, rep.fit(limit.polylines[-1], rounds=4)[None]).safety[0]
+    assert kept < LIMIT_FIT_KEEPS * level  # the premise: the coarse fit cuts the widest path
+
+    finer, matrix, keeps = _limit_representation(coarse, limit)
+    subdivisions = round(np.log2((finer.control_points - 1) / 62))  # each takes n free points to 2n - 1
+    assert finer.control_points == 62 * 2 ** subdivisions + 1 and 1 <= subdivisions <= LIMIT_SUBDIVISIONS
+    assert keeps >= LIMIT_FIT_KEEPS or subdivisions == LIMIT_SUBDIVISIONS
+    fine_rep = finer.representation()
+    fit = fine_rep.fit(limit.polylines[-1], rounds=4)
+    assert finer.objective_model(search=True).measure_genes(fine_rep, fit[None]).safety[0] == pytest.approx(
+        keeps * level, abs=1e-4)
+    ctrl = rep.control_points(rep.fit(limit.polylines[3], rounds=4)[None])[0]
+    assert np.allclose(fine_rep.curve((matrix @ ctrl)[None], 400), rep.curve(ctrl[None], 400), atol=1e-9)
+
+    deadline = time.perf_counter() + 120.0
+    fine_members = _limit_members(coarse, limit, deadline, finer, matrix)
+    coarse_members = _limit_members(coarse, limit, deadline)
+    assert fine_members.shape[1] == 2 * finer.control_points and coarse_members.shape[1] == 2 * 63
+    fine_metrics = finer.objective_model(search=True).measure_genes(fine_rep, fine_members)
+    assert fine_metrics.feasible.all()
+    coarse_best = model.measure_genes(rep, coarse_members).safety.max()
+    assert fine_metrics.safety.max() > coarse_best + 0.01
+    # the NLP steps run on threads: the same members on every call
+    assert np.array_equal(_limit_members(coarse, limit, deadline), coarse_members)

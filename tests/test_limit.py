@@ -191,7 +191,8 @@ def test_limit_plans_levels_lengths_and_their_paths():
     grid = Grid(occ)
     start, goal = (2.5, 0.5), (19.5, 24.5)
     plans = limit_plans(grid, start, goal)
-    assert not plans.why and len(plans.levels) == limit_module.LIMIT_LEVELS + 1
+    assert not plans.why and len(plans.levels) == limit_module.LIMIT_LEVELS + 1 + (plans.levels[0] ==
+                                                                                 limit_module.SHORT_LEVEL)
     assert np.all(np.diff(plans.levels) > 0) and plans.levels[-1] == pytest.approx(plans.widest[0])
     assert np.all(np.diff(plans.lengths) >= -1e-9)
     jj, ii = np.nonzero(occ)

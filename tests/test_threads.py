@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import threading
+import time
+
 import numpy as np
 import pytest
 
@@ -52,6 +55,23 @@ def test_rows_are_split_into_ranges_that_cover_each_row_once(monkeypatch):
     ranges.clear()
     threads.over_rows(threads.MIN_ROWS + 3, work)  # too few rows for two threads: one range
     assert ranges == [(0, threads.MIN_ROWS + 3)]
+
+
+def test_each_gives_every_result_in_order_on_several_threads(monkeypatch):
+    monkeypatch.setenv("HYBRIDPLAN_THREADS", "2")
+    names = set()
+
+    def work(k):
+        names.add(threading.current_thread().name)
+        time.sleep(0.01 * (k % 3))  # jobs of unequal length finish out of order
+        return k * k
+
+    assert threads.each(work, list(range(12))) == [k * k for k in range(12)]
+    assert len(names) == 2
+    monkeypatch.setenv("HYBRIDPLAN_THREADS", "1")
+    names.clear()
+    assert threads.each(work, list(range(5))) == [k * k for k in range(5)]
+    assert names == {threading.current_thread().name}
 
 
 def test_a_bad_thread_count_is_refused_with_exit_status_2(monkeypatch, capsys):

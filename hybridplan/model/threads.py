@@ -9,8 +9,12 @@ core would want); by default the cores this process may run on, at most MAX_THRE
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
 
 # Measured on 2 cores only. Each thread keeps its own cell marks (4 bytes a cell, 8 with the hindrance: 64 MB at
 # 4096 x 4096), so the default stays at a few; HYBRIDPLAN_THREADS may ask for more.
@@ -67,3 +71,15 @@ def over_rows(count: int, work: Callable[[int, int], None], min_rows: int = MIN_
     work(bounds[-2], bounds[-1])
     for done in pending:
         done.result()
+
+
+def each(work: Callable[[T], R], items: Sequence[T]) -> list[R]:
+    """[work(item) for item in items] on thread_count() threads at once, in a pool of its own that takes the
+    items in order as its threads come free: for a few long, independent jobs that release the GIL for most
+    of their time (the epigraph NLP's QP solves). The results are in the items' order, and the same on any
+    count of threads when each job's depends on its item alone."""
+    threads = min(thread_count(), len(items))
+    if threads <= 1:
+        return [work(item) for item in items]
+    with ThreadPoolExecutor(max_workers=threads, thread_name_prefix="hybridplan-each") as pool:
+        return list(pool.map(work, items))

@@ -36,6 +36,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse
 from threadpoolctl import threadpool_limits
 
 from hybridplan.model.clearance import clearance_of_points, nearest_squares
@@ -94,6 +95,11 @@ class ClearanceNLP:
         if max_curvature is not None:
             count = BEND_POINTS * (len(rep.breaks) - 1) + 1
             self.bend_bases = (rep.derivative_basis(count, 1), rep.derivative_basis(count, 2))
+            # a bend point's C' and C'' depend on the few free points of its span: the two bases' weights on
+            # them (B, width), and the (bend point, free point) pairs where either is not zero, for the
+            # curvature's gradient rows (banded: 8 entries a row where dense rows were 2n)
+            columns, self.bend_first, self.bend_second, self.bend_used = _bands(*(b[:, 1:-1] for b in self.bend_bases))
+            self.bend_pairs = (np.nonzero(self.bend_used)[0], columns[self.bend_used])
         spans = rep.spans  # (S, 4, N): on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points
         self.spans = spans
         # each span's control points (the basis columns it uses) and its matrix on them (S, 4, width)
@@ -106,6 +112,8 @@ class ClearanceNLP:
         slopes = np.column_stack([np.zeros_like(nodes), np.ones_like(nodes), 2.0 * nodes, 3.0 * nodes ** 2])
         self.speed = np.einsum("kr,srn->skn", slopes, spans).reshape(-1, spans.shape[2])  # (Q, N): C' at the nodes
         self.speed_weights = np.tile(0.5 * weights, len(spans))
+        # C' at the nodes on the free points, sparse: the length's Hessian is a product of these (banded)
+        self.free_speed = scipy.sparse.csr_matrix(self.speed[:, 1:-1])
 
     def length(self, ctrl: np.ndarray) -> float:
         """The length of the curve with control points `ctrl (N, 2)` (the quadrature)."""
@@ -240,12 +248,13 @@ class ClearanceNLP:
         kappa = (v[:, 0] * a[:, 1] - v[:, 1] * a[:, 0]) / s ** 1.5
         limit = aim * self.max_curvature
         k, root = kappa, s ** -1.5
-        b1, b2 = d1[:, 1:-1], d2[:, 1:-1]  # on the free points
+        b1, b2, used = self.bend_first, self.bend_second, self.bend_used  # (W, width): on each row's free points
         gx = (a[:, 1] * root - 3.0 * k * v[:, 0] / s)[:, None] * b1 - (v[:, 1] * root)[:, None] * b2
         gy = (-a[:, 0] * root - 3.0 * k * v[:, 1] / s)[:, None] * b1 + (v[:, 0] * root)[:, None] * b2
-        block = np.hstack([gx, gy])  # (W, 2n)
-        r, c = np.nonzero(block)
-        return first_row + r, c, block[r, c], -limit - k, limit - k
+        r, c = self.bend_pairs
+        rows = first_row + np.concatenate([r, r])
+        cols = np.concatenate([c, c + self.rep.n_free])  # x then y
+        return rows, cols, np.concatenate([gx[used], gy[used]]), -limit - k, limit - k
 
     def _program(self, ctrl: np.ndarray, sampled: tuple, length: float, mode: str, bound: float,
                  multiplier: float, aim: float = TURN_AIM) -> tuple[np.ndarray | None, str, float]:
@@ -292,16 +301,15 @@ class ClearanceNLP:
         a_values = np.concatenate([np.repeat(nx, per_row) * values, np.repeat(ny, per_row) * values, -np.ones(len(k)),
                                    turn_values, gradient])
         lower = np.concatenate([offsets[point, slot] - (nx * points[k, 0] + ny * points[k, 1]), turn_lower])
-        hessian = np.zeros((2 * n + 1, 2 * n + 1))
         length_weight = multiplier if safer else 1.0
+        hessian = scipy.sparse.identity(2 * n + 1, format="csc") * (2.0 * PROXIMAL)
         if length_weight > 0.0:  # the Hessian of w |v| in v is (w / |v|) (I - u u^T)
             curvature = length_weight * self.speed_weights / speed
-            for (i, j), c in (((0, 0), 1.0 - unit[:, 0] ** 2), ((0, 1), -unit[:, 0] * unit[:, 1]),
-                              ((1, 1), 1.0 - unit[:, 1] ** 2)):
-                block = s.T @ (s * (curvature * c)[:, None])
-                hessian[i * n:(i + 1) * n, j * n:(j + 1) * n] = block
-                hessian[j * n:(j + 1) * n, i * n:(i + 1) * n] = block.T
-        hessian[np.arange(2 * n + 1), np.arange(2 * n + 1)] += 2.0 * PROXIMAL
+            fs = self.free_speed
+            xx, xy, yy = (fs.T @ fs.multiply((curvature * c)[:, None]).tocsr() for c in
+                          (1.0 - unit[:, 0] ** 2, -unit[:, 0] * unit[:, 1], 1.0 - unit[:, 1] ** 2))
+            hessian = hessian + scipy.sparse.bmat([[xx, xy, None], [xy.T, yy, None],
+                                                   [None, None, scipy.sparse.csc_matrix((1, 1))]], format="csc")
         # -t + PROXIMAL (t - level)^2 in the safer step; the length's model in the shorter one (t is held)
         g = np.append(np.zeros(2 * n), -1.0 - 2.0 * PROXIMAL * level) if safer else np.append(gradient, 0.0)
         # aimed a little inside the bound: the iterates come to it from above, by the second order
@@ -313,9 +321,10 @@ class ClearanceNLP:
                               np.maximum(-TRUST, rep.lower[1] - free[:, 1]), [t_lo]])
         ubx = np.concatenate([np.minimum(TRUST, rep.upper[0] - free[:, 0]),
                               np.minimum(TRUST, rep.upper[1] - free[:, 1]), [t_hi]])
-        h_rows, h_cols = np.nonzero(hessian)
-        h = casadi.DM(casadi.Sparsity.triplet(2 * n + 1, 2 * n + 1, h_rows.tolist(), h_cols.tolist()),
-                      hessian.T[np.nonzero(hessian.T)])  # a DM's non-zeros are column-major
+        hessian = hessian.tocsc()
+        hessian.sort_indices()
+        h = casadi.DM(casadi.Sparsity(2 * n + 1, 2 * n + 1, hessian.indptr.tolist(), hessian.indices.tolist()),
+                      hessian.data)  # compressed columns, as a DM holds its non-zeros
         order = np.lexsort((a_rows, a_cols))
         a = casadi.DM(casadi.Sparsity.triplet(n_rows + 1, 2 * n + 1, a_rows[order].tolist(), a_cols[order].tolist()),
                       a_values[order])
@@ -329,6 +338,17 @@ class ClearanceNLP:
         if not stats.get("success", False) or not np.all(np.isfinite(value)):
             return None, status, multiplier
         return np.column_stack([value[:n], value[n:2 * n]]), status, abs(float(np.asarray(result["lam_a"]).ravel()[-1]))
+
+
+def _bands(*bases: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(columns, then each of `bases (W, n)` on them, then where any is not zero; each (W, width)): row by
+    row the columns where any basis is not zero, padded to the widest row with column 0 and weight 0."""
+    used = np.logical_or.reduce([basis != 0.0 for basis in bases])
+    width = int(used.sum(axis=1).max())
+    columns = np.sort(np.argsort(~used, axis=1, kind="stable")[:, :width], axis=1)
+    kept = np.take_along_axis(used, columns, axis=1)
+    weights = [np.where(kept, np.take_along_axis(basis, columns, axis=1), 0.0) for basis in bases]
+    return (np.where(kept, columns, 0), *weights, kept)
 
 
 def _local_minima(values: np.ndarray) -> np.ndarray:

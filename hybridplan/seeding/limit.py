@@ -552,6 +552,10 @@ def widest_level(grid: Grid, start, goal, corners: np.ndarray | None = None, ste
 
 LIMIT_LEVELS = 8  # the limit seeding source's clearance levels (seeds), from just above R to the widest
 CANDIDATE_LEVEL = 1e-3  # cells above R: where limit_plans measures every pair of corners
+# cells above R: the shortest path's level among limit_plans' (under a turning bound the turning graph's, up
+# to 0.7% longer than the Euclidean one; the fronts' shortest stayed 0.4-0.7% above it where the lowest level
+# was 0.16 cell up, on 96 x 96 and 128 x 128 maps). Not at R: a fit cuts its corners by up to 0.03 cell
+SHORT_LEVEL = 0.05
 TURNING_STEPS = 5  # halvings of the bracket on the widest level of a turning path (limit_plans)
 DETOUR = 0.01  # a turning path at most this much longer than the widest level's plain path takes its route
 
@@ -652,10 +656,11 @@ def _turning_tops(level_path, levels, paths, turned, plain_top: float) -> tuple:
 def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT_LEVELS,
                 turning_radius: float = 0.0) -> LimitPlans:
     """The shortest paths that keep `count` clearance levels evenly spread above `radius` up to the widest
-    any path keeps (widest_level), the last one that widest, and one more at half the first level's height
-    above the radius. With a `turning_radius`, each level's path turns no tighter than it where the turning
-    graph finds one, else it is the plain limit's (whose fit the epigraph NLP loosens). Then up to two more
-    levels near the widest, found by bisection (_turning_tops)."""
+    any path keeps (widest_level), the last one that widest, one more at half the first level's height
+    above the radius, and one SHORT_LEVEL above it where that is lower (the shortest path's). With a
+    `turning_radius`, each level's path turns no tighter than it where the turning graph finds one, else it
+    is the plain limit's (whose fit the epigraph NLP loosens). Then up to two more levels near the widest,
+    found by bisection (_turning_tops)."""
     t0 = time.perf_counter()
     corners = convex_corners(grid.occupancy)
     empty = np.zeros(0)
@@ -665,9 +670,12 @@ def limit_plans(grid: Grid, start, goal, radius: float = 0.0, count: int = LIMIT
         # million pairs, of which some 5,000 are joined
         candidates = joined_pairs(grid, start, goal, radius + CANDIDATE_LEVEL, corners)
         lo, hi = widest_level(grid, start, goal, corners, floor=radius, candidates=candidates)
-        # evenly spread above the radius, and one at half the first step: the front's short end
+        # evenly spread above the radius, one at half the first step, and one SHORT_LEVEL above the radius
+        # where that is lower still: the front's short end
         levels = radius + (lo - radius) * np.append(0.5 / count, np.arange(1, count + 1) / count) if lo > radius \
             else empty
+        if len(levels) and levels[0] > radius + 2.0 * SHORT_LEVEL:
+            levels = np.append(radius + SHORT_LEVEL, levels)
         paths: list[LimitPath | None] = [None] * len(levels)
         turned = [False] * len(levels)
         widest: list[LimitPath | None] = [None]  # the plain limit's path at the widest level (its thread sets it)
