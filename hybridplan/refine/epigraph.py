@@ -48,6 +48,10 @@ LENGTH_NODES = 4  # Gauss-Legendre nodes per span of the length's quadrature
 SLOTS = 3  # obstacles (squares or the map's edge) listed per point: its nearest, by exact distance
 STRIDE = 4  # of the objectives' samples near an obstacle, every STRIDE-th is held (0.2 cell apart), and the minima
 TRUST = 0.25  # cells a control point coordinate moves in one program, at most
+# ... and at most this much of the control points' spacing along the curve: the curvature's first-order
+# model holds only for moves small beside it (room-32-32-4's shortest path, 121 free points 0.28 cell apart:
+# one program at 0.25 cell made a cusp, and the step gave nothing)
+TRUST_SPACING = 0.25
 PROGRAMS = 4  # convex programs per step, at most
 STOP = 2e-4  # relative change of the step's objective that ends it
 PROXIMAL = 1e-3  # weight of the squared move of the variables in each program's objective: strictly convex
@@ -195,12 +199,13 @@ class ClearanceNLP:
         programs, status = 0, "not run"
         multiplier = INITIAL_MULTIPLIER if safer else 0.0
         aim = TURN_AIM
+        trust = min(TRUST, TRUST_SPACING * length / (rep.n_free + 1))
         margin = 0.0  # the shorter step's: how far the last program's curve came under the level it held
         for _ in range(most):
             if deadline is not None and time.perf_counter() > deadline:
                 break
             target = bound if safer else bound + margin
-            move, status, multiplier = self._program(ctrl, sampled, length, mode, target, multiplier, aim)
+            move, status, multiplier = self._program(ctrl, sampled, length, mode, target, multiplier, aim, trust)
             programs += 1
             if move is None:
                 break
@@ -257,7 +262,8 @@ class ClearanceNLP:
         return rows, cols, np.concatenate([gx[used], gy[used]]), -limit - k, limit - k
 
     def _program(self, ctrl: np.ndarray, sampled: tuple, length: float, mode: str, bound: float,
-                 multiplier: float, aim: float = TURN_AIM) -> tuple[np.ndarray | None, str, float]:
+                 multiplier: float, aim: float = TURN_AIM, trust: float = TRUST
+                 ) -> tuple[np.ndarray | None, str, float]:
         """One convex program at control points `ctrl (N, 2)`, whose samples are `sampled` (`samples`): (the
         free points' move (n, 2), or None when the solver gives none, its status, the length row's
         multiplier). Variables: the move's x (n), its y (n), then t. Rows: one per (held point, obstacle
@@ -271,7 +277,7 @@ class ClearanceNLP:
         level = float(distance.min())
         # a program moves a point at most TRUST (its basis weights sum to 1), so only obstacles within the
         # level it may reach plus TRUST can come nearer than that level
-        reach = (level if safer else bound) + 2.0 * TRUST
+        reach = (level if safer else bound) + 2.0 * trust
         near = np.flatnonzero(distance <= reach)
         minima = near[_local_minima(distance)[near]]
         # the shorter step pulls the curve tight round the corners: there it holds every point near one
@@ -317,10 +323,10 @@ class ClearanceNLP:
                               [bound * (1.0 - AIM) - length if safer else np.inf]])
         t_lo, t_hi = (self.radius, np.inf) if safer else (bound, bound)
         free = ctrl[1:-1]
-        lbx = np.concatenate([np.maximum(-TRUST, rep.lower[0] - free[:, 0]),
-                              np.maximum(-TRUST, rep.lower[1] - free[:, 1]), [t_lo]])
-        ubx = np.concatenate([np.minimum(TRUST, rep.upper[0] - free[:, 0]),
-                              np.minimum(TRUST, rep.upper[1] - free[:, 1]), [t_hi]])
+        lbx = np.concatenate([np.maximum(-trust, rep.lower[0] - free[:, 0]),
+                              np.maximum(-trust, rep.lower[1] - free[:, 1]), [t_lo]])
+        ubx = np.concatenate([np.minimum(trust, rep.upper[0] - free[:, 0]),
+                              np.minimum(trust, rep.upper[1] - free[:, 1]), [t_hi]])
         hessian = hessian.tocsc()
         hessian.sort_indices()
         h = casadi.DM(casadi.Sparsity(2 * n + 1, 2 * n + 1, hessian.indptr.tolist(), hessian.indices.tolist()),
