@@ -195,7 +195,8 @@ class ClearanceNLP:
         sampled = self.samples(ctrl)
         level, length = float(sampled[3].min()), self.length(ctrl)
         start = best = (ctrl, level, length)
-        found = held(level, length) and self.turns_within(ctrl)
+        excess = self.turn_excess(ctrl)
+        found = held(level, length) and excess <= 0.0
         programs, status = 0, "not run"
         multiplier = INITIAL_MULTIPLIER if safer else 0.0
         aim = TURN_AIM
@@ -205,21 +206,32 @@ class ClearanceNLP:
             if deadline is not None and time.perf_counter() > deadline:
                 break
             target = bound if safer else bound + margin
-            move, status, multiplier = self._program(ctrl, sampled, length, mode, target, multiplier, aim, trust)
+            move, status, next_multiplier = self._program(ctrl, sampled, length, mode, target, multiplier, aim,
+                                                          trust)
             programs += 1
             if move is None:
                 break
-            ctrl = ctrl.copy()
-            ctrl[1:-1] += move
+            trial = ctrl.copy()
+            trial[1:-1] += move
+            trial_excess = self.turn_excess(trial)
+            turns = trial_excess <= 0.0
+            aim = min(TURN_AIM_MOST, aim + TURN_AIM_STEP) if turns else max(TURN_AIM_LEAST, aim - TURN_AIM_STEP)
+            if not safer and not turns and trial_excess > excess:
+                # The shorter step pulls the curve tight round corners, where the curvature's first-order model
+                # holds only near it: a program that turns tighter than the bound and than its start is undone,
+                # and the next moves half as far (room-64-64-8's shortest at 153 free points: 86.45 -> 85.93,
+                # where it gained nothing). Not in the safer step, whose fewer programs it cost more than it
+                # gave on the coarser representations (random-64-64-20's 0.494 seed, 63 points: 0.457 -> 0.440)
+                trust *= 0.5
+                continue
+            ctrl, excess, multiplier = trial, trial_excess, next_multiplier
             sampled = self.samples(ctrl)
             previous = (level, length)
             level, length = float(sampled[3].min()), self.length(ctrl)
             # between its points the curve dips below what they hold, the more the tighter it is pulled: the
             # next program holds that much more
             margin = max(margin, target - level) if not safer else 0.0
-            turns = self.turns_within(ctrl)
             ok = held(level, length) and turns
-            aim = min(TURN_AIM_MOST, aim + TURN_AIM_STEP) if turns else max(TURN_AIM_LEAST, aim - TURN_AIM_STEP)
             if ok and (not found or (level > best[1] if safer else length < best[2])):
                 best, found = (ctrl, level, length), True
             change = (level - previous[0]) / max(abs(previous[0]), 1e-3) if safer else \
@@ -229,14 +241,14 @@ class ClearanceNLP:
         ctrl, level, length = best if found else start
         return EpigraphResult(rep.genes_of(ctrl[1:-1]), level, length, programs, status, time.perf_counter() - t0)
 
-    def turns_within(self, ctrl: np.ndarray) -> bool:
-        """Whether the curve with control points `ctrl (N, 2)` turns within the bound as the search holds it
-        (objectives.CURVATURE_MARGIN inside), by its exact largest curvature: an iterate that does not is
-        no result of a step."""
+    def turn_excess(self, ctrl: np.ndarray) -> float:
+        """How much tighter than the search holds it (objectives.CURVATURE_MARGIN inside the bound) the curve
+        with control points `ctrl (N, 2)` turns, by its exact largest curvature (1/cell; at most 0 when it
+        turns within, and with no bound): an iterate that turns tighter is no result of a step."""
         if self.max_curvature is None:
-            return True
+            return 0.0
         kappa = self.rep.max_curvature(self.rep.genes_of(ctrl[1:-1])[None])[0]
-        return bool(kappa <= self.max_curvature / (1.0 + CURVATURE_MARGIN))
+        return float(kappa - self.max_curvature / (1.0 + CURVATURE_MARGIN))
 
     def _turn_rows(self, ctrl: np.ndarray, first_row: int, aim: float = TURN_AIM) -> tuple:
         """The turning bound's rows of a program at control points `ctrl (N, 2)`, numbered from `first_row`:
