@@ -23,11 +23,13 @@ so every program is a convex quadratic program, solved by CasADi's `conic` inter
 matrices are passed as numbers, so nothing is differentiated symbolically). The safer step's length bound is
 taken to first order, aimed a little inside (AIM), with the length's curvature weighted by the last
 program's multiplier of that row, as in SQP; the next program corrects what the second order adds. Control
-points move at most TRUST cells a program, so only the SLOTS obstacles nearest a point can come near it. A
+points move at most TRUST cells a program, and a quarter of their spacing (TRUST_SPACING), so only the SLOTS
+obstacles nearest a point can come near it. A
 step keeps the best iterate within its epsilon-constraint; every result is a candidate, which the caller
 scores exactly and keeps only if the exact objectives confirm it. With a vehicle's turning bound every
 program also holds the curvature's first-order model at points along each span, and a step keeps only
-iterates whose exact largest curvature is within the bound.
+iterates whose exact largest curvature is within the bound (the shorter step undoes a program that turns
+tighter than the bound and its start, and halves the move).
 """
 
 from __future__ import annotations
@@ -49,8 +51,8 @@ SLOTS = 3  # obstacles (squares or the map's edge) listed per point: its nearest
 STRIDE = 4  # of the objectives' samples near an obstacle, every STRIDE-th is held (0.2 cell apart), and the minima
 TRUST = 0.25  # cells a control point coordinate moves in one program, at most
 # ... and at most this much of the control points' spacing along the curve: the curvature's first-order
-# model holds only for moves small beside it (room-32-32-4's shortest path, 121 free points 0.28 cell apart:
-# one program at 0.25 cell made a cusp, and the step gave nothing)
+# model holds only for moves small beside it (random-64-64-20's 0.494-cell limit seed at 249 free points 0.3
+# cell apart: 0.469 -> 0.487 cell; case_e's shortest at 185: nothing gained -> 127.92 to 127.72)
 TRUST_SPACING = 0.25
 PROGRAMS = 4  # convex programs per step, at most
 STOP = 2e-4  # relative change of the step's objective that ends it
@@ -287,8 +289,8 @@ class ClearanceNLP:
         safer = mode == "safer"
         span, tau, points, distance = sampled
         level = float(distance.min())
-        # a program moves a point at most TRUST (its basis weights sum to 1), so only obstacles within the
-        # level it may reach plus TRUST can come nearer than that level
+        # a program moves a point at most `trust` (its basis weights sum to 1), so only obstacles within the
+        # level it may reach plus that can come nearer than that level
         reach = (level if safer else bound) + 2.0 * trust
         near = np.flatnonzero(distance <= reach)
         minima = near[_local_minima(distance)[near]]

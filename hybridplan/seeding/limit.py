@@ -553,7 +553,7 @@ def widest_level(grid: Grid, start, goal, corners: np.ndarray | None = None, ste
 LIMIT_LEVELS = 8  # the limit seeding source's clearance levels (seeds), from just above R to the widest
 CANDIDATE_LEVEL = 1e-3  # cells above R: where limit_plans measures every pair of corners
 # cells above R: the shortest path's level among limit_plans' (under a turning bound the turning graph's, up
-# to 0.7% longer than the Euclidean one; the fronts' shortest stayed 0.4-0.7% above it where the lowest level
+# to 0.7% longer than the Euclidean one; the fronts' shortest stayed 0.5-0.8% above it where the lowest level
 # was 0.16 cell up, on 96 x 96 and 128 x 128 maps). Not at R: a fit cuts its corners by up to 0.03 cell
 SHORT_LEVEL = 0.05
 TURNING_STEPS = 5  # halvings of the bracket on the widest level of a turning path (limit_plans)
