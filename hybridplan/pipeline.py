@@ -338,34 +338,30 @@ def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float, finer: Sc
                    matrix: np.ndarray | None = None) -> np.ndarray:
     """The limit's paths fitted in the refined representation `fine` (least squares alone: a fit that
     crosses an obstacle is left out), each made as safe as the epigraph NLP can at its path's length and a
-    little more (LIMIT_SLACK), within the turning bound: those feasible to the search's model (which the
-    descent keeps), as genes of `finer` (`fine` subdivided: its control points are `matrix` @ fine's) when
-    given. The WIDE_SEEDS widest are fitted in `finer` itself. A fit cuts its path's corners and loses a
-    tenth or more of its clearance where it counts; the NLP gives it back. The NLP steps are independent
-    and run on threads (model/threads.each: the same result on any count)."""
+    little more (LIMIT_SLACK), the lowest as short as it can at the clearance its fit keeps, within the
+    turning bound: those feasible to the search's model (which the descent keeps), as genes of `finer`
+    (`fine` subdivided: its control points are `matrix` @ fine's) when given. The WIDE_SEEDS widest are
+    fitted in `finer` itself. A fit cuts its path's corners and loses a tenth or more of its clearance where
+    it counts; the NLP gives it back. The NLP steps are independent and run on threads (model/threads.each:
+    the same result on any count)."""
     if finer is None or matrix is None:
         finer = fine
-    count = len(limit.polylines)
-    wide = count - WIDE_SEEDS  # the seeds from here on are the widest
-    stages = {}  # each representation's (rep, model, nlp)
-    jobs = []  # (seed, its scenario, its fit's genes, the clearance the fit keeps)
+    coarse = _nlp_stage(fine)
+    fine_stage = coarse if finer is fine else _nlp_stage(finer)
+    wide = len(limit.polylines) - WIDE_SEEDS  # the seeds from here on are the widest
+    jobs = []  # (seed, its stage, its fit's genes, the clearance the fit keeps)
     for k, polyline in enumerate(limit.polylines):
-        where = finer if k >= wide else fine
-        if id(where) not in stages:
-            rep, model = where.representation(), where.objective_model(search=True)
-            nlp = ClearanceNLP(where.grid, rep, model.search_radius, model.max_curvature) if rep.linear else None
-            stages[id(where)] = (rep, model, nlp)
-        rep, model, _ = stages[id(where)]
+        stage = fine_stage if k >= wide else coarse
+        rep, model, _ = stage
         genes = rep.fit(polyline, rounds=LIMIT_FIT_ROUNDS)
         # clear of obstacles: a fit that turns too tight (a level's arcs are tighter than the bound below it) is
         # the NLP's to loosen, which holds the bound
         metrics = model.measure_genes(rep, genes[None])
         if replace(metrics, curvature_excess=None).feasible[0]:
-            jobs.append((k, where, genes, float(metrics.safety[0])))
+            jobs.append((k, stage, genes, float(metrics.safety[0])))
 
-    def polished(job: tuple[int, Scenario, np.ndarray, float]) -> np.ndarray:
-        k, where, genes, kept = job
-        nlp = stages[id(where)][2]
+    def polished(job: tuple) -> np.ndarray:
+        k, (_, _, nlp), genes, kept = job
         if nlp is None or time.perf_counter() > deadline:
             return genes
         if k == 0:  # the shortest path's: as short as it can be at the clearance its fit keeps
@@ -376,15 +372,23 @@ def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float, finer: Sc
     with threadpool_limits(limits=1, user_api="blas"):
         made = each(polished, jobs[::-1])[::-1]  # the widest, which take longest, first
     rows = []
-    for (_, where, *_), genes in zip(jobs, made):
-        rep, model, _ = stages[id(where)]
+    for (_, stage, *_), genes in zip(jobs, made):
+        rep, model, _ = stage
         if not model.measure_genes(rep, genes[None]).feasible[0]:
             continue
-        if where is not finer:  # the same curve in the finer representation
+        if stage is not fine_stage:  # the same curve in the finer representation
             ctrl = matrix @ rep.control_points(genes[None])[0]
             genes = ctrl[1:-1].reshape(-1)
         rows.append(genes)
     return np.array(rows).reshape(len(rows), 2 * finer.control_points)
+
+
+def _nlp_stage(scenario: Scenario) -> tuple[Representation, ObjectiveModel, ClearanceNLP | None]:
+    """A scenario's representation, its search model and the clearance's NLP on them (None for the y(x)
+    PP-spline, which it does not take)."""
+    rep, model = scenario.representation(), scenario.objective_model(search=True)
+    nlp = ClearanceNLP(scenario.grid, rep, model.search_radius, model.max_curvature) if rep.linear else None
+    return rep, model, nlp
 
 
 def _subdivided(scenario: Scenario, ctrl: np.ndarray, route: float) -> tuple[Scenario, np.ndarray]:
