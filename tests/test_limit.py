@@ -237,3 +237,24 @@ def test_too_many_corners_say_so_and_leave_no_plans(monkeypatch):
     occ = load_map(DATA / "movingai" / "random-32-32-20.map").occupancy
     plans = limit_plans(Grid(occ), (3.5, 0.5), (25.5, 23.5))
     assert len(plans.polylines) == 0 and "corners keep the level" in plans.why
+
+
+def test_a_wide_map_gets_the_shortest_paths_level_just_above_the_radius():
+    """Where the lowest evenly spread level is more than 2 SHORT_LEVEL above R, limit_plans adds one at
+    SHORT_LEVEL: its path keeps it (shapely), is no longer than the next level's, and is within the relaxed
+    graph's lower bound of the Euclidean shortest path plus what keeping 0.05 from a block's corners costs."""
+    occ = np.zeros((12, 24), dtype=bool)
+    occ[4:8, 10:14] = True  # a 4 x 4 block between start and goal
+    grid = Grid(occ)
+    start, goal = (4.0, 6.0), (20.0, 6.0)  # the widest level is 2 (the gaps beside the block are 4 cells)
+    radius = 0.1
+    plans = limit_plans(grid, start, goal, radius)
+    assert plans.widest[0] == pytest.approx(2.0, abs=0.02)  # bisection: a level kept, within its steps
+    assert plans.levels[1] > radius + 2 * limit_module.SHORT_LEVEL  # the premise: the evenly spread lowest
+    assert plans.levels[0] == pytest.approx(radius + limit_module.SHORT_LEVEL)
+    assert len(plans.levels) == limit_module.LIMIT_LEVELS + 2 and plans.lengths[0] <= plans.lengths[1] + 1e-9
+    squares = shapely.box(10, 4, 14, 8)
+    assert shapely.distance(shapely.linestrings(plans.polylines[0]), squares) >= plans.levels[0] * \
+        math.cos(math.pi / 64) - 1e-9
+    shortest = shortest_keeping(grid, start, goal, radius + limit_module.CANDIDATE_LEVEL, relaxed=True).length
+    assert shortest <= plans.lengths[0] <= shortest + 0.1
