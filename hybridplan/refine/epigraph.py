@@ -54,6 +54,11 @@ TRUST = 0.25  # cells a control point coordinate moves in one program, at most
 # model holds only for moves small beside it (random-64-64-20's 0.494-cell limit seed at 249 free points 0.3
 # cell apart: 0.469 -> 0.487 cell; case_e's shortest at 185: nothing gained -> 127.92 to 127.72)
 TRUST_SPACING = 0.25
+# The shorter step pulls the curve tight round corners, and between samples 0.05 cell apart that both keep
+# 0.008 it can clip a square's corner (room-32-32-4's shortest at 121 free points: seven squares, refused by
+# the exact scoring): it samples this many times more finely (room-32-32-4 33.62 -> 33.47; random-64-64-20
+# 73.73 -> 73.67, feasible as scored)
+SHORTER_SAMPLES = 4
 PROGRAMS = 4  # convex programs per step, at most
 STOP = 2e-4  # relative change of the step's objective that ends it
 PROXIMAL = 1e-3  # weight of the squared move of the variables in each program's objective: strictly convex
@@ -125,14 +130,15 @@ class ClearanceNLP:
         """The length of the curve with control points `ctrl (N, 2)` (the quadrature)."""
         return float(self.speed_weights @ np.linalg.norm(self.speed @ ctrl, axis=1))
 
-    def samples(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    def samples(self, ctrl: np.ndarray, spacing: float = SAMPLE_SPACING
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The curve with control points `ctrl (N, 2)` sampled as the objectives sample it (each span in
-        equal parameter steps at most 0.05 cell apart, clearance.span_steps, and the goal): (each sample's
-        span (P,), its parameter in the span (P,), its point (P, 2), its exact clearance (P,))."""
+        equal parameter steps at most `spacing` apart, 0.05 cell as clearance.span_steps, and the goal): (each
+        sample's span (P,), its parameter in the span (P,), its point (P, 2), its exact clearance (P,))."""
         coef = np.einsum("srn,nc->src", self.spans, ctrl)  # (S, 4, 2)
         bound = np.max([np.linalg.norm(coef[:, 1], axis=1), np.linalg.norm(coef[:, 1] + coef[:, 2], axis=1),
                         np.linalg.norm(coef[:, 1] + 2.0 * coef[:, 2] + 3.0 * coef[:, 3], axis=1)], axis=0)
-        counts = np.maximum(1, np.ceil(bound / SAMPLE_SPACING).astype(np.int64))
+        counts = np.maximum(1, np.ceil(bound / spacing).astype(np.int64))
         span = np.repeat(np.arange(len(counts)), counts)
         tau = (np.arange(len(span)) - np.repeat(np.cumsum(counts) - counts, counts)) / counts[span]
         span, tau = np.append(span, len(counts) - 1), np.append(tau, 1.0)
@@ -194,8 +200,11 @@ class ClearanceNLP:
             return length <= bound * (1.0 + 1e-7) if safer else level >= bound - 1e-7
 
         ctrl = rep.control_points(np.asarray(genes0, dtype=np.float64)[None])[0]
-        sampled = self.samples(ctrl)
+        spacing = SAMPLE_SPACING if safer else SAMPLE_SPACING / SHORTER_SAMPLES
+        sampled = self.samples(ctrl, spacing)
         level, length = float(sampled[3].min()), self.length(ctrl)
+        if not safer:  # the level as these samples see it, which may be below what the objectives' coarser ones do
+            bound = min(bound, level)
         start = best = (ctrl, level, length)
         excess = self.turn_excess(ctrl)
         found = held(level, length) and excess <= 0.0
@@ -227,7 +236,7 @@ class ClearanceNLP:
                 trust *= 0.5
                 continue
             ctrl, excess, multiplier = trial, trial_excess, next_multiplier
-            sampled = self.samples(ctrl)
+            sampled = self.samples(ctrl, spacing)
             previous = (level, length)
             level, length = float(sampled[3].min()), self.length(ctrl)
             # between its points the curve dips below what they hold, the more the tighter it is pulled: the
