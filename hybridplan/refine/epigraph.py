@@ -29,7 +29,8 @@ step keeps the best iterate within its epsilon-constraint; every result is a can
 scores exactly and keeps only if the exact objectives confirm it. With a vehicle's turning bound every
 program also holds the curvature's first-order model at points along each span, and a step keeps only
 iterates whose exact largest curvature is within the bound (the shorter step undoes a program that turns
-tighter than the bound and its start, and halves the move).
+tighter than the bound and its start, and halves the move). The shorter step holds SHORTER_SAMPLES times as
+many points: pulled tight, a curve clips corners between the objectives' samples.
 """
 
 from __future__ import annotations
