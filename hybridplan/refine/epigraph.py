@@ -183,7 +183,8 @@ class ClearanceNLP:
               programs: int = PROGRAMS) -> EpigraphResult:
         """One epsilon-constraint step from `genes0 (2n,)`: `mode` "safer" maximises the clearance with the
         length at most `bound`; "shorter" minimises the length keeping `bound` cells of clearance; at most
-        `programs` convex programs."""
+        `programs` convex programs. The shorter step samples the curve SHORTER_SAMPLES times more finely, so a
+        start that keeps `bound` as the objectives sample it is held to what it keeps at those samples."""
         if mode not in ("safer", "shorter"):
             raise ValueError(f"unknown mode {mode!r}")
         # The programs' matrices are small: more BLAS threads only contend for them, and with another
@@ -204,7 +205,9 @@ class ClearanceNLP:
         spacing = SAMPLE_SPACING if safer else SAMPLE_SPACING / SHORTER_SAMPLES
         sampled = self.samples(ctrl, spacing)
         level, length = float(sampled[3].min()), self.length(ctrl)
-        if not safer:  # the level as these samples see it, which may be below what the objectives' coarser ones do
+        if not safer and float(self.samples(ctrl)[3].min()) >= bound - 1e-7:
+            # a start that keeps the level as the objectives sample it keeps it as far as this step goes: the finer
+            # samples may see it come a little nearer
             bound = min(bound, level)
         start = best = (ctrl, level, length)
         excess = self.turn_excess(ctrl)
