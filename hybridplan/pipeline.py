@@ -275,8 +275,9 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     added = None
     if limit is not None and limit.polylines:
         t1 = time.perf_counter()
-        finer, matrix, keeps = _limit_representation(fine, limit) if subdivide else (fine, None, None)
-        added = _limit_members(fine, limit, t0 + options.seconds, finer, matrix)
+        finer, matrix, keeps, widest_fit = (_limit_representation(fine, limit) if subdivide
+                                            else (fine, None, None, None))
+        added = _limit_members(fine, limit, t0 + options.seconds, finer, matrix, widest_fit)
         if matrix is not None:  # the front's curves, the same, in the finer representation
             fine, ctrl = finer, matrix[None] @ ctrl
         summary["limit_members"] = {"count": len(added), "control_points": fine.control_points,
@@ -315,33 +316,37 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     return fine, new, summary
 
 
-def _limit_representation(fine: Scenario, limit: LimitPlans) -> tuple[Scenario, np.ndarray | None, float | None]:
+def _limit_representation(fine: Scenario, limit: LimitPlans
+                          ) -> tuple[Scenario, np.ndarray | None, float | None, np.ndarray | None]:
     """(the scenario whose representation the limit's widest seeds are fitted in, the matrix that takes
     `fine`'s control points to its, or None when it is `fine`, the share of its level the widest path's fit
-    keeps there): `fine`'s B-spline subdivided while that fit keeps less than LIMIT_FIT_KEEPS, at most
-    LIMIT_SUBDIVISIONS times and to MAX_FINE_POINTS. Other representations: `fine`, None, None."""
+    keeps there, that fit's genes): `fine`'s B-spline subdivided while that fit keeps less than
+    LIMIT_FIT_KEEPS, at most LIMIT_SUBDIVISIONS times and to MAX_FINE_POINTS. Other representations: `fine`,
+    None, None, None."""
     if fine.kind != "bspline":
-        return fine, None, None
+        return fine, None, None, None
     rep, matrix = fine.representation(), None
     model = fine.objective_model(search=True)
     widest, level = limit.polylines[-1], float(limit.levels[-1])
     for step in range(LIMIT_SUBDIVISIONS + 1):
-        keeps = float(model.measure_genes(rep, rep.fit(widest, rounds=LIMIT_FIT_ROUNDS)[None]).safety[0]) / level
+        fit = rep.fit(widest, rounds=LIMIT_FIT_ROUNDS)
+        keeps = float(model.measure_genes(rep, fit[None]).safety[0]) / level
         if keeps >= LIMIT_FIT_KEEPS or step == LIMIT_SUBDIVISIONS or 2 * rep.n_free - 1 > MAX_FINE_POINTS:
             break
         rep, once = rep.subdivided()
         matrix = once if matrix is None else once @ matrix
-    return (fine if matrix is None else replace(fine, control_points=rep.n_free)), matrix, round(keeps, 4)
+    return (fine if matrix is None else replace(fine, control_points=rep.n_free)), matrix, round(keeps, 4), fit
 
 
 def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float, finer: Scenario | None = None,
-                   matrix: np.ndarray | None = None) -> np.ndarray:
+                   matrix: np.ndarray | None = None, widest_fit: np.ndarray | None = None) -> np.ndarray:
     """The limit's paths fitted in the refined representation `fine` (least squares alone: a fit that
     crosses an obstacle is left out), each made as safe as the epigraph NLP can at its path's length and a
     little more (LIMIT_SLACK), the lowest as short as it can at the clearance its fit keeps, within the
     turning bound: those feasible to the search's model (which the descent keeps), as genes of `finer`
     (`fine` subdivided: its control points are `matrix` @ fine's) when given. The WIDE_SEEDS widest are
-    fitted in `finer` itself. A fit cuts its path's corners and loses a tenth or more of its clearance where
+    fitted in `finer` itself (the widest's fit there is `widest_fit` when given, _limit_representation's). A
+    fit cuts its path's corners and loses a tenth or more of its clearance where
     it counts; the NLP gives it back. The NLP steps are independent and run on threads (model/threads.each:
     the same result on any count)."""
     if finer is None or matrix is None:
@@ -353,7 +358,8 @@ def _limit_members(fine: Scenario, limit: LimitPlans, deadline: float, finer: Sc
     for k, polyline in enumerate(limit.polylines):
         stage = fine_stage if k >= wide else coarse
         rep, model, _ = stage
-        genes = rep.fit(polyline, rounds=LIMIT_FIT_ROUNDS)
+        last = k == len(limit.polylines) - 1
+        genes = widest_fit if last and widest_fit is not None else rep.fit(polyline, rounds=LIMIT_FIT_ROUNDS)
         # clear of obstacles: a fit that turns too tight (a level's arcs are tighter than the bound below it) is
         # the NLP's to loosen, which holds the bound
         metrics = model.measure_genes(rep, genes[None])

@@ -195,19 +195,21 @@ def test_the_limits_widest_seeds_are_fitted_finer_where_the_refined_count_cuts_t
     kept = model.measure_genes(rep, rep.fit(limit.polylines[-1], rounds=4)[None]).safety[0]
     assert kept < LIMIT_FIT_KEEPS * level  # the premise: the coarse fit cuts the widest path
 
-    finer, matrix, keeps = _limit_representation(coarse, limit)
+    finer, matrix, keeps, widest_fit = _limit_representation(coarse, limit)
     subdivisions = round(np.log2((finer.control_points - 1) / 62))  # each takes n free points to 2n - 1
     assert finer.control_points == 62 * 2 ** subdivisions + 1 and 1 <= subdivisions <= LIMIT_SUBDIVISIONS
     assert keeps >= LIMIT_FIT_KEEPS or subdivisions == LIMIT_SUBDIVISIONS
     fine_rep = finer.representation()
     fit = fine_rep.fit(limit.polylines[-1], rounds=4)
+    assert np.array_equal(fit, widest_fit)  # the fit it measured, in the finer representation
     assert finer.objective_model(search=True).measure_genes(fine_rep, fit[None]).safety[0] == pytest.approx(
         keeps * level, abs=1e-4)
     ctrl = rep.control_points(rep.fit(limit.polylines[3], rounds=4)[None])[0]
     assert np.allclose(fine_rep.curve((matrix @ ctrl)[None], 400), rep.curve(ctrl[None], 400), atol=1e-9)
 
     deadline = time.perf_counter() + 120.0
-    fine_members = _limit_members(coarse, limit, deadline, finer, matrix)
+    fine_members = _limit_members(coarse, limit, deadline, finer, matrix, widest_fit)
+    assert np.array_equal(fine_members, _limit_members(coarse, limit, deadline, finer, matrix))  # fitted anew
     coarse_members = _limit_members(coarse, limit, deadline)
     assert fine_members.shape[1] == 2 * finer.control_points and coarse_members.shape[1] == 2 * 63
     fine_metrics = finer.objective_model(search=True).measure_genes(fine_rep, fine_members)

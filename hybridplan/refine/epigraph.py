@@ -115,9 +115,7 @@ class ClearanceNLP:
         spans = rep.spans  # (S, 4, N): on span s, C(t) = [1, t, t^2, t^3] @ spans[s] @ control points
         self.spans = spans
         # each span's control points (the basis columns it uses) and its matrix on them (S, 4, width)
-        used = np.abs(spans).max(axis=1) > 0.0
-        width = int(used.sum(axis=1).max())
-        self.span_columns = np.sort(np.argsort(~used, axis=1, kind="stable")[:, :width], axis=1)
+        self.span_columns = _band_columns(np.abs(spans).max(axis=1) > 0.0)
         self.span_band = np.take_along_axis(spans, self.span_columns[:, None, :], axis=2)
         nodes, weights = np.polynomial.legendre.leggauss(LENGTH_NODES)
         nodes = 0.5 * (nodes + 1.0)
@@ -373,12 +371,18 @@ class ClearanceNLP:
         return np.column_stack([value[:n], value[n:2 * n]]), status, abs(float(np.asarray(result["lam_a"]).ravel()[-1]))
 
 
+def _band_columns(used: np.ndarray) -> np.ndarray:
+    """(R, width) int: row by row the columns where `used (R, N)` is true, in order, padded to the widest
+    row with columns where it is not."""
+    width = int(used.sum(axis=1).max())
+    return np.sort(np.argsort(~used, axis=1, kind="stable")[:, :width], axis=1)
+
+
 def _bands(*bases: np.ndarray) -> tuple[np.ndarray, ...]:
     """(columns, then each of `bases (W, n)` on them, then where any is not zero; each (W, width)): row by
     row the columns where any basis is not zero, padded to the widest row with column 0 and weight 0."""
     used = np.logical_or.reduce([basis != 0.0 for basis in bases])
-    width = int(used.sum(axis=1).max())
-    columns = np.sort(np.argsort(~used, axis=1, kind="stable")[:, :width], axis=1)
+    columns = _band_columns(used)
     kept = np.take_along_axis(used, columns, axis=1)
     weights = [np.where(kept, np.take_along_axis(basis, columns, axis=1), 0.0) for basis in bases]
     return (np.where(kept, columns, 0), *weights, kept)
