@@ -84,6 +84,37 @@ def test_safer_then_shorter(monkeypatch, plugin):
     assert clearance2 >= 0.5 * clearance1 - 2e-3
 
 
+def test_a_shorter_step_that_gets_nowhere_at_the_finer_samples_runs_again_at_the_objectives(monkeypatch):
+    """The shorter step samples the curve SHORTER_SAMPLES times more finely; where nothing holds there (a QP
+    that made no move: maze-64-w4's shortest at 191 free points), it runs again at the objectives' own
+    samples, and its curve is shorter and keeps the level (measured independently). A step that moves at the
+    finer samples is not run again."""
+    scenario = _scenario()
+    nlp = ClearanceNLP(scenario.grid, scenario.representation())
+    safe = nlp.solve(_close_above(scenario), "safer", 1.05 * _measured(scenario, _close_above(scenario))[0],
+                     programs=12).genes
+    real = ClearanceNLP._solve
+    calls = []
+
+    def nowhere_at_finer_samples(self, genes0, mode, bound, deadline, most, samples):
+        calls.append(samples)
+        if samples > 1:  # as a program with no move leaves it: the start
+            return epigraph.EpigraphResult(np.array(genes0), 0.0, 0.0, 1, "no move", 0.0)
+        return real(self, genes0, mode, bound, deadline, most, samples)
+
+    monkeypatch.setattr(ClearanceNLP, "_solve", nowhere_at_finer_samples)
+    shorter = nlp.solve(safe, "shorter", 0.1, programs=12)
+    assert calls == [epigraph.SHORTER_SAMPLES, 1] and shorter.programs >= 2
+    length_safe, _ = _measured(scenario, safe)
+    length, clearance = _measured(scenario, shorter.genes)
+    assert length < length_safe - 0.05 and clearance >= 0.1 - 2e-3
+    monkeypatch.setattr(ClearanceNLP, "_solve", real)
+    calls.clear()
+    monkeypatch.setattr(ClearanceNLP, "_solve", lambda self, *a: calls.append(a[-1]) or real(self, *a))
+    nlp.solve(safe, "shorter", 0.1, programs=12)
+    assert calls == [epigraph.SHORTER_SAMPLES]
+
+
 def test_with_a_turning_bound_the_steps_keep_it():
     """The shorter step pulls the curve tight round the block's corners; with a bound of radius 1 cell its
     programs hold the curvature, and its result turns within it (scipy's derivatives), where the unbounded

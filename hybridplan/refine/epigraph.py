@@ -36,7 +36,7 @@ many points: pulled tight, a curve clips corners between the objectives' samples
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse
@@ -182,16 +182,27 @@ class ClearanceNLP:
         """One epsilon-constraint step from `genes0 (2n,)`: `mode` "safer" maximises the clearance with the
         length at most `bound`; "shorter" minimises the length keeping `bound` cells of clearance; at most
         `programs` convex programs. The shorter step samples the curve SHORTER_SAMPLES times more finely, so a
-        start that keeps `bound` as the objectives sample it is held to what it keeps at those samples."""
+        start that keeps `bound` as the objectives sample it is held to what it keeps at those samples; where
+        nothing holds there, the step runs again at the objectives' own samples."""
         if mode not in ("safer", "shorter"):
             raise ValueError(f"unknown mode {mode!r}")
         # The programs' matrices are small: more BLAS threads only contend for them, and with another
         # process on the other core, BLAS's spinning threads made a step ten times slower.
         with threadpool_limits(limits=1, user_api="blas"):
-            return self._solve(genes0, mode, float(bound), deadline, programs)
+            finer = SHORTER_SAMPLES if mode == "shorter" else 1
+            result = self._solve(genes0, mode, float(bound), deadline, programs, finer)
+            if finer > 1 and np.array_equal(result.genes, genes0):
+                # Nothing held at the finer samples (maze-64-w4's shortest at 191 free points: the first
+                # program got no move from the QP, where at the objectives' samples four made it 1.0092x the
+                # Euclidean shortest instead of 1.0121x): the step again at those, whose result the caller's
+                # exact scoring confirms or refuses.
+                again = self._solve(genes0, mode, float(bound), deadline, programs, 1)
+                result = replace(again, programs=result.programs + again.programs,
+                                 seconds=result.seconds + again.seconds)
+            return result
 
     def _solve(self, genes0: np.ndarray, mode: str, bound: float, deadline: float | None,
-               most: int) -> EpigraphResult:
+               most: int, samples: int) -> EpigraphResult:
         t0 = time.perf_counter()
         rep = self.rep
         safer = mode == "safer"
@@ -200,7 +211,7 @@ class ClearanceNLP:
             return length <= bound * (1.0 + 1e-7) if safer else level >= bound - 1e-7
 
         ctrl = rep.control_points(np.asarray(genes0, dtype=np.float64)[None])[0]
-        spacing = SAMPLE_SPACING if safer else SAMPLE_SPACING / SHORTER_SAMPLES
+        spacing = SAMPLE_SPACING / samples
         sampled = self.samples(ctrl, spacing)
         level, length = float(sampled[3].min()), self.length(ctrl)
         if not safer and float(self.samples(ctrl)[3].min()) >= bound - 1e-7:
