@@ -478,7 +478,7 @@ def _seeds(coarse: Scenario, plans: LatticePlans, pop_size: int, rng: np.random.
     with threadpool_limits(limits=1, user_api="blas"):
         seeding = PipelineOptions(seed_with="lattice", seed=options.seed, quiet=options.quiet,
                                   seeding=SeedOptions(lattice_members=REPLAN_LATTICE_MEMBERS,
-                                                      fit_rounds=REPLAN_FIT_ROUNDS))
+                                                      fit_rounds=REPLAN_FIT_ROUNDS, tighten=True))
         initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, plans)
     chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
     return initial.genes[chosen], [initial.sources[k] for k in chosen], initial.report

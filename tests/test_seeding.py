@@ -227,3 +227,44 @@ def test_large_refits_by_sparse_steps_make_the_same_plans_feasible(monkeypatch):
     assert len(kept) == sum(s.feasible and s.same_class for s in dense)
     for s in kept:
         assert independent_crossings(rep.dense_path(s.genes, 0.01), scen.grid.occupancy) == 0
+
+
+def test_a_replans_tightened_lattice_fits_hold_the_bound_stay_in_class_and_leave_the_fits_as_they_were(test_data):
+    """SeedOptions.tighten (a replan's fits): a fit that ends clear of obstacles but turning tighter than the
+    default half-cell bound is fitted once more to its own curve, aimed inside the bound, and that refit joins
+    the population beside it. On a 64 x 64 map of scattered cells most lattice fits are such fits."""
+    from hybridplan.io.maps import load_scen
+    from hybridplan.io.scenario_file import scenario_from_dict
+    from hybridplan.pipeline import with_turning_bound
+    from hybridplan.seeding.lattice_seeds import lattice_plans
+    from hybridplan.seeding.stage import fit_lattice
+
+    name = "random-64-64-20"
+    grid = Grid(load_map(test_data / "movingai" / f"{name}.map").occupancy)
+    queries = [q for q in load_scen(test_data / "movingai" / f"{name}-even-10.scen")[:10]
+               if grid.connected(q.start, q.goal)]
+    q = max(queries, key=lambda q: q.optimal_length)
+    data = {"map": {"file": f"{name}.map"}, "task": {"start": list(q.start), "goal": list(q.goal)},
+            "representation": {"kind": "bspline", "control_points": 48, "monotone": False}}
+    scen = with_turning_bound(scenario_from_dict(data, "test", test_data / "movingai"), True)
+    rep, model = scen.representation(), scen.objective_model()
+    plans = lattice_plans(scen)
+    chosen, plain = fit_lattice(scen, plans, 24, rounds=4)
+    _, tight = fit_lattice(scen, plans, 24, rounds=4, tighten=True)
+    centres = representative_points(scen.grid)
+    assert sum(s.turns_too_tight for s in plain) >= 8  # the premise: many fits turn too tight
+    assert sum(s.tightened is not None for s in tight) >= 5
+    bound = model.max_curvature
+    for plan, before, after in zip(chosen, plain, tight):
+        assert np.array_equal(before.genes, after.genes) and before.feasible == after.feasible  # the fit stays
+        if after.tightened is None:
+            continue
+        assert before.turns_too_tight and before.same_class  # only such fits are tightened
+        # checked independently: the exact curvature, the written path's cells, its class
+        assert rep.max_curvature(after.tightened[None])[0] <= bound
+        path = rep.polyline(after.tightened)
+        assert independent_crossings(path, scen.grid.occupancy) == 0 and model.certify(path)
+        assert signature(path, centres) == plan.signature
+        # it follows the fit it tightened: its length within 3% of that fit's
+        lengths = model.measure_genes(rep, np.array([after.genes, after.tightened])).length
+        assert abs(lengths[1] / lengths[0] - 1.0) < 0.03

@@ -53,6 +53,14 @@ SPARSE_REFIT_ABOVE = 5e7
 SMOOTHED_FROM = 1.0
 SMOOTHING_SCALES = (1.0, 2.0)
 SMOOTHING_SPACING = 0.25  # cells between the smoothed plan's points
+# A replan's fits (SeedOptions.tighten) that end clear of obstacles but turning too tight are fitted once
+# more to their own curve with the curvature hinge aimed at these shares of the bound, until one holds it, and
+# that refit joins the search's start beside the fit: a replan's short search does not smooth such fits as a
+# fresh run's 500 generations do. On a 64 x 64 map of scattered cells 7 -> 21 of 24 lattice fits feasible;
+# over the held-out replan benchmark's 32 changes the worst 0.792 -> 0.871 of a fresh run's hypervolume
+# (0.948 -> 0.963 without the 256 x 256 map). In place of the fit it lost on a room map's changes, and in
+# fresh runs as well (-1.6% to +1.0%): they keep their fits (benchmarks/README.md, "Tightened fits in replans").
+TIGHTEN_AIMS = (0.7, 0.5)
 
 
 @dataclass(frozen=True)
@@ -67,6 +75,7 @@ class SeedOptions:
     noise: float = 1.0  # cells: standard deviation of the perturbation of copied seeds
     lattice_members: int | None = None  # lattice front members fitted as seeds; None: lattice_members()
     fit_rounds: int = FIT_ROUNDS  # each fit's tangent-distance rounds (fitting.fit_linear)
+    tighten: bool = False  # the lattice fits' last refits to their own curve, aimed inside the bound (TIGHTEN_AIMS)
 
 
 @dataclass(frozen=True)
@@ -87,6 +96,9 @@ class Seed:
     # infeasible only because it turns tighter than the vehicle's bound: a start that the search smooths (with
     # a penalty of its relative excess), where an obstacle's crossing would stay
     turns_too_tight: bool = False
+    # with SeedOptions.tighten, for a fit infeasible only by the bound: genes of a feasible refit of it to its own
+    # curve, aimed inside the bound (TIGHTEN_AIMS), that join the population beside it
+    tightened: np.ndarray | None = None
 
     @property
     def usable(self) -> bool:
@@ -170,7 +182,7 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 
 
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
-             first_retry: int = 1, rounds: int = FIT_ROUNDS) -> Seed:
+             first_retry: int = 1, rounds: int = FIT_ROUNDS, tighten: bool = False) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
     obstacle, turns tighter than the vehicle's bound or changes class, fit again: first, when it turns too
     tight under a turning radius of SMOOTHED_FROM cells or more, the plan smoothed to that radius
@@ -178,7 +190,9 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     curve's clearance (signed distance) below a margin beyond the vehicle's radius, growing the margin each
     retry, and (with a turning bound, a linear representation) a hinge on its curvature.
     `first_retry` > 1 starts the retries at that margin of FIT_MARGINS; `rounds`: the first fit's
-    tangent-distance rounds."""
+    tangent-distance rounds. With `tighten`, when no fit is feasible but some only turn too tight, the one
+    turning least is fitted to its own curve with the curvature aimed at TIGHTEN_AIMS of the bound; a refit
+    that holds the bound comes back beside the fit as `Seed.tightened`."""
     genes = rep.fit(cls.polyline, rounds=rounds)
     seed = _judge(rep, model, genes, cls, centres, 0)
     if seed.feasible and seed.same_class:
@@ -208,21 +222,24 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         aim = WIDE_TURN_AIM if 1.0 / model.max_curvature >= SMOOTHED_FROM else CURVATURE_AIM
         turning = (rep.derivative_basis(bend_count, 1), rep.derivative_basis(bend_count, 2),
                    aim * model.max_curvature)
-    for retry, margin in list(enumerate(margins, start=1))[first_retry - 1:]:
-        def residuals(g: np.ndarray, margin: float = margin) -> np.ndarray:
+
+    def refit(start: np.ndarray, target: np.ndarray, margin: float, turning: tuple | None) -> np.ndarray:
+        """Genes from `start` that follow `target` (fit points) clear of obstacles by `margin`, and with
+        `turning`, within its curvature (least squares on the hinged residuals)."""
+        def residuals(g: np.ndarray) -> np.ndarray:
             ctrl = rep.control_points(g[None])[0]
             if rep.linear:
                 on_fit, on_check = a_fit @ ctrl, a_check @ ctrl
             else:
                 on_fit, on_check = rep.evaluate(ctrl, u_fit), rep.evaluate(ctrl, u_check)
-            deviation = (on_fit - pts).ravel()
+            deviation = (on_fit - target).ravel()
             clearance = grid.clearance_at(on_check)
             parts = [DEVIATION_WEIGHT * deviation, HINGE_WEIGHT * np.maximum(0.0, margin - clearance)]
             if turning is not None:
                 parts.append(_curvature_hinge(ctrl, *turning)[0])
             return np.concatenate(parts)
 
-        def jacobian(g: np.ndarray, margin: float = margin) -> np.ndarray:
+        def jacobian(g: np.ndarray) -> np.ndarray:
             jac = _fit_jacobian(rep, grid, g, a_fit, a_check, margin)
             if turning is None:
                 return jac
@@ -231,7 +248,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
             bend[rows] = block
             return np.vstack([jac, bend])
 
-        def sparse_jacobian(g: np.ndarray, margin: float = margin) -> csr_matrix:
+        def sparse_jacobian(g: np.ndarray) -> csr_matrix:
             jac = _sparse_fit_jacobian(rep, grid, g, a_fit, a_check, fit_entries, check_entries, margin)
             if turning is None:
                 return jac
@@ -246,8 +263,11 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         solver = {"jac": jacobian if rep.linear else "2-point"}
         if sparse:
             solver = {"jac": sparse_jacobian, "tr_solver": "lsmr", "tr_options": {"atol": 1e-10, "btol": 1e-10}}
-        genes = least_squares(residuals, genes, **solver, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var,
-                              ftol=1e-3, xtol=1e-3).x
+        return least_squares(residuals, start, **solver, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var,
+                             ftol=1e-3, xtol=1e-3).x
+
+    for retry, margin in list(enumerate(margins, start=1))[first_retry - 1:]:
+        genes = refit(genes, pts, margin, turning)
         seed = _judge(rep, model, genes, cls, centres, retry)
         if seed.feasible and seed.same_class:
             return seed
@@ -258,6 +278,16 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     if feasible:
         return feasible[-1]
     usable = [s for s in tried if s.usable]
+    if tighten and usable and turning is not None:
+        closest = min(usable, key=lambda s: float(rep.max_curvature(s.genes[None])[0]))
+        own = a_fit @ rep.control_points(closest.genes[None])[0]
+        margin = margins[max(closest.retries, 1) - 1]  # the margin it was fitted at (a plain fit: the first)
+        genes = closest.genes
+        for aim in TIGHTEN_AIMS:
+            genes = refit(genes, own, margin, turning[:2] + (aim * model.max_curvature,))
+            seed = _judge(rep, model, genes, cls, centres, closest.retries)
+            if seed.feasible and seed.same_class:
+                return replace(usable[-1], tightened=genes)
     return usable[-1] if usable else tried[-1]
 
 
@@ -413,8 +443,8 @@ def lattice_members(n_free: int) -> int:
     return max(8, min(24, n_free))
 
 
-def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int,
-                rounds: int = FIT_ROUNDS) -> tuple[list[ClassPath], list[Seed]]:
+def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int, rounds: int = FIT_ROUNDS,
+                tighten: bool = False) -> tuple[list[ClassPath], list[Seed]]:
     """Fit up to `members` lattice plans spread along the front: (the plans, their fits)."""
     rep = scenario.representation()
     model = scenario.objective_model()
@@ -424,7 +454,7 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int,
     fits: list[Seed] = []
     first_retry = 1
     for plan in chosen:
-        fits.append(fit_seed(rep, model, scenario.grid, plan, centres, first_retry, rounds))
+        fits.append(fit_seed(rep, model, scenario.grid, plan, centres, first_retry, rounds, tighten))
         if fits[-1].feasible and fits[-1].same_class:
             # Neighbours along the front are alike: the next starts at the margin this one needed.
             first_retry = max(1, fits[-1].retries)
@@ -467,14 +497,17 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
         Progress("seeding (lattice)", 1, quiet=quiet).message(
             f"seeding (lattice): {len(lattice.polylines)} paths on the {lattice.method} lattice front; fitting "
             f"{min(members, len(lattice.polylines))} of them")
-        plans_fitted, fits = fit_lattice(scenario, lattice, members, options.fit_rounds)
+        plans_fitted, fits = fit_lattice(scenario, lattice, members, options.fit_rounds, options.tighten)
         kept = [s for s in fits if s.usable]  # every lattice seed in its class, feasible but perhaps for a turn
         seeds += [(s, "lattice") for s in kept]
+        seeds += [(replace(s, genes=s.tightened, feasible=True, over_bound=False, turns_too_tight=False,
+                           tightened=None), "lattice") for s in kept if s.tightened is not None]
         lattice_report = {
             "front": lattice.method, "why": lattice.why, "work": lattice.work, "proxy": lattice.proxy,
             "front_size": len(lattice.polylines),
             "members_fitted": len(fits), "feasible": sum(s.feasible for s in fits), "kept": len(kept),
             "turns_too_tight": sum(s.turns_too_tight for s in kept),
+            **({"tightened": sum(s.tightened is not None for s in fits)} if options.tighten else {}),
             "seconds_front": round(lattice.seconds, 4), "seconds_fitting": round(time.perf_counter() - t2, 4),
         }
     limit_report = None
