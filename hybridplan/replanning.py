@@ -20,10 +20,12 @@ search's settings are in front.json's scenario and run. The repair, in order:
    (after a chain of replans, still of the run the chain started from). Seeds of a class that the search's
    front lost search again among themselves (half the population, half the generations), and both
    searches' members make its front.
-4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count,
-   descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget,
-   and may fill the front to the previous front's size; a kept member was already refined on a map that,
-   near it, has not changed, and joins as it was.
+4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count
+   (and, where nothing is kept and the search's count could not follow the lattice paths, fits of
+   REPLAN_FINE_MEMBERS of them at the front's count: `fine_seeds`), descend on the exact objectives as in
+   the pipeline, with REPLAN_REFINE_SHARE of the full run's budget, and may fill the front to the previous
+   front's size; a kept member was already refined on a map that, near it, has not changed, and joins as it
+   was.
 The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
 previous front's size. `hybridplan.Planner` (planner.py) runs the same repair on grids it keeps warm.
 """
@@ -61,7 +63,7 @@ from hybridplan.refine.options import RefineOptions
 from hybridplan.search.optimize import run_nsga2
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
-from hybridplan.seeding.stage import SeedOptions
+from hybridplan.seeding.stage import SeedOptions, fit_lattice
 
 # The budget. From a front that is nearly right the exact-gradient descent gains more hypervolume per second
 # than more generations: over the replan benchmark's changes, 100 generations and the descent at the replan's
@@ -78,6 +80,15 @@ REPLAN_REFINE_SHARE = 0.5  # of the full run's refinement budget (RefineOptions.
 # the fresh run's), and past the fourth round a fit's error falls by a few hundredths of a cell
 REPLAN_LATTICE_MEMBERS = 8
 REPLAN_FIT_ROUNDS = 4
+# Where nothing is kept and fewer than FINE_BELOW of the lattice fits at the search's count are feasible, even
+# tightened (a route through doors too narrow for its control points: on a 256 x 256 map of rooms, 96 points
+# for 400 cells, every plain fit cut a door's corner and one of 8 was tightened), REPLAN_FINE_MEMBERS lattice
+# paths are fitted at the front's count too, and the feasible ones join the search's front before the
+# descent: that closed corridor 0.894 -> 0.951 of a fresh run's hypervolume, its shortest path 400.4 cells
+# where the fresh run's is 406.3 (2.4 s of fits; 8 gave the same; benchmarks/README.md, "Tightened fits in
+# replans"). On a 64 x 64 map of rooms, where 3 of 8 were feasible and more tightened, the search needs none.
+REPLAN_FINE_MEMBERS = 4
+FINE_BELOW = 0.25
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
 
 
@@ -315,6 +326,19 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         fine_ctrl = subdivided_to(coarse_rep, np.array([s.control_points for s in found]), rep.n_free)
         found = tuple(replace(s, control_points=c) for s, c in zip(found, fine_ctrl))
     seconds["scoring"] = time.perf_counter() - t0
+    fine_fits = None
+    lattice_report = (seeding_report or {}).get("lattice") or {}
+    fitted = lattice_report.get("members_fitted", 0)
+    held = lattice_report.get("feasible", 0) + lattice_report.get("tightened", 0)
+    if found and not kept and fitted and held < FINE_BELOW * fitted and rep.n_free > coarse_rep.n_free:
+        t0 = time.perf_counter()
+        fine = fine_seeds(scenario, plans)
+        if len(fine):
+            genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), fine])
+            found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
+        seconds["fine_fits"] = time.perf_counter() - t0
+        fine_fits = {"fitted": min(REPLAN_FINE_MEMBERS, len(plans.polylines)), "feasible": len(fine),
+                     "control_points": scenario.control_points}
 
     refinement = None
     if kept and found and all(s.feasible for s in found):
@@ -355,7 +379,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
             "budget": {"generations": generations, "full_generations": full,
                        "search_control_points": coarse.control_points,
                        "refine_evaluations": refine_evaluations,
-                       "shortfall": round(shortfall, 4), "lost_class_search": lost_search,
+                       "shortfall": round(shortfall, 4), "lost_class_search": lost_search, "fine_fits": fine_fits,
                        "rule": f"({REPLAN_SHARE:g} + {SHORTFALL_SHARE:g} x the shortfall) x the full run's generations "
                                f"({full}), at least {MIN_GENERATIONS}; the shortfall: the share of the hypervolume of "
                                "the kept members and the new lattice front together that the kept members miss; the "
@@ -364,6 +388,16 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     }
     return Front(scenario_summary(scenario), dict(zip(model.names, model.senses)), solutions, run, reference,
                  result.history)
+
+
+def fine_seeds(scenario: Scenario, plans: LatticePlans) -> np.ndarray:
+    """Genes (K, 2n) at `scenario`'s own count of the feasible fits (tightened where only their turn was too
+    tight) of REPLAN_FINE_MEMBERS of the lattice `plans`, spread along their front."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        _, fits = fit_lattice(scenario, plans, REPLAN_FINE_MEMBERS, REPLAN_FIT_ROUNDS, tighten=True)
+    genes = [f.genes if f.feasible else f.tightened for f in fits
+             if f.same_class and (f.feasible or f.tightened is not None)]
+    return np.array(genes).reshape(len(genes), scenario.representation().n_var)
 
 
 def _lost_class_seeds(rep: Representation, grid: Grid, seeds: np.ndarray, found: tuple[Solution, ...]) -> list[int]:

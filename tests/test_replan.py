@@ -275,3 +275,45 @@ def test_the_seeds_of_a_class_the_search_lost_are_found_by_their_class():
     assert _lost_class_seeds(rep, grid, seeds, (Member(above + 0.1),)) == [1]
     assert _lost_class_seeds(rep, grid, seeds, (Member(above), Member(below - 0.2))) == []
     assert _lost_class_seeds(rep, grid, seeds[:0], ()) == []
+
+
+def test_fine_seeds_fit_where_the_search_count_cannot_and_each_is_feasible_in_its_class(test_data):
+    """A replan whose lattice fits at the search's count all fail fits the lattice paths at the front's count
+    too (replanning.fine_seeds). room-64-64-8 at 14 control points for a 96-cell route: no fit clears the
+    doors; at 27 (one subdivision) the fits hold, each feasible as written (checked independently), within
+    the bound, and in the class of one of the fitted lattice paths."""
+    from dataclasses import replace
+
+    from hybridplan.io.maps import load_map, load_scen
+    from hybridplan.io.scenario_file import scenario_from_dict
+    from hybridplan.model.grid import Grid
+    from hybridplan.pipeline import with_turning_bound
+    from hybridplan.replanning import FINE_BELOW, REPLAN_FINE_MEMBERS, REPLAN_FIT_ROUNDS, fine_seeds
+    from hybridplan.seeding.homotopy import representative_points, signature
+    from hybridplan.seeding.lattice_seeds import lattice_plans
+    from hybridplan.seeding.stage import fit_lattice
+
+    name = "room-64-64-8"
+    grid = Grid(load_map(test_data / "movingai" / f"{name}.map").occupancy)
+    queries = [q for q in load_scen(test_data / "movingai" / f"{name}-even-1.scen")[:10]
+               if grid.connected(q.start, q.goal)]
+    q = max(queries, key=lambda q: q.optimal_length)
+    data = {"map": {"file": f"{name}.map"}, "task": {"start": list(q.start), "goal": list(q.goal)},
+            "representation": {"kind": "bspline", "control_points": 14, "monotone": False}}
+    coarse = with_turning_bound(scenario_from_dict(data, "test", test_data / "movingai"), True)
+    fine = replace(coarse, control_points=27)
+    plans = lattice_plans(coarse)
+    _, fits = fit_lattice(coarse, plans, 8, REPLAN_FIT_ROUNDS, tighten=True)
+    held = sum(f.feasible for f in fits) + sum(f.tightened is not None for f in fits)
+    assert held < FINE_BELOW * len(fits)  # the premise: the search's count cannot follow the doors
+
+    genes = fine_seeds(fine, plans)
+    rep, model = fine.representation(), fine.objective_model()
+    assert genes.shape[1] == rep.n_var and 2 <= len(genes) <= REPLAN_FINE_MEMBERS
+    centres = representative_points(fine.grid)
+    classes = {signature(plans.polylines[k], centres) for k in plans.spread(REPLAN_FINE_MEMBERS)}
+    for g in genes:
+        path = rep.polyline(g)
+        assert independent_crossings(path, fine.grid.occupancy) == 0 and model.certify(path)
+        assert rep.max_curvature(g[None])[0] <= model.max_curvature
+        assert signature(path, centres) in classes
