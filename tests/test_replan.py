@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import independent_crossings
+from helpers import independent_crossings, movingai_scenario
 
 from hybridplan.cli import main
 from hybridplan.front import read_front
@@ -284,23 +284,12 @@ def test_fine_seeds_fit_where_the_search_count_cannot_and_each_is_feasible_in_it
     the bound, and in the class of one of the fitted lattice paths."""
     from dataclasses import replace
 
-    from hybridplan.io.maps import load_map, load_scen
-    from hybridplan.io.scenario_file import scenario_from_dict
-    from hybridplan.model.grid import Grid
-    from hybridplan.pipeline import with_turning_bound
     from hybridplan.replanning import FINE_BELOW, REPLAN_FINE_MEMBERS, REPLAN_FIT_ROUNDS, fine_seeds
     from hybridplan.seeding.homotopy import representative_points, signature
     from hybridplan.seeding.lattice_seeds import lattice_plans
     from hybridplan.seeding.stage import fit_lattice
 
-    name = "room-64-64-8"
-    grid = Grid(load_map(test_data / "movingai" / f"{name}.map").occupancy)
-    queries = [q for q in load_scen(test_data / "movingai" / f"{name}-even-1.scen")[:10]
-               if grid.connected(q.start, q.goal)]
-    q = max(queries, key=lambda q: q.optimal_length)
-    data = {"map": {"file": f"{name}.map"}, "task": {"start": list(q.start), "goal": list(q.goal)},
-            "representation": {"kind": "bspline", "control_points": 14, "monotone": False}}
-    coarse = with_turning_bound(scenario_from_dict(data, "test", test_data / "movingai"), True)
+    coarse = movingai_scenario(test_data, "room-64-64-8", 14)
     fine = replace(coarse, control_points=27)
     plans = lattice_plans(coarse)
     _, fits = fit_lattice(coarse, plans, 8, REPLAN_FIT_ROUNDS, tighten=True)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import independent_crossings
+from helpers import independent_crossings, movingai_scenario
 
 from hybridplan.io.maps import load_map, load_scen, rows_to_occupancy
 from hybridplan.io.scenario_file import load_scenario
@@ -233,20 +233,10 @@ def test_a_replans_tightened_lattice_fits_hold_the_bound_stay_in_class_and_leave
     """SeedOptions.tighten (a replan's fits): a fit that ends clear of obstacles but turning tighter than the
     default half-cell bound is fitted once more to its own curve, aimed inside the bound, and that refit joins
     the population beside it. On a 64 x 64 map of scattered cells most lattice fits are such fits."""
-    from hybridplan.io.maps import load_scen
-    from hybridplan.io.scenario_file import scenario_from_dict
-    from hybridplan.pipeline import with_turning_bound
     from hybridplan.seeding.lattice_seeds import lattice_plans
     from hybridplan.seeding.stage import fit_lattice
 
-    name = "random-64-64-20"
-    grid = Grid(load_map(test_data / "movingai" / f"{name}.map").occupancy)
-    queries = [q for q in load_scen(test_data / "movingai" / f"{name}-even-10.scen")[:10]
-               if grid.connected(q.start, q.goal)]
-    q = max(queries, key=lambda q: q.optimal_length)
-    data = {"map": {"file": f"{name}.map"}, "task": {"start": list(q.start), "goal": list(q.goal)},
-            "representation": {"kind": "bspline", "control_points": 48, "monotone": False}}
-    scen = with_turning_bound(scenario_from_dict(data, "test", test_data / "movingai"), True)
+    scen = movingai_scenario(test_data, "random-64-64-20", 48)
     rep, model = scen.representation(), scen.objective_model()
     plans = lattice_plans(scen)
     chosen, plain = fit_lattice(scen, plans, 24, rounds=4)
