@@ -332,13 +332,8 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     held = lattice_report.get("feasible", 0) + lattice_report.get("tightened", 0)
     if found and not kept and fitted and held < FINE_BELOW * fitted and rep.n_free > coarse_rep.n_free:
         t0 = time.perf_counter()
-        fine = fine_seeds(scenario, plans)
-        if len(fine):
-            genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), fine])
-            found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
+        found, fine_fits = _with_fine_seeds(scenario, plans, found, classes)
         seconds["fine_fits"] = time.perf_counter() - t0
-        fine_fits = {"fitted": min(REPLAN_FINE_MEMBERS, len(plans.polylines)), "feasible": len(fine),
-                     "control_points": scenario.control_points}
 
     refinement = None
     if kept and found and all(s.feasible for s in found):
@@ -398,6 +393,18 @@ def fine_seeds(scenario: Scenario, plans: LatticePlans) -> np.ndarray:
     genes = [f.genes if f.feasible else f.tightened for f in fits
              if f.same_class and (f.feasible or f.tightened is not None)]
     return np.array(genes).reshape(len(genes), scenario.representation().n_var)
+
+
+def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, found: tuple[Solution, ...], classes: ClassRegistry
+                     ) -> tuple[tuple[Solution, ...], dict]:
+    """The front of the search's members `found` (at `scenario`'s count) and `fine_seeds` together, and what
+    the fits did (run.replan.budget.fine_fits)."""
+    fine = fine_seeds(scenario, plans)
+    if len(fine):
+        genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), fine])
+        found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
+    return found, {"fitted": min(REPLAN_FINE_MEMBERS, len(plans.polylines)), "feasible": len(fine),
+                   "control_points": scenario.control_points}
 
 
 def _lost_class_seeds(rep: Representation, grid: Grid, seeds: np.ndarray, found: tuple[Solution, ...]) -> list[int]:
