@@ -108,7 +108,6 @@ def test_a_shorter_step_that_gets_nowhere_at_the_finer_samples_runs_again_at_the
     length_safe, _ = _measured(scenario, safe)
     length, clearance = _measured(scenario, shorter.genes)
     assert length < length_safe - 0.05 and clearance >= 0.1 - 2e-3
-    monkeypatch.setattr(ClearanceNLP, "_solve", real)
     calls.clear()
     monkeypatch.setattr(ClearanceNLP, "_solve", lambda self, *a: calls.append(a[-1]) or real(self, *a))
     nlp.solve(safe, "shorter", 0.1, programs=12)
