@@ -82,10 +82,10 @@ generations = 40
     return scenario
 
 
-def movingai_scenario(test_data: Path, name: str, control_points: int):
+def movingai_scenario(test_data: Path, name: str, control_points: int, safety: str = "potential"):
     """A scenario of the Moving AI map `name` from tests/data on benchmarks/limit.py's task (the longest of
-    its .scen file's first ten connected queries), the paper's potential, a non-monotone B-spline of
-    `control_points`, and the pipeline's default turning bound."""
+    its .scen file's first ten connected queries), `safety` (the paper's potential by default), a
+    non-monotone B-spline of `control_points`, and the pipeline's default turning bound."""
     from hybridplan.io.maps import load_map, load_scen
     from hybridplan.io.scenario_file import scenario_from_dict
     from hybridplan.model.grid import Grid
@@ -96,5 +96,6 @@ def movingai_scenario(test_data: Path, name: str, control_points: int):
     queries = [q for q in load_scen(next(folder.glob(f"{name}-*.scen")))[:10] if grid.connected(q.start, q.goal)]
     q = max(queries, key=lambda q: q.optimal_length)
     data = {"map": {"file": f"{name}.map"}, "task": {"start": list(q.start), "goal": list(q.goal)},
+            "objectives": {"safety": safety},
             "representation": {"kind": "bspline", "control_points": control_points, "monotone": False}}
     return with_turning_bound(scenario_from_dict(data, "test", folder), True)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
-from helpers import scipy_curve
+from helpers import movingai_scenario, scipy_curve
 
 import hybridplan.refine.epigraph as epigraph
 from hybridplan.io.scenario_file import scenario_from_dict
@@ -199,26 +199,15 @@ def test_the_limits_widest_seeds_are_fitted_finer_where_the_refined_count_cuts_t
     of the coarser representation alone."""
     import time
 
-    from hybridplan.io.maps import load_map, load_scen
-    from hybridplan.model.grid import Grid
     from hybridplan.pipeline import (
         LIMIT_FIT_KEEPS,
         LIMIT_SUBDIVISIONS,
         _limit_members,
         _limit_representation,
         scenario_limit,
-        with_turning_bound,
     )
 
-    name = "random-64-64-20"
-    grid = Grid(load_map(test_data / "movingai" / f"{name}.map").occupancy)
-    queries = [q for q in load_scen(test_data / "movingai" / f"{name}-even-10.scen")[:10]
-               if grid.connected(q.start, q.goal)]
-    q = max(queries, key=lambda q: q.optimal_length)  # benchmarks/limit.py's query
-    data = {"map": {"file": f"{name}.map"},
-            "task": {"start": list(q.start), "goal": list(q.goal)}, "objectives": {"safety": "clearance"},
-            "representation": {"kind": "bspline", "control_points": 63, "monotone": False}}
-    coarse = with_turning_bound(scenario_from_dict(data, "test", test_data / "movingai"), True)
+    coarse = movingai_scenario(test_data, "random-64-64-20", 63, "clearance")  # benchmarks/limit.py's query
     limit = scenario_limit(coarse)
     rep, model = coarse.representation(), coarse.objective_model(search=True)
     level = limit.levels[-1]

@@ -214,7 +214,8 @@ class ClearanceNLP:
         spacing = SAMPLE_SPACING / samples
         sampled = self.samples(ctrl, spacing)
         level, length = float(sampled[3].min()), self.length(ctrl)
-        if not safer and float(self.samples(ctrl)[3].min()) >= bound - 1e-7:
+        objectives_level = level if samples == 1 else float(self.samples(ctrl)[3].min())
+        if not safer and objectives_level >= bound - 1e-7:
             # a start that keeps the level as the objectives sample it keeps it as far as this step goes: the finer
             # samples may see it come a little nearer
             bound = min(bound, level)
