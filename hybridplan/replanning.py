@@ -21,13 +21,16 @@ search's settings are in front.json's scenario and run. The repair, in order:
    front lost search again among themselves (half the population, half the generations), and both
    searches' members make its front.
 4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count
-   (and, where nothing is kept and the search's count could not follow the lattice paths, fits of
-   REPLAN_FINE_MEMBERS of them at the front's count: `fine_seeds`), descend on the exact objectives as in
-   the pipeline, with REPLAN_REFINE_SHARE of the full run's budget, and may fill the front to the previous
-   front's size; a kept member was already refined on a map that, near it, has not changed, and joins as it
+   (and, where the search's count cannot follow the lattice paths, fits of REPLAN_FINE_MEMBERS of them at
+   the front's count, `fine_seeds`: where nothing is kept and few fits at the search's count held, of the
+   whole lattice front; where members are kept, of the classes none of them has, when the search's points
+   lie more than COARSE_SEARCH_SPACING cells apart along them), descend on the exact objectives as in
+   the pipeline, with REPLAN_REFINE_SHARE of the full run's budget, and may fill the front to the full
+   run's size; a kept member was already refined on a map that, near it, has not changed, and joins as it
    was.
 The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
-previous front's size. `hybridplan.Planner` (planner.py) runs the same repair on grids it keeps warm.
+full run's size (the previous front's, or after a chain of replans the front's the chain started from).
+`hybridplan.Planner` (planner.py) runs the same repair on grids it keeps warm.
 """
 
 from __future__ import annotations
@@ -63,7 +66,7 @@ from hybridplan.refine.options import RefineOptions
 from hybridplan.search.optimize import run_nsga2
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
-from hybridplan.seeding.stage import SeedOptions, fit_lattice
+from hybridplan.seeding.stage import SeedOptions, fit_lattice, polyline_length
 
 # The budget. From a front that is nearly right the exact-gradient descent gains more hypervolume per second
 # than more generations: over the replan benchmark's changes, 100 generations and the descent at the replan's
@@ -89,6 +92,12 @@ REPLAN_FIT_ROUNDS = 4
 # replans"). On a 64 x 64 map of rooms, where 3 of 8 were feasible and more tightened, the search needs none.
 REPLAN_FINE_MEMBERS = 4
 FINE_BELOW = 0.25
+# Where members are kept, the lattice paths of a class none of them has (a door opened a new route) are fitted
+# at the front's count as well when the search's points lie more than COARSE_SEARCH_SPACING cells apart along
+# them: on rooms-256 (4.1 cells a point) the search's members of the new class ended 6% longer than its
+# lattice path and the replan at 0.95 of a fresh run's hypervolume; with the fits 1.03 (+1 s). On the
+# 64 x 64 maps (1.6-1.9 cells a point) the same fits cost 0.3-1.2 s and changed nothing.
+COARSE_SEARCH_SPACING = 3.0
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
 
 
@@ -264,6 +273,11 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     rng = np.random.default_rng(options.seed)
     # the share is of the full budget: the previous run's, or the full run's that a chain of replans started from
     full = previous.run.get("replan", {}).get("budget", {}).get("full_generations", previous.run["generations"])
+    # The front's size, too, is the run's that a chain started from: a change can shrink a front (a corridor
+    # opened onto a path that dominates every other: one member), and the next change, which breaks that path,
+    # must be free to grow it back (capped at the previous front's size, case_e's chain kept one member: 0.36
+    # of a fresh run's hypervolume).
+    full_size = previous.run.get("replan", {}).get("budget", {}).get("full_size", len(previous.solutions))
     reference = scenario.hv_reference()
     # the descent's budget, in the search evaluations it is a share of (RefineOptions.work_share): the full run's
     refine_evaluations = round(REPLAN_REFINE_SHARE * full * pop_size)
@@ -330,9 +344,11 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     lattice_report = (seeding_report or {}).get("lattice") or {}
     fitted = lattice_report.get("members_fitted", 0)
     held = lattice_report.get("feasible", 0) + lattice_report.get("tightened", 0)
-    if found and not kept and fitted and held < FINE_BELOW * fitted and rep.n_free > coarse_rep.n_free:
+    fine_plans = (fine_fit_plans(plans, previous, kept, fitted, held, coarse_rep.n_free, scenario.grid)
+                  if found and fitted and rep.n_free > coarse_rep.n_free else None)
+    if fine_plans is not None:
         t0 = time.perf_counter()
-        found, fine_fits = _with_fine_seeds(scenario, plans, found, classes)
+        found, fine_fits = _with_fine_seeds(scenario, fine_plans, found, classes)
         seconds["fine_fits"] = time.perf_counter() - t0
 
     refinement = None
@@ -347,9 +363,9 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         Progress("refine", 1, quiet=options.quiet).message(f"refining the {len(found)} new members")
         # at the front's own control-point count, which the kept members have
         _, found, refinement = refine_front(scenario, found, classes, RefineOptions(), refine_evaluations,
-                                            subdivide=False, size=len(previous.solutions))
+                                            subdivide=False, size=full_size)
         seconds["refine"] = time.perf_counter() - t0
-    solutions = _merged(model, scenario.grid, previous, kept, metrics, found, classes, reference)
+    solutions = _merged(model, scenario.grid, previous, kept, metrics, found, classes, reference, full_size)
 
     on_front = {s.homotopy for s in solutions}
     kept_on_front = sum(s.source == "seed:previous" for s in solutions)
@@ -371,7 +387,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
             "dropped_reason": {h: "no member of this class is feasible on the new map within the budget"
                                for h in sorted(previous_classes - kept_classes - on_front, key=lambda h: int(h[1:]))},
             "seeded_because": reasons,
-            "budget": {"generations": generations, "full_generations": full,
+            "budget": {"generations": generations, "full_generations": full, "full_size": full_size,
                        "search_control_points": coarse.control_points,
                        "refine_evaluations": refine_evaluations,
                        "shortfall": round(shortfall, 4), "lost_class_search": lost_search, "fine_fits": fine_fits,
@@ -405,6 +421,26 @@ def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, found: tuple[Solut
         found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
     return found, {"fitted": min(REPLAN_FINE_MEMBERS, len(plans.polylines)), "feasible": len(fine),
                    "control_points": scenario.control_points}
+
+
+def fine_fit_plans(plans: LatticePlans, previous: Front, kept: list[int], fitted: int, held: int, search_free: int,
+                   grid: Grid) -> LatticePlans | None:
+    """The lattice `plans` to fit at the front's count as well (`fine_seeds`), or None. Where nothing is kept:
+    all of them, when fewer than FINE_BELOW of the `fitted` fits at the search's count `held` (feasible or
+    tightened). Where members are kept: those of the classes none of them has (`new_class_plans`), when the
+    search's `search_free` points lie more than COARSE_SEARCH_SPACING cells apart along the shortest of them."""
+    if not kept:
+        return plans if fitted and held < FINE_BELOW * fitted else None
+    new = new_class_plans(plans, previous, kept, grid)
+    spacing = min(map(polyline_length, new.polylines), default=0.0) / (search_free + 1)
+    return new if spacing > COARSE_SEARCH_SPACING else None
+
+
+def new_class_plans(plans: LatticePlans, previous: Front, kept: list[int], grid: Grid) -> LatticePlans:
+    """The lattice `plans` whose homotopy class on the new map (`grid`'s) no kept member of `previous` has."""
+    centres = representative_points(grid)
+    held = {signature(previous.solutions[k].path, centres) for k in kept}
+    return plans.subset(k for k, polyline in enumerate(plans.polylines) if signature(polyline, centres) not in held)
 
 
 def _lost_class_seeds(rep: Representation, grid: Grid, seeds: np.ndarray, found: tuple[Solution, ...]) -> list[int]:
@@ -457,13 +493,13 @@ def subdivided_to(rep: Representation, ctrl: np.ndarray, n_free: int) -> np.ndar
 
 
 def _merged(model: ObjectiveModel, grid: Grid, previous: Front, kept: list[int], metrics, found: tuple[Solution, ...],
-            classes: ClassRegistry, reference: tuple[float, ...]) -> tuple[Solution, ...]:
+            classes: ClassRegistry, reference: tuple[float, ...], size: int) -> tuple[Solution, ...]:
     """The new front: the non-dominated set of the kept members (as they were written, rescored: their
     objectives, clearance and class on the new map) and the search's members (`found`), sorted by length,
-    thinned to the previous front's size by hypervolume contribution at `reference` (metrics.thin_front; the
-    descent fills the front to that size, and the kept members would otherwise add theirs to it, replan after
-    replan). Only the feasible ones when any is. `model`, `grid`: the new map's; `metrics`: the previous
-    members' on it."""
+    thinned to `size` (the front's that the chain of replans started from) by hypervolume contribution at
+    `reference` (metrics.thin_front; the descent fills the front to that size, and the kept members would
+    otherwise add theirs to it, replan after replan). Only the feasible ones when any is. `model`, `grid`:
+    the new map's; `metrics`: the previous members' on it."""
     natural = model.natural(metrics)
     # a search member identical to a kept one (where the search's count is the front's) is that member
     written = {previous.solutions[k].control_points.tobytes() for k in kept}
@@ -473,7 +509,7 @@ def _merged(model: ObjectiveModel, grid: Grid, previous: Front, kept: list[int],
     values = np.array([tuple(natural[k]) for k in kept] + [s.objectives for s in feasible_found])
     minimised = to_minimised(values, model.senses)
     chosen = non_dominated(minimised)
-    chosen = chosen[thin_front(minimised[chosen], len(previous.solutions),
+    chosen = chosen[thin_front(minimised[chosen], size,
                                to_minimised(np.array([reference]), model.senses)[0])]
     centres = representative_points(grid)
     solutions = []
@@ -507,8 +543,8 @@ def gaps(plans: LatticePlans, kept: np.ndarray, senses: tuple[str, ...]) -> Latt
     kept front has a gap, which the broken members left or a new route opens. Elsewhere a kept member
     (smooth, refined) is already better than the grid path would become, and fitting it is the seeding's
     main cost."""
-    keep = np.flatnonzero(~weakly_dominated(to_minimised(plans.values, senses), to_minimised(kept, senses)))
-    return replace(plans, values=plans.values[keep], polylines=tuple(plans.polylines[k] for k in keep))
+    dominated = weakly_dominated(to_minimised(plans.values, senses), to_minimised(kept, senses))
+    return plans.subset(np.flatnonzero(~dominated))
 
 
 def _seeds(coarse: Scenario, plans: LatticePlans, pop_size: int, rng: np.random.Generator,

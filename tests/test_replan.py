@@ -306,3 +306,69 @@ def test_fine_seeds_fit_where_the_search_count_cannot_and_each_is_feasible_in_it
         assert independent_crossings(path, fine.grid.occupancy) == 0 and model.certify(path)
         assert rep.max_curvature(g[None])[0] <= model.max_curvature
         assert signature(path, centres) in classes
+
+
+def test_a_new_class_is_fitted_at_the_front_count_only_where_the_search_count_is_coarse_along_it():
+    """replanning.fine_fit_plans: where members are kept, the lattice paths of the classes no kept member has
+    (here: below the block, where every kept member passes above), and only when the search's points lie
+    more than COARSE_SEARCH_SPACING cells apart along them; where nothing is kept, the whole lattice front
+    when fewer than FINE_BELOW of the fits held."""
+    from types import SimpleNamespace
+
+    from hybridplan.model.grid import Grid
+    from hybridplan.replanning import COARSE_SEARCH_SPACING, FINE_BELOW, fine_fit_plans
+    from hybridplan.seeding.lattice_seeds import LatticePlans
+    from hybridplan.seeding.stage import polyline_length
+
+    occ = np.zeros((24, 40), dtype=bool)
+    occ[8:16, 16:24] = True  # the hall's block
+    grid = Grid(occ)
+    start, goal = (1.5, 12.0), (38.5, 12.0)
+
+    def around(y: float) -> np.ndarray:  # start, past the block at height y, goal
+        return np.array([start, (15.0, y), (25.0, y), goal])
+
+    previous = SimpleNamespace(solutions=[SimpleNamespace(path=around(18.0)), SimpleNamespace(path=around(20.0))])
+    heights = [17.0, 6.0, 21.0, 3.0]  # above, below, above, below
+    plans = LatticePlans(np.array([[40.0 + k, 5.0 - k] for k in range(4)]), tuple(map(around, heights)),
+                         "exact", "potential", 0.0)
+    shortest_below = min(polyline_length(around(y)) for y in heights if y < 8.0)
+    coarse = int(shortest_below / COARSE_SEARCH_SPACING) - 2  # points more than the spacing apart
+    fine = int(shortest_below / COARSE_SEARCH_SPACING) + 1
+
+    new = fine_fit_plans(plans, previous, [0, 1], 8, 8, coarse, grid)
+    assert new is not None
+    below = [k for k, y in enumerate(heights) if y < 8.0]
+    assert [p[1, 1] for p in new.polylines] == [heights[k] for k in below]
+    assert np.array_equal(new.values, plans.values[below])
+    assert fine_fit_plans(plans, previous, [0, 1], 8, 8, fine, grid) is None
+    # every kept member's class among the plans: nothing new to fit however coarse the search
+    assert fine_fit_plans(plans.subset([0, 2]), previous, [0, 1], 8, 8, coarse, grid) is None
+    # nothing kept: all the plans, when few fits held
+    held = int(np.ceil(FINE_BELOW * 8))
+    assert fine_fit_plans(plans, previous, [], 8, held - 1, fine, grid) is plans
+    assert fine_fit_plans(plans, previous, [], 8, held, fine, grid) is None
+
+
+def test_a_chain_of_replans_keeps_the_size_of_the_front_it_started_from(previous):
+    """A change can shrink a front to one member (a corridor opened onto a path that dominates every other);
+    the next change, breaking that member, may grow the front back to the size of the run the chain started
+    from (run.replan.budget.full_size), not only to the previous front's one."""
+    from dataclasses import replace
+
+    import hybridplan
+
+    _, out, data = previous
+    front = read_front(out / "front.json")
+    one = replace(front, solutions=front.solutions[:1])
+    occ = rows_to_occupancy(data["scenario"]["rows"], "front.json").copy()
+    i, j = np.floor(one.solutions[0].path[len(one.solutions[0].path) // 2]).astype(int)
+    occ[j - 1:j + 2, i - 1:i + 2] = True  # a block on the one member's path: nothing is kept
+    chained = replace(one, run={**one.run, "replan": {"budget": {"full_size": len(front.solutions)}}})
+    grown = hybridplan.replan(chained, occ)
+    assert grown.run["replan"]["members"]["kept"] == 0 and all(s.feasible for s in grown.solutions)
+    assert 1 < len(grown.solutions) <= len(front.solutions)
+    assert grown.run["replan"]["budget"]["full_size"] == len(front.solutions)
+    # a first replan of a one-member front: its own size
+    first = hybridplan.replan(one, occ)
+    assert len(first.solutions) == 1 and first.run["replan"]["budget"]["full_size"] == 1

@@ -15,7 +15,7 @@ towards the goal's), so every plan is a path the representation can follow.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
@@ -47,6 +47,11 @@ class LatticePlans:
     seconds: float
     why: str = ""  # why this method (the supported front is approximate: its points on the hull alone)
     work: int = 0  # labels expanded (exact) or weighted-sum searches run (supported)
+
+    def subset(self, indices) -> LatticePlans:
+        """The members at `indices` (in order), with this front's method and record."""
+        indices = [int(k) for k in indices]
+        return replace(self, values=self.values[indices], polylines=tuple(self.polylines[k] for k in indices))
 
     def spread(self, count: int) -> list[int]:
         """Indices of up to `count` members spread evenly along the front in objective space (the
