@@ -60,7 +60,9 @@ def replan(front: Front, scenario: Scenario | np.ndarray, **options: Any) -> Fro
     """The front repaired after the map changed (hybridplan/replanning.py says how). `scenario` gives the new
     map and task: a Scenario (its occupancy, start and goal; e.g. from `scenario_from_array`), or the new
     occupancy array alone with the task unchanged. The representation, search settings, vehicle and
-    reference point stay the front's. `options` are ReplanOptions' fields (generations, seed, refine, quiet)."""
+    reference point stay the front's (a derived reference point moves beyond the new map's lattice paths
+    where they reach past it: replanning.reference_over). `options` are ReplanOptions' fields (generations,
+    seed, refine, quiet)."""
     from hybridplan.errors import InputError
     from hybridplan.replanning import ReplanOptions, changed_scenario, scenario_of
     from hybridplan.replanning import replan as repair

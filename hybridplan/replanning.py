@@ -29,7 +29,9 @@ search's settings are in front.json's scenario and run. The repair, in order:
    run's size; a kept member was already refined on a map that, near it, has not changed, and joins as it
    was.
 The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
-full run's size (the previous front's, or after a chain of replans the front's the chain started from).
+full run's size (the previous front's, or after a chain of replans the front's the chain started from) by
+hypervolume contribution at the front's reference point: the previous one, moved beyond the new map's lattice
+paths where they reach past it and it was derived (`reference_over`).
 `hybridplan.Planner` (planner.py) runs the same repair on grids it keeps warm.
 """
 
@@ -53,13 +55,14 @@ from hybridplan.io.shapes import parse_obstacles, rasterise
 from hybridplan.model.curves import Representation
 from hybridplan.model.grid import FieldConstants, Grid
 from hybridplan.model.metrics import (
+    REFERENCE_MARGIN,
     natural_hypervolume,
     non_dominated,
     thin_front,
     to_minimised,
     weakly_dominated,
 )
-from hybridplan.model.objectives import ObjectiveModel
+from hybridplan.model.objectives import ObjectiveModel, natural_worst
 from hybridplan.pipeline import PipelineOptions, final_front, initial_population, refine_front
 from hybridplan.progress import Progress
 from hybridplan.refine.options import RefineOptions
@@ -96,8 +99,10 @@ FINE_BELOW = 0.25
 # at the front's count as well when the search's points lie more than COARSE_SEARCH_SPACING cells apart along
 # them: on rooms-256 (4.1 cells a point) the search's members of the new class ended 6% longer than its
 # lattice path and the replan at 0.95 of a fresh run's hypervolume; with the fits 1.03 (+1 s). On the
-# 64 x 64 maps (1.6-1.9 cells a point) the same fits cost 0.3-1.2 s and changed nothing.
+# 64 x 64 maps (1.6-1.9 cells a point) the same fits cost 0.2-1.2 s and changed nothing.
 COARSE_SEARCH_SPACING = 3.0
+# what a replan's reference_source gains when reference_over moved it
+REFERENCE_EXTENDED = "; moved by a replan to 10% beyond the lattice paths of the map it changed to"
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
 
 
@@ -278,7 +283,6 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     # must be free to grow it back (capped at the previous front's size, case_e's chain kept one member: 0.36
     # of a fresh run's hypervolume).
     full_size = previous.run.get("replan", {}).get("budget", {}).get("full_size", len(previous.solutions))
-    reference = scenario.hv_reference()
     # the descent's budget, in the search evaluations it is a share of (RefineOptions.work_share): the full run's
     refine_evaluations = round(REPLAN_REFINE_SHARE * full * pop_size)
     # The search runs at the count the previous run searched at (as a fresh run does, then subdivides and
@@ -293,6 +297,10 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     previous_lattice = (previous.run.get("seeding") or {}).get("lattice") or {}
     plans = lattice_plans(coarse, beyond=known if known is not None and known.shape[1] == 2 else None,
                           exact="labels" not in previous_lattice.get("why", "")) if reasons else None
+    if plans is not None:
+        scenario = reference_over(scenario, plans)
+        coarse = replace(coarse, reference_point=scenario.reference_point, reference_source=scenario.reference_source)
+    reference = scenario.hv_reference()
     if plans is not None and kept:
         plans = gaps(plans, known, model.senses)
         if not plans.polylines:
@@ -421,6 +429,31 @@ def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, found: tuple[Solut
         found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
     return found, {"fitted": min(REPLAN_FINE_MEMBERS, len(plans.polylines)), "feasible": len(fine),
                    "control_points": scenario.control_points}
+
+
+def reference_over(scenario: Scenario, plans: LatticePlans) -> Scenario:
+    """The scenario with its reference point moved to REFERENCE_MARGIN beyond the new map's lattice paths
+    (`plans`) in each objective where one of them lies beyond it. A derived point was derived on the previous
+    map: after a change that lengthens every route, the new front's long and safe end lay outside it, where
+    it adds no hypervolume, and the thinning dropped it (the TurtleBot3 map after an obstacle on the knee:
+    0.85 of a fresh run's hypervolume at the new map's own reference, 0.98 with it). A point the scenario file
+    gave stays as given; a measure's known worst (the clearance's: the vehicle's radius) stays too."""
+    if not len(plans.values) or scenario.reference_source == "the scenario file":
+        return scenario
+    model = scenario.objective_model()
+    point = []
+    for column, sense, old, measure in zip(plans.values.T, model.senses, scenario.hv_reference(),
+                                           (None, *model.measures)):
+        if measure is not None and natural_worst(measure, scenario.radius) is not None:
+            point.append(old)
+        elif sense == "min":
+            point.append(old if column.max() <= old else (1.0 + REFERENCE_MARGIN) * float(column.max()))
+        else:
+            point.append(old if column.min() >= old else (1.0 - REFERENCE_MARGIN) * float(column.min()))
+    if tuple(point) == tuple(scenario.hv_reference()):
+        return scenario
+    source = scenario.reference_source.split(REFERENCE_EXTENDED)[0] + REFERENCE_EXTENDED
+    return replace(scenario, reference_point=tuple(point), reference_source=source)
 
 
 def fine_fit_plans(plans: LatticePlans, previous: Front, kept: list[int], fitted: int, held: int, search_free: int,

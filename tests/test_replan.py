@@ -372,3 +372,36 @@ def test_a_chain_of_replans_keeps_the_size_of_the_front_it_started_from(previous
     # a first replan of a one-member front: its own size
     first = hybridplan.replan(one, occ)
     assert len(first.solutions) == 1 and first.run["replan"]["budget"]["full_size"] == 1
+
+
+def test_a_replan_moves_a_derived_reference_beyond_the_new_maps_lattice_paths(previous):
+    """replanning.reference_over: a derived reference point moves to 10% beyond the new map's lattice paths
+    in each objective where one lies beyond it, and stays elsewhere; a point the scenario file gave, and a
+    measure's known worst (the clearance's: the vehicle's radius), stay as they are."""
+    from dataclasses import replace
+
+    from hybridplan.replanning import REFERENCE_EXTENDED, reference_over
+    from hybridplan.seeding.lattice_seeds import LatticePlans
+
+    _, out, _ = previous
+    scen = scenario_of(read_front(out / "front.json"), "front")
+    assert scen.reference_source != "the scenario file"
+    length, potential = scen.hv_reference()
+    paths = (np.zeros((2, 2)), np.zeros((2, 2)))
+    # one path longer than the reference, every potential inside it
+    plans = LatticePlans(np.array([[0.5 * length, 0.5 * potential], [1.5 * length, 0.2 * potential]]), paths,
+                         "exact", "potential", 0.0)
+    moved = reference_over(scen, plans)
+    assert moved.hv_reference() == pytest.approx((1.1 * 1.5 * length, potential))
+    assert moved.reference_source.endswith(REFERENCE_EXTENDED)
+    again = reference_over(moved, replace(plans, values=plans.values * np.array([[1.0, 3.0]])))
+    assert again.hv_reference() == pytest.approx((1.1 * 1.5 * length, 1.1 * 3.0 * 0.5 * potential))
+    assert again.reference_source.count(REFERENCE_EXTENDED) == 1  # said once, however long the chain
+    inside = replace(plans, values=plans.values * np.array([[0.5, 1.0]]))
+    assert reference_over(scen, inside) is scen
+    given = replace(scen, reference_source="the scenario file")
+    assert reference_over(given, plans) is given
+    # a maximised clearance: its reference is the vehicle's radius whatever the paths keep
+    clear = replace(scen, measures=("clearance",), reference_point=(length, 0.0))
+    widths = LatticePlans(np.array([[1.5 * length, 0.4], [0.5 * length, 0.9]]), paths, "exact", "clearance", 0.0)
+    assert reference_over(clear, widths).hv_reference() == pytest.approx((1.1 * 1.5 * length, 0.0))
