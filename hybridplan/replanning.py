@@ -21,13 +21,13 @@ search's settings are in front.json's scenario and run. The repair, in order:
    front lost search again among themselves (half the population, half the generations), and both
    searches' members make its front.
 4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count
-   (and, where the search's count cannot follow the lattice paths, fits of REPLAN_FINE_MEMBERS of them at
-   the front's count, `fine_seeds`: where nothing is kept and few fits at the search's count held, of the
-   whole lattice front; where members are kept, of the classes none of them has, when the search's points
-   lie more than COARSE_SEARCH_SPACING cells apart along them), descend on the exact objectives as in
-   the pipeline, with REPLAN_REFINE_SHARE of the full run's budget, and may fill the front to the full
-   run's size; a kept member was already refined on a map that, near it, has not changed, and joins as it
-   was.
+   (and, where the search's count cannot follow the lattice paths, fits of some of them at the front's
+   count, `fine_seeds`: where nothing is kept and few fits at the search's count held,
+   NOTHING_KEPT_FINE_MEMBERS of the whole lattice front; where members are kept, NEW_CLASS_FINE_MEMBERS of
+   the classes none of them has, when the search's points lie more than COARSE_SEARCH_SPACING cells apart
+   along them), descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full
+   run's budget, and may fill the front to the full run's size; a kept member was already refined on a map
+   that, near it, has not changed, and joins as it was.
 The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
 full run's size (the previous front's, or after a chain of replans the front's the chain started from) by
 hypervolume contribution at the front's reference point: the previous one, moved beyond the new map's lattice
@@ -88,12 +88,13 @@ REPLAN_LATTICE_MEMBERS = 8
 REPLAN_FIT_ROUNDS = 4
 # Where nothing is kept and fewer than FINE_BELOW of the lattice fits at the search's count are feasible, even
 # tightened (a route through doors too narrow for its control points: on a 256 x 256 map of rooms, 96 points
-# for 400 cells, every plain fit cut a door's corner and one of 8 was tightened), REPLAN_FINE_MEMBERS lattice
-# paths are fitted at the front's count too, and the feasible ones join the search's front before the
-# descent: that closed corridor 0.894 -> 0.951 of a fresh run's hypervolume, its shortest path 400.4 cells
-# where the fresh run's is 406.3 (2.4 s of fits; 8 gave the same; benchmarks/README.md, "Tightened fits in
-# replans"). On a 64 x 64 map of rooms, where 3 of 8 were feasible and more tightened, the search needs none.
-REPLAN_FINE_MEMBERS = 4
+# for 400 cells, every plain fit cut a door's corner and one of 8 was tightened), NOTHING_KEPT_FINE_MEMBERS
+# lattice paths are fitted at the front's count too, and the feasible ones join the search's front before the
+# descent: on its four such changes 4 fits gave 0.928-0.965 of a fresh run's hypervolume, 8 0.935-1.002, 12
+# 0.987-0.995 (a third to a half of the fits hold, and which ones hold decides; 0.3 s a fit;
+# benchmarks/README.md, "Tightened fits in replans" and session 25). On a 64 x 64 map of rooms, where 3 of 8
+# were feasible and more tightened, the search needs none.
+NOTHING_KEPT_FINE_MEMBERS = 12
 FINE_BELOW = 0.25
 # Where members are kept, the lattice paths of a class none of them has (a door opened a new route) are fitted
 # at the front's count as well when the search's points lie more than COARSE_SEARCH_SPACING cells apart along
@@ -101,6 +102,7 @@ FINE_BELOW = 0.25
 # lattice path and the replan at 0.95 of a fresh run's hypervolume; with the fits 1.03 (+1 s). On the
 # 64 x 64 maps (1.6-1.9 cells a point) the same fits cost 0.2-1.2 s and changed nothing.
 COARSE_SEARCH_SPACING = 3.0
+NEW_CLASS_FINE_MEMBERS = 4  # of the new classes' lattice paths
 # what a replan's reference_source gains when reference_over moved it
 REFERENCE_EXTENDED = "; moved by a replan to 10% beyond the lattice paths of the map it changed to"
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
@@ -356,7 +358,8 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
                   if found and fitted and rep.n_free > coarse_rep.n_free else None)
     if fine_plans is not None:
         t0 = time.perf_counter()
-        found, fine_fits = _with_fine_seeds(scenario, fine_plans, found, classes)
+        members = NEW_CLASS_FINE_MEMBERS if kept else NOTHING_KEPT_FINE_MEMBERS
+        found, fine_fits = _with_fine_seeds(scenario, fine_plans, members, found, classes)
         seconds["fine_fits"] = time.perf_counter() - t0
 
     refinement = None
@@ -409,25 +412,25 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
                  result.history)
 
 
-def fine_seeds(scenario: Scenario, plans: LatticePlans) -> np.ndarray:
+def fine_seeds(scenario: Scenario, plans: LatticePlans, members: int) -> np.ndarray:
     """Genes (K, 2n) at `scenario`'s own count of the feasible fits (tightened where only their turn was too
-    tight) of REPLAN_FINE_MEMBERS of the lattice `plans`, spread along their front."""
+    tight) of `members` of the lattice `plans`, spread along their front."""
     with threadpool_limits(limits=1, user_api="blas"):
-        _, fits = fit_lattice(scenario, plans, REPLAN_FINE_MEMBERS, REPLAN_FIT_ROUNDS, tighten=True)
+        _, fits = fit_lattice(scenario, plans, members, REPLAN_FIT_ROUNDS, tighten=True)
     genes = [f.genes if f.feasible else f.tightened for f in fits
              if f.same_class and (f.feasible or f.tightened is not None)]
     return np.array(genes).reshape(len(genes), scenario.representation().n_var)
 
 
-def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, found: tuple[Solution, ...], classes: ClassRegistry
-                     ) -> tuple[tuple[Solution, ...], dict]:
-    """The front of the search's members `found` (at `scenario`'s count) and `fine_seeds` together, and what
-    the fits did (run.replan.budget.fine_fits)."""
-    fine = fine_seeds(scenario, plans)
+def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, members: int, found: tuple[Solution, ...],
+                     classes: ClassRegistry) -> tuple[tuple[Solution, ...], dict]:
+    """The front of the search's members `found` (at `scenario`'s count) and `fine_seeds` of `members` of the
+    `plans` together, and what the fits did (run.replan.budget.fine_fits)."""
+    fine = fine_seeds(scenario, plans, members)
     if len(fine):
         genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), fine])
         found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
-    return found, {"fitted": min(REPLAN_FINE_MEMBERS, len(plans.polylines)), "feasible": len(fine),
+    return found, {"fitted": min(members, len(plans.polylines)), "feasible": len(fine),
                    "control_points": scenario.control_points}
 
 

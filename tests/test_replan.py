@@ -284,7 +284,7 @@ def test_fine_seeds_fit_where_the_search_count_cannot_and_each_is_feasible_in_it
     the bound, and in the class of one of the fitted lattice paths."""
     from dataclasses import replace
 
-    from hybridplan.replanning import FINE_BELOW, REPLAN_FINE_MEMBERS, REPLAN_FIT_ROUNDS, fine_seeds
+    from hybridplan.replanning import FINE_BELOW, NOTHING_KEPT_FINE_MEMBERS, REPLAN_FIT_ROUNDS, fine_seeds
     from hybridplan.seeding.homotopy import representative_points, signature
     from hybridplan.seeding.lattice_seeds import lattice_plans
     from hybridplan.seeding.stage import fit_lattice
@@ -296,11 +296,11 @@ def test_fine_seeds_fit_where_the_search_count_cannot_and_each_is_feasible_in_it
     held = sum(f.feasible for f in fits) + sum(f.tightened is not None for f in fits)
     assert held < FINE_BELOW * len(fits)  # the premise: the search's count cannot follow the doors
 
-    genes = fine_seeds(fine, plans)
+    genes = fine_seeds(fine, plans, NOTHING_KEPT_FINE_MEMBERS)
     rep, model = fine.representation(), fine.objective_model()
-    assert genes.shape[1] == rep.n_var and 2 <= len(genes) <= REPLAN_FINE_MEMBERS
+    assert genes.shape[1] == rep.n_var and 2 <= len(genes) <= NOTHING_KEPT_FINE_MEMBERS
     centres = representative_points(fine.grid)
-    classes = {signature(plans.polylines[k], centres) for k in plans.spread(REPLAN_FINE_MEMBERS)}
+    classes = {signature(plans.polylines[k], centres) for k in plans.spread(NOTHING_KEPT_FINE_MEMBERS)}
     for g in genes:
         path = rep.polyline(g)
         assert independent_crossings(path, fine.grid.occupancy) == 0 and model.certify(path)
