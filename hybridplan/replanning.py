@@ -229,14 +229,12 @@ def changed_scenario(previous: Scenario, occupancy: np.ndarray, start=None, goal
     return changed
 
 
-def _registry(previous: Front, scenario: Scenario, kept: list[int]) -> ClassRegistry:
-    """Homotopy labels that survive: each kept member's class on the new map takes its previous label, and
-    new classes are numbered after the previous ones."""
+def _registry(previous: Front, kept: list[int], kept_signatures: list[tuple]) -> ClassRegistry:
+    """Homotopy labels that survive: each kept member's class on the new map (`kept_signatures`, in the order
+    of `kept`) takes its previous label, and new classes are numbered after the previous ones."""
     registry = ClassRegistry()
-    centres = representative_points(scenario.grid)
-    for k in kept:
+    for k, sig in zip(kept, kept_signatures):
         sol = previous.solutions[k]
-        sig = signature(sol.path, centres)
         if sol.homotopy and sig not in registry.labels and sol.homotopy not in registry.labels.values():
             registry.labels[sig] = sol.homotopy
     registry.numbered_after = max((int(s.homotopy[1:]) for s in previous.solutions if s.homotopy), default=0)
@@ -260,7 +258,10 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     kept = [k for k in range(len(genes)) if metrics.feasible[k] and not moved_ends
             and model.certify(previous.solutions[k].path)]
     broken = [k for k in range(len(genes)) if k not in kept]
-    classes = _registry(previous, scenario, kept)
+    # each kept member's class on the new map: its label's, and the classes a lattice path may be new to
+    centres = representative_points(scenario.grid)
+    kept_signatures = [signature(previous.solutions[k].path, centres) for k in kept]
+    classes = _registry(previous, kept, kept_signatures)
     seconds["rescore"] = time.perf_counter() - t0
 
     before = previous_scenario.grid.occupancy if previous_scenario is not None else None
@@ -354,7 +355,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     lattice_report = (seeding_report or {}).get("lattice") or {}
     fitted = lattice_report.get("members_fitted", 0)
     held = lattice_report.get("feasible", 0) + lattice_report.get("tightened", 0)
-    fine_plans = (fine_fit_plans(plans, previous, kept, fitted, held, coarse_rep.n_free, scenario.grid)
+    fine_plans = (fine_fit_plans(plans, set(kept_signatures), fitted, held, coarse_rep.n_free, centres)
                   if found and fitted and rep.n_free > coarse_rep.n_free else None)
     if fine_plans is not None:
         t0 = time.perf_counter()
@@ -459,24 +460,20 @@ def reference_over(scenario: Scenario, plans: LatticePlans) -> Scenario:
     return replace(scenario, reference_point=tuple(point), reference_source=source)
 
 
-def fine_fit_plans(plans: LatticePlans, previous: Front, kept: list[int], fitted: int, held: int, search_free: int,
-                   grid: Grid) -> LatticePlans | None:
-    """The lattice `plans` to fit at the front's count as well (`fine_seeds`), or None. Where nothing is kept:
-    all of them, when fewer than FINE_BELOW of the `fitted` fits at the search's count `held` (feasible or
-    tightened). Where members are kept: those of the classes none of them has (`new_class_plans`), when the
-    search's `search_free` points lie more than COARSE_SEARCH_SPACING cells apart along the shortest of them."""
-    if not kept:
+def fine_fit_plans(plans: LatticePlans, kept_classes: set[tuple], fitted: int, held: int, search_free: int,
+                   centres: np.ndarray) -> LatticePlans | None:
+    """The lattice `plans` to fit at the front's count as well (`fine_seeds`), or None. Where nothing is kept
+    (no `kept_classes`): all of them, when fewer than FINE_BELOW of the `fitted` fits at the search's count
+    `held` (feasible or tightened). Where members are kept: those whose class (signature at `centres`) is
+    none of `kept_classes`, when the search's `search_free` points lie more than COARSE_SEARCH_SPACING cells
+    apart along the shortest of them."""
+    if not kept_classes:
         return plans if fitted and held < FINE_BELOW * fitted else None
-    new = new_class_plans(plans, previous, kept, grid)
-    spacing = min(map(polyline_length, new.polylines), default=0.0) / (search_free + 1)
-    return new if spacing > COARSE_SEARCH_SPACING else None
-
-
-def new_class_plans(plans: LatticePlans, previous: Front, kept: list[int], grid: Grid) -> LatticePlans:
-    """The lattice `plans` whose homotopy class on the new map (`grid`'s) no kept member of `previous` has."""
-    centres = representative_points(grid)
-    held = {signature(previous.solutions[k].path, centres) for k in kept}
-    return plans.subset(k for k, polyline in enumerate(plans.polylines) if signature(polyline, centres) not in held)
+    spacing = np.array([polyline_length(p) for p in plans.polylines]) / (search_free + 1)
+    if not (spacing > COARSE_SEARCH_SPACING).any():
+        return None  # no path is long enough, whatever its class: its signature need not be taken (0.3 s)
+    new = [k for k, polyline in enumerate(plans.polylines) if signature(polyline, centres) not in kept_classes]
+    return plans.subset(new) if new and spacing[new].min() > COARSE_SEARCH_SPACING else None
 
 
 def _lost_class_seeds(rep: Representation, grid: Grid, seeds: np.ndarray, found: tuple[Solution, ...]) -> list[int]:

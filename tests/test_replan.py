@@ -313,10 +313,9 @@ def test_a_new_class_is_fitted_at_the_front_count_only_where_the_search_count_is
     (here: below the block, where every kept member passes above), and only when the search's points lie
     more than COARSE_SEARCH_SPACING cells apart along them; where nothing is kept, the whole lattice front
     when fewer than FINE_BELOW of the fits held."""
-    from types import SimpleNamespace
-
     from hybridplan.model.grid import Grid
     from hybridplan.replanning import COARSE_SEARCH_SPACING, FINE_BELOW, fine_fit_plans
+    from hybridplan.seeding.homotopy import representative_points, signature
     from hybridplan.seeding.lattice_seeds import LatticePlans
     from hybridplan.seeding.stage import polyline_length
 
@@ -328,7 +327,8 @@ def test_a_new_class_is_fitted_at_the_front_count_only_where_the_search_count_is
     def around(y: float) -> np.ndarray:  # start, past the block at height y, goal
         return np.array([start, (15.0, y), (25.0, y), goal])
 
-    previous = SimpleNamespace(solutions=[SimpleNamespace(path=around(18.0)), SimpleNamespace(path=around(20.0))])
+    centres = representative_points(grid)
+    kept = {signature(around(y), centres) for y in (18.0, 20.0)}  # the kept members' classes: above the block
     heights = [17.0, 6.0, 21.0, 3.0]  # above, below, above, below
     plans = LatticePlans(np.array([[40.0 + k, 5.0 - k] for k in range(4)]), tuple(map(around, heights)),
                          "exact", "potential", 0.0)
@@ -336,18 +336,18 @@ def test_a_new_class_is_fitted_at_the_front_count_only_where_the_search_count_is
     coarse = int(shortest_below / COARSE_SEARCH_SPACING) - 2  # points more than the spacing apart
     fine = int(shortest_below / COARSE_SEARCH_SPACING) + 1
 
-    new = fine_fit_plans(plans, previous, [0, 1], 8, 8, coarse, grid)
+    new = fine_fit_plans(plans, kept, 8, 8, coarse, centres)
     assert new is not None
     below = [k for k, y in enumerate(heights) if y < 8.0]
     assert [p[1, 1] for p in new.polylines] == [heights[k] for k in below]
     assert np.array_equal(new.values, plans.values[below])
-    assert fine_fit_plans(plans, previous, [0, 1], 8, 8, fine, grid) is None
+    assert fine_fit_plans(plans, kept, 8, 8, fine, centres) is None
     # every kept member's class among the plans: nothing new to fit however coarse the search
-    assert fine_fit_plans(plans.subset([0, 2]), previous, [0, 1], 8, 8, coarse, grid) is None
+    assert fine_fit_plans(plans.subset([0, 2]), kept, 8, 8, coarse, centres) is None
     # nothing kept: all the plans, when few fits held
     held = int(np.ceil(FINE_BELOW * 8))
-    assert fine_fit_plans(plans, previous, [], 8, held - 1, fine, grid) is plans
-    assert fine_fit_plans(plans, previous, [], 8, held, fine, grid) is None
+    assert fine_fit_plans(plans, set(), 8, held - 1, fine, centres) is plans
+    assert fine_fit_plans(plans, set(), 8, held, fine, centres) is None
 
 
 def test_a_chain_of_replans_keeps_the_size_of_the_front_it_started_from(previous):
