@@ -21,13 +21,12 @@ search's settings are in front.json's scenario and run. The repair, in order:
    front lost search again among themselves (half the population, half the generations), and both
    searches' members make its front.
 4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count
-   (and, where the search's count cannot follow the lattice paths, fits of some of them at the front's
-   count, `fine_seeds`: where nothing is kept and few fits at the search's count held,
-   NOTHING_KEPT_FINE_MEMBERS of the whole lattice front; where members are kept, NEW_CLASS_FINE_MEMBERS of
-   the classes none of them has, when the search's points lie more than COARSE_SEARCH_SPACING cells apart
-   along them), descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full
-   run's budget, and may fill the front to the full run's size; a kept member was already refined on a map
-   that, near it, has not changed, and joins as it was.
+   (and, where the search's points lie more than COARSE_SEARCH_SPACING cells apart along the lattice paths,
+   fits of some of them at the front's count, `fine_seeds`: NOTHING_KEPT_FINE_MEMBERS of the whole lattice
+   front where nothing is kept, NEW_CLASS_FINE_MEMBERS of the classes no kept member has), descend on the
+   exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget, and may fill the
+   front to the full run's size; a kept member was already refined on a map that, near it, has not
+   changed, and joins as it was.
 The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
 full run's size (the previous front's, or after a chain of replans the front's the chain started from) by
 hypervolume contribution at the front's reference point: the previous one, moved beyond the new map's lattice
@@ -40,7 +39,7 @@ from __future__ import annotations
 import math
 import time
 import tomllib
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +68,7 @@ from hybridplan.refine.options import RefineOptions
 from hybridplan.search.optimize import run_nsga2
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
-from hybridplan.seeding.stage import SeedOptions, fit_lattice, polyline_length
+from hybridplan.seeding.stage import RefitSteps, SeedOptions, fit_lattice, polyline_length
 
 # The budget. From a front that is nearly right the exact-gradient descent gains more hypervolume per second
 # than more generations: over the replan benchmark's changes, 100 generations and the descent at the replan's
@@ -86,21 +85,30 @@ REPLAN_REFINE_SHARE = 0.5  # of the full run's refinement budget (RefineOptions.
 # the fresh run's), and past the fourth round a fit's error falls by a few hundredths of a cell
 REPLAN_LATTICE_MEMBERS = 8
 REPLAN_FIT_ROUNDS = 4
-# Where nothing is kept and fewer than FINE_BELOW of the lattice fits at the search's count are feasible, even
-# tightened (a route through doors too narrow for its control points: on a 256 x 256 map of rooms, 96 points
-# for 400 cells, every plain fit cut a door's corner and one of 8 was tightened), NOTHING_KEPT_FINE_MEMBERS
-# lattice paths are fitted at the front's count too, and the feasible ones join the search's front before the
-# descent: on its four such changes 4 fits gave 0.928-0.965 of a fresh run's hypervolume, 8 0.935-1.002, 12
-# 0.987-0.995 (a third to a half of the fits hold, and which ones hold decides; 0.3 s a fit;
-# benchmarks/README.md, "Tightened fits in replans" and session 25). On a 64 x 64 map of rooms, where 3 of 8
-# were feasible and more tightened, the search needs none.
+# The fits' refits (seeding.stage.RefitSteps) take Gauss-Newton steps solved on the band of J'J
+# (model/trust_region.py), where scipy's trf took an SVD of the whole Jacobian each step (4 ms at 600 x 96;
+# at the front's count on rooms-256, hundreds of LSMR iterations): the eight fits of a 64 x 64 replan took
+# 0.5-0.75 s with trf, 0.25-0.35 s banded. The fits at the front's count stop only when a step moves the genes
+# by less than 0.03 cell: trf's xtol of 1e-3 of the genes' norm stopped them there after a step of 2.8 cells
+# (the norm grows with the map and the count), three to five evaluations in, and 4 of rooms-256's 12 fits
+# held; converged, 9 (12 fits 3.5 s with trf, 2.0 s banded). At the search's count the same stopping rule
+# cost 2x the fits' time on the 64 x 64 maps for no gain (benchmarks/README.md, session 26).
+REPLAN_REFITS = RefitSteps("banded")
+FINE_REFITS = RefitSteps("banded", step_cells=0.03)
+# Where the search's points lie more than COARSE_SEARCH_SPACING cells apart along the lattice paths, some of
+# them are fitted at the front's count too (fine_fit_plans) and the feasible ones join the search's front
+# before the descent: where nothing is kept, NOTHING_KEPT_FINE_MEMBERS spread along the whole lattice front
+# (a route through doors too narrow for the search's control points: on a 256 x 256 map of rooms, 96 points
+# for 400 cells, 4.1 cells a point, every plain fit cut a door's corner; with trf's steps 4 fits gave
+# 0.928-0.965 of a fresh run's hypervolume, 8 0.935-1.002, 12 0.987-0.995, of which a third held; with the
+# banded, converged ones three quarters hold, and 6 of them gave 0.92 on a closed corridor, 12 1.01-1.05).
+# Where members are kept, NEW_CLASS_FINE_MEMBERS of the lattice paths of a class none of them has (a door
+# opened a new route): on rooms-256 the search's members of the new class ended 6% longer than its lattice
+# path and the replan at 0.95 of a fresh run's hypervolume; with the fits 1.03 (+1 s). On the 64 x 64 maps
+# (1.6-1.9 cells a point) the same fits cost 0.2-1.2 s and changed nothing. (Until session 26 the nothing-kept
+# fits fired when fewer than a quarter of the search's fits held; the banded fits hold more there, and
+# rooms-256's blocks then lost the fine fits: 0.93.)
 NOTHING_KEPT_FINE_MEMBERS = 12
-FINE_BELOW = 0.25
-# Where members are kept, the lattice paths of a class none of them has (a door opened a new route) are fitted
-# at the front's count as well when the search's points lie more than COARSE_SEARCH_SPACING cells apart along
-# them: on rooms-256 (4.1 cells a point) the search's members of the new class ended 6% longer than its
-# lattice path and the replan at 0.95 of a fresh run's hypervolume; with the fits 1.03 (+1 s). On the
-# 64 x 64 maps (1.6-1.9 cells a point) the same fits cost 0.2-1.2 s and changed nothing.
 COARSE_SEARCH_SPACING = 3.0
 NEW_CLASS_FINE_MEMBERS = 4  # of the new classes' lattice paths
 # what a replan's reference_source gains when reference_over moved it
@@ -354,8 +362,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     fine_fits = None
     lattice_report = (seeding_report or {}).get("lattice") or {}
     fitted = lattice_report.get("members_fitted", 0)
-    held = lattice_report.get("feasible", 0) + lattice_report.get("tightened", 0)
-    fine_plans = (fine_fit_plans(plans, set(kept_signatures), fitted, held, coarse_rep.n_free, centres)
+    fine_plans = (fine_fit_plans(plans, set(kept_signatures), coarse_rep.n_free, centres)
                   if found and fitted and rep.n_free > coarse_rep.n_free else None)
     if fine_plans is not None:
         t0 = time.perf_counter()
@@ -417,7 +424,8 @@ def fine_seeds(scenario: Scenario, plans: LatticePlans, members: int) -> np.ndar
     """Genes (K, 2n) at `scenario`'s own count of the feasible fits (tightened where only their turn was too
     tight) of `members` of the lattice `plans`, spread along their front."""
     with threadpool_limits(limits=1, user_api="blas"):
-        _, fits = fit_lattice(scenario, plans, members, REPLAN_FIT_ROUNDS, tighten=True)
+        _, fits = fit_lattice(scenario, plans, members, REPLAN_FIT_ROUNDS, tighten=True,
+                              refit_steps=FINE_REFITS)
     genes = [f.genes if f.feasible else f.tightened for f in fits
              if f.same_class and (f.feasible or f.tightened is not None)]
     return np.array(genes).reshape(len(genes), scenario.representation().n_var)
@@ -432,7 +440,7 @@ def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, members: int, foun
         genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), fine])
         found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
     return found, {"fitted": min(members, len(plans.polylines)), "feasible": len(fine),
-                   "control_points": scenario.control_points}
+                   "control_points": scenario.control_points, "refits": asdict(FINE_REFITS)}
 
 
 def reference_over(scenario: Scenario, plans: LatticePlans) -> Scenario:
@@ -460,19 +468,16 @@ def reference_over(scenario: Scenario, plans: LatticePlans) -> Scenario:
     return replace(scenario, reference_point=tuple(point), reference_source=source)
 
 
-def fine_fit_plans(plans: LatticePlans, kept_classes: set[tuple], fitted: int, held: int, search_free: int,
+def fine_fit_plans(plans: LatticePlans, kept_classes: set[tuple], search_free: int,
                    centres: np.ndarray) -> LatticePlans | None:
-    """The lattice `plans` to fit at the front's count as well (`fine_seeds`), or None. Where nothing is kept
-    (no `kept_classes`): all of them, when fewer than FINE_BELOW of the `fitted` fits at the search's count
-    `held` (feasible or tightened). Where members are kept: those whose class (signature at `centres`) is
-    none of `kept_classes`, when the search's `search_free` points lie more than COARSE_SEARCH_SPACING cells
-    apart along the shortest of them."""
-    if not kept_classes:
-        return plans if fitted and held < FINE_BELOW * fitted else None
+    """The lattice `plans` to fit at the front's count as well (`fine_seeds`), or None: those whose class
+    (signature at `centres`) is none of `kept_classes` (all of them where nothing is kept), when the search's
+    `search_free` points lie more than COARSE_SEARCH_SPACING cells apart along the shortest of them."""
     spacing = np.array([polyline_length(p) for p in plans.polylines]) / (search_free + 1)
     if not (spacing > COARSE_SEARCH_SPACING).any():
         return None  # no path is long enough, whatever its class: its signature need not be taken (0.3 s)
-    new = [k for k, polyline in enumerate(plans.polylines) if signature(polyline, centres) not in kept_classes]
+    new = [k for k, polyline in enumerate(plans.polylines)
+           if not kept_classes or signature(polyline, centres) not in kept_classes]
     return plans.subset(new) if new and spacing[new].min() > COARSE_SEARCH_SPACING else None
 
 
@@ -509,11 +514,15 @@ def project(fine: Representation, coarse: Representation, genes: np.ndarray) -> 
         return genes.copy()
     u = np.linspace(0.0, 1.0, 8 * fine.n_points)
     basis_fine, basis_coarse = fine.basis_at(u), coarse.basis_at(u)
-    ctrl = fine.control_points(genes)
-    ends = basis_coarse[None, :, :1] @ ctrl[:, :1] + basis_coarse[None, :, -1:] @ ctrl[:, -1:]
-    target = basis_fine[None] @ ctrl - ends
-    inner, *_ = np.linalg.lstsq(basis_coarse[:, 1:-1], target.transpose(1, 0, 2).reshape(len(u), -1), rcond=None)
-    free = inner.reshape(coarse.n_free, len(genes), 2).transpose(1, 0, 2).reshape(len(genes), -1)
+    # Both curves start and end at the same points: the coarse one's inner control points are one matrix of
+    # the fine one's control points, from the normal equations (a B-spline basis's Gram matrix is well
+    # conditioned), for the whole front at once.
+    inner = basis_coarse[:, 1:-1]
+    target = basis_fine.copy()
+    target[:, 0] -= basis_coarse[:, 0]
+    target[:, -1] -= basis_coarse[:, -1]
+    mapping = np.linalg.solve(inner.T @ inner, inner.T @ target)
+    free = (mapping[None] @ fine.control_points(genes)).reshape(len(genes), -1)
     return np.clip(free, coarse.lower, coarse.upper)
 
 
@@ -588,9 +597,12 @@ def _seeds(coarse: Scenario, plans: LatticePlans, pop_size: int, rng: np.random.
     with threadpool_limits(limits=1, user_api="blas"):
         seeding = PipelineOptions(seed_with="lattice", seed=options.seed, quiet=options.quiet,
                                   seeding=SeedOptions(lattice_members=REPLAN_LATTICE_MEMBERS,
-                                                      fit_rounds=REPLAN_FIT_ROUNDS, tighten=True))
+                                                      fit_rounds=REPLAN_FIT_ROUNDS, tighten=True,
+                                                      refit=REPLAN_REFITS))
         initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, plans)
     chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
+    if initial.report and initial.report.get("lattice"):
+        initial.report["lattice"]["refits"] = asdict(REPLAN_REFITS)
     return initial.genes[chosen], [initial.sources[k] for k in chosen], initial.report
 
 

@@ -278,13 +278,19 @@ def test_the_seeds_of_a_class_the_search_lost_are_found_by_their_class():
 
 
 def test_fine_seeds_fit_where_the_search_count_cannot_and_each_is_feasible_in_its_class(test_data):
-    """A replan whose lattice fits at the search's count all fail fits the lattice paths at the front's count
-    too (replanning.fine_seeds). room-64-64-8 at 14 control points for a 96-cell route: no fit clears the
-    doors; at 27 (one subdivision) the fits hold, each feasible as written (checked independently), within
-    the bound, and in the class of one of the fitted lattice paths."""
+    """Where the search's points lie far apart along the lattice paths, a replan fits them at the front's
+    count too (replanning.fine_fit_plans, fine_seeds). room-64-64-8 at 14 control points for a 96-cell route
+    (7 cells a point): no fit clears the doors; at 27 (one subdivision) the fits hold, each feasible as
+    written (checked independently), within the bound, and in the class of one of the fitted lattice paths."""
     from dataclasses import replace
 
-    from hybridplan.replanning import FINE_BELOW, NOTHING_KEPT_FINE_MEMBERS, REPLAN_FIT_ROUNDS, fine_seeds
+    from hybridplan.replanning import (
+        NOTHING_KEPT_FINE_MEMBERS,
+        REPLAN_FIT_ROUNDS,
+        REPLAN_REFITS,
+        fine_fit_plans,
+        fine_seeds,
+    )
     from hybridplan.seeding.homotopy import representative_points, signature
     from hybridplan.seeding.lattice_seeds import lattice_plans
     from hybridplan.seeding.stage import fit_lattice
@@ -292,9 +298,10 @@ def test_fine_seeds_fit_where_the_search_count_cannot_and_each_is_feasible_in_it
     coarse = movingai_scenario(test_data, "room-64-64-8", 14)
     fine = replace(coarse, control_points=27)
     plans = lattice_plans(coarse)
-    _, fits = fit_lattice(coarse, plans, 8, REPLAN_FIT_ROUNDS, tighten=True)
-    held = sum(f.feasible for f in fits) + sum(f.tightened is not None for f in fits)
-    assert held < FINE_BELOW * len(fits)  # the premise: the search's count cannot follow the doors
+    _, fits = fit_lattice(coarse, plans, 8, REPLAN_FIT_ROUNDS, tighten=True, refit_steps=REPLAN_REFITS)
+    assert not any(f.feasible or f.tightened is not None for f in fits)  # the premise: the count cannot follow
+    assert fine_fit_plans(plans, set(), coarse.representation().n_free, representative_points(coarse.grid)) \
+        is not None  # nothing kept: the rule fits them all at the front's count
 
     genes = fine_seeds(fine, plans, NOTHING_KEPT_FINE_MEMBERS)
     rep, model = fine.representation(), fine.objective_model()
@@ -312,9 +319,9 @@ def test_a_new_class_is_fitted_at_the_front_count_only_where_the_search_count_is
     """replanning.fine_fit_plans: where members are kept, the lattice paths of the classes no kept member has
     (here: below the block, where every kept member passes above), and only when the search's points lie
     more than COARSE_SEARCH_SPACING cells apart along them; where nothing is kept, the whole lattice front
-    when fewer than FINE_BELOW of the fits held."""
+    under the same spacing rule."""
     from hybridplan.model.grid import Grid
-    from hybridplan.replanning import COARSE_SEARCH_SPACING, FINE_BELOW, fine_fit_plans
+    from hybridplan.replanning import COARSE_SEARCH_SPACING, fine_fit_plans
     from hybridplan.seeding.homotopy import representative_points, signature
     from hybridplan.seeding.lattice_seeds import LatticePlans
     from hybridplan.seeding.stage import polyline_length
@@ -336,18 +343,19 @@ def test_a_new_class_is_fitted_at_the_front_count_only_where_the_search_count_is
     coarse = int(shortest_below / COARSE_SEARCH_SPACING) - 2  # points more than the spacing apart
     fine = int(shortest_below / COARSE_SEARCH_SPACING) + 1
 
-    new = fine_fit_plans(plans, kept, 8, 8, coarse, centres)
+    new = fine_fit_plans(plans, kept, coarse, centres)
     assert new is not None
     below = [k for k, y in enumerate(heights) if y < 8.0]
     assert [p[1, 1] for p in new.polylines] == [heights[k] for k in below]
     assert np.array_equal(new.values, plans.values[below])
-    assert fine_fit_plans(plans, kept, 8, 8, fine, centres) is None
+    assert fine_fit_plans(plans, kept, fine, centres) is None
     # every kept member's class among the plans: nothing new to fit however coarse the search
-    assert fine_fit_plans(plans.subset([0, 2]), kept, 8, 8, coarse, centres) is None
-    # nothing kept: all the plans, when few fits held
-    held = int(np.ceil(FINE_BELOW * 8))
-    assert fine_fit_plans(plans, set(), 8, held - 1, fine, centres) is plans
-    assert fine_fit_plans(plans, set(), 8, held, fine, centres) is None
+    assert fine_fit_plans(plans.subset([0, 2]), kept, coarse, centres) is None
+    # nothing kept: all the plans, where the search's points lie far apart along the shortest of them
+    shortest = min(polyline_length(p) for p in plans.polylines)
+    everything = fine_fit_plans(plans, set(), int(shortest / COARSE_SEARCH_SPACING) - 2, centres)
+    assert everything is not None and np.array_equal(everything.values, plans.values)
+    assert fine_fit_plans(plans, set(), int(shortest / COARSE_SEARCH_SPACING) + 1, centres) is None
 
 
 def test_a_chain_of_replans_keeps_the_size_of_the_front_it_started_from(previous):

@@ -229,6 +229,30 @@ def test_large_refits_by_sparse_steps_make_the_same_plans_feasible(monkeypatch):
         assert independent_crossings(rep.dense_path(s.genes, 0.01), scen.grid.occupancy) == 0
 
 
+def test_banded_refits_make_the_same_plans_feasible(monkeypatch):
+    """RefitSteps("banded") (a replan's refits: Gauss-Newton steps solved on the band of J'J) on case_e's
+    lattice members: its refits run (counted), and they keep as many fits feasible and in their class as
+    scipy's trf, each clear of obstacles by an independent check of the curve; so does the stopping rule in
+    cells that the replan's fits at the front's count use."""
+    import hybridplan.seeding.stage as stage
+    from hybridplan.seeding.lattice_seeds import lattice_plans
+
+    scen = load_scenario("case_e")
+    plans, rep = lattice_plans(scen), scen.representation()
+    _, trf = stage.fit_lattice(scen, plans, 24)
+    calls = []
+    solve = stage.least_squares_in_box
+    monkeypatch.setattr(stage, "least_squares_in_box", lambda *a, **k: calls.append(1) or solve(*a, **k))
+    for steps in (stage.RefitSteps("banded"), stage.RefitSteps("banded", step_cells=0.03)):
+        calls.clear()
+        _, banded = stage.fit_lattice(scen, plans, 24, refit_steps=steps)
+        assert len(calls) >= 5  # the refits took the banded steps
+        kept = [s for s in banded if s.feasible and s.same_class]
+        assert len(kept) == sum(s.feasible and s.same_class for s in trf)
+        for s in kept:
+            assert independent_crossings(rep.dense_path(s.genes, 0.01), scen.grid.occupancy) == 0
+
+
 def test_a_replans_tightened_lattice_fits_hold_the_bound_stay_in_class_and_leave_the_fits_as_they_were(test_data):
     """SeedOptions.tighten (a replan's fits): a fit that ends clear of obstacles but turning tighter than the
     default half-cell bound is fitted once more to its own curve, aimed inside the bound, and that refit joins

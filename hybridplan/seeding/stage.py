@@ -16,6 +16,7 @@ from hybridplan.model.curves import Representation, resample_polyline
 from hybridplan.model.curves.fitting import FIT_ROUNDS
 from hybridplan.model.grid import Grid
 from hybridplan.model.objectives import CURVATURE_MARGIN, ObjectiveModel
+from hybridplan.model.trust_region import least_squares_in_box
 from hybridplan.progress import Progress
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans
@@ -43,6 +44,7 @@ FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a l
 # on a 4096 x 4096 one the lattice members' fits 34 -> 21 s, each ending as before. Every map up to 256 x 256
 # stays below it and keeps the SVD's steps (benchmarks/README.md, "Fits on long routes").
 SPARSE_REFIT_ABOVE = 5e7
+REFIT_XTOL = 1e-3  # scipy's xtol (relative to the genes' norm), where RefitSteps.step_cells is None
 # With a turning radius of SMOOTHED_FROM cells or more, a plan whose plain fit turns tighter than the bound is
 # fitted again smoothed (smoothed_polyline) by a Gaussian of these multiples of the turning radius, before
 # the hinged refits: a lattice plan's 16-connected corners made its fits turn at 80-3,600 per cell against a
@@ -64,6 +66,18 @@ TIGHTEN_AIMS = (0.7, 0.5)
 
 
 @dataclass(frozen=True)
+class RefitSteps:
+    """How fit_seed's obstacle-aware refits take their least-squares steps."""
+    # "trf": scipy's least_squares (an SVD of the dense Jacobian a step, or LSMR on a large sparse one);
+    # "banded": Gauss-Newton steps in a trust region solved on the band of J'J (model/trust_region.py)
+    solver: str = "trf"
+    # a refit stops when a step moves the genes by less than this (their norm, in cells); None: by REFIT_XTOL
+    # of their norm, which grows with the map and the count (0.3 cell on a 64 x 64 map at 48 points, 2.8 cells
+    # on a 256 x 256 one at 191)
+    step_cells: float | None = None
+
+
+@dataclass(frozen=True)
 class SeedOptions:
     classes: int = 8  # stop after this many distinct classes
     tries: int = 24  # at most this many plans
@@ -76,6 +90,7 @@ class SeedOptions:
     lattice_members: int | None = None  # lattice front members fitted as seeds; None: lattice_members()
     fit_rounds: int = FIT_ROUNDS  # each fit's tangent-distance rounds (fitting.fit_linear)
     tighten: bool = False  # the lattice fits' last refits to their own curve, aimed inside the bound (TIGHTEN_AIMS)
+    refit: RefitSteps = RefitSteps()  # the lattice fits' refits' steps
 
 
 @dataclass(frozen=True)
@@ -182,7 +197,8 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 
 
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
-             first_retry: int = 1, rounds: int = FIT_ROUNDS, tighten: bool = False) -> Seed:
+             first_retry: int = 1, rounds: int = FIT_ROUNDS, tighten: bool = False,
+             refit_steps: RefitSteps | None = None) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
     obstacle, turns tighter than the vehicle's bound or changes class, fit again: first, when it turns too
     tight under a turning radius of SMOOTHED_FROM cells or more, the plan smoothed to that radius
@@ -192,7 +208,9 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     `first_retry` > 1 starts the retries at that margin of FIT_MARGINS; `rounds`: the first fit's
     tangent-distance rounds. With `tighten`, when no fit is feasible but some only turn too tight, the one
     turning least is fitted to its own curve with the curvature aimed at TIGHTEN_AIMS of the bound; a refit
-    that holds the bound comes back beside the fit as `Seed.tightened`."""
+    that holds the bound comes back beside the fit as `Seed.tightened`. `refit_steps`: how the refits step
+    (RefitSteps; None: scipy's trf, as a fresh run's)."""
+    steps = refit_steps or RefitSteps()
     genes = rep.fit(cls.polyline, rounds=rounds)
     seed = _judge(rep, model, genes, cls, centres, 0)
     if seed.feasible and seed.same_class:
@@ -260,11 +278,15 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
         # Loose tolerances: over case_b-e x 5 seeds, 1e-3 gives as many feasible seeds as 1e-5 (98) with
         # 44% fewer evaluations; 1e-2 loses some (94).
         # The monotone PP-spline has no analytic Jacobian here: least_squares differences the genes.
+        xtol = REFIT_XTOL if steps.step_cells is None else steps.step_cells / max(float(np.linalg.norm(start)), 1.0)
+        if steps.solver == "banded" and rep.linear:
+            return least_squares_in_box(residuals, sparse_jacobian if sparse else jacobian, start, rep.lower,
+                                        rep.upper, 30 * rep.n_var, ftol=1e-3, xtol=xtol)
         solver = {"jac": jacobian if rep.linear else "2-point"}
         if sparse:
             solver = {"jac": sparse_jacobian, "tr_solver": "lsmr", "tr_options": {"atol": 1e-10, "btol": 1e-10}}
         return least_squares(residuals, start, **solver, bounds=(rep.lower, rep.upper), max_nfev=30 * rep.n_var,
-                             ftol=1e-3, xtol=1e-3).x
+                             ftol=1e-3, xtol=xtol).x
 
     for retry, margin in list(enumerate(margins, start=1))[first_retry - 1:]:
         genes = refit(genes, pts, margin, turning)
@@ -444,8 +466,9 @@ def lattice_members(n_free: int) -> int:
 
 
 def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int, rounds: int = FIT_ROUNDS,
-                tighten: bool = False) -> tuple[list[ClassPath], list[Seed]]:
-    """Fit up to `members` lattice plans spread along the front: (the plans, their fits)."""
+                tighten: bool = False, refit_steps: RefitSteps | None = None) -> tuple[list[ClassPath], list[Seed]]:
+    """Fit up to `members` lattice plans spread along the front: (the plans, their fits; `rounds`, `tighten`,
+    `refit_steps`: fit_seed's)."""
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
@@ -454,7 +477,8 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int, rounds: i
     fits: list[Seed] = []
     first_retry = 1
     for plan in chosen:
-        fits.append(fit_seed(rep, model, scenario.grid, plan, centres, first_retry, rounds, tighten))
+        fits.append(fit_seed(rep, model, scenario.grid, plan, centres, first_retry, rounds, tighten,
+                             refit_steps))
         if fits[-1].feasible and fits[-1].same_class:
             # Neighbours along the front are alike: the next starts at the margin this one needed.
             first_retry = max(1, fits[-1].retries)
@@ -497,7 +521,8 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
         Progress("seeding (lattice)", 1, quiet=quiet).message(
             f"seeding (lattice): {len(lattice.polylines)} paths on the {lattice.method} lattice front; fitting "
             f"{min(members, len(lattice.polylines))} of them")
-        plans_fitted, fits = fit_lattice(scenario, lattice, members, options.fit_rounds, options.tighten)
+        plans_fitted, fits = fit_lattice(scenario, lattice, members, options.fit_rounds, options.tighten,
+                                         options.refit)
         kept = [s for s in fits if s.usable]  # every lattice seed in its class, feasible but perhaps for a turn
         seeds += [(s, "lattice") for s in kept]
         seeds += [(replace(s, genes=s.tightened, feasible=True, over_bound=False, turns_too_tight=False,
