@@ -47,15 +47,15 @@ def boundary_step(band: np.ndarray, gradient: np.ndarray, radius: float) -> np.n
         shifted = band.copy()
         shifted[-1] += lam + floor
         try:
-            factor = cholesky_banded(shifted)
+            factor = cholesky_banded(shifted, check_finite=False)
         except LinAlgError:  # not positive definite to rounding: shift further
             lam = max(2.0 * lam, 1e-9 * float(diagonal.max()))
             continue
-        p = -cho_solve_banded((factor, False), gradient)
+        p = -cho_solve_banded((factor, False), gradient, check_finite=False)
         norm = float(np.linalg.norm(p))
         if (lam == 0.0 and norm <= radius) or abs(norm - radius) <= SECULAR_TOLERANCE * radius:
             break
-        curvature = float(p @ cho_solve_banded((factor, False), p))  # -d|p|^2/dlam / 2
+        curvature = float(p @ cho_solve_banded((factor, False), p, check_finite=False))  # -d|p|^2/dlam / 2
         lam = max(lam + (norm / radius - 1.0) * norm ** 2 / curvature, 0.0)
     return p
 
