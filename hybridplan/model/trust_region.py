@@ -3,11 +3,12 @@ band of J'J (Cholesky factorisations of J'J + lam I, Newton's method on lam: Mor
 
 The obstacle-aware refits of a seed (seeding.stage.fit_seed) have a few hundred residuals for each of one to
 four hundred genes, and each residual moves the genes of four control points: J'J is a band seven wide.
-scipy's `least_squares` (trf) takes an SVD of the dense J at every step (4 ms at 600 x 96), or on a sparse one
-hundreds of LSMR iterations in Python (20 ms a step at 1,800 x 382); a banded factorisation takes tens of
-microseconds. A step is clipped to the box, which the refits' bounds (the map's frame, which a fitted seed stays
-well inside) rarely touch, where trf reflects off it. The step rule and the stopping tests are the usual ones
-(Nocedal & Wright, ch. 4 and 10; `ftol` and `xtol` mean what they mean to scipy)."""
+scipy's `least_squares` (trf) takes an SVD of the dense J at every step (4 ms at 600 x 96), or on a sparse
+one hundreds of LSMR iterations in Python (20 ms a step at 1,800 x 382); here a step's few banded
+factorisations take a quarter of a millisecond at 96 genes. A step is clipped to the box, which the refits'
+bounds (the map's frame, which a fitted seed stays well inside) rarely touch, where trf reflects off it. The
+step rule and the stopping tests are the usual ones (Nocedal & Wright, ch. 4 and 10; `ftol` and `xtol` mean
+what they mean to scipy)."""
 
 from __future__ import annotations
 
