@@ -92,7 +92,7 @@ REPLAN_FIT_ROUNDS = 4
 # by less than 0.03 cell: trf's xtol of 1e-3 of the genes' norm stopped them there after a step of 2.8 cells
 # (the norm grows with the map and the count), three to five evaluations in, and 4 of rooms-256's 12 fits
 # held; converged, 9 (12 fits 3.5 s with trf, 2.0 s banded). At the search's count the same stopping rule
-# cost 2x the fits' time on the 64 x 64 maps for no gain (benchmarks/README.md, session 26).
+# made the 64 x 64 maps' fits slower for no gain (benchmarks/README.md, session 26).
 REPLAN_REFITS = RefitSteps("banded")
 FINE_REFITS = RefitSteps("banded", step_cells=0.03)
 # Where the search's points lie more than COARSE_SEARCH_SPACING cells apart along the lattice paths, some of
