@@ -339,7 +339,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     # class's seed is not dominated by another class's converged members (a room map whose every member a block
     # broke: 1.02 of a fresh run's hypervolume with both, 0.95-0.98 with one; benchmarks/README.md, "Replanning
     # on any map"). Their start: the seeds and perturbed copies of them (_population with no members).
-    lost = _lost_class_seeds(coarse_rep, coarse.grid, seeds, found)
+    lost = _lost_class_seeds(coarse_rep, centres, seeds, found)
     lost_search = None
     if len(lost):
         second_start, second_sources = _population(
@@ -384,7 +384,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         _, found, refinement = refine_front(scenario, found, classes, RefineOptions(), refine_evaluations,
                                             subdivide=False, size=full_size)
         seconds["refine"] = time.perf_counter() - t0
-    solutions = _merged(model, scenario.grid, previous, kept, metrics, found, classes, reference, full_size)
+    solutions = _merged(model, previous, kept, kept_signatures, metrics, found, classes, reference, full_size)
 
     on_front = {s.homotopy for s in solutions}
     kept_on_front = sum(s.source == "seed:previous" for s in solutions)
@@ -481,11 +481,12 @@ def fine_fit_plans(plans: LatticePlans, kept_classes: set[tuple], search_free: i
     return plans.subset(new) if new and spacing[new].min() > COARSE_SEARCH_SPACING else None
 
 
-def _lost_class_seeds(rep: Representation, grid: Grid, seeds: np.ndarray, found: tuple[Solution, ...]) -> list[int]:
-    """The rows of `seeds` whose homotopy class no member of the search's front `found` has."""
+def _lost_class_seeds(rep: Representation, centres: np.ndarray, seeds: np.ndarray,
+                      found: tuple[Solution, ...]) -> list[int]:
+    """The rows of `seeds` whose homotopy class (signature at the new map's `centres`) no member of the
+    search's front `found` has."""
     if not len(seeds):
         return []
-    centres = representative_points(grid)
     on_front = {signature(s.path, centres) for s in found}
     return [k for k, genes in enumerate(seeds) if signature(rep.polyline(genes), centres) not in on_front]
 
@@ -534,14 +535,16 @@ def subdivided_to(rep: Representation, ctrl: np.ndarray, n_free: int) -> np.ndar
     return ctrl
 
 
-def _merged(model: ObjectiveModel, grid: Grid, previous: Front, kept: list[int], metrics, found: tuple[Solution, ...],
-            classes: ClassRegistry, reference: tuple[float, ...], size: int) -> tuple[Solution, ...]:
+def _merged(model: ObjectiveModel, previous: Front, kept: list[int], kept_signatures: list[tuple], metrics,
+            found: tuple[Solution, ...], classes: ClassRegistry, reference: tuple[float, ...],
+            size: int) -> tuple[Solution, ...]:
     """The new front: the non-dominated set of the kept members (as they were written, rescored: their
     objectives, clearance and class on the new map) and the search's members (`found`), sorted by length,
     thinned to `size` (the front's that the chain of replans started from) by hypervolume contribution at
     `reference` (metrics.thin_front; the descent fills the front to that size, and the kept members would
-    otherwise add theirs to it, replan after replan). Only the feasible ones when any is. `model`, `grid`:
-    the new map's; `metrics`: the previous members' on it."""
+    otherwise add theirs to it, replan after replan). Only the feasible ones when any is. `model`: the new
+    map's; `kept_signatures`: the kept members' classes there (in the order of `kept`); `metrics`: the
+    previous members' on it."""
     natural = model.natural(metrics)
     # a search member identical to a kept one (where the search's count is the front's) is that member
     written = {previous.solutions[k].control_points.tobytes() for k in kept}
@@ -553,7 +556,6 @@ def _merged(model: ObjectiveModel, grid: Grid, previous: Front, kept: list[int],
     chosen = non_dominated(minimised)
     chosen = chosen[thin_front(minimised[chosen], size,
                                to_minimised(np.array([reference]), model.senses)[0])]
-    centres = representative_points(grid)
     solutions = []
     for k in chosen:
         if k < len(kept):
@@ -561,7 +563,7 @@ def _merged(model: ObjectiveModel, grid: Grid, previous: Front, kept: list[int],
             solutions.append(replace(old, objectives=tuple(float(v) for v in natural[kept[k]]),
                                      source="seed:previous", refined_from=None,
                                      clearance=model.clearance(old.path),
-                                     homotopy=classes.label(signature(old.path, centres))))
+                                     homotopy=classes.label(kept_signatures[k])))
         else:
             solutions.append(feasible_found[k - len(kept)])
     return tuple(sorted(solutions, key=lambda s: s.objectives[0]))

@@ -259,10 +259,11 @@ def test_the_seeds_of_a_class_the_search_lost_are_found_by_their_class():
     from hybridplan.model.curves import Representation
     from hybridplan.model.grid import Grid
     from hybridplan.replanning import _lost_class_seeds
+    from hybridplan.seeding.homotopy import representative_points
 
     occ = np.zeros((20, 30), dtype=bool)
     occ[8:12, 13:17] = True
-    grid = Grid(occ)
+    centres = representative_points(Grid(occ))
     rep = Representation("bspline", 3, (0.5, 10.0), (29.5, 10.0), 30, 20, False)
     above = np.array([8.0, 17.0, 15.0, 18.0, 22.0, 17.0])
     below = np.array([8.0, 3.0, 15.0, 2.0, 22.0, 3.0])
@@ -272,9 +273,9 @@ def test_the_seeds_of_a_class_the_search_lost_are_found_by_their_class():
         def __init__(self, genes):
             self.path = rep.polyline(genes)
 
-    assert _lost_class_seeds(rep, grid, seeds, (Member(above + 0.1),)) == [1]
-    assert _lost_class_seeds(rep, grid, seeds, (Member(above), Member(below - 0.2))) == []
-    assert _lost_class_seeds(rep, grid, seeds[:0], ()) == []
+    assert _lost_class_seeds(rep, centres, seeds, (Member(above + 0.1),)) == [1]
+    assert _lost_class_seeds(rep, centres, seeds, (Member(above), Member(below - 0.2))) == []
+    assert _lost_class_seeds(rep, centres, seeds[:0], ()) == []
 
 
 def test_fine_seeds_fit_where_the_search_count_cannot_and_each_is_feasible_in_its_class(test_data):
