@@ -233,7 +233,8 @@ def test_banded_refits_make_the_same_plans_feasible(monkeypatch):
     """RefitSteps("banded") (a replan's refits: Gauss-Newton steps solved on the band of J'J) on case_e's
     lattice members: its refits run (counted), and they keep as many fits feasible and in their class as
     scipy's trf, each clear of obstacles by an independent check of the curve; so does the stopping rule in
-    cells that the replan's fits at the front's count use."""
+    cells that the replan's fits at the front's count use, and so do both with J'J formed from the sparse
+    Jacobian (above SPARSE_BANDED_ABOVE: long routes at many control points)."""
     import hybridplan.seeding.stage as stage
     from hybridplan.seeding.lattice_seeds import lattice_plans
 
@@ -243,7 +244,10 @@ def test_banded_refits_make_the_same_plans_feasible(monkeypatch):
     calls = []
     solve = stage.least_squares_in_box
     monkeypatch.setattr(stage, "least_squares_in_box", lambda *a, **k: calls.append(1) or solve(*a, **k))
-    for steps in (stage.RefitSteps("banded"), stage.RefitSteps("banded", step_cells=0.03)):
+    for steps, sparse_above in [(steps, above) for steps in (stage.RefitSteps("banded"),
+                                                             stage.RefitSteps("banded", step_cells=0.03))
+                                for above in (np.inf, 0.0)]:
+        monkeypatch.setattr(stage, "SPARSE_BANDED_ABOVE", sparse_above)
         calls.clear()
         _, banded = stage.fit_lattice(scen, plans, 24, refit_steps=steps)
         assert len(calls) >= 5  # the refits took the banded steps

@@ -15,8 +15,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
-from scipy.sparse import coo_matrix
+from scipy.linalg import lapack
+from scipy.sparse import coo_matrix, issparse
 
 SHRINK_BELOW, GROW_ABOVE = 0.25, 0.75  # the step's ratio of actual to predicted reduction
 SECULAR_TOLERANCE = 1e-3  # relative, on the step's length at the trust region's boundary
@@ -26,6 +26,14 @@ SECULAR_ITERATIONS = 40
 def upper_band(normal) -> np.ndarray:
     """A symmetric matrix (an array or a sparse matrix) in LAPACK's upper band storage, as narrow as its
     non-zeros allow: band[u + i - j, j] = A[i, j] for i <= j."""
+    if not issparse(normal):  # an array's diagonals, copied (a coo matrix of it took twice the step's time)
+        normal = np.asarray(normal)
+        rows, cols = np.nonzero(np.triu(normal))
+        width = int((cols - rows).max()) if len(rows) else 0
+        band = np.zeros((width + 1, normal.shape[0]))
+        for d in range(width + 1):
+            band[width - d, d:] = np.diagonal(normal, d)
+        return band
     coo = coo_matrix(normal)
     upper = coo.row <= coo.col
     rows, cols, values = coo.row[upper], coo.col[upper], coo.data[upper]
@@ -44,19 +52,20 @@ def boundary_step(band: np.ndarray, gradient: np.ndarray, radius: float) -> np.n
     floor = 1e-12 * max(float(diagonal.max()), 1e-300)
     lam = 0.0
     p = np.zeros_like(gradient)
+    # LAPACK's banded Cholesky called directly (what scipy.linalg's cholesky_banded and cho_solve_banded call:
+    # the same factors; their argument checks took half a refit's step time at 96 genes)
     for _ in range(SECULAR_ITERATIONS):
         shifted = band.copy()
         shifted[-1] += lam + floor
-        try:
-            factor = cholesky_banded(shifted, check_finite=False)
-        except LinAlgError:  # not positive definite to rounding: shift further
+        factor, info = lapack.dpbtrf(shifted, overwrite_ab=1)
+        if info != 0:  # not positive definite to rounding: shift further
             lam = max(2.0 * lam, 1e-9 * float(diagonal.max()))
             continue
-        p = -cho_solve_banded((factor, False), gradient, check_finite=False)
+        p = -lapack.dpbtrs(factor, gradient)[0]
         norm = float(np.linalg.norm(p))
         if (lam == 0.0 and norm <= radius) or abs(norm - radius) <= SECULAR_TOLERANCE * radius:
             break
-        curvature = float(p @ cho_solve_banded((factor, False), p, check_finite=False))  # -d|p|^2/dlam / 2
+        curvature = float(p @ lapack.dpbtrs(factor, p)[0])  # -d|p|^2/dlam / 2
         lam = max(lam + (norm / radius - 1.0) * norm ** 2 / curvature, 0.0)
     return p
 

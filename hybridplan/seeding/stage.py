@@ -44,6 +44,11 @@ FIT_SPACING, CHECK_SPACING = 4.0, 0.5  # cells between the refit's points on a l
 # on a 4096 x 4096 one the lattice members' fits 34 -> 21 s, each ending as before. Every map up to 256 x 256
 # stays below it and keeps the SVD's steps (benchmarks/README.md, "Fits on long routes").
 SPARSE_REFIT_ABOVE = 5e7
+# The banded trust region (RefitSteps "banded") forms J'J: from the dense Jacobian by BLAS, or from the sparse
+# one, whose products cost little but carry scipy.sparse's overhead a step. On den312d's replan, 12 fits of
+# 410 rows: the dense one as fast at 48 and 64 free points, the sparse 10% faster at 80 and 100, 40% at 125
+# (0.80 -> 0.48 s; benchmarks/README.md, "Fits at the front's count, faster").
+SPARSE_BANDED_ABOVE = 1e7
 REFIT_XTOL = 1e-3  # scipy's xtol (relative to the genes' norm), where RefitSteps.step_cells is None
 # With a turning radius of SMOOTHED_FROM cells or more, a plan whose plain fit turns tighter than the bound is
 # fitted again smoothed (smoothed_polyline) by a Gaussian of these multiples of the turning radius, before
@@ -227,7 +232,8 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     fit_count, check_count = fit_sample_counts(cls.length)
     pts = resample_polyline(cls.polyline, fit_count)
     u_fit, u_check = np.linspace(0.0, 1.0, len(pts)), np.linspace(0.0, 1.0, check_count)
-    sparse = rep.linear and (2 * len(pts) + check_count) * rep.n_var ** 2 > SPARSE_REFIT_ABOVE
+    dense_work = (2 * len(pts) + check_count) * rep.n_var ** 2
+    sparse = rep.linear and dense_work > (SPARSE_BANDED_ABOVE if steps.solver == "banded" else SPARSE_REFIT_ABOVE)
     if rep.linear:
         a_fit, a_check = rep.basis_at(u_fit), rep.basis_at(u_check)
     if sparse:  # the bases' non-zeros, for every retry's sparse Jacobian
