@@ -111,6 +111,12 @@ FINE_REFITS = RefitSteps("banded", step_cells=0.03)
 NOTHING_KEPT_FINE_MEMBERS = 12
 COARSE_SEARCH_SPACING = 3.0
 NEW_CLASS_FINE_MEMBERS = 4  # of the new classes' lattice paths
+# Where members are kept, the search's points are close enough and the change took the front's short end (a
+# block on the shortest path, a corridor closed), the shortest lattice path no kept member dominates is fitted
+# at the front's count too (short_end_plan): at the search's count its fit on a 64 x 64 map of scattered cells
+# turned too tight, the refit that holds the bound was 78.6 cells long against the path's 75.3, the 28
+# generations did not pull it back, and the replan's front started at 77.6 where a fresh one's starts at 75.1
+# (0.958 of its hypervolume; benchmarks/README.md, "Fits at the front's count, faster").
 # what a replan's reference_source gains when reference_over moved it
 REFERENCE_EXTENDED = "; moved by a replan to 10% beyond the lattice paths of the map it changed to"
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
@@ -362,12 +368,16 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     fine_fits = None
     lattice_report = (seeding_report or {}).get("lattice") or {}
     fitted = lattice_report.get("members_fitted", 0)
-    fine_plans = (fine_fit_plans(plans, set(kept_signatures), coarse_rep.n_free, centres)
-                  if found and fitted and rep.n_free > coarse_rep.n_free else None)
+    fine_plans, members, why = None, 0, ""
+    if found and fitted and rep.n_free > coarse_rep.n_free:
+        fine_plans = fine_fit_plans(plans, set(kept_signatures), coarse_rep.n_free, centres)
+        members, why = (NEW_CLASS_FINE_MEMBERS if kept else NOTHING_KEPT_FINE_MEMBERS), "the search's points are sparse"
+        if fine_plans is None and kept:
+            fine_plans, members, why = short_end_plan(plans, known), 1, "the kept members lost the short end"
     if fine_plans is not None:
         t0 = time.perf_counter()
-        members = NEW_CLASS_FINE_MEMBERS if kept else NOTHING_KEPT_FINE_MEMBERS
         found, fine_fits = _with_fine_seeds(scenario, fine_plans, members, found, classes)
+        fine_fits["why"] = why
         seconds["fine_fits"] = time.perf_counter() - t0
 
     refinement = None
@@ -479,6 +489,15 @@ def fine_fit_plans(plans: LatticePlans, kept_classes: set[tuple], search_free: i
     new = [k for k, polyline in enumerate(plans.polylines)
            if not kept_classes or signature(polyline, centres) not in kept_classes]
     return plans.subset(new) if new and spacing[new].min() > COARSE_SEARCH_SPACING else None
+
+
+def short_end_plan(plans: LatticePlans, kept: np.ndarray) -> LatticePlans | None:
+    """The shortest of the lattice `plans` (those no kept member dominates), to fit at the front's count as
+    well (`fine_seeds`), when it is shorter than every kept member (`kept (K, M)`: their natural objectives),
+    that is when the change took the front's short end; else None."""
+    if not len(plans.polylines) or plans.values[0, 0] >= kept[:, 0].min():
+        return None
+    return plans.subset([0])
 
 
 def _lost_class_seeds(rep: Representation, centres: np.ndarray, seeds: np.ndarray,

@@ -359,6 +359,24 @@ def test_a_new_class_is_fitted_at_the_front_count_only_where_the_search_count_is
     assert fine_fit_plans(plans, set(), int(shortest / COARSE_SEARCH_SPACING) + 1, centres) is None
 
 
+def test_the_short_end_is_fitted_at_the_front_count_only_when_the_change_took_it():
+    """replanning.short_end_plan: of the lattice paths no kept member dominates, the shortest, when it is
+    shorter than every kept member (a block on the shortest path took the front's short end), else none."""
+    from hybridplan.replanning import short_end_plan
+    from hybridplan.seeding.lattice_seeds import LatticePlans
+
+    line = np.array([[0.5, 0.5], [10.5, 0.5]])
+    plans = LatticePlans(np.array([[40.0, 6.0], [41.0, 5.0], [45.0, 3.0]]), (line, line + 1.0, line + 2.0),
+                         "exact", "potential", 0.0)
+    kept = np.array([[42.0, 4.0], [50.0, 1.0]])
+    short = short_end_plan(plans, kept)
+    assert short is not None and np.array_equal(short.values, plans.values[:1])
+    assert np.array_equal(short.polylines[0], plans.polylines[0])
+    # a kept member as short as the shortest plan: the short end is the kept front's
+    assert short_end_plan(plans, np.array([[40.0, 7.0], [50.0, 1.0]])) is None
+    assert short_end_plan(plans.subset([]), kept) is None
+
+
 def test_a_chain_of_replans_keeps_the_size_of_the_front_it_started_from(previous):
     """A change can shrink a front to one member (a corridor opened onto a path that dominates every other);
     the next change, breaking that member, may grow the front back to the size of the run the chain started
