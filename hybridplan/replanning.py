@@ -80,6 +80,14 @@ REPLAN_SHARE = 0.04  # of the full run's generations, at least MIN_GENERATIONS (
 MIN_GENERATIONS = 20
 SHORTFALL_SHARE = 0.26  # and this share more for each unit of the new front the kept members miss (500 -> 150)
 REPLAN_REFINE_SHARE = 0.5  # of the full run's refinement budget (RefineOptions.work_share of its search's work)
+# The descent's iterations: at most REPLAN_DESCENT_ITERATIONS within that budget, where a fresh run stops at five
+# (RefineOptions.iterations). A fresh run descends a front 500 generations converged; a replan's search runs
+# 20-150, and where members are kept its few new ones stopped at five iterations with a tenth to two thirds of
+# the budget unspent: a door opened on a 32 x 32 maze, 0.969 and 0.972 of a fresh run's hypervolume at five,
+# 0.975 and 0.979 within the budget (6 and 7 iterations), a corridor closed on a 64 x 64 map of scattered cells
+# 0.969 -> 0.980 (20); where nothing is kept the budget still ends the descent at four or five
+# (benchmarks/README.md, "Faster refits, the short end, the descent's iterations").
+REPLAN_DESCENT_ITERATIONS = 20
 # Lattice paths fitted, spread over the kept front's gaps (`gaps`), and each fit's tangent-distance rounds: the
 # fits were the largest part of a replan (0.05-0.1 s each); 8 gave the hypervolume of 24 (0.988 and 0.986 of
 # the fresh run's), and past the fourth round a fit's error falls by a few hundredths of a cell
@@ -116,7 +124,7 @@ NEW_CLASS_FINE_MEMBERS = 4  # of the new classes' lattice paths
 # at the front's count too (short_end_plan): at the search's count its fit on a 64 x 64 map of scattered cells
 # turned too tight, the refit that holds the bound was 78.6 cells long against the path's 75.3, the 28
 # generations did not pull it back, and the replan's front started at 77.6 where a fresh one's starts at 75.1
-# (0.958 of its hypervolume; benchmarks/README.md, "Fits at the front's count, faster").
+# (0.958 of its hypervolume; benchmarks/README.md, "Faster refits, the short end, the descent's iterations").
 # what a replan's reference_source gains when reference_over moved it
 REFERENCE_EXTENDED = "; moved by a replan to 10% beyond the lattice paths of the map it changed to"
 PERTURBATION = 0.02  # of the map's size: the spread of the perturbed copies that fill the population
@@ -391,7 +399,8 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         t0 = time.perf_counter()
         Progress("refine", 1, quiet=options.quiet).message(f"refining the {len(found)} new members")
         # at the front's own control-point count, which the kept members have
-        _, found, refinement = refine_front(scenario, found, classes, RefineOptions(), refine_evaluations,
+        descent = RefineOptions(iterations=REPLAN_DESCENT_ITERATIONS)
+        _, found, refinement = refine_front(scenario, found, classes, descent, refine_evaluations,
                                             subdivide=False, size=full_size)
         seconds["refine"] = time.perf_counter() - t0
     solutions = _merged(model, previous, kept, kept_signatures, metrics, found, classes, reference, full_size)

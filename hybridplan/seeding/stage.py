@@ -47,7 +47,7 @@ SPARSE_REFIT_ABOVE = 5e7
 # The banded trust region (RefitSteps "banded") forms J'J: from the dense Jacobian by BLAS, or from the sparse
 # one, whose products cost little but carry scipy.sparse's overhead a step. On den312d's replan, 12 fits of
 # 410 rows: the dense one as fast at 48 and 64 free points, the sparse 10% faster at 80 and 100, 40% at 125
-# (0.80 -> 0.48 s; benchmarks/README.md, "Fits at the front's count, faster").
+# (0.80 -> 0.48 s; benchmarks/README.md, "Faster refits, the short end, the descent's iterations").
 SPARSE_BANDED_ABOVE = 1e7
 REFIT_XTOL = 1e-3  # scipy's xtol (relative to the genes' norm), where RefitSteps.step_cells is None
 # With a turning radius of SMOOTHED_FROM cells or more, a plan whose plain fit turns tighter than the bound is
