@@ -82,8 +82,8 @@ SHORTFALL_SHARE = 0.26  # and this share more for each unit of the new front the
 REPLAN_REFINE_SHARE = 0.5  # of the full run's refinement budget (RefineOptions.work_share of its search's work)
 # The descent's iterations: at most REPLAN_DESCENT_ITERATIONS within that budget, where a fresh run stops at five
 # (RefineOptions.iterations). A fresh run descends a front 500 generations converged; a replan's search runs
-# 20-150, and where members are kept its new ones stopped at five iterations with a third to nine tenths of the
-# budget unspent. A door opened on a 32 x 32 maze: 0.969 and 0.972 of a fresh run's hypervolume at five, 0.975
+# 20-150, and where members are kept its new ones stopped at five iterations with budget left (the maze below:
+# 29% of it). A door opened on a 32 x 32 maze: 0.969 and 0.972 of a fresh run's hypervolume at five, 0.975
 # and 0.979 where the budget ends the descent (6 and 7 iterations); a corridor closed on a 64 x 64 map of
 # scattered cells: 0.969 at 5, 0.974 at 10, 0.980 at 20 (+0.1 and +0.3 s); its door: 0.988, 0.994, 0.995. Where
 # nothing is kept the budget still ends it at four or five (benchmarks/README.md, "Faster refits, the short

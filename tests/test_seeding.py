@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 from pathlib import Path
@@ -244,9 +245,8 @@ def test_banded_refits_make_the_same_plans_feasible(monkeypatch):
     calls = []
     solve = stage.least_squares_in_box
     monkeypatch.setattr(stage, "least_squares_in_box", lambda *a, **k: calls.append(1) or solve(*a, **k))
-    for steps, sparse_above in [(steps, above) for steps in (stage.RefitSteps("banded"),
-                                                             stage.RefitSteps("banded", step_cells=0.03))
-                                for above in (np.inf, 0.0)]:
+    solvers = (stage.RefitSteps("banded"), stage.RefitSteps("banded", step_cells=0.03))
+    for steps, sparse_above in itertools.product(solvers, (np.inf, 0.0)):
         monkeypatch.setattr(stage, "SPARSE_BANDED_ABOVE", sparse_above)
         calls.clear()
         _, banded = stage.fit_lattice(scen, plans, 24, refit_steps=steps)
