@@ -377,7 +377,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     fine_fits = None
     lattice_report = (seeding_report or {}).get("lattice") or {}
     fitted = lattice_report.get("members_fitted", 0)
-    fine_plans, members, why = None, 0, ""
+    fine_plans = None
     if found and fitted and rep.n_free > coarse_rep.n_free:
         fine_plans = fine_fit_plans(plans, set(kept_signatures), coarse_rep.n_free, centres)
         members, why = (NEW_CLASS_FINE_MEMBERS if kept else NOTHING_KEPT_FINE_MEMBERS), "the search's points are sparse"
@@ -385,8 +385,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
             fine_plans, members, why = short_end_plan(plans, known), 1, "the kept members lost the short end"
     if fine_plans is not None:
         t0 = time.perf_counter()
-        found, fine_fits = _with_fine_seeds(scenario, fine_plans, members, found, classes)
-        fine_fits["why"] = why
+        found, fine_fits = _with_fine_seeds(scenario, fine_plans, members, why, found, classes)
         seconds["fine_fits"] = time.perf_counter() - t0
 
     refinement = None
@@ -451,16 +450,16 @@ def fine_seeds(scenario: Scenario, plans: LatticePlans, members: int) -> np.ndar
     return np.array(genes).reshape(len(genes), scenario.representation().n_var)
 
 
-def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, members: int, found: tuple[Solution, ...],
+def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, members: int, why: str, found: tuple[Solution, ...],
                      classes: ClassRegistry) -> tuple[tuple[Solution, ...], dict]:
     """The front of the search's members `found` (at `scenario`'s count) and `fine_seeds` of `members` of the
-    `plans` together, and what the fits did (run.replan.budget.fine_fits)."""
+    `plans` together, and what the fits did (run.replan.budget.fine_fits, with `why` they ran)."""
     fine = fine_seeds(scenario, plans, members)
     if len(fine):
         genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), fine])
         found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
     return found, {"fitted": min(members, len(plans.polylines)), "feasible": len(fine),
-                   "control_points": scenario.control_points, "refits": asdict(FINE_REFITS)}
+                   "control_points": scenario.control_points, "refits": asdict(FINE_REFITS), "why": why}
 
 
 def reference_over(scenario: Scenario, plans: LatticePlans) -> Scenario:
