@@ -17,7 +17,7 @@ from hybridplan.io.builtins import builtin_folder
 from hybridplan.io.scenario import AUTO, AUTO_LADDER_TOP, Scenario, check_headings
 from hybridplan.io.shapes import certify
 from hybridplan.model.curves import Representation
-from hybridplan.model.metrics import REFERENCE_MARGIN, non_dominated, reference_beyond, to_minimised
+from hybridplan.model.metrics import REFERENCE_MARGIN, non_dominated, reference_beyond, to_minimised, weakly_dominated
 from hybridplan.model.objectives import CURVATURE_MARGIN, Metrics, ObjectiveModel, natural_worst
 from hybridplan.model.threads import each
 from hybridplan.progress import Progress
@@ -33,6 +33,15 @@ from hybridplan.refine.epigraph import ClearanceNLP, PolishStep, polish_plan
 from hybridplan.refine.nlp import choose_members, refine_members
 from hybridplan.refine.options import RefineOptions
 from hybridplan.search.optimize import SEARCH_SPACING, distribution_indices, run_nsga2
+from hybridplan.seeding.fine_lattice import (
+    FACTOR,
+    FINE_LATTICE_SPACING,
+    MAX_REFINED_CELLS,
+    SHORT_OF,
+    fine_lattice_members,
+    fine_lattice_plans,
+    uses_fine_lattice,
+)
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
 from hybridplan.seeding.limit import LimitPlans, limit_plans
@@ -233,8 +242,8 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                  options: RefineOptions, search_evaluations: int, subdivide: bool = True,
-                 limit: LimitPlans | None = None, join_limit: bool = False, size: int = 0
-                 ) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                 limit: LimitPlans | None = None, join_limit: bool = False, size: int = 0,
+                 coarse_lattice: LatticePlans | None = None) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Refine the front: (the scenario whose representation the new front's control points use, the
     new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
     bounds the descent's own evaluations. Without `subdivide`, descent keeps the front's control points
@@ -242,7 +251,8 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
     polished by the epigraph NLP after the descent, the safest up to the `limit`'s widest path's length;
     with `join_limit` (the limit is a seed source) its paths join the front in the refined representation
     first, made as safe as the NLP can at their length, and descend beside it. `size`: the descent's front
-    may grow to that many members (descent.descend)."""
+    may grow to that many members (descent.descend). With the `coarse_lattice`'s plans, where the scenario
+    uses the refined lattice (fine_lattice.uses_fine_lattice), its paths join the descent's front the same way."""
     polish = "clearance" in scenario.measures and len(scenario.measures) == 1
     if options.method == "nlp":
         if polish:  # the clearance's epigraph NLPs: the other smooth surrogates would gain it nothing
@@ -251,7 +261,8 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
         return (scenario, *_refine_by_nlp(scenario, solutions, classes, options))
     t0 = time.perf_counter()
     fine, solutions, summary = _refine_by_descent(scenario, solutions, classes, options, search_evaluations,
-                                                  subdivide, limit if join_limit and polish else None, size)
+                                                  subdivide, limit if join_limit and polish else None, size,
+                                                  coarse_lattice if uses_fine_lattice(scenario) else None)
     if polish:
         solutions, summary["nlp"] = _polish_clearance(fine, solutions, classes, limit, t0 + options.seconds)
     return fine, solutions, summary
@@ -259,12 +270,12 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
 
 def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                        options: RefineOptions, search_evaluations: int,
-                       subdivide: bool = True, limit: LimitPlans | None = None, size: int = 0
-                       ) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                       subdivide: bool = True, limit: LimitPlans | None = None, size: int = 0,
+                       coarse_lattice: LatticePlans | None = None) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Every member descends on the exact objectives (descent.py), in a representation with free points
     about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves
     (and `subdivide`). The limit's paths, fitted in that representation and made safer (_limit_members),
-    descend beside them."""
+    descend beside them; with the `coarse_lattice`'s plans, the refined lattice's paths (_with_fine_lattice)."""
     t0 = time.perf_counter()
     summary = {"method": "descent", "front_members": len(solutions), "accepted": 0, "refined_on_front": 0}
     if not solutions or not all(s.feasible for s in solutions):
@@ -282,17 +293,22 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
             fine, ctrl = finer, matrix[None] @ ctrl
         summary["limit_members"] = {"count": len(added), "control_points": fine.control_points,
                                     "widest_fit_keeps": keeps, "seconds": round(time.perf_counter() - t1, 4)}
+    joined = [] if added is None else [(added, "limit")]  # (genes of the rows that join the front, their source)
+    if coarse_lattice is not None:
+        fine, ctrl, members = _with_fine_lattice(fine, ctrl, summary, coarse_lattice,
+                                                 np.array([s.objectives for s in solutions]))
+        joined.append((members, "seed:fine_lattice"))
     rep, model = fine.representation(), fine.objective_model(search=True)
     genes = ctrl[:, 1:-1].reshape(len(ctrl), -1)
     # each row's source and objectives, for the rows descended from it
     row_sources = [s.source for s in solutions]
     row_objectives = [s.objectives for s in solutions]
-    if added is not None:
-        if len(added):
-            genes = np.vstack([genes, added])
-            row_sources += ["limit"] * len(added)
-            exact = fine.objective_model()
-            row_objectives += [tuple(float(v) for v in row) for row in exact.natural(exact.measure_genes(rep, added))]
+    exact = fine.objective_model()
+    for rows, source in joined:
+        if len(rows):
+            genes = np.vstack([genes, rows])
+            row_sources += [source] * len(rows)
+            row_objectives += [tuple(float(v) for v in row) for row in exact.natural(exact.measure_genes(rep, rows))]
     reference = to_minimised(np.array([scenario.hv_reference()]), model.senses)[0]
     # the budget: a share of the search's work, each of its evaluations a coarse path of the search's spans
     search_spans = len(scenario.representation().breaks) - 1
@@ -314,6 +330,38 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     summary.update({"control_points": {"search": scenario.control_points, "front": fine.control_points},
                     "accepted": int(changed.sum()), "refined_on_front": sum(s.source == "refined" for s in new)})
     return fine, new, summary
+
+
+def _with_fine_lattice(fine: Scenario, ctrl: np.ndarray, summary: dict, coarse: LatticePlans,
+                       front: np.ndarray) -> tuple[Scenario, np.ndarray, np.ndarray]:
+    """(the representation the descent runs in, the front's control points `ctrl (K, N, 2)` in it, the refined
+    lattice's paths fitted there as genes; fine_lattice.py: from the `coarse` lattice's front too, those that
+    the `front (K, 2)` being refined does not dominate). Where the front stops short of the cheapest path
+    (SHORT_OF), a B-spline `fine` is subdivided (the same curves) while the longest path's free points would
+    be more than FINE_LATTICE_SPACING apart along it, to at most MAX_FINE_POINTS. What it found and took goes
+    into the stage's `summary` (run.refinement.fine_lattice)."""
+    t0 = time.perf_counter()
+    plans = fine_lattice_plans(fine, coarse, front)
+    if plans is None:
+        summary["fine_lattice"] = {"skipped": f"more than {MAX_REFINED_CELLS} cells refined {FACTOR} x {FACTOR}"}
+        return fine, ctrl, np.zeros((0, 2 * fine.control_points))
+    longest = float(plans.values[:, 0].max(initial=0.0))
+    short = len(plans.values) > 0 and bool(plans.values[:, 1].min() < SHORT_OF * front[:, 1].min())
+    rep = fine.representation()
+    while short and longest / (rep.n_free + 1) > FINE_LATTICE_SPACING and 2 * rep.n_free - 1 <= MAX_FINE_POINTS:
+        rep, matrix = rep.subdivided()
+        ctrl = matrix[None] @ ctrl
+    fine = replace(fine, control_points=rep.n_free)
+    fitted = fine_lattice_members(fine, plans)
+    # only the fits the front does not dominate: the others would take descent iterations from it (case_e's
+    # 16, where the front reaches the plans' potential: 4 of its 5 iterations, hypervolume -0.3%)
+    exact = fine.objective_model()
+    members = fitted[~weakly_dominated(exact.natural(exact.measure_genes(fine.representation(), fitted)), front)]
+    summary["fine_lattice"] = {"factor": FACTOR, "paths": len(plans.polylines), "searches": plans.searches,
+                               "fitted": len(fitted), "members": len(members), "control_points": fine.control_points,
+                               "seconds_lattice": round(plans.seconds, 4),
+                               "seconds": round(time.perf_counter() - t0, 4)}
+    return fine, ctrl, members
 
 
 def _limit_representation(fine: Scenario, limit: LimitPlans
@@ -648,7 +696,8 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
         with threadpool_limits(limits=1, user_api="blas"):
             scenario, solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement,
                                                            result.evaluations, limit=limit if clearance else None,
-                                                           join_limit=use_lattice)
+                                                           join_limit=use_lattice,
+                                                           coarse_lattice=lattice if use_lattice else None)
         seconds["refine"] = time.perf_counter() - t0
 
     classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))

@@ -142,7 +142,7 @@ def summary_lines(front: Front) -> list[str]:
         lines.append(f"seeding (lattice): {lattice['front']} front of {lattice['front_size']} grid paths "
                      f"({lattice['proxy']}); {lattice['members_fitted']} fitted, {lattice['feasible']} feasible, "
                      f"{lattice['kept']} kept (feasible and in their class)")
-    lines += _limit_lines(run)
+    lines += _limit_lines(run) + _fine_lattice_lines(run)
     feasible = sum(s.feasible for s in front.solutions)
     values = front.values
     if not feasible:  # the outcome first: what follows describes paths that cross obstacles
@@ -189,6 +189,20 @@ def _limit_lines(run: dict) -> list[str]:
                      f"refined representation, {len(nlp.get('steps', []))} front steps ({accepted} accepted); "
                      f"{spent:.2f} s, {spent / total:.0%} of the run")
     return lines
+
+
+def _fine_lattice_lines(run: dict) -> list[str]:
+    """What the refined lattice's paths (the paper's potential) added to the refinement, and their share of the
+    run's time."""
+    fine = (run.get("refinement") or {}).get("fine_lattice")
+    if not fine:
+        return []
+    if fine.get("skipped"):
+        return [f"refinement (refined lattice): not built, {fine['skipped']}"]
+    total = max(sum(run.get("seconds", {}).values()), 1e-9)
+    return [f"refinement (refined lattice): {fine['paths']} paths of the lattice refined {fine['factor']} x "
+            f"{fine['factor']} ({fine['searches']} searches), {fine['members']} fitted at {fine['control_points']} "
+            f"free points joined the descent; {fine['seconds']:.2f} s, {fine['seconds'] / total:.0%} of the run"]
 
 
 @contextlib.contextmanager

@@ -514,6 +514,21 @@ def _sum_moves(occ, pinches, barred, field, path):
     return total_length, total_cost
 
 
+def cheapest_path(lattice: Lattice, start, goal, weight: float) -> tuple[tuple[float, float], np.ndarray] | None:
+    """The path minimising length + weight x cost from `start` to `goal` (an A* guided by the lattice
+    length without obstacles), as ((length, cost), polyline), or None when the goal cannot be reached."""
+    s, g, end_len, end_cost = _ends(lattice, start, goal)
+    dist, came, _, _ = _search(lattice, s, g, weight, lattice.allowed, True)
+    if not np.isfinite(dist[g]):
+        return None
+    cells = [g]
+    while cells[-1] != s:
+        cells.append(int(came[cells[-1]]))
+    cells = cells[::-1]
+    length, cost = _path_totals(lattice, cells)
+    return (length + float(end_len.sum()), cost + float(end_cost.sum())), _polyline(lattice, cells, start, goal)
+
+
 def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> LatticeFront:
     """The supported (length, cost) points: the shortest and the cheapest paths, then, for each pair
     of neighbours on the hull found so far, the path minimising the weighted sum whose weight is that

@@ -203,7 +203,7 @@ def find_classes(scenario: Scenario, planner: str, options: SeedOptions, seed: i
 
 def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassPath, centres: np.ndarray,
              first_retry: int = 1, rounds: int = FIT_ROUNDS, tighten: bool = False,
-             refit_steps: RefitSteps | None = None) -> Seed:
+             refit_steps: RefitSteps | None = None, margins: tuple[float, ...] = FIT_MARGINS) -> Seed:
     """Fit the class's plan into genes. A plain least-squares fit cuts corners, so when it crosses an
     obstacle, turns tighter than the vehicle's bound or changes class, fit again: first, when it turns too
     tight under a turning radius of SMOOTHED_FROM cells or more, the plan smoothed to that radius
@@ -214,7 +214,8 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     tangent-distance rounds. With `tighten`, when no fit is feasible but some only turn too tight, the one
     turning least is fitted to its own curve with the curvature aimed at TIGHTEN_AIMS of the bound; a refit
     that holds the bound comes back beside the fit as `Seed.tightened`. `refit_steps`: how the refits step
-    (RefitSteps; None: scipy's trf, as a fresh run's)."""
+    (RefitSteps; None: scipy's trf, as a fresh run's). `margins`: the retries' clearance margins beyond the
+    vehicle's radius."""
     steps = refit_steps or RefitSteps()
     genes = rep.fit(cls.polyline, rounds=rounds)
     seed = _judge(rep, model, genes, cls, centres, 0)
@@ -239,7 +240,7 @@ def fit_seed(rep: Representation, model: ObjectiveModel, grid: Grid, cls: ClassP
     if sparse:  # the bases' non-zeros, for every retry's sparse Jacobian
         fit_entries, check_entries = _entries(a_fit), _entries(a_check)
     # the hinge keeps the margin beyond the vehicle's radius: the curve's body, not its centre line, clears
-    margins = [margin + model.radius for margin in FIT_MARGINS]
+    margins = [margin + model.radius for margin in margins]
     turning = None  # (C' basis, C'' basis, the hinge's curvature) at BEND_SAMPLES points a span
     if tried[0].over_bound and rep.linear:  # only where the plain fit broke the bound: the others' refits stay
         bend_count = BEND_SAMPLES * (len(rep.breaks) - 1) + 1
