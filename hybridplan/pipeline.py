@@ -343,7 +343,8 @@ def _with_fine_lattice(fine: Scenario, ctrl: np.ndarray, summary: dict, coarse: 
     t0 = time.perf_counter()
     plans = fine_lattice_plans(fine, coarse, front)
     if plans is None:
-        summary["fine_lattice"] = {"skipped": f"more than {MAX_REFINED_CELLS} cells refined {FACTOR} x {FACTOR}"}
+        summary["fine_lattice"] = {"skipped": f"the map refined {FACTOR} x {FACTOR} has more than "
+                                              f"{MAX_REFINED_CELLS} cells"}
         return fine, ctrl, np.zeros((0, 2 * fine.control_points))
     longest = float(plans.values[:, 0].max(initial=0.0))
     short = len(plans.values) > 0 and bool(plans.values[:, 1].min() < SHORT_OF * front[:, 1].min())

@@ -39,9 +39,11 @@ MAX_SEARCHES = 16  # weighted-sum searches of the refined lattice (its supported
 CORRIDOR_PLANS = 12
 CORRIDOR = 1.0
 FIT_SHORTER = 0.02  # what a fit may gain in length over its plan, for the plans the front already dominates
-# Past this many refined cells the lattice is not built: a search settles a good share of the map, and the
-# coarse lattice's seeds are what a map of that size gets (1 << 21: about 480 x 480 cells).
-MAX_REFINED_CELLS = 1 << 21
+# Past this many refined cells (a map of about 170 x 170 cells) the lattice is not built: its weighted-sum
+# searches settle most of it (the cheapest path's, with the weight on the potential, nearly all), and they
+# outgrow the rest of the run. Measured on random maps with 15% obstacles (paths and fits): 128 x 128 3.2 + 2.1
+# s in a 21 s run (hypervolume +8%), 170 x 170 5.2 + 2.1 s, 256 x 256 10.4 + 4.2 s, 480 x 480 44 + 8 s.
+MAX_REFINED_CELLS = 1 << 18
 # Where the front stops short of the refined lattice's cheapest path (its cheapest keeps more than 1 /
 # SHORT_OF times the plan's potential), the descent's representation is subdivided until its free points are
 # at most FINE_LATTICE_SPACING apart along the longest path (cells): clutter-48-s12's fits at 47 free points,
@@ -106,8 +108,10 @@ def fine_lattice_plans(scenario: Scenario, coarse: LatticePlans | None = None,
                     found.append(path)
     values = np.array([v for v, _ in found]).reshape(-1, 2) / FACTOR
     keep = np.ones(len(found), dtype=bool)
+    _, first = np.unique(values, axis=0, return_index=True)  # a corridor's path may be a supported one
+    keep[np.setdiff1d(np.arange(len(found)), first)] = False
     if front is not None and len(front):
-        keep = ~weakly_dominated(values * [1.0 - FIT_SHORTER, 1.0], front)
+        keep &= ~weakly_dominated(values * [1.0 - FIT_SHORTER, 1.0], front)
     order = [k for k in np.argsort(values[:, 0], kind="stable") if keep[k]]
     return FinePlans(values[order], tuple(found[k][1] / FACTOR for k in order), searches,
                      time.perf_counter() - t0)
