@@ -380,8 +380,11 @@ def potential_part(args, trees: list[str], work: Path) -> dict:
             front = mine["front"]
             reference = [front["reference_point"]["length"], front["reference_point"]["potential"]]
             hv = natural_hypervolume(values(front), senses, reference)
+            fine = (front["run"].get("refinement") or {}).get("fine_lattice") or {}
             row = {"map": name, "seed": seed, "wall": mine["wall"], "feasible": len(values(front)),
                    "shortest": float(values(front)[:, 0].min()), "reference": reference,
+                   # the refined lattice's paths and fits (pipeline._with_fine_lattice), of the command's wall
+                   "fine_lattice_share": float(fine.get("seconds", 0.0)) / mine["wall"],
                    **{f"hv_over_{f}x": hv / natural_hypervolume(v, senses, reference)
                       for f, v in refined[name].items()},
                    **{f"shortest_over_{f}x": float(values(front)[:, 0].min() / v[:, 0].min())
@@ -393,14 +396,15 @@ def potential_part(args, trees: list[str], work: Path) -> dict:
             rows.append(row)
     others = [Path(t).name for t in trees[1:]]
     print("| map | HV / 1x lattice | HV / 3x lattice | HV / 5x lattice | shortest / 3x's | feasible | wall s |"
-          + "".join(f" HV / {o}'s | wall / {o}'s |" for o in others))
-    print("|---|---|---|---|---|---|---|" + "---|---|" * len(others))
+          " refined lattice share |" + "".join(f" HV / {o}'s | wall / {o}'s |" for o in others))
+    print("|---|---|---|---|---|---|---|---|" + "---|---|" * len(others))
     for name in maps:
         mine = [r for r in rows if r["map"] == name]
         med = {key: float(np.median([r[key] for r in mine])) for key in mine[0] if key not in ("map", "reference")}
         print(f"| {name} | {med['hv_over_1x']:.3f} | {med['hv_over_3x']:.3f} "
               f"(min {min(r['hv_over_3x'] for r in mine):.3f}) | {med['hv_over_5x']:.3f} | "
-              f"{med['shortest_over_3x']:.4f} | {med['feasible']:.0f} | {med['wall']:.1f} |"
+              f"{med['shortest_over_3x']:.4f} | {med['feasible']:.0f} | {med['wall']:.1f} | "
+              f"{100 * med['fine_lattice_share']:.0f}% |"
               + "".join(f" {med[f'hv_over_{o}']:.3f} | {med[f'wall_over_{o}']:.2f} |" for o in others))
     return {"rows": rows, "refined": {k: {str(f): v.tolist() for f, v in d.items()} for k, d in refined.items()}}
 

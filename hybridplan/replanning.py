@@ -23,9 +23,10 @@ search's settings are in front.json's scenario and run. The repair, in order:
 4. refine: the search's members that no kept one dominates, subdivided exactly into the front's count
    (and, where the search's points lie more than COARSE_SEARCH_SPACING cells apart along the lattice paths,
    fits of some of them at the front's count, `fine_seeds`: NOTHING_KEPT_FINE_MEMBERS of the whole lattice
-   front where nothing is kept, NEW_CLASS_FINE_MEMBERS of the classes no kept member has), descend on the
-   exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget, and may fill the
-   front to the full run's size; a kept member was already refined on a map that, near it, has not
+   front where nothing is kept, NEW_CLASS_FINE_MEMBERS of the classes no kept member has; for the paper's
+   potential, fits of the refined lattice's paths in corridors round the new lattice paths: `_with_fine_lattice`),
+   descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget, and
+   may fill the front to the full run's size; a kept member was already refined on a map that, near it, has not
    changed, and joins as it was.
 The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
 full run's size (the previous front's, or after a chain of replans the front's the chain started from) by
@@ -66,6 +67,14 @@ from hybridplan.pipeline import PipelineOptions, final_front, initial_population
 from hybridplan.progress import Progress
 from hybridplan.refine.options import RefineOptions
 from hybridplan.search.optimize import run_nsga2
+from hybridplan.seeding.fine_lattice import (
+    FACTOR,
+    MAX_REFINED_CELLS,
+    fine_lattice_members,
+    fine_lattice_plans,
+    largest_gains,
+    uses_fine_lattice,
+)
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
 from hybridplan.seeding.stage import RefitSteps, SeedOptions, fit_lattice, polyline_length
@@ -118,6 +127,11 @@ FINE_REFITS = RefitSteps("banded", step_cells=0.03)
 # fits fired when fewer than a quarter of the search's fits held; the banded fits hold more there, and
 # rooms-256's blocks then lost the fine fits: 0.93.)
 NOTHING_KEPT_FINE_MEMBERS = 12
+# The refined lattice's paths (fine_lattice.py) a replan fits: its corridors round the new map's lattice
+# paths, at most this many of them, those that add the most hypervolume to the front so far. A fresh run's
+# refinement fits them all; without them a replan of random-64-64-20 kept 0.935-0.991 of a fresh run's
+# hypervolume (benchmarks/README.md, "The refined lattice's paths").
+REPLAN_FINE_LATTICE_PLANS = 8
 COARSE_SEARCH_SPACING = 3.0
 NEW_CLASS_FINE_MEMBERS = 4  # of the new classes' lattice paths
 # Where members are kept, the search's points are close enough and the change took the front's short end (a
@@ -387,6 +401,11 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         t0 = time.perf_counter()
         found, fine_fits = _with_fine_seeds(scenario, fine_plans, members, why, found, classes)
         seconds["fine_fits"] = time.perf_counter() - t0
+    fine_lattice = None
+    if found and plans is not None and plans.polylines and uses_fine_lattice(scenario):
+        t0 = time.perf_counter()
+        found, fine_lattice = _with_fine_lattice(scenario, plans, known, found, classes, reference)
+        seconds["fine_lattice"] = time.perf_counter() - t0
 
     refinement = None
     if kept and found and all(s.feasible for s in found):
@@ -429,6 +448,7 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
                        "search_control_points": coarse.control_points,
                        "refine_evaluations": refine_evaluations,
                        "shortfall": round(shortfall, 4), "lost_class_search": lost_search, "fine_fits": fine_fits,
+                       "fine_lattice": fine_lattice,
                        "rule": f"({REPLAN_SHARE:g} + {SHORTFALL_SHARE:g} x the shortfall) x the full run's generations "
                                f"({full}), at least {MIN_GENERATIONS}; the shortfall: the share of the hypervolume of "
                                "the kept members and the new lattice front together that the kept members miss; the "
@@ -460,6 +480,32 @@ def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, members: int, why:
         found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
     return found, {"fitted": min(members, len(plans.polylines)), "feasible": len(fine),
                    "control_points": scenario.control_points, "refits": asdict(FINE_REFITS), "why": why}
+
+
+def _with_fine_lattice(scenario: Scenario, plans: LatticePlans, known: np.ndarray | None,
+                       found: tuple[Solution, ...], classes: ClassRegistry, reference: tuple[float, ...]
+                       ) -> tuple[tuple[Solution, ...], dict]:
+    """The front of the search's members `found` and fits at `scenario`'s count of the refined lattice's
+    paths in corridors round the new map's lattice `plans` (fine_lattice.py, as a fresh run's refinement
+    adds them, without its supported points, which search the whole refined map), the
+    REPLAN_FINE_LATTICE_PLANS of them that add the most hypervolume to the `known` kept members and `found`;
+    and what it did (run.replan.budget.fine_lattice)."""
+    t0 = time.perf_counter()
+    held = np.array([s.objectives for s in found])
+    if known is not None:
+        held = np.vstack([known, held])
+    fine = fine_lattice_plans(scenario, plans, held, supported=False)
+    if fine is None:
+        return found, {"skipped": f"the map refined {FACTOR} x {FACTOR} has more than {MAX_REFINED_CELLS} cells"}
+    chosen = largest_gains(fine, held, np.asarray(reference), REPLAN_FINE_LATTICE_PLANS)
+    with threadpool_limits(limits=1, user_api="blas"):  # as fine_seeds: the banded steps on one thread
+        members = fine_lattice_members(scenario, chosen, FINE_REFITS)
+    if len(members):
+        genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), members])
+        found = final_front(scenario, genes, [s.source for s in found] + ["seed:fine_lattice"] * len(members),
+                            classes)
+    return found, {"paths": len(fine.polylines), "searches": fine.searches, "fitted": len(chosen.polylines),
+                   "feasible": len(members), "seconds": round(time.perf_counter() - t0, 4)}
 
 
 def reference_over(scenario: Scenario, plans: LatticePlans) -> Scenario:

@@ -1,6 +1,7 @@
 """The refined lattice's paths for the paper's potential (seeding/fine_lattice.py): corners rounded as
 worked by hand, plans that keep their margin and whose potential is the line integral of the map's field,
-fits cheaper than the coarse lattice's cheapest path, and members the pipeline's front covers."""
+fits cheaper than the coarse lattice's cheapest path, members the pipeline's front covers, the largest gains
+chosen as worked by hand, and a replan's fits feasible on the new map and covered by its front."""
 
 from __future__ import annotations
 
@@ -9,16 +10,19 @@ from helpers import movingai_scenario
 from shapely.geometry import LineString, box
 from shapely.ops import unary_union
 
+import hybridplan
 from hybridplan import pipeline
 from hybridplan.io.scenario_file import scenario_from_dict
-from hybridplan.model.metrics import weakly_dominated
+from hybridplan.model.metrics import hypervolume, weakly_dominated
 from hybridplan.seeding.fine_lattice import (
     CORRIDOR,
     CORRIDOR_PLANS,
     MARGIN,
+    FinePlans,
     filleted,
     fine_lattice_members,
     fine_lattice_plans,
+    largest_gains,
     uses_fine_lattice,
 )
 from hybridplan.seeding.lattice_seeds import lattice_plans
@@ -95,17 +99,23 @@ def test_the_fitted_members_are_feasible_and_cheaper_than_the_coarse_lattices_ch
     assert values[:, 1].min() <= 1.01 * plans.values[:, 1].min()
 
 
-def test_the_pipelines_front_covers_the_refined_lattices_members(monkeypatch):
-    # a cluttered 24 x 24 map, the paper's potential: the fits the front does not dominate join the descent's
-    # front, which keeps each weakly dominated, as it keeps the front it came from (in the search's sampling;
-    # the front is scored at the exact one, hence the slack)
+def _cluttered_map() -> tuple[np.ndarray, object]:
+    """A cluttered 24 x 24 map (20% obstacles) with the paper's potential, corner to corner, and a small
+    search: (its occupancy, its scenario)."""
     rng = np.random.default_rng(4)
     occ = rng.random((24, 24)) < 0.2
     occ[:2, :2] = occ[-2:, -2:] = False
     rows = ["".join("@" if o else "." for o in row) for row in occ[::-1]]
     data = {"map": {"rows": rows}, "task": {"start": [0.5, 0.5], "goal": [23.5, 23.5]},
             "objectives": {"safety": "potential"}, "nsga2": {"pop_size": 24, "generations": 15}}
-    scenario = scenario_from_dict(data, "t", None)
+    return occ, scenario_from_dict(data, "t", None)
+
+
+def test_the_pipelines_front_covers_the_refined_lattices_members(monkeypatch):
+    # the cluttered map: the fits the front does not dominate join the descent's front, which keeps each
+    # weakly dominated, as it keeps the front it came from (in the search's sampling; the front is scored at
+    # the exact one, hence the slack)
+    _, scenario = _cluttered_map()
     made = []  # the members the run fitted, in the front's representation (the real function, recorded)
 
     def recorded(fine, plans):
@@ -142,3 +152,51 @@ def test_corridor_plans_stay_near_their_coarse_plan_and_fill_the_concave_stretch
     # the concave stretch: a corridor path cheaper than any supported one of at most its length
     inside = [(length, p) for length, p in both.values if 76.5 <= length <= 79.5]
     assert any(p < supported.values[supported.values[:, 0] <= length, 1].min() for length, p in inside)
+
+
+def test_the_largest_gains_are_chosen_one_by_one_as_worked_by_hand():
+    # front (0, 2), (2, 0) at reference (3, 3): (1, 1) adds the square [1, 2] x [1, 2], 1; (0.5, 1.5) adds
+    # 1.5 x 0.5 = 0.75 alone, and 0.5 x 0.5 = 0.25 once (1, 1) is in; (2.5, 2.5) is dominated and adds nothing
+    plans = FinePlans(np.array([[0.5, 1.5], [1.0, 1.0], [2.5, 2.5]]), tuple(np.full((2, 2), k) for k in range(3)),
+                      0, 0.0)
+    front, reference = np.array([[0.0, 2.0], [2.0, 0.0]]), np.array([3.0, 3.0])
+    one = largest_gains(plans, front, reference, 1)
+    assert np.array_equal(one.values, [[1.0, 1.0]]) and np.array_equal(one.polylines[0], plans.polylines[1])
+    every = largest_gains(plans, front, reference, 3)
+    assert np.array_equal(every.values, [[0.5, 1.5], [1.0, 1.0]])
+    gained = hypervolume(np.vstack([front, every.values]), reference) - hypervolume(front, reference)
+    assert abs(gained - 1.25) < 1e-12
+
+
+def test_a_replan_fits_the_refined_lattices_paths_round_the_new_routes(monkeypatch):
+    # the cluttered map, a 3 x 3 block on the middle of the front's shortest path: the replan fits at most
+    # REPLAN_FINE_LATTICE_PLANS of the refined lattice's corridor paths, its fits are feasible on the new
+    # map as written, and the replanned front keeps each weakly dominated
+    from hybridplan import replanning
+
+    occ, scenario = _cluttered_map()
+    base = pipeline.run_pipeline(scenario, pipeline.pipeline_options(seed=1, quiet=True))
+    middle = base.solutions[0].path[len(base.solutions[0].path) // 2]
+    changed = occ.copy()
+    i, j = int(middle[0]), int(middle[1])
+    changed[j - 1:j + 2, i - 1:i + 2] = True
+    made = []
+
+    def recorded(fine, plans, refit_steps):
+        members = fine_lattice_members(fine, plans, refit_steps)
+        made.append((fine, plans, members))
+        return members
+
+    monkeypatch.setattr(replanning, "fine_lattice_members", recorded)
+    front = hybridplan.replan(base, changed, seed=1, quiet=True)
+    report = front.run["replan"]["budget"]["fine_lattice"]
+    (fine, plans, members), = made
+    assert 1 <= report["feasible"] == len(members) <= report["fitted"] == len(plans.polylines)
+    assert report["fitted"] <= min(report["paths"], replanning.REPLAN_FINE_LATTICE_PLANS)
+    model = fine.objective_model()
+    metrics = model.measure_genes(fine.representation(), members)
+    assert metrics.feasible.all()
+    for genes in members:  # as written, on the new map
+        assert model.certify(fine.representation().polyline(genes))
+    final = np.array([s.objectives for s in front.solutions if s.feasible])
+    assert weakly_dominated(model.natural(metrics) * (1.0 + 2e-3), final).all()

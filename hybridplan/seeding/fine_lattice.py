@@ -24,11 +24,11 @@ from scipy import ndimage
 from hybridplan.io.scenario import Scenario
 from hybridplan.model.curves import resample_polyline
 from hybridplan.model.grid import Grid
-from hybridplan.model.metrics import weakly_dominated
+from hybridplan.model.metrics import hypervolume, weakly_dominated
 from hybridplan.seeding.homotopy import representative_points, signature
 from hybridplan.seeding.lattice import build_lattice, cheapest_path, supported_front
 from hybridplan.seeding.lattice_seeds import LatticePlans
-from hybridplan.seeding.stage import ClassPath, fit_seed, polyline_length
+from hybridplan.seeding.stage import ClassPath, RefitSteps, fit_seed, polyline_length
 
 FACTOR = 3  # odd: the cell centres are points of the refined lattice, so it holds the coarse one's paths
 MARGIN = 0.05  # cells kept from obstacle cells beyond the vehicle's radius
@@ -78,13 +78,13 @@ def uses_fine_lattice(scenario: Scenario) -> bool:
 
 
 def fine_lattice_plans(scenario: Scenario, coarse: LatticePlans | None = None,
-                       front: np.ndarray | None = None) -> FinePlans | None:
+                       front: np.ndarray | None = None, supported: bool = True) -> FinePlans | None:
     """Paths of the lattice refined FACTOR times, its moves clear of obstacle cells by the vehicle's radius
-    and MARGIN: its supported points, and with the `coarse` lattice's front, CORRIDOR_PLANS of its plans
-    spread along it, each refined within CORRIDOR cells of itself at its own trade-off (`_in_corridor`).
-    With `front (K, 2)`, (length, potential) of the paths the refinement holds, only the paths it would not
-    dominate were they FIT_SHORTER shorter (their fits cut the lattice's zigzags). None on a map of more than
-    MAX_REFINED_CELLS refined cells."""
+    and MARGIN: its supported points (unless not `supported`), and with the `coarse` lattice's front,
+    CORRIDOR_PLANS of its plans spread along it, each refined within CORRIDOR cells of itself at its own
+    trade-off (`_in_corridor`). With `front (K, 2)`, (length, potential) of the paths the refinement holds,
+    only the paths it would not dominate were they FIT_SHORTER shorter (their fits cut the lattice's
+    zigzags). None on a map of more than MAX_REFINED_CELLS refined cells."""
     t0 = time.perf_counter()
     grid = scenario.grid
     if grid.occupancy.size * FACTOR ** 2 > MAX_REFINED_CELLS:
@@ -95,9 +95,10 @@ def fine_lattice_plans(scenario: Scenario, coarse: LatticePlans | None = None,
     field = np.kron(grid.potential, block)
     radius = FACTOR * (scenario.radius + MARGIN)
     start, goal = tuple(FACTOR * np.asarray(scenario.start)), tuple(FACTOR * np.asarray(scenario.goal))
-    supported = supported_front(build_lattice(Grid(occupancy), field, radius=radius), start, goal, MAX_SEARCHES)
-    found = list(zip(supported.values, supported.paths))
-    searches = supported.labels
+    found, searches = [], 0
+    if supported:
+        hull = supported_front(build_lattice(Grid(occupancy), field, radius=radius), start, goal, MAX_SEARCHES)
+        found, searches = list(zip(hull.values, hull.paths)), hull.labels
     if coarse is not None:
         for k in coarse.spread(CORRIDOR_PLANS):
             weight = _trade_off(coarse.values[:, :2], k)
@@ -115,6 +116,26 @@ def fine_lattice_plans(scenario: Scenario, coarse: LatticePlans | None = None,
     order = [k for k in np.argsort(values[:, 0], kind="stable") if keep[k]]
     return FinePlans(values[order], tuple(found[k][1] / FACTOR for k in order), searches,
                      time.perf_counter() - t0)
+
+
+def largest_gains(plans: FinePlans, front: np.ndarray, reference: np.ndarray, count: int) -> FinePlans:
+    """At most `count` of the `plans`, chosen one by one, each the plan that adds the most hypervolume (at
+    `reference`, both objectives minimised) to the `front (K, 2)` and the plans chosen before it; sorted by
+    length. A plan that adds nothing is not chosen."""
+    held = np.asarray(front, dtype=np.float64).reshape(-1, 2)
+    chosen: list[int] = []
+    for _ in range(min(count, len(plans.polylines))):
+        base = hypervolume(held, reference)
+        gains = [-1.0 if k in chosen else hypervolume(np.vstack([held, plans.values[k]]), reference) - base
+                 for k in range(len(plans.polylines))]
+        best = int(np.argmax(gains))
+        if gains[best] <= 0.0:
+            break
+        chosen.append(best)
+        held = np.vstack([held, plans.values[best]])
+    order = sorted(chosen)  # the plans are sorted by length
+    return FinePlans(plans.values[order].reshape(-1, 2), tuple(plans.polylines[k] for k in order), plans.searches,
+                     plans.seconds)
 
 
 def _trade_off(values: np.ndarray, k: int) -> float | None:
@@ -147,10 +168,10 @@ def _in_corridor(occupancy: np.ndarray, field: np.ndarray, radius: float, plan: 
     return None if found is None else (found[0], found[1] + low)
 
 
-def fine_lattice_members(scenario: Scenario, plans: FinePlans) -> np.ndarray:
+def fine_lattice_members(scenario: Scenario, plans: FinePlans, refit_steps: RefitSteps | None = None) -> np.ndarray:
     """(K, 2n) genes of `scenario`'s representation: the plans filleted to the turning bound and fitted
-    (stage.fit_seed with this module's margins; a fit infeasible only by the bound is tightened), those
-    the search's model holds feasible."""
+    (stage.fit_seed with this module's margins and `refit_steps`; a fit infeasible only by the bound is
+    tightened), those the search's model holds feasible."""
     rep, model = scenario.representation(), scenario.objective_model(search=True)
     centres = representative_points(scenario.grid)
     radius = 0.0 if model.max_curvature is None else FILLET_SCALE / model.max_curvature
@@ -158,7 +179,7 @@ def fine_lattice_members(scenario: Scenario, plans: FinePlans) -> np.ndarray:
     for polyline in plans.polylines:
         plan = filleted(polyline, radius)
         seed = fit_seed(rep, model, scenario.grid, ClassPath(signature(plan, centres), plan, polyline_length(plan)),
-                        centres, rounds=FIT_ROUNDS, tighten=True, margins=FIT_MARGINS)
+                        centres, rounds=FIT_ROUNDS, tighten=True, refit_steps=refit_steps, margins=FIT_MARGINS)
         for genes in (seed.genes, seed.tightened):
             if genes is not None and model.measure_genes(rep, genes[None]).feasible[0]:
                 rows.append(genes)
