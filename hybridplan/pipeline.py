@@ -36,8 +36,8 @@ from hybridplan.search.optimize import SEARCH_SPACING, distribution_indices, run
 from hybridplan.seeding.fine_lattice import (
     FACTOR,
     FINE_LATTICE_SPACING,
-    MAX_REFINED_CELLS,
     SHORT_OF,
+    TOO_LARGE,
     fine_lattice_members,
     fine_lattice_plans,
     uses_fine_lattice,
@@ -343,8 +343,7 @@ def _with_fine_lattice(fine: Scenario, ctrl: np.ndarray, summary: dict, coarse: 
     t0 = time.perf_counter()
     plans = fine_lattice_plans(fine, coarse, front)
     if plans is None:
-        summary["fine_lattice"] = {"skipped": f"the map refined {FACTOR} x {FACTOR} has more than "
-                                              f"{MAX_REFINED_CELLS} cells"}
+        summary["fine_lattice"] = {"skipped": TOO_LARGE}
         return fine, ctrl, np.zeros((0, 2 * fine.control_points))
     longest = float(plans.values[:, 0].max(initial=0.0))
     short = len(plans.values) > 0 and bool(plans.values[:, 1].min() < SHORT_OF * front[:, 1].min())

@@ -68,8 +68,7 @@ from hybridplan.progress import Progress
 from hybridplan.refine.options import RefineOptions
 from hybridplan.search.optimize import run_nsga2
 from hybridplan.seeding.fine_lattice import (
-    FACTOR,
-    MAX_REFINED_CELLS,
+    TOO_LARGE,
     fine_lattice_members,
     fine_lattice_plans,
     largest_gains,
@@ -496,7 +495,7 @@ def _with_fine_lattice(scenario: Scenario, plans: LatticePlans, known: np.ndarra
         held = np.vstack([known, held])
     fine = fine_lattice_plans(scenario, plans, held, supported=False)
     if fine is None:
-        return found, {"skipped": f"the map refined {FACTOR} x {FACTOR} has more than {MAX_REFINED_CELLS} cells"}
+        return found, {"skipped": TOO_LARGE}
     chosen = largest_gains(fine, held, np.asarray(reference), REPLAN_FINE_LATTICE_PLANS)
     with threadpool_limits(limits=1, user_api="blas"):  # as fine_seeds: the banded steps on one thread
         members = fine_lattice_members(scenario, chosen, FINE_REFITS)

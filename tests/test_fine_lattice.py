@@ -18,6 +18,7 @@ from hybridplan.seeding.fine_lattice import (
     CORRIDOR,
     CORRIDOR_PLANS,
     MARGIN,
+    MAX_REFINED_CELLS,
     FinePlans,
     filleted,
     fine_lattice_members,
@@ -200,3 +201,12 @@ def test_a_replan_fits_the_refined_lattices_paths_round_the_new_routes(monkeypat
         assert model.certify(fine.representation().polyline(genes))
     final = np.array([s.objectives for s in front.solutions if s.feasible])
     assert weakly_dominated(model.natural(metrics) * (1.0 + 2e-3), final).all()
+
+
+def test_a_map_past_the_refined_lattices_size_is_not_refined():
+    # 181 x 181 cells refined 3 x 3 are 294849, more than MAX_REFINED_CELLS (262144): no lattice is built
+    size = int(np.ceil(np.sqrt(MAX_REFINED_CELLS / 9))) + 10
+    rows = ["." * size] * size
+    data = {"map": {"rows": rows}, "task": {"start": [0.5, 0.5], "goal": [size - 0.5, size - 0.5]},
+            "objectives": {"safety": "potential"}}
+    assert fine_lattice_plans(scenario_from_dict(data, "t", None)) is None

@@ -44,6 +44,7 @@ FIT_SHORTER = 0.02  # what a fit may gain in length over its plan, for the plans
 # outgrow the rest of the run. Measured on random maps with 15% obstacles (paths and fits): 128 x 128 3.2 + 2.1
 # s in a 21 s run (hypervolume +8%), 170 x 170 5.2 + 2.1 s, 256 x 256 10.4 + 4.2 s, 480 x 480 44 + 8 s.
 MAX_REFINED_CELLS = 1 << 18
+TOO_LARGE = f"the map refined {FACTOR} x {FACTOR} has more than {MAX_REFINED_CELLS} cells"  # why it was not built
 # Where the front stops short of the refined lattice's cheapest path (its cheapest keeps more than 1 /
 # SHORT_OF times the plan's potential), the descent's representation is subdivided until its free points are
 # at most FINE_LATTICE_SPACING apart along the longest path (cells): clutter-48-s12's fits at 47 free points,
