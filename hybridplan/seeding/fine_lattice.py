@@ -63,7 +63,7 @@ FIT_ROUNDS = 0  # the plain least-squares fit: tangent-distance rounds put a hoo
 
 @dataclass(frozen=True)
 class FinePlans:
-    """The refined lattice's supported paths, in the map's cells, sorted by length."""
+    """The refined lattice's paths (supported points and corridors), in the map's cells, sorted by length."""
 
     values: np.ndarray  # (K, 2) the lattice's (length, potential) of each
     polylines: tuple[np.ndarray, ...]
