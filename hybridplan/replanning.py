@@ -474,11 +474,18 @@ def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, members: int, why:
     """The front of the search's members `found` (at `scenario`'s count) and `fine_seeds` of `members` of the
     `plans` together, and what the fits did (run.replan.budget.fine_fits, with `why` they ran)."""
     fine = fine_seeds(scenario, plans, members)
-    if len(fine):
-        genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), fine])
-        found = final_front(scenario, genes, [s.source for s in found] + ["seed:lattice"] * len(fine), classes)
+    found = _joined(scenario, found, fine, "seed:lattice", classes)
     return found, {"fitted": min(members, len(plans.polylines)), "feasible": len(fine),
                    "control_points": scenario.control_points, "refits": asdict(FINE_REFITS), "why": why}
+
+
+def _joined(scenario: Scenario, found: tuple[Solution, ...], genes: np.ndarray, source: str,
+            classes: ClassRegistry) -> tuple[Solution, ...]:
+    """The front of the members `found` (at `scenario`'s count) and the rows of `genes` (their `source`)."""
+    if not len(genes):
+        return found
+    rows = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), genes])
+    return final_front(scenario, rows, [s.source for s in found] + [source] * len(genes), classes)
 
 
 def _with_fine_lattice(scenario: Scenario, plans: LatticePlans, known: np.ndarray | None,
@@ -499,10 +506,7 @@ def _with_fine_lattice(scenario: Scenario, plans: LatticePlans, known: np.ndarra
     chosen = largest_gains(fine, held, np.asarray(reference), REPLAN_FINE_LATTICE_PLANS)
     with threadpool_limits(limits=1, user_api="blas"):  # as fine_seeds: the banded steps on one thread
         members = fine_lattice_members(scenario, chosen, FINE_REFITS)
-    if len(members):
-        genes = np.vstack([np.array([s.control_points[1:-1].reshape(-1) for s in found]), members])
-        found = final_front(scenario, genes, [s.source for s in found] + ["seed:fine_lattice"] * len(members),
-                            classes)
+    found = _joined(scenario, found, members, "seed:fine_lattice", classes)
     return found, {"paths": len(fine.polylines), "searches": fine.searches, "fitted": len(chosen.polylines),
                    "feasible": len(members), "seconds": round(time.perf_counter() - t0, 4)}
 

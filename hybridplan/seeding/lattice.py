@@ -514,6 +514,18 @@ def _sum_moves(occ, pinches, barred, field, path):
     return total_length, total_cost
 
 
+def _traced(lattice: Lattice, came: np.ndarray, s: int, g: int, end_len: np.ndarray, end_cost: np.ndarray
+            ) -> tuple[tuple[float, float], list[int]]:
+    """The path a search reached cell `g` by, traced back through `came` to `s`: ((length, cost) with the
+    ends' segments `end_len`, `end_cost` (_ends), its cells from s to g)."""
+    cells = [g]
+    while cells[-1] != s:
+        cells.append(int(came[cells[-1]]))
+    cells = cells[::-1]
+    length, cost = _path_totals(lattice, cells)
+    return (length + float(end_len.sum()), cost + float(end_cost.sum())), cells
+
+
 def cheapest_path(lattice: Lattice, start, goal, weight: float) -> tuple[tuple[float, float], np.ndarray] | None:
     """The path minimising length + weight x cost from `start` to `goal` (an A* guided by the lattice
     length without obstacles), as ((length, cost), polyline), or None when the goal cannot be reached."""
@@ -521,12 +533,8 @@ def cheapest_path(lattice: Lattice, start, goal, weight: float) -> tuple[tuple[f
     dist, came, _, _ = _search(lattice, s, g, weight, lattice.allowed, True)
     if not np.isfinite(dist[g]):
         return None
-    cells = [g]
-    while cells[-1] != s:
-        cells.append(int(came[cells[-1]]))
-    cells = cells[::-1]
-    length, cost = _path_totals(lattice, cells)
-    return (length + float(end_len.sum()), cost + float(end_cost.sum())), _polyline(lattice, cells, start, goal)
+    totals, cells = _traced(lattice, came, s, g, end_len, end_cost)
+    return totals, _polyline(lattice, cells, start, goal)
 
 
 def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> LatticeFront:
@@ -544,15 +552,9 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
         nonlocal searches, last_settled
         searches += 1
         dist, came, last_settled, reached = _search(lattice, s, g, weight, lattice.allowed, True, to_goal, work)
-        cells = [g] if np.isfinite(dist[g]) else []
-        while cells and cells[-1] != s:
-            cells.append(int(came[cells[-1]]))
+        found = _traced(lattice, came, s, g, end_len, end_cost) if np.isfinite(dist[g]) else ((np.inf, np.inf), [])
         work.reset(reached)  # the path is traced: the next search starts clean
-        if not cells:
-            return (np.inf, np.inf), []
-        cells = cells[::-1]
-        total_length, total_cost = _path_totals(lattice, cells)
-        return (total_length + float(end_len.sum()), total_cost + float(end_cost.sum())), cells
+        return found
 
     short = solve(1e-9)  # the shortest path, ties broken by cost
     if not short[1]:  # the goal cannot be reached on this lattice
