@@ -65,32 +65,100 @@ def _close_above(scenario) -> np.ndarray:
     return rep.fit(np.array([[2.5, 5.0], [7.0, 6.1], [8.0, 6.1], [11.0, 6.1], [12.0, 6.1], [17.5, 5.0]]))
 
 
-def test_the_shorter_steps_samples_hold_the_nearest_point_to_a_corner():
-    """A straight curve passes the corner (11, 6) of a lone square [10, 11] x [5, 6] at 0.003 cell, heading
-    (1, -1): its distance to the corner grows about as fast as the distance along it, so samples 0.05 cell
-    apart miss its nearest point by up to 0.025 cell. The samples of a shorter step that holds less than half
-    their spacing (`nearest`) add each local minimum's exact nearest point: their least clearance is 0.003, by
-    hand, at the point 0.003 / sqrt 2 up and right of the corner."""
-    d = 0.003
-    nearest = np.array([11.0, 6.0]) + d / math.sqrt(2.0)
-    along = np.array([1.0, -1.0]) / math.sqrt(2.0)
-    start, goal = nearest - 4.0 * along, nearest + 4.1 * along
+GAP = 0.003  # how near the straight curves below pass the corner (11, 6)
+NEAREST = np.array([11.0, 6.0]) + GAP / math.sqrt(2.0)  # their nearest point to it
+ALONG = np.array([1.0, -1.0]) / math.sqrt(2.0)  # their heading
+
+
+def _past_the_corner(shift: float = 0.0) -> tuple[ClearanceNLP, np.ndarray]:
+    """The NLP of a 20 x 10 map with one square, [10, 11] x [5, 6], and the control points of a straight curve
+    past its corner (11, 6), 6 free points fitted to its ends: from 4 cells before NEAREST to 4.1 after, heading
+    ALONG, slid `shift` along itself."""
+    start, goal = NEAREST - (4.0 - shift) * ALONG, NEAREST + (4.1 + shift) * ALONG
     rows = ["." * 20 for _ in range(10)]
     rows[9 - 5] = "." * 10 + "@" + "." * 9
     scenario = scenario_from_dict({"map": {"rows": rows}, "task": {"start": list(start), "goal": list(goal)},
                                    "objectives": {"safety": "clearance"},
                                    "representation": {"kind": "bspline", "control_points": 6}}, "test", None)
     rep = scenario.representation()
-    ctrl = rep.control_points(rep.fit(np.array([start, goal]))[None])[0]
-    nlp = ClearanceNLP(scenario.grid, rep)
+    return ClearanceNLP(scenario.grid, rep), rep.control_points(rep.fit(np.array([start, goal]))[None])[0]
+
+
+def test_the_shorter_steps_samples_hold_the_nearest_point_to_a_corner():
+    """A straight curve passes the corner (11, 6) of a lone square [10, 11] x [5, 6] at 0.003 cell, heading
+    (1, -1): its distance to the corner grows about as fast as the distance along it, so samples 0.05 cell
+    apart miss its nearest point by up to 0.025 cell. The samples of a shorter step that holds less than half
+    their spacing (`nearest`) add each local minimum's exact nearest point: their least clearance is 0.003, by
+    hand, at the point 0.003 / sqrt 2 up and right of the corner."""
+    nlp, ctrl = _past_the_corner()
     _, _, plain_points, plain = nlp.samples(ctrl)
     _, _, points, clearance = nlp.samples(ctrl, nearest=True)
-    off = plain_points - start
-    assert np.abs(off[:, 0] * along[1] - off[:, 1] * along[0]).max() < 1e-9  # the curve is the straight line
-    assert plain.min() > 5.0 * d  # the premise: the samples alone miss the nearest point (they keep 0.019)
-    assert clearance.min() == pytest.approx(d, abs=1e-7)
-    assert points[np.argmin(clearance)] == pytest.approx(nearest, abs=1e-4)
+    off = plain_points - ctrl[0]
+    assert np.abs(off[:, 0] * ALONG[1] - off[:, 1] * ALONG[0]).max() < 1e-9  # the curve is the straight line
+    assert plain.min() > 5.0 * GAP  # the premise: the samples alone miss the nearest point (they keep 0.019)
+    assert clearance.min() == pytest.approx(GAP, abs=1e-7)
+    assert points[np.argmin(clearance)] == pytest.approx(NEAREST, abs=1e-4)
     assert len(points) > len(plain) and np.isin(plain, clearance).all()  # the samples themselves stay
+
+
+def test_the_nearest_point_is_found_in_the_span_before_a_minimum_at_a_spans_first_sample():
+    """The curve of the test above slid along itself until its nearest point to the corner lies a quarter of a
+    sample step before a span's end: the samples' least clearance is then the next span's first sample, and the
+    curve comes nearest in the span before it. The nearest points are still found there: 0.003 cell, by hand."""
+    nlp, ctrl = _past_the_corner()
+    span, tau, points, _ = nlp.samples(ctrl)
+    firsts = np.flatnonzero((tau == 0.0) & (span > 0))
+    k = firsts[np.argmin(np.abs((points[firsts] - NEAREST) @ ALONG))]  # the span start nearest the corner
+    step = float(np.linalg.norm(points[k] - points[k - 1]))
+    # slid so that the span's start lies step / 4 past the nearest point (the fit of a straight line slides with
+    # its ends)
+    nlp, ctrl = _past_the_corner(step / 4.0 - float((points[k] - NEAREST) @ ALONG))
+    span, tau, points, plain = nlp.samples(ctrl)
+    lowest = int(np.argmin(plain))
+    assert tau[lowest] == 0.0 and plain.min() > 3.0 * GAP  # the premise: a span's first sample, far from the corner
+    near_span, _, near_points, clearance = nlp.samples(ctrl, nearest=True)
+    assert clearance.min() == pytest.approx(GAP, abs=1e-7)
+    assert near_points[np.argmin(clearance)] == pytest.approx(NEAREST, abs=1e-4)
+    assert near_span[np.argmin(clearance)] == span[lowest] - 1
+
+
+def test_a_shorter_step_takes_the_loops_out_of_a_fitted_curve(test_data):
+    """maze-32-32-2's shortest front member as the pipeline made it with no turning bound
+    (tests/data/made_here): its fit left it turning back on itself for a few hundredths of a cell, at its start
+    and round a corner, where its velocity nearly vanishes. There the length's second-order model was linear
+    along the curve, each program's move made it longer, and the step kept its start. A shorter step at 0.002
+    cell makes it at least 0.1 cell shorter and keeps the level, both measured independently (the scipy
+    curve's chords; shapely's distance to the obstacle squares and the edge)."""
+    import json
+
+    member = json.loads((test_data / "made_here" / "maze-32-32-2-shortest.json").read_text())
+    ctrl = np.array(member["control_points"])
+    folder = test_data / "movingai"
+    data = {"map": {"file": "maze-32-32-2.map"}, "task": {"start": member["start"], "goal": member["goal"]},
+            "objectives": {"safety": "clearance"},
+            "representation": {"kind": "bspline", "control_points": len(ctrl) - 2, "monotone": False}}
+    scenario = scenario_from_dict(data, "test", folder)
+    rep = scenario.representation()
+    jj, ii = np.nonzero(scenario.grid.occupancy)
+    squares = shapely.union_all(shapely.box(ii, jj, ii + 1.0, jj + 1.0))
+    h, w = scenario.grid.occupancy.shape
+
+    def measured(points: np.ndarray) -> tuple[float, float]:
+        edge = min(points[:, 0].min(), w - points[:, 0].max(), points[:, 1].min(), h - points[:, 1].max())
+        length = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+        return length, min(float(shapely.distance(shapely.linestrings(points), squares)), edge)
+
+    before = scipy_curve("bspline", False, ctrl, samples=200001)
+    # the premise: it turns back somewhere, by more than 2 rad within 200 samples (0.08 cell), where the sharpest
+    # corner of the Euclidean shortest path here turns 1.37 rad
+    chords = np.diff(before, axis=0)
+    chords /= np.linalg.norm(chords, axis=1)[:, None]
+    assert (chords[200:] * chords[:-200]).sum(axis=1).min() < math.cos(2.0)
+    result = ClearanceNLP(scenario.grid, rep).solve(rep.genes_of(ctrl[1:-1]), "shorter", 0.002, programs=8)
+    after = scipy_curve("bspline", False, rep.control_points(result.genes[None])[0], samples=200001)
+    (length0, _), (length, clearance) = measured(before), measured(after)
+    assert length < length0 - 0.1
+    assert clearance >= 0.002 - 2e-4
 
 
 @pytest.mark.parametrize("plugin", ["osqp", "nlpsol"])  # nlpsol: each convex program solved by IPOPT

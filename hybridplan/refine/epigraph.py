@@ -18,21 +18,21 @@ obstacles listed) and holds the current curve. The points held are the objective
 (clearance.span_steps, at most 0.05 cell apart), every STRIDE-th of those that could come near an obstacle
 in the program, and every local minimum of their clearance (where the curve comes nearest between them).
 The length (Gauss-Legendre quadrature of the speed on every span: exact for a straight span, and it sees a
-wiggle that samples would not) enters by its exact second-order model at the current curve, which is convex:
-so every program is a convex quadratic program, solved by CasADi's `conic` interface (QP_PLUGIN; the
-matrices are passed as numbers, so nothing is differentiated symbolically). The safer step's length bound is
-taken to first order, aimed a little inside (AIM), with the length's curvature weighted by the last
-program's multiplier of that row, as in SQP; the next program corrects what the second order adds. Control
-points move at most TRUST cells a program, and a quarter of their spacing (TRUST_SPACING), so only the SLOTS
-obstacles nearest a point can come near it. A
-step keeps the best iterate within its epsilon-constraint; every result is a candidate, which the caller
-scores exactly and keeps only if the exact objectives confirm it. With a vehicle's turning bound every
-program also holds the curvature's first-order model at points along each span, and a step keeps only
-iterates whose exact largest curvature is within the bound (the shorter step undoes a program that turns
-tighter than the bound and its start, and halves the move). The shorter step holds SHORTER_SAMPLES times as
-many points, and where the level it holds is below half their spacing also the curve's exact nearest point at
-each local minimum of their clearance (`ClearanceNLP._nearest`): pulled tight, a curve clips corners between
-the objectives' samples.
+wiggle that samples would not) enters by its exact second-order model at the current curve, which is convex
+(in the shorter step with no turning bound, where the curve is so slow that a move could turn it back, by a
+model above the length: REVERSIBLE): so every program is a convex quadratic program, solved by CasADi's
+`conic` interface (QP_PLUGIN; the matrices are passed as numbers, so nothing is differentiated symbolically).
+The safer step's length bound is taken to first order, aimed a little inside (AIM), with the length's curvature
+weighted by the last program's multiplier of that row, as in SQP; the next program corrects what the second
+order adds. Control points move at most TRUST cells a program, and a quarter of their spacing (TRUST_SPACING),
+so only the SLOTS obstacles nearest a point can come near it. A step keeps the best iterate within its
+epsilon-constraint; every result is a candidate, which the caller scores exactly and keeps only if the exact
+objectives confirm it. With a vehicle's turning bound every program also holds the curvature's first-order
+model at points along each span, and a step keeps only iterates whose exact largest curvature is within the
+bound (the shorter step undoes a program that turns tighter than the bound and its start, and halves the
+move). The shorter step holds SHORTER_SAMPLES times as many points, and where the level it holds is below half
+their spacing also the curve's exact nearest point at each local minimum of their clearance
+(`ClearanceNLP._nearest`): pulled tight, a curve clips corners between the objectives' samples.
 """
 
 from __future__ import annotations
@@ -69,6 +69,19 @@ NEAREST_STEPS = 20  # golden-section steps to the nearest point between two samp
 SHORTER_RAMP = 4.0
 PROGRAMS = 4  # convex programs per step, at most
 STOP = 2e-4  # relative change of the step's objective that ends it
+# ... the shorter step's with no turning bound: it is after hundredths of a percent of the length, and at 2e-4
+# (0.06 cell of maze-64-w4's 297) it stopped after 2-4 programs (maze-64-w4's shortest 1.0018 -> 1.0013 x the
+# Euclidean shortest, warehouse-96's 1.0006 -> 1.0004). Under a turning bound each program gains less, and the
+# more programs gained nothing on benchmarks/limit.py's maps for 0.3-2 s
+SHORTER_STOP = 2e-5
+# A program's move changes a span's velocity by at most about this many times its trust (a box of half-width
+# trust on the span's control points, whose derivative weights sum to at most 1.5 in magnitude, times sqrt 2): at
+# a node slower than that the length's model holds the tangent too (`_program`). The fits leave loops at corners,
+# where the velocity nearly vanishes: with no turning bound maze-32-32-2's shortest kept a 0.03-cell backtrack at
+# the start and another at a corner, each program's model promised a shorter curve and the curve grew
+# (79.71 -> 79.88); with it, 79.53 in a program. Under a turning bound it made each program gain less (den312d's
+# lower step: 0.002 cell in 15 programs where it had gained 0.03 in 2), and a curve that keeps the bound has no cusp
+REVERSIBLE = 2.0
 PROXIMAL = 1e-3  # weight of the squared move of the variables in each program's objective: strictly convex
 # The safer step's first program weighs the length's curvature by this (then by its own multiplier): about
 # the clearance a cell of length buys along a front (0.5 cell of clearance for 3.6 cells on random-64-64-20's)
@@ -168,15 +181,18 @@ class ClearanceNLP:
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Where the curve of span coefficients `coef (S, 4, 2)` comes nearest an obstacle between samples: at
         each sample (not an end) where the samples' clearance `distance` has a local minimum, a golden-section
-        search of NEAREST_STEPS on the exact clearance over the parameters of its span between its two
-        neighbours'. (span, parameter, point, clearance) of each. A curve that passes an obstacle's corner
+        search of NEAREST_STEPS on the exact clearance between it and each neighbour, each within its span, and
+        the nearer of the two. (span, parameter, point, clearance) of each. A curve that passes an obstacle's corner
         comes nearer it between samples by up to half their spacing, as the distance to a point grows about as
         fast as the distance along the curve."""
         m = np.flatnonzero(_local_minima(distance))
         m = m[(m > 0) & (m < len(distance) - 1)]
-        s = span[m]
-        lo = np.where(span[m - 1] == s, tau[m - 1], 0.0)
-        hi = np.where(span[m + 1] == s, tau[m + 1], 1.0)
+        # each side of the minimum within its own span: a minimum at a span's first sample may have the curve's
+        # nearest point at the end of the span before (maze-32-32-2's shortest clipped a corner there)
+        s = np.concatenate([span[m - 1], span[m]])
+        lo = np.concatenate([tau[m - 1], tau[m]])
+        hi = np.concatenate([np.where(span[m] == span[m - 1], tau[m], 1.0),
+                             np.where(span[m + 1] == span[m], tau[m + 1], 1.0)])
 
         ratio = (np.sqrt(5.0) - 1.0) / 2.0
         a, b = lo, hi  # the bracket, and its two inner points c < d with their clearances
@@ -190,8 +206,9 @@ class ClearanceNLP:
             new_f = self._curve_at(coef, s, new)[1]
             c, fc = np.where(left, new, kept), np.where(left, new_f, kept_f)
             d, fd = np.where(left, kept, new), np.where(left, kept_f, new_f)
-        t = np.where(fc <= fd, c, d)
-        return (s, t, *self._curve_at(coef, s, t))
+        t, f = np.where(fc <= fd, c, d), np.minimum(fc, fd)
+        side = np.where(f[:len(m)] <= f[len(m):], 0, len(m)) + np.arange(len(m))  # the nearer of the two sides
+        return (s[side], t[side], *self._curve_at(coef, s[side], t[side]))
 
     def lines(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
         """The supporting lines of the SLOTS obstacles nearest each of `points (M, 2)` within `reach`: the
@@ -316,7 +333,7 @@ class ClearanceNLP:
                 best, found = (ctrl, level, length), True
             change = (level - previous[0]) / max(abs(previous[0]), 1e-3) if safer else \
                 (previous[1] - length) / max(previous[1], 1e-9)
-            if ok and abs(change) < STOP:
+            if ok and abs(change) < (SHORTER_STOP if not safer and self.max_curvature is None else STOP):
                 break
         ctrl, level, length = best if found else start
         return EpigraphResult(rep.genes_of(ctrl[1:-1]), level, length, programs, status, time.perf_counter() - t0)
@@ -404,8 +421,16 @@ class ClearanceNLP:
         if length_weight > 0.0:  # the Hessian of w |v| in v is (w / |v|) (I - u u^T)
             curvature = length_weight * self.speed_weights / speed
             fs = self.free_speed
-            xx, xy, yy = (fs.T @ fs.multiply((curvature * c)[:, None]).tocsr() for c in
-                          (1.0 - unit[:, 0] ** 2, -unit[:, 0] * unit[:, 1], 1.0 - unit[:, 1] ** 2))
+            # Along u the model is linear: where a move can reverse the velocity it promises a shorter curve
+            # the shorter the velocity gets, past zero (a loop), and there the tangent gets 1 / |v| too, whose
+            # model |v| + u . d + |d|^2 / (2 |v|) is above |v + d|. Only in the shorter step with no turning
+            # bound: a curve that keeps one has no cusp, and the slower model cost it (REVERSIBLE); the safer
+            # step's length is a bound the next program corrects
+            reversible = not safer and self.max_curvature is None
+            flips = (speed < REVERSIBLE * trust).astype(np.float64) if reversible else np.zeros(len(speed))
+            parts = (1.0 - (1.0 - flips) * unit[:, 0] ** 2, -(1.0 - flips) * unit[:, 0] * unit[:, 1],
+                     1.0 - (1.0 - flips) * unit[:, 1] ** 2)
+            xx, xy, yy = (fs.T @ fs.multiply((curvature * c)[:, None]).tocsr() for c in parts)
             hessian = hessian + scipy.sparse.bmat([[xx, xy, None], [xy.T, yy, None],
                                                    [None, None, scipy.sparse.csc_matrix((1, 1))]], format="csc")
         # -t + PROXIMAL (t - level)^2 in the safer step; the length's model in the shorter one (t is held)
