@@ -122,7 +122,7 @@ def test_the_nearest_point_is_found_in_the_span_before_a_minimum_at_a_spans_firs
     assert near_span[np.argmin(clearance)] == span[lowest] - 1
 
 
-def test_a_shorter_step_takes_the_loops_out_of_a_fitted_curve(test_data):
+def test_a_shorter_step_straightens_a_fitted_curve_where_it_turns_back_on_itself(test_data):
     """maze-32-32-2's shortest front member as the pipeline made it with no turning bound
     (tests/data/made_here): its fit left it turning back on itself for a few hundredths of a cell, at its start
     and round a corner, where its velocity nearly vanishes. There the length's second-order model was linear

@@ -71,16 +71,17 @@ PROGRAMS = 4  # convex programs per step, at most
 STOP = 2e-4  # relative change of the step's objective that ends it
 # ... the shorter step's with no turning bound: it is after hundredths of a percent of the length, and at 2e-4
 # (0.06 cell of maze-64-w4's 297) it stopped after 2-4 programs (maze-64-w4's shortest 1.0018 -> 1.0013 x the
-# Euclidean shortest, warehouse-96's 1.0006 -> 1.0004). Under a turning bound each program gains less, and the
-# more programs gained nothing on benchmarks/limit.py's maps for 0.3-2 s
+# Euclidean shortest, warehouse-96's 1.0006 -> 1.0004). Under a turning bound, with REVERSIBLE, the fronts of
+# benchmarks/limit.py's maps were the same to 0.0003 of the Euclidean shortest, for 0.3-2 s more of programs
 SHORTER_STOP = 2e-5
 # A program's move changes a span's velocity by at most about this many times its trust (a box of half-width
 # trust on the span's control points, whose derivative weights sum to at most 1.5 in magnitude, times sqrt 2): at
-# a node slower than that the length's model holds the tangent too (`_program`). The fits leave loops at corners,
-# where the velocity nearly vanishes: with no turning bound maze-32-32-2's shortest kept a 0.03-cell backtrack at
-# the start and another at a corner, each program's model promised a shorter curve and the curve grew
-# (79.71 -> 79.88); with it, 79.53 in a program. Under a turning bound it made each program gain less (den312d's
-# lower step: 0.002 cell in 15 programs where it had gained 0.03 in 2), and a curve that keeps the bound has no cusp
+# a node slower than that the length's model holds the tangent too (`_program`). Fits turn back on themselves
+# at corners, where the velocity nearly vanishes: with no turning bound maze-32-32-2's shortest turned back for
+# 0.03 cell at the start and round a corner, each program's model promised a shorter curve and the curve grew
+# (79.71 -> 79.88); with it, 79.53 in a program. A curve that keeps a turning bound has no cusp, and there (with
+# SHORTER_STOP) each program gained less (den312d's lower step: 0.002 cell in 15 programs, where it had gained
+# 0.03 in 2)
 REVERSIBLE = 2.0
 PROXIMAL = 1e-3  # weight of the squared move of the variables in each program's objective: strictly convex
 # The safer step's first program weighs the length's curvature by this (then by its own multiplier): about
@@ -427,9 +428,9 @@ class ClearanceNLP:
             # bound: a curve that keeps one has no cusp, and the slower model cost it (REVERSIBLE); the safer
             # step's length is a bound the next program corrects
             reversible = not safer and self.max_curvature is None
-            flips = (speed < REVERSIBLE * trust).astype(np.float64) if reversible else np.zeros(len(speed))
-            parts = (1.0 - (1.0 - flips) * unit[:, 0] ** 2, -(1.0 - flips) * unit[:, 0] * unit[:, 1],
-                     1.0 - (1.0 - flips) * unit[:, 1] ** 2)
+            slow = (speed < REVERSIBLE * trust).astype(np.float64) if reversible else np.zeros(len(speed))
+            parts = (1.0 - (1.0 - slow) * unit[:, 0] ** 2, -(1.0 - slow) * unit[:, 0] * unit[:, 1],
+                     1.0 - (1.0 - slow) * unit[:, 1] ** 2)
             xx, xy, yy = (fs.T @ fs.multiply((curvature * c)[:, None]).tocsr() for c in parts)
             hessian = hessian + scipy.sparse.bmat([[xx, xy, None], [xy.T, yy, None],
                                                    [None, None, scipy.sparse.csc_matrix((1, 1))]], format="csc")
