@@ -4,6 +4,7 @@ here is measured independently (shapely on a fine sampling of the curve; the sci
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -129,8 +130,6 @@ def test_a_shorter_step_straightens_a_fitted_curve_where_it_turns_back_on_itself
     along the curve, each program's move made it longer, and the step kept its start. A shorter step at 0.002
     cell makes it at least 0.1 cell shorter and keeps the level, both measured independently (the scipy
     curve's chords; shapely's distance to the obstacle squares and the edge)."""
-    import json
-
     member = json.loads((test_data / "made_here" / "maze-32-32-2-shortest.json").read_text())
     ctrl = np.array(member["control_points"])
     folder = test_data / "movingai"

@@ -299,6 +299,7 @@ class ClearanceNLP:
         aim = TURN_AIM
         trust = min(TRUST, TRUST_SPACING * length / (rep.n_free + 1))
         margin = 0.0  # the shorter step's: how far the last program's curve came under the level it held
+        stop = SHORTER_STOP if not safer and self.max_curvature is None else STOP
         for _ in range(most):
             if deadline is not None and time.perf_counter() > deadline:
                 break
@@ -334,7 +335,7 @@ class ClearanceNLP:
                 best, found = (ctrl, level, length), True
             change = (level - previous[0]) / max(abs(previous[0]), 1e-3) if safer else \
                 (previous[1] - length) / max(previous[1], 1e-9)
-            if ok and abs(change) < (SHORTER_STOP if not safer and self.max_curvature is None else STOP):
+            if ok and abs(change) < stop:
                 break
         ctrl, level, length = best if found else start
         return EpigraphResult(rep.genes_of(ctrl[1:-1]), level, length, programs, status, time.perf_counter() - t0)
