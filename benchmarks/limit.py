@@ -37,7 +37,8 @@ the built-in case_e; three made here (a street grid, a warehouse of racks with 2
 `--trees A B ...` runs the pipelines of several checkouts (e.g. this one and a worktree of the commit before)
 side by side, each map and seed of one right after the other's, the limit computed by this one; the table is
 of the first, with its wall time over each other's (the median of the per-seed ratios). `--turning-radius R`
-passes the same flag to every pipeline (0: no turning bound), in place of the scenarios' default bound.
+passes the same flag to every pipeline (0: no turning bound), in place of the scenarios' default bound; a tree
+from before the turning bound (issue 43, whose command line has no such flag) runs with none.
 """
 
 from __future__ import annotations
@@ -277,7 +278,9 @@ def run_pipeline(job: tuple) -> dict:
     (scenario file, tree, seed, output folder[, turning radius: --turning-radius, when not None])."""
     toml, tree, seed, out, *turning = job
     env = {**os.environ, "PYTHONPATH": tree}
-    flags = ["--turning-radius", str(turning[0])] if turning and turning[0] is not None else []
+    # a tree from before the turning bound (issue 43) has no such flag, and no bound: it runs as it is
+    bounded = "--turning-radius" in Path(tree, "hybridplan", "cli.py").read_text()
+    flags = ["--turning-radius", str(turning[0])] if turning and turning[0] is not None and bounded else []
     t0 = time.perf_counter()
     # from the tree's own folder: `-m` puts the working folder first on the path
     done = subprocess.run([sys.executable, "-m", "hybridplan", "pipeline", toml, "--seed", str(seed), "--out", out,

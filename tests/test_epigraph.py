@@ -239,6 +239,44 @@ def test_with_a_turning_bound_the_steps_keep_it():
     assert length_bounded < length_safe - 0.05 and clearance_bounded >= 0.1 - 2e-3
 
 
+def test_the_turning_bound_is_held_where_the_curve_turns_near_it(monkeypatch):
+    """A program holds the curvature's first-order model at the bend points within TURN_REACH of one that turns
+    at least TURN_HELD x the bound, by scipy's curvature there, and each of those rows is the one every bend point
+    would get: the curvature and its gradient there."""
+    from scipy.interpolate import BSpline
+
+    scenario = _scenario()
+    rep = scenario.representation()
+    ctrl = rep.control_points(_close_above(scenario)[None])[0]
+    count = epigraph.BEND_POINTS * (len(rep.breaks) - 1) + 1
+    n = len(ctrl)
+    spline = BSpline(np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, n - 2), np.ones(3)]), ctrl, 3)
+    u = np.linspace(0.0, 1.0, count)
+    d1, d2 = spline.derivative(1)(u), spline.derivative(2)(u)
+    kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / ((d1 ** 2).sum(axis=1)) ** 1.5
+    bound = 1.2 * np.abs(kappa).max()  # the curve turns within it, and its straighter stretches far within
+    nlp = ClearanceNLP(scenario.grid, rep, max_curvature=bound)
+    turning = np.flatnonzero(np.abs(kappa) >= epigraph.TURN_HELD * bound)
+    expected = np.zeros(count, dtype=bool)
+    for k in turning:
+        expected[max(0, k - epigraph.TURN_REACH):k + epigraph.TURN_REACH + 1] = True
+    assert 0 < expected.sum() < count  # some bend points held, not all
+
+    def dense(turn_rows: tuple) -> np.ndarray:
+        rows, cols, values, lower, _ = turn_rows
+        matrix = np.zeros((len(lower), 2 * rep.n_free))
+        np.add.at(matrix, (rows, cols), values)
+        return matrix
+
+    held = nlp._turn_rows(ctrl, 0, aim=0.9)
+    monkeypatch.setattr(epigraph, "TURN_HELD", 0.0)
+    every = nlp._turn_rows(ctrl, 0, aim=0.9)
+    assert len(every[3]) == count
+    assert np.allclose(0.9 * bound - every[4], kappa, atol=1e-6)  # upper = aim x bound - curvature
+    assert np.allclose(dense(held), dense(every)[expected])
+    assert np.allclose(held[3], every[3][expected]) and np.allclose(held[4], every[4][expected])
+
+
 def test_ipopt_and_osqp_take_the_same_step(monkeypatch):
     """The convex programs have one solution: IPOPT (through CasADi's nlpsol plugin) and OSQP agree on it."""
     scenario = _scenario()

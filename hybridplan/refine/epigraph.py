@@ -95,6 +95,15 @@ AIM = 1e-3  # the safer step's programs hold the length to this much (relative) 
 # path keeping 0.49 cell round corners of a one-cell gap to radius 0.6, and so to 0.44 cell of clearance
 TURN_AIM, BEND_POINTS = 0.85, 8
 TURN_AIM_LEAST, TURN_AIM_MOST, TURN_AIM_STEP = 0.7, 0.97, 0.04
+# ... only at the bend points that turn at least TURN_HELD x the bound, and TURN_REACH bend points either side of
+# them: a program's move seldom turns a straight stretch to the bound, and where one does the step keeps no such
+# iterate (the safer step's next program holds the points that now turn; the shorter step undoes it and moves
+# half as far). Held at every bend point, those rows were 2,000 of a program's 2,400 (random-64-64-20's widest
+# seeds at 249 free points), and the limit's seeds' and the polish's steps took 1.4-1.7 x as long on
+# random-64-64-20, room-32-32-4 and maze-32-32-2, for fronts the same to 0.0015 of the limit's hypervolume
+# (benchmarks/README.md, "Turning rows where the curve turns"); 2 bend points either side lost 0.008 cell of
+# maze-32-32-2's widest seed
+TURN_HELD, TURN_REACH = 0.5, 6
 QP_PLUGIN = "osqp"
 QP_OPTIONS = {"osqp": {"osqp": {"verbose": False}},
               "highs": {"highs": {"output_flag": False}},
@@ -354,7 +363,8 @@ class ClearanceNLP:
         (rows, columns, values, lower, upper) of -aim k_max <= k + dk/dP . move <= aim k_max at the
         bend points, k the signed curvature and its gradient in the free points
         from k = (x'y'' - y'x'') / s^1.5, s = |C'|^2 (dk/dx' = y'' / s^1.5 - 3 k x' / s, dk/dy' = -x'' / s^1.5
-        - 3 k y' / s, dk/dx'' = -y' / s^1.5, dk/dy'' = x' / s^1.5). No bound: no rows."""
+        - 3 k y' / s, dk/dx'' = -y' / s^1.5, dk/dy'' = x' / s^1.5), at the bend points that turn near the
+        bound (TURN_HELD, TURN_REACH). No bound: no rows."""
         empty = np.zeros(0, dtype=np.int64)
         if self.max_curvature is None:
             return empty, empty, np.zeros(0), np.zeros(0), np.zeros(0)
@@ -367,10 +377,15 @@ class ClearanceNLP:
         b1, b2, used = self.bend_first, self.bend_second, self.bend_used  # (W, width): on each row's free points
         gx = (a[:, 1] * root - 3.0 * k * v[:, 0] / s)[:, None] * b1 - (v[:, 1] * root)[:, None] * b2
         gy = (-a[:, 0] * root - 3.0 * k * v[:, 1] / s)[:, None] * b1 + (v[:, 0] * root)[:, None] * b2
+        turning = np.abs(k) >= TURN_HELD * self.max_curvature
+        held = np.convolve(turning, np.ones(2 * TURN_REACH + 1), mode="same") > 0.0
         r, c = self.bend_pairs
-        rows = first_row + np.concatenate([r, r])
-        cols = np.concatenate([c, c + self.rep.n_free])  # x then y
-        return rows, cols, np.concatenate([gx[used], gy[used]]), -limit - k, limit - k
+        kept = held[r]
+        row = (np.cumsum(held) - 1)[r[kept]]  # the held bend points' rows, in order
+        rows = first_row + np.concatenate([row, row])
+        cols = np.concatenate([c[kept], c[kept] + self.rep.n_free])  # x then y
+        values = np.concatenate([gx[used][kept], gy[used][kept]])
+        return rows, cols, values, (-limit - k)[held], (limit - k)[held]
 
     def _program(self, ctrl: np.ndarray, sampled: tuple, length: float, mode: str, bound: float,
                  multiplier: float, aim: float = TURN_AIM, trust: float = TRUST
