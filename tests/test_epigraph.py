@@ -242,7 +242,7 @@ def test_with_a_turning_bound_the_steps_keep_it():
 def test_the_turning_bound_is_held_where_the_curve_turns_near_it(monkeypatch):
     """A program holds the curvature's first-order model at the bend points within TURN_REACH of one that turns
     at least TURN_HELD x the bound, by scipy's curvature there, and each of those rows is the one every bend point
-    would get: the curvature and its gradient there."""
+    would get: the curvature (scipy's) and its gradient (a difference of scipy's) there."""
     from scipy.interpolate import BSpline
 
     scenario = _scenario()
@@ -250,10 +250,14 @@ def test_the_turning_bound_is_held_where_the_curve_turns_near_it(monkeypatch):
     ctrl = rep.control_points(_close_above(scenario)[None])[0]
     count = epigraph.BEND_POINTS * (len(rep.breaks) - 1) + 1
     n = len(ctrl)
-    spline = BSpline(np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, n - 2), np.ones(3)]), ctrl, 3)
     u = np.linspace(0.0, 1.0, count)
-    d1, d2 = spline.derivative(1)(u), spline.derivative(2)(u)
-    kappa = (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / ((d1 ** 2).sum(axis=1)) ** 1.5
+
+    def curvature(points: np.ndarray) -> np.ndarray:  # scipy's, at the bend points
+        spline = BSpline(np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, n - 2), np.ones(3)]), points, 3)
+        d1, d2 = spline.derivative(1)(u), spline.derivative(2)(u)
+        return (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / ((d1 ** 2).sum(axis=1)) ** 1.5
+
+    kappa = curvature(ctrl)
     bound = 1.2 * np.abs(kappa).max()  # the curve turns within it, and its straighter stretches far within
     nlp = ClearanceNLP(scenario.grid, rep, max_curvature=bound)
     turning = np.flatnonzero(np.abs(kappa) >= epigraph.TURN_HELD * bound)
@@ -273,6 +277,11 @@ def test_the_turning_bound_is_held_where_the_curve_turns_near_it(monkeypatch):
     every = nlp._turn_rows(ctrl, 0, aim=0.9)
     assert len(every[3]) == count
     assert np.allclose(0.9 * bound - every[4], kappa, atol=1e-6)  # upper = aim x bound - curvature
+    move = np.random.default_rng(5).normal(size=(n - 2, 2)) * 1e-6  # the gradient, by a difference
+    moved = ctrl.copy()
+    moved[1:-1] += move
+    assert np.allclose(dense(every) @ np.concatenate([move[:, 0], move[:, 1]]), curvature(moved) - kappa,
+                       rtol=1e-3, atol=1e-9)
     assert np.allclose(dense(held), dense(every)[expected])
     assert np.allclose(held[3], every[3][expected]) and np.allclose(held[4], every[4][expected])
 
