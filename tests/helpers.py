@@ -46,6 +46,21 @@ def scipy_curve(kind: str, monotone: bool, ctrl: np.ndarray, samples: int = 2000
     return CubicSpline(np.arange(n, dtype=np.float64), ctrl, bc_type="natural")(u * (n - 1))
 
 
+def scipy_signed_curvature(ctrl: np.ndarray, samples: int = 200_001) -> np.ndarray:
+    """The signed curvature of the clamped uniform cubic B-spline with control points `ctrl (N, 2)` at `samples`
+    parameters spaced evenly over [0, 1], from scipy's BSpline derivatives (CONTRACT section 3 alone, not the
+    planner's span polynomials)."""
+    from scipy.interpolate import BSpline
+
+    n = len(ctrl)
+    knots = np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, n - 2), np.ones(3)])
+    spline = BSpline(knots, np.asarray(ctrl, dtype=np.float64), 3)
+    u = np.linspace(0.0, 1.0, samples)
+    d1, d2 = spline.derivative(1)(u), spline.derivative(2)(u)
+    speed2 = (d1 ** 2).sum(axis=1)
+    return (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(speed2, 1e-300) ** 1.5
+
+
 def distance_to_polyline(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
     """(M,) the distance from each of `points (M, 2)` to the polyline (K, 2): to its nearest segment, by
     shapely's tree of the segments."""

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import scipy_signed_curvature
 
 from hybridplan.errors import InputError
 from hybridplan.io.scenario import Scenario, with_turning_radius
@@ -88,18 +89,9 @@ def test_bad_bounds_are_input_errors():
 
 def scipy_curvature(kind: str, ctrl: np.ndarray, samples: int = 200_001) -> np.ndarray:
     """|curvature| of the clamped uniform cubic B-spline with control points `ctrl (N, 2)` at `samples`
-    parameters, from scipy's BSpline derivatives (CONTRACT section 3 alone, not the planner's span
-    polynomials)."""
-    from scipy.interpolate import BSpline
-
+    parameters, from scipy alone (helpers.scipy_signed_curvature)."""
     assert kind == "bspline"
-    n = len(ctrl)
-    knots = np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, n - 2), np.ones(3)])
-    spline = BSpline(knots, np.asarray(ctrl, dtype=np.float64), 3)
-    u = np.linspace(0.0, 1.0, samples)
-    d1, d2 = spline.derivative(1)(u), spline.derivative(2)(u)
-    speed2 = (d1 ** 2).sum(axis=1)
-    return np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(speed2, 1e-300) ** 1.5
+    return np.abs(scipy_signed_curvature(ctrl, samples))
 
 
 def test_the_exact_largest_curvature_of_known_curves():

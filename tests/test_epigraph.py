@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 import shapely
-from helpers import movingai_scenario, scipy_curve
+from helpers import movingai_scenario, scipy_curve, scipy_signed_curvature
 
 import hybridplan.refine.epigraph as epigraph
 from hybridplan.io.scenario_file import scenario_from_dict
@@ -215,15 +215,10 @@ def test_with_a_turning_bound_the_steps_keep_it():
     """The shorter step pulls the curve tight round the block's corners; with a bound of radius 1 cell its
     programs hold the curvature, and its result turns within it (scipy's derivatives), where the unbounded
     step's does not."""
-    from scipy.interpolate import BSpline
 
     def largest_curvature(genes: np.ndarray) -> float:
         ctrl = scenario.representation().control_points(genes[None])[0]
-        n = len(ctrl)
-        spline = BSpline(np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, n - 2), np.ones(3)]), ctrl, 3)
-        u = np.linspace(0.0, 1.0, 100_001)
-        d1, d2 = spline.derivative(1)(u), spline.derivative(2)(u)
-        return float((np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / ((d1 ** 2).sum(axis=1)) ** 1.5).max())
+        return float(np.abs(scipy_signed_curvature(ctrl, 100_001)).max())
 
     scenario = _scenario()
     genes = _close_above(scenario)
@@ -243,21 +238,12 @@ def test_the_turning_bound_is_held_where_the_curve_turns_near_it(monkeypatch):
     """A program holds the curvature's first-order model at the bend points within TURN_REACH of one that turns
     at least TURN_HELD x the bound, by scipy's curvature there, and each of those rows is the one every bend point
     would get: the curvature (scipy's) and its gradient (a difference of scipy's) there."""
-    from scipy.interpolate import BSpline
-
     scenario = _scenario()
     rep = scenario.representation()
     ctrl = rep.control_points(_close_above(scenario)[None])[0]
-    count = epigraph.BEND_POINTS * (len(rep.breaks) - 1) + 1
+    count = epigraph.BEND_POINTS * (len(rep.breaks) - 1) + 1  # the bend points, evenly spaced in the parameter
     n = len(ctrl)
-    u = np.linspace(0.0, 1.0, count)
-
-    def curvature(points: np.ndarray) -> np.ndarray:  # scipy's, at the bend points
-        spline = BSpline(np.concatenate([np.zeros(3), np.linspace(0.0, 1.0, n - 2), np.ones(3)]), points, 3)
-        d1, d2 = spline.derivative(1)(u), spline.derivative(2)(u)
-        return (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / ((d1 ** 2).sum(axis=1)) ** 1.5
-
-    kappa = curvature(ctrl)
+    kappa = scipy_signed_curvature(ctrl, count)
     bound = 1.2 * np.abs(kappa).max()  # the curve turns within it, and its straighter stretches far within
     nlp = ClearanceNLP(scenario.grid, rep, max_curvature=bound)
     turning = np.flatnonzero(np.abs(kappa) >= epigraph.TURN_HELD * bound)
@@ -280,8 +266,8 @@ def test_the_turning_bound_is_held_where_the_curve_turns_near_it(monkeypatch):
     move = np.random.default_rng(5).normal(size=(n - 2, 2)) * 1e-6  # the gradient, by a difference
     moved = ctrl.copy()
     moved[1:-1] += move
-    assert np.allclose(dense(every) @ np.concatenate([move[:, 0], move[:, 1]]), curvature(moved) - kappa,
-                       rtol=1e-3, atol=1e-9)
+    change = scipy_signed_curvature(moved, count) - kappa
+    assert np.allclose(dense(every) @ np.concatenate([move[:, 0], move[:, 1]]), change, rtol=1e-3, atol=1e-9)
     assert np.allclose(dense(held), dense(every)[expected])
     assert np.allclose(held[3], every[3][expected]) and np.allclose(held[4], every[4][expected])
 
