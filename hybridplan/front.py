@@ -12,6 +12,7 @@ import csv
 import io
 import json
 import sys
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -232,16 +233,58 @@ def write_front_files(front: Front, folder: str | Path, report: bool = True, qui
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     write_front(front, folder)
-    write_front_png(front, folder / "front.png")
     written = as_written(front)
-    write_front_html(written, folder)
-    if report:
-        from hybridplan.report.pipeline_report import write_pipeline_report
-
-        if not quiet:
-            print("writing the PDF report", file=sys.stderr)
-        write_pipeline_report(written, folder)
+    if report and not quiet:
+        print("writing the PDF report", file=sys.stderr)
+    report_done = _start_report(written, folder) if report else lambda: None
+    try:
+        write_front_png(front, folder / "front.png")
+        write_front_html(written, folder)
+    finally:
+        report_done()
     return folder
+
+
+def _start_report(written: Front, folder: Path) -> Callable[[], None]:
+    """Start writing folder/report.pdf from `written` and return what waits until it is written. On Linux, with
+    more than one thread to use (model/threads.thread_count), it is written by a forked child process while
+    this one draws front.png and front.html: the two take about the same time (0.6-1.2 s each, matplotlib's
+    drawing, which holds the GIL) and neither reads the other's files. Otherwise (HYBRIDPLAN_THREADS=1: a batch
+    job running a process a core; a platform where fork is not the way; a daemonic process) it is written here and
+    now."""
+    import multiprocessing
+    import warnings
+
+    from hybridplan.model.threads import thread_count
+
+    # a daemonic process (a multiprocessing.Pool's worker, say) may not start one
+    if not sys.platform.startswith("linux") or thread_count() < 2 or multiprocessing.current_process().daemon:
+        _write_report(written, folder)
+        return lambda: None
+
+    child = multiprocessing.get_context("fork").Process(target=_write_report, args=(written, folder),
+                                                        name="hybridplan-report")
+    with warnings.catch_warnings():
+        # Python 3.12 on warns of fork() in a process with threads: a lock one of them holds stays held in the
+        # child. Ours (the scoring pool's, idle between batches) hold none between batches, and the child only
+        # draws with matplotlib and writes the one file.
+        warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
+                                category=DeprecationWarning)
+        child.start()
+
+    def wait() -> None:
+        child.join()
+        if child.exitcode != 0:  # its traceback is on stderr; the file is not there, never half-written
+            raise RuntimeError(f"{folder / 'report.pdf'}: the process writing it ended with exit code {child.exitcode}")
+
+    return wait
+
+
+def _write_report(written: Front, folder: Path) -> None:
+    # pyplot and the PDF backend are imported here: in the child, not before it starts
+    from hybridplan.report.pipeline_report import write_pipeline_report
+
+    write_pipeline_report(written, folder)
 
 
 def rebuilt_path(scenario: dict[str, Any], control_points: np.ndarray) -> np.ndarray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from pypdf import PdfReader
@@ -132,3 +134,51 @@ def test_a_refined_front_draws_where_its_members_came_from():
     expected = sum(s.refined_from is not None for s in few.solutions)
     assert len([t for t in ax.texts if getattr(t, "arrow_patch", None) is not None]) == expected
     plt.close(fig)
+
+
+def _pages_text(pdf) -> list[str]:
+    """Each page's text, but the line that says when the report was made."""
+    return [re.sub(r"report made \S+", "", page.extract_text()) for page in PdfReader(pdf).pages]
+
+
+def test_the_report_written_beside_the_figures_is_the_one_written_after_them(seeded_folder, tmp_path, monkeypatch):
+    """With two threads the report is written by a forked child while front.png and front.html are drawn: the
+    same pages as written in this process after them (HYBRIDPLAN_THREADS=1), and it was written elsewhere."""
+    import os
+
+    import hybridplan.report.pipeline_report as report
+    from hybridplan.front import write_front_files
+
+    front = read_front(seeded_folder / "front.json")
+    writers = []
+    real = report.write_pipeline_report
+
+    def noted(written, folder):
+        (folder / "writer.pid").write_text(str(os.getpid()))
+        return real(written, folder)
+
+    monkeypatch.setattr(report, "write_pipeline_report", noted)
+    for threads in ("1", "2"):
+        monkeypatch.setenv("HYBRIDPLAN_THREADS", threads)
+        folder = write_front_files(front, tmp_path / threads)
+        writers.append(int((folder / "writer.pid").read_text()))
+        assert all((folder / name).is_file() for name in ("front.json", "front.png", "front.html", "report.pdf"))
+    assert writers[0] == os.getpid() != writers[1]
+    assert _pages_text(tmp_path / "1" / "report.pdf") == _pages_text(tmp_path / "2" / "report.pdf")
+    assert (tmp_path / "1" / "front.png").read_bytes() == (tmp_path / "2" / "front.png").read_bytes()
+
+
+def test_a_report_that_fails_in_its_child_fails_the_writing(seeded_folder, tmp_path, monkeypatch):
+    """The child's failure is the parent's: an error naming report.pdf, no report or temporary file left, and
+    the figures written beside it are whole."""
+    import hybridplan.report.pipeline_report as report
+    from hybridplan.front import write_front_files
+
+    def broken(written, folder):
+        raise ValueError("a broken report")
+
+    monkeypatch.setattr(report, "write_pipeline_report", broken)
+    monkeypatch.setenv("HYBRIDPLAN_THREADS", "2")
+    with pytest.raises(RuntimeError, match="report.pdf: the process writing it ended with exit code 1"):
+        write_front_files(read_front(seeded_folder / "front.json"), tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["front.csv", "front.html", "front.json", "front.png"]
