@@ -246,31 +246,17 @@ def write_front_files(front: Front, folder: str | Path, report: bool = True, qui
 
 
 def _start_report(written: Front, folder: Path) -> Callable[[], None]:
-    """Start writing folder/report.pdf from `written` and return what waits until it is written. On Linux, with
-    more than one thread to use (model/threads.thread_count), it is written by a forked child process while
-    this one draws front.png and front.html: the two take about the same time (0.6-1.2 s each, matplotlib's
-    drawing, which holds the GIL) and neither reads the other's files. Otherwise (HYBRIDPLAN_THREADS=1: a batch
-    job running a process a core; a platform where fork is not the way; a daemonic process) it is written here and
-    now."""
-    import multiprocessing
-    import warnings
+    """Start writing folder/report.pdf from `written` and return what waits until it is written: by a process
+    forked beside this one while this one draws front.png and front.html (the two take about the same time,
+    0.6-1.2 s each, matplotlib's drawing, which holds the GIL, and neither reads the other's files), or, where no
+    process may be forked beside it (model/threads.can_fork_beside: not on Linux, HYBRIDPLAN_THREADS=1 as a
+    batch job running a process a core would set), here and now."""
+    from hybridplan.model.threads import can_fork_beside, start_beside
 
-    from hybridplan.model.threads import thread_count
-
-    # a daemonic process (a multiprocessing.Pool's worker, say) may not start one
-    if not sys.platform.startswith("linux") or thread_count() < 2 or multiprocessing.current_process().daemon:
+    if not can_fork_beside():
         _write_report(written, folder)
         return lambda: None
-
-    child = multiprocessing.get_context("fork").Process(target=_write_report, args=(written, folder),
-                                                        name="hybridplan-report")
-    with warnings.catch_warnings():
-        # Python 3.12 on warns of fork() in a process with threads: a lock one of them holds stays held in the
-        # child. Ours (the scoring pool's, idle between batches) hold none between batches, and the child only
-        # draws with matplotlib and writes the one file.
-        warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
-                                category=DeprecationWarning)
-        child.start()
+    child = start_beside(_write_report, (written, folder), "hybridplan-report")
 
     def wait() -> None:
         child.join()

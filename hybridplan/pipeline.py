@@ -19,7 +19,7 @@ from hybridplan.io.shapes import certify
 from hybridplan.model.curves import Representation
 from hybridplan.model.metrics import REFERENCE_MARGIN, non_dominated, reference_beyond, to_minimised, weakly_dominated
 from hybridplan.model.objectives import CURVATURE_MARGIN, Metrics, ObjectiveModel, natural_worst
-from hybridplan.model.threads import each
+from hybridplan.model.threads import can_fork_beside, each, start_beside
 from hybridplan.progress import Progress
 from hybridplan.refine.descent import (
     FINE_SPACING,
@@ -243,7 +243,8 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                  options: RefineOptions, search_evaluations: int, subdivide: bool = True,
                  limit: LimitPlans | None = None, join_limit: bool = False, size: int = 0,
-                 coarse_lattice: LatticePlans | None = None) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                 coarse_lattice: LatticePlans | None = None, ahead: LimitMembersAhead | None = None
+                 ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Refine the front: (the scenario whose representation the new front's control points use, the
     new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
     bounds the descent's own evaluations. Without `subdivide`, descent keeps the front's control points
@@ -252,7 +253,9 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
     with `join_limit` (the limit is a seed source) its paths join the front in the refined representation
     first, made as safe as the NLP can at their length, and descend beside it. `size`: the descent's front
     may grow to that many members (descent.descend). With the `coarse_lattice`'s plans, where the scenario
-    uses the refined lattice (fine_lattice.uses_fine_lattice), its paths join the descent's front the same way."""
+    uses the refined lattice (fine_lattice.uses_fine_lattice), its paths join the descent's front the same way.
+    `ahead`: the limit's members computed ahead (LimitMembersAhead), taken where they are of the representation
+    the descent runs in."""
     polish = "clearance" in scenario.measures and len(scenario.measures) == 1
     if options.method == "nlp":
         if polish:  # the clearance's epigraph NLPs: the other smooth surrogates would gain it nothing
@@ -262,7 +265,7 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
     t0 = time.perf_counter()
     fine, solutions, summary = _refine_by_descent(scenario, solutions, classes, options, search_evaluations,
                                                   subdivide, limit if join_limit and polish else None, size,
-                                                  coarse_lattice if uses_fine_lattice(scenario) else None)
+                                                  coarse_lattice if uses_fine_lattice(scenario) else None, ahead)
     if polish:
         solutions, summary["nlp"] = _polish_clearance(fine, solutions, classes, limit, t0 + options.seconds)
     return fine, solutions, summary
@@ -271,11 +274,13 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
 def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                        options: RefineOptions, search_evaluations: int,
                        subdivide: bool = True, limit: LimitPlans | None = None, size: int = 0,
-                       coarse_lattice: LatticePlans | None = None) -> tuple[Scenario, tuple[Solution, ...], dict]:
+                       coarse_lattice: LatticePlans | None = None, ahead: LimitMembersAhead | None = None
+                       ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Every member descends on the exact objectives (descent.py), in a representation with free points
     about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves
     (and `subdivide`). The limit's paths, fitted in that representation and made safer (_limit_members),
-    descend beside them; with the `coarse_lattice`'s plans, the refined lattice's paths (_with_fine_lattice)."""
+    descend beside them (from `ahead` where it computed them in that representation); with the `coarse_lattice`'s
+    plans, the refined lattice's paths (_with_fine_lattice)."""
     t0 = time.perf_counter()
     summary = {"method": "descent", "front_members": len(solutions), "accepted": 0, "refined_on_front": 0}
     if not solutions or not all(s.feasible for s in solutions):
@@ -286,13 +291,20 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     added = None
     if limit is not None and limit.polylines:
         t1 = time.perf_counter()
-        finer, matrix, keeps, widest_fit = (_limit_representation(fine, limit) if subdivide
-                                            else (fine, None, None, None))
-        added = _limit_members(fine, limit, t0 + options.seconds, finer, matrix, widest_fit)
+        made = ahead.take(fine) if ahead is not None and subdivide else None
+        if made is None:
+            finer, matrix, keeps, widest_fit = (_limit_representation(fine, limit) if subdivide
+                                                else (fine, None, None, None))
+            added = _limit_members(fine, limit, t0 + options.seconds, finer, matrix, widest_fit)
+            computing = time.perf_counter() - t1
+        else:
+            count, matrix, keeps, added, computing = made
+            finer = fine if matrix is None else replace(fine, control_points=count)
         if matrix is not None:  # the front's curves, the same, in the finer representation
             fine, ctrl = finer, matrix[None] @ ctrl
         summary["limit_members"] = {"count": len(added), "control_points": fine.control_points,
-                                    "widest_fit_keeps": keeps, "seconds": round(time.perf_counter() - t1, 4)}
+                                    "widest_fit_keeps": keeps, "seconds": round(time.perf_counter() - t1, 4),
+                                    "ahead": made is not None, "seconds_computing": round(computing, 4)}
     joined = [] if added is None else [(added, "limit")]  # (genes of the rows that join the front, their source)
     if coarse_lattice is not None:
         fine, ctrl, members = _with_fine_lattice(fine, ctrl, summary, coarse_lattice,
@@ -362,6 +374,67 @@ def _with_fine_lattice(fine: Scenario, ctrl: np.ndarray, summary: dict, coarse: 
                                "seconds_lattice": round(plans.seconds, 4),
                                "seconds": round(time.perf_counter() - t0, 4)}
     return fine, ctrl, members
+
+
+@dataclass
+class LimitMembersAhead:
+    """The limit's members (_limit_representation, _limit_members) computed in a process forked beside this one
+    while the seeding's planners and NSGA-II run here, in the representation the descent will most likely run
+    in: the scenario's subdivided along the limit's median path (`ahead_scenario`; the descent's own is
+    subdivided along the search front's median path, the same count on 10 of benchmarks/limit.py's 11 maps). In
+    a thread beside NSGA-II the same work made NSGA-II's many short kernel calls wait for the GIL, and the plan
+    took longer; a process has a GIL of its own."""
+
+    control_points: int  # of the representation they are computed in
+    process: object  # the multiprocessing.Process computing them
+    results: object  # the end of the pipe it sends them through
+
+    @classmethod
+    def start(cls, scenario: Scenario, limit: LimitPlans, seconds: float) -> LimitMembersAhead:
+        import multiprocessing
+
+        fine = ahead_scenario(scenario, limit)
+        results, sent = multiprocessing.get_context("fork").Pipe(duplex=False)
+        process = start_beside(_members_to_pipe, (fine, limit, seconds, sent), "hybridplan-limit-members")
+        sent.close()  # the child's end: when the child ends without sending, recv() raises EOFError
+        return cls(fine.control_points, process, results)
+
+    def take(self, fine: Scenario) -> tuple | None:
+        """(the finer count, its matrix or None, the widest fit's share kept, the members' genes, their seconds)
+        as _refine_by_descent computes them, if `fine` has the count they were computed at (the same scenario
+        then: both are _subdivided's); else, or if the process ended without them, None. The process is ended
+        either way."""
+        made = None
+        if fine.control_points == self.control_points:
+            try:
+                made = self.results.recv()
+            except EOFError:  # it failed (its traceback is on stderr): computed here again, which raises the same
+                made = None
+        self.close()
+        return made
+
+    def close(self) -> None:
+        if self.process.is_alive():
+            self.process.kill()
+        self.process.join()
+        self.results.close()
+
+
+def ahead_scenario(scenario: Scenario, limit: LimitPlans) -> Scenario:
+    """The representation LimitMembersAhead computes the limit's members in: the scenario's subdivided along the
+    limit's median path, as _subdivided subdivides it along the search front's."""
+    nothing = np.zeros((0, scenario.control_points + 2, 2))
+    return _subdivided(scenario, nothing, float(np.median(limit.lengths)))[0]
+
+
+def _members_to_pipe(fine: Scenario, limit: LimitPlans, seconds: float, sent) -> None:
+    """In LimitMembersAhead's process: the limit's members of `fine` as _refine_by_descent makes them (within
+    `seconds` of now), sent through the pipe."""
+    t0 = time.perf_counter()
+    with threadpool_limits(limits=1, user_api="blas"):
+        finer, matrix, keeps, widest_fit = _limit_representation(fine, limit)
+        added = _limit_members(fine, limit, t0 + seconds, finer, matrix, widest_fit)
+    sent.send((finer.control_points, matrix, keeps, added, time.perf_counter() - t0))
 
 
 def _limit_representation(fine: Scenario, limit: LimitPlans
@@ -540,6 +613,16 @@ def _refine_by_nlp(scenario: Scenario, solutions: tuple[Solution, ...], classes:
     return new, summary
 
 
+def _limit_members_ahead(scenario: Scenario, options: PipelineOptions, limit: LimitPlans | None,
+                         use_lattice: bool) -> LimitMembersAhead | None:
+    """The limit's members started in a process beside this one, where the refinement will take them (the
+    descent, with the clearance alone and the limit as a seed source) and a process may be forked."""
+    if not (options.refine and options.refinement.method == "descent" and use_lattice and limit is not None
+            and limit.polylines and scenario.measures == ("clearance",) and can_fork_beside()):
+        return None
+    return LimitMembersAhead.start(scenario, limit, options.refinement.seconds)
+
+
 def check_monotone_route(scenario: Scenario, lattice: LatticePlans) -> None:
     """A monotone task needs an x-monotone route: refuse one whose monotone lattice has no path, before
     any search (the search would only end with no feasible path)."""
@@ -652,54 +735,63 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
     lattice = None
     # Seeding solves hundreds of tiny least-squares fits: more BLAS threads only contend for them (on a busy
     # two-core machine they made the fits several times slower; benchmarks/README.md, lattice seeding).
-    limit = None
-    with threadpool_limits(limits=1, user_api="blas"):
-        if uses_limit(scenario) and (use_lattice or ("clearance" in scenario.measures
-                                                     and scenario.reference_point is None)):
-            Progress("limit", 1, quiet=options.quiet).message(
-                "limit: the exact shortest paths that keep each clearance level")
-            limit = scenario_limit(scenario)
-        if (use_lattice or scenario.control_points == AUTO or scenario.monotone
-                or scenario.reference_point is None):
-            Progress("lattice", 1, quiet=options.quiet).message("lattice: the Pareto front of 16-connected grid paths")
-            lattice = lattice_plans(scenario)
-            check_monotone_route(scenario, lattice)
-            scenario = with_reference(scenario, lattice, limit)
-        if scenario.control_points == AUTO:  # the same for every seeding arm: it rests on the lattice (and limit)
-            scenario = size_representation(scenario, lattice, sizing_plans(limit))
-            choice = scenario.representation_choice
-            Progress("sizing", 1, quiet=options.quiet).message(
-                f"representation: {scenario.control_points} free control points ({choice['reason']})")
-        initial = initial_population(scenario, options, pop_size, rng, lattice, limit)
-    seconds["seeding"] = time.perf_counter() - t0
-
-    reference = scenario.hv_reference()
-    result = run_nsga2(scenario.representation(), scenario.objective_model(search=True), scenario.operators, pop_size,
-                       generations, options.seed, reference, initial=initial.genes, quiet=options.quiet)
-    seconds["nsga2"] = result.seconds
-
-    t0 = time.perf_counter()
-    Progress("scoring", 1, quiet=options.quiet).message("scoring the final front exactly (0.05-cell sampling)")
-    solutions = final_front(scenario, result.genes, _sources(result.genes, initial), initial.classes)
-    seconds["scoring"] = time.perf_counter() - t0
-    refinement = None
-    searched = scenario  # refinement may subdivide the representation; the search's operators are this one's
-    if options.refine:
-        t0 = time.perf_counter()
-        clearance = "clearance" in scenario.measures
-        how = ("every member by exact-gradient descent" if options.refinement.method == "descent"
-               else "the front's ends with the clearance's epigraph NLP" if clearance
-               else f"front members ({options.refinement.select}) with CasADi/IPOPT")
-        Progress("refine", 1, quiet=options.quiet).message(f"refining {how}")
-        # The descent's products are of a front's gradients, the fits' and NLP's smaller: more BLAS threads
-        # than one only contend for them, and with another process on the other core they made the stage
-        # two to four times slower (benchmarks/README.md, "How close to the best possible").
+    limit, ahead = None, None
+    try:
         with threadpool_limits(limits=1, user_api="blas"):
-            scenario, solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement,
-                                                           result.evaluations, limit=limit if clearance else None,
-                                                           join_limit=use_lattice,
-                                                           coarse_lattice=lattice if use_lattice else None)
-        seconds["refine"] = time.perf_counter() - t0
+            if uses_limit(scenario) and (use_lattice or ("clearance" in scenario.measures
+                                                         and scenario.reference_point is None)):
+                Progress("limit", 1, quiet=options.quiet).message(
+                    "limit: the exact shortest paths that keep each clearance level")
+                limit = scenario_limit(scenario)
+            if (use_lattice or scenario.control_points == AUTO or scenario.monotone
+                    or scenario.reference_point is None):
+                Progress("lattice", 1, quiet=options.quiet).message(
+                    "lattice: the Pareto front of 16-connected grid paths")
+                lattice = lattice_plans(scenario)
+                check_monotone_route(scenario, lattice)
+                scenario = with_reference(scenario, lattice, limit)
+            if scenario.control_points == AUTO:  # the same for every seeding arm: it rests on the lattice (and limit)
+                scenario = size_representation(scenario, lattice, sizing_plans(limit))
+                choice = scenario.representation_choice
+                Progress("sizing", 1, quiet=options.quiet).message(
+                    f"representation: {scenario.control_points} free control points ({choice['reason']})")
+            # the limit's members for the refinement, made beside the planners and NSGA-II (from this scenario,
+            # the one the refinement starts from)
+            ahead = _limit_members_ahead(scenario, options, limit, use_lattice)
+            initial = initial_population(scenario, options, pop_size, rng, lattice, limit)
+        seconds["seeding"] = time.perf_counter() - t0
+
+        reference = scenario.hv_reference()
+        result = run_nsga2(scenario.representation(), scenario.objective_model(search=True), scenario.operators,
+                           pop_size, generations, options.seed, reference, initial=initial.genes, quiet=options.quiet)
+        seconds["nsga2"] = result.seconds
+
+        t0 = time.perf_counter()
+        Progress("scoring", 1, quiet=options.quiet).message("scoring the final front exactly (0.05-cell sampling)")
+        solutions = final_front(scenario, result.genes, _sources(result.genes, initial), initial.classes)
+        seconds["scoring"] = time.perf_counter() - t0
+        refinement = None
+        searched = scenario  # refinement may subdivide the representation; the search's operators are this one's
+        if options.refine:
+            t0 = time.perf_counter()
+            clearance = "clearance" in scenario.measures
+            how = ("every member by exact-gradient descent" if options.refinement.method == "descent"
+                   else "the front's ends with the clearance's epigraph NLP" if clearance
+                   else f"front members ({options.refinement.select}) with CasADi/IPOPT")
+            Progress("refine", 1, quiet=options.quiet).message(f"refining {how}")
+            # The descent's products are of a front's gradients, the fits' and NLP's smaller: more BLAS threads
+            # than one only contend for them, and with another process on the other core they made the stage
+            # two to four times slower (benchmarks/README.md, "How close to the best possible").
+            with threadpool_limits(limits=1, user_api="blas"):
+                scenario, solutions, refinement = refine_front(scenario, solutions, initial.classes, options.refinement,
+                                                               result.evaluations, limit=limit if clearance else None,
+                                                               join_limit=use_lattice,
+                                                               coarse_lattice=lattice if use_lattice else None,
+                                                               ahead=ahead)
+            seconds["refine"] = time.perf_counter() - t0
+    finally:
+        if ahead is not None:  # ended whether the refinement took its members or not (it failed, say)
+            ahead.close()
 
     classes_on_front = sorted({s.homotopy for s in solutions}, key=lambda h: int(h[1:]))
     run = {

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -399,3 +400,36 @@ def test_the_limits_widest_seeds_are_fitted_finer_where_the_refined_count_cuts_t
     assert fine_metrics.safety.max() > coarse_best + 0.01
     # the NLP steps run on threads: the same members on every call
     assert np.array_equal(_limit_members(coarse, limit, deadline), coarse_members)
+
+
+def test_the_limits_members_made_ahead_are_the_ones_the_refinement_makes(monkeypatch):
+    """The limit's members made in a process beside the planners and NSGA-II (pipeline.LimitMembersAhead) are
+    those the refinement makes itself with no process beside (HYBRIDPLAN_THREADS=1): the same front, to the bit.
+    Where they were made at another count than the descent's, or their process ends without them, the
+    refinement makes them itself, the same."""
+    import hybridplan.pipeline as pipeline
+
+    def front(threads: str):
+        monkeypatch.setenv("HYBRIDPLAN_THREADS", threads)
+        made = run_pipeline(_scenario(), pipeline_options(seed=1, quiet=True))
+        return [(s.objectives, s.control_points.tolist()) for s in made.solutions], \
+            made.run["refinement"]["limit_members"]
+
+    alone, alone_members = front("1")
+    beside, beside_members = front("2")
+    assert not alone_members["ahead"] and beside_members["ahead"]
+    assert beside == alone
+    assert beside_members["seconds"] < beside_members["seconds_computing"]  # made while the search ran
+
+    with monkeypatch.context() as changed:  # made at a count the descent does not run at
+        changed.setattr(pipeline, "ahead_scenario", lambda scenario, limit: replace(
+            pipeline._subdivided(scenario, np.zeros((0, 14, 2)), 0.0)[0], control_points=2 * 12 + 1))
+        other, other_members = front("2")
+    assert not other_members["ahead"] and other == alone
+
+    def fails(*args):
+        raise RuntimeError("the members' process fails")
+
+    monkeypatch.setattr(pipeline, "_members_to_pipe", fails)
+    failed, failed_members = front("2")
+    assert not failed_members["ahead"] and failed == alone

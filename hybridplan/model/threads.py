@@ -9,6 +9,7 @@ core would want); by default the cores this process may run on, at most MAX_THRE
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import TypeVar
@@ -49,6 +50,33 @@ def thread_count() -> int:
 
             raise InputError(f"HYBRIDPLAN_THREADS={named!r}: expected a whole number of threads") from None
     return max(1, min(MAX_THREADS, len(os.sched_getaffinity(0))))
+
+
+def can_fork_beside() -> bool:
+    """Whether work may go to a forked process beside this one: on Linux (where fork is the way to start one
+    that has what this one has computed), with two threads or more to use (thread_count: HYBRIDPLAN_THREADS=1
+    keeps a run to one core), and not from a daemonic process (a multiprocessing.Pool's worker may not start
+    one)."""
+    import multiprocessing
+
+    return sys.platform.startswith("linux") and thread_count() >= 2 and not multiprocessing.current_process().daemon
+
+
+def start_beside(target: Callable[..., None], args: tuple, name: str):
+    """Start `target(*args)` in a process forked beside this one (where can_fork_beside holds) and return it
+    (a multiprocessing.Process): it starts with all this one has computed and holds a GIL of its own."""
+    import multiprocessing
+    import warnings
+
+    child = multiprocessing.get_context("fork").Process(target=target, args=args, name=name, daemon=True)
+    with warnings.catch_warnings():
+        # Python 3.12 on warns of fork() in a process with threads: a lock one of them holds stays held in the
+        # child. Ours hold none between batches (the scoring pool's wait for work; the child makes its own pool,
+        # _forget_pool), and a fork is started only between batches.
+        warnings.filterwarnings("ignore", message=".*use of fork\\(\\) may lead to deadlocks",
+                                category=DeprecationWarning)
+        child.start()
+    return child
 
 
 def over_rows(count: int, work: Callable[[int, int], None], min_rows: int = MIN_ROWS) -> None:
