@@ -430,6 +430,9 @@ def ahead_scenario(scenario: Scenario, limit: LimitPlans) -> Scenario:
 def _members_to_pipe(fine: Scenario, limit: LimitPlans, seconds: float, sent) -> None:
     """In LimitMembersAhead's process: the limit's members of `fine` as _refine_by_descent makes them (within
     `seconds` of now), sent through the pipe."""
+    import os
+
+    os.nice(10)  # what this one's planners and search leave of the cores: where they are not taken, they slowed it
     t0 = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
         finer, matrix, keeps, widest_fit = _limit_representation(fine, limit)
