@@ -412,14 +412,20 @@ def test_the_limits_members_made_ahead_are_the_ones_the_refinement_makes(monkeyp
     def front(threads: str):
         monkeypatch.setenv("HYBRIDPLAN_THREADS", threads)
         made = run_pipeline(_scenario(), pipeline_options(seed=1, quiet=True))
+        fronts.append(made)
         return [(s.objectives, s.control_points.tolist()) for s in made.solutions], \
             made.run["refinement"]["limit_members"]
 
+    from hybridplan.report.pipeline_report import _limit_lines
+
+    fronts = []
     alone, alone_members = front("1")
     beside, beside_members = front("2")
     assert not alone_members["ahead"] and beside_members["ahead"]
     assert beside == alone
     assert beside_members["seconds"] < beside_members["seconds_computing"]  # made while the search ran
+    said = f"beside the search, in {beside_members['seconds_computing']:.2f} s"
+    assert said in _limit_lines(fronts[1].run)[-1] and "beside" not in _limit_lines(fronts[0].run)[-1]
 
     with monkeypatch.context() as changed:  # made at a count the descent does not run at
         changed.setattr(pipeline, "ahead_scenario", lambda scenario, limit: replace(

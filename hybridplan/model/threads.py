@@ -3,7 +3,8 @@ values depend on that path alone, so the batch's rows are split into contiguous 
 the results are the very same as from one thread (each thread keeps its own cell marks, cell_walk.Stamps).
 
 HYBRIDPLAN_THREADS sets how many threads (1: the calling thread alone, as a batch job running one process a
-core would want); by default the cores this process may run on, at most MAX_THREADS.
+core would want); by default the cores this process may run on, at most MAX_THREADS. Work that holds the GIL
+goes to a process forked beside this one instead (`can_fork_beside`, `start_beside`), where there are two threads.
 """
 
 from __future__ import annotations

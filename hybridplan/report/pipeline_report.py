@@ -185,8 +185,10 @@ def _limit_lines(run: dict) -> list[str]:
     if nlp or members:
         spent = float(nlp.get("seconds", 0.0)) + float(members.get("seconds", 0.0))
         accepted = nlp.get("accepted", 0)
+        # made beside the search (pipeline.LimitMembersAhead), the members cost the run only the wait for them
+        beside = f" (beside the search, in {members['seconds_computing']:.2f} s)" if members.get("ahead") else ""
         lines.append(f"refinement (clearance epigraph NLP): {members.get('count', 0)} limit paths made safer in the "
-                     f"refined representation, {len(nlp.get('steps', []))} front steps ({accepted} accepted); "
+                     f"refined representation{beside}, {len(nlp.get('steps', []))} front steps ({accepted} accepted); "
                      f"{spent:.2f} s, {spent / total:.0%} of the run")
     return lines
 
