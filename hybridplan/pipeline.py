@@ -431,8 +431,12 @@ def _members_to_pipe(fine: Scenario, limit: LimitPlans, seconds: float, sent) ->
     """In LimitMembersAhead's process: the limit's members of `fine` as _refine_by_descent makes them (within
     `seconds` of now), sent through the pipe."""
     import os
+    import signal
 
-    os.nice(10)  # what this one's planners and search leave of the cores: where they are not taken, they slowed it
+    # on what the planners and the search leave of the cores: at normal priority, its work where it went unused (the
+    # descent at another count) slowed them (random-32-32-20's command 1.21 x)
+    os.nice(10)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the parent's to answer, which ends this one (close)
     t0 = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
         finer, matrix, keeps, widest_fit = _limit_representation(fine, limit)
