@@ -525,7 +525,7 @@ def main() -> None:
               f"{bracket['widest'][0]:.4f}..{bracket['widest'][1]:.4f}{turned}", flush=True)
     print_table(rows, args.maps, walls, trees)
     for other in trees[1:]:
-        print_time_split(rows, args.maps, walls, trees[0], other)
+        print_time_split(rows, args.maps, walls, other)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     from hybridplan._version import __version__
@@ -559,23 +559,23 @@ def print_table(rows: list[dict], maps: list[str], walls: dict, trees: list[str]
                         for t in trees[1:]))
 
 
-def print_time_split(rows: list[dict], maps: list[str], walls: dict, mine: str, other: str) -> None:
-    """The first tree's wall time over `other`'s, map by map, split in two: the limit's seeds and the NLP (what
-    the clearance's own stages took, `limit_seconds` + `nlp_seconds`) over the other's wall, and the rest of the
-    command over it; then the median and the ratio of the totals. Medians over the seeds, each seed's ratio of
+def print_time_split(rows: list[dict], maps: list[str], walls: dict, other: str) -> None:
+    """The first tree's wall time (its `rows`) over `other`'s, map by map, split in two: the limit's seeds and the
+    NLP (what the clearance's own stages took, `limit_seconds` + `nlp_seconds`) over the other's wall, and the rest
+    of the command over it; then the median and the ratio of the totals. Medians over the seeds, each seed's ratio of
     the two runs side by side."""
     print(f"\n| map | wall / {Path(other).name}'s | limit seeds + NLP / its wall | the rest / its wall |")
     print("|---|---|---|---|")
-    ratios, totals = [], [0.0, 0.0]
+    ratios, ours_total, theirs_total = [], 0.0, 0.0
     for name in maps:
         runs = sorted((r for r in rows if r["map"] == name), key=lambda r: r["seed"])
         theirs = np.array(walls[name][other])
         ours = np.array([r["wall"] for r in runs])
         new = np.array([r["limit_seconds"] + r["nlp_seconds"] for r in runs])
         ratios.append(float(np.median(ours / theirs)))
-        totals = [totals[0] + float(ours.sum()), totals[1] + float(theirs.sum())]
+        ours_total, theirs_total = ours_total + float(ours.sum()), theirs_total + float(theirs.sum())
         print(f"| {name} | {ratios[-1]:.2f} | {np.median(new / theirs):.2f} | {np.median((ours - new) / theirs):.2f} |")
-    print(f"median {np.median(ratios):.2f}, over all maps' time {totals[0] / totals[1]:.2f}; "
+    print(f"median {np.median(ratios):.2f}, over all maps' time {ours_total / theirs_total:.2f}; "
           f"above 1.3 on {sum(r > 1.3 for r in ratios)} of {len(ratios)}")
 
 

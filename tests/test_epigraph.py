@@ -408,34 +408,31 @@ def test_the_limits_members_made_ahead_are_the_ones_the_refinement_makes(monkeyp
     Where they were made at another count than the descent's, or their process ends without them, the
     refinement makes them itself, the same."""
     import hybridplan.pipeline as pipeline
+    from hybridplan.report.pipeline_report import _limit_lines
 
     def front(threads: str):
         monkeypatch.setenv("HYBRIDPLAN_THREADS", threads)
-        made = run_pipeline(_scenario(), pipeline_options(seed=1, quiet=True))
-        fronts.append(made)
-        return [(s.objectives, s.control_points.tolist()) for s in made.solutions], \
-            made.run["refinement"]["limit_members"]
+        return run_pipeline(_scenario(), pipeline_options(seed=1, quiet=True))
 
-    from hybridplan.report.pipeline_report import _limit_lines
+    def solutions(made) -> list:
+        return [(s.objectives, s.control_points.tolist()) for s in made.solutions]
 
-    fronts = []
-    alone, alone_members = front("1")
-    beside, beside_members = front("2")
+    alone, beside = front("1"), front("2")
+    alone_members, beside_members = (f.run["refinement"]["limit_members"] for f in (alone, beside))
     assert not alone_members["ahead"] and beside_members["ahead"]
-    assert beside == alone
+    assert solutions(beside) == solutions(alone)
     assert beside_members["seconds"] < beside_members["seconds_computing"]  # made while the search ran
     said = f"beside the search, in {beside_members['seconds_computing']:.2f} s"
-    assert said in _limit_lines(fronts[1].run)[-1] and "beside" not in _limit_lines(fronts[0].run)[-1]
+    assert said in _limit_lines(beside.run)[-1] and "beside" not in _limit_lines(alone.run)[-1]
 
-    with monkeypatch.context() as changed:  # made at a count the descent does not run at
-        changed.setattr(pipeline, "ahead_scenario", lambda scenario, limit: replace(
-            pipeline._subdivided(scenario, np.zeros((0, 14, 2)), 0.0)[0], control_points=2 * 12 + 1))
-        other, other_members = front("2")
-    assert not other_members["ahead"] and other == alone
+    with monkeypatch.context() as changed:  # made at a count the descent does not run at (12 -> 23 -> 45)
+        changed.setattr(pipeline, "ahead_scenario", lambda scenario, limit: replace(scenario, control_points=25))
+        other = front("2")
+    assert not other.run["refinement"]["limit_members"]["ahead"] and solutions(other) == solutions(alone)
 
     def fails(*args):
         raise RuntimeError("the members' process fails")
 
     monkeypatch.setattr(pipeline, "_members_to_pipe", fails)
-    failed, failed_members = front("2")
-    assert not failed_members["ahead"] and failed == alone
+    failed = front("2")
+    assert not failed.run["refinement"]["limit_members"]["ahead"] and solutions(failed) == solutions(alone)
