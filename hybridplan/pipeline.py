@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 import time
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -47,7 +48,7 @@ from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
 from hybridplan.seeding.limit import LimitPlans, limit_plans
 from hybridplan.seeding.planners import PLANNERS
 from hybridplan.seeding.sizing import size_representation
-from hybridplan.seeding.stage import SeedOptions, seeded_population
+from hybridplan.seeding.stage import LimitFitter, SeedOptions, seeded_population
 
 # random; lattice alone; an OMPL planner with the lattice (the default hybrid); an OMPL planner alone
 SEEDERS = ("random", "lattice", *PLANNERS, *(f"{p}-only" for p in PLANNERS))
@@ -143,16 +144,18 @@ def random_population(scenario: Scenario, pop_size: int, rng: np.random.Generato
 
 def initial_population(scenario: Scenario, options: PipelineOptions, pop_size: int,
                        rng: np.random.Generator, lattice: LatticePlans | None = None,
-                       limit: LimitPlans | None = None) -> InitialPopulation:
+                       limit: LimitPlans | None = None, limit_fits: Callable[[], tuple] | None = None
+                       ) -> InitialPopulation:
     """Random genes, or seeds (seeded_population) from the sources `options.seed_with` names; the limit's
-    join the lattice's (`limit`: None where the scenario does not use them)."""
+    join the lattice's (`limit`: None where the scenario does not use them; `limit_fits`: seeded_population's)."""
     planner, use_lattice = seed_sources(options.seed_with)
     if planner is None and not use_lattice:
         return random_population(scenario, pop_size, rng)
     genes, sources, report, classes = seeded_population(scenario, planner, pop_size, rng, options.seed,
                                                         options.seeding, quiet=options.quiet,
                                                         lattice=lattice if use_lattice else None,
-                                                        limit=limit if use_lattice else None)
+                                                        limit=limit if use_lattice else None,
+                                                        limit_fits=limit_fits)
     return InitialPopulation(genes, sources, classes, report.as_dict())
 
 
@@ -243,7 +246,7 @@ def _sources(genes: np.ndarray, initial: InitialPopulation) -> list[str]:
 def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                  options: RefineOptions, search_evaluations: int, subdivide: bool = True,
                  limit: LimitPlans | None = None, join_limit: bool = False, size: int = 0,
-                 coarse_lattice: LatticePlans | None = None, ahead: LimitMembersAhead | None = None
+                 coarse_lattice: LatticePlans | None = None, ahead: LimitAhead | None = None
                  ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Refine the front: (the scenario whose representation the new front's control points use, the
     new front, the stage's summary for front.json). `search_evaluations`: what NSGA-II spent, which
@@ -254,8 +257,7 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
     first, made as safe as the NLP can at their length, and descend beside it. `size`: the descent's front
     may grow to that many members (descent.descend). With the `coarse_lattice`'s plans, where the scenario
     uses the refined lattice (fine_lattice.uses_fine_lattice), its paths join the descent's front the same way.
-    `ahead`: the limit's members computed ahead (LimitMembersAhead), taken where they are of the representation
-    the descent runs in."""
+    `ahead`: the limit's members made in the process beside (LimitAhead), taken from it."""
     polish = "clearance" in scenario.measures and len(scenario.measures) == 1
     if options.method == "nlp":
         if polish:  # the clearance's epigraph NLPs: the other smooth surrogates would gain it nothing
@@ -274,13 +276,13 @@ def refine_front(scenario: Scenario, solutions: tuple[Solution, ...], classes: C
 def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                        options: RefineOptions, search_evaluations: int,
                        subdivide: bool = True, limit: LimitPlans | None = None, size: int = 0,
-                       coarse_lattice: LatticePlans | None = None, ahead: LimitMembersAhead | None = None
+                       coarse_lattice: LatticePlans | None = None, ahead: LimitAhead | None = None
                        ) -> tuple[Scenario, tuple[Solution, ...], dict]:
     """Every member descends on the exact objectives (descent.py), in a representation with free points
     about `FINE_SPACING` apart along the route when the B-spline can be subdivided into the same curves
-    (and `subdivide`). The limit's paths, fitted in that representation and made safer (_limit_members),
-    descend beside them (from `ahead` where it computed them in that representation); with the `coarse_lattice`'s
-    plans, the refined lattice's paths (_with_fine_lattice)."""
+    (and `subdivide`). The limit's paths, fitted in the one of the limit's median path and made safer
+    (_limit_members; by `ahead` when given), descend beside them, at the finer of the two; with the
+    `coarse_lattice`'s plans, the refined lattice's paths (_with_fine_lattice)."""
     t0 = time.perf_counter()
     summary = {"method": "descent", "front_members": len(solutions), "accepted": 0, "refined_on_front": 0}
     if not solutions or not all(s.feasible for s in solutions):
@@ -291,20 +293,29 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
     added = None
     if limit is not None and limit.polylines:
         t1 = time.perf_counter()
-        made = ahead.take(fine) if ahead is not None and subdivide else None
-        if made is None:
-            finer, matrix, keeps, widest_fit = (_limit_representation(fine, limit) if subdivide
-                                                else (fine, None, None, None))
-            added = _limit_members(fine, limit, t0 + options.seconds, finer, matrix, widest_fit)
-            computing = time.perf_counter() - t1
-        else:
-            count, matrix, keeps, added, computing = made
-            finer = fine if matrix is None else replace(fine, control_points=count)
-        if matrix is not None:  # the front's curves, the same, in the finer representation
-            fine, ctrl = finer, matrix[None] @ ctrl
+        # The members are made at the count along the limit's median path (ahead_scenario), beside (`ahead`)
+        # or here alike, so that they are the same where that is not the front's count (random-32-32-20: 29
+        # free points against 57). Both counts are the search's B-spline subdivided: the front and the members
+        # descend together at the finer, the other's curves subdivided into it, the same curves.
+        at = ahead_scenario(scenario, limit) if subdivide else fine
+        made = ahead.take(at) if ahead is not None and subdivide else None
+        beside = made is not None
+        if not beside:
+            finer, matrix, keeps, widest_fit = (_limit_representation(at, limit) if subdivide
+                                                else (at, None, None, None))
+            added = _limit_members(at, limit, t0 + options.seconds, finer, matrix, widest_fit)
+            made = (finer.control_points, keeps, added, time.perf_counter() - t1)
+        count, keeps, added, computing = made
+        if count > fine.control_points:
+            ctrl = _subdivided_to(fine, ctrl, count)
+            fine = replace(fine, control_points=count)
+        elif count < fine.control_points and len(added):
+            members = replace(fine, control_points=count).representation().control_points(added)
+            added = _subdivided_to(replace(fine, control_points=count), members, fine.control_points)[:, 1:-1]
+            added = added.reshape(len(added), -1)
         summary["limit_members"] = {"count": len(added), "control_points": fine.control_points,
                                     "widest_fit_keeps": keeps, "seconds": round(time.perf_counter() - t1, 4),
-                                    "ahead": made is not None, "seconds_computing": round(computing, 4)}
+                                    "ahead": beside, "seconds_computing": round(computing, 4)}
     joined = [] if added is None else [(added, "limit")]  # (genes of the rows that join the front, their source)
     if coarse_lattice is not None:
         fine, ctrl, members = _with_fine_lattice(fine, ctrl, summary, coarse_lattice,
@@ -377,41 +388,82 @@ def _with_fine_lattice(fine: Scenario, ctrl: np.ndarray, summary: dict, coarse: 
 
 
 @dataclass
-class LimitMembersAhead:
-    """The limit's members (_limit_representation, _limit_members) computed in a process forked beside this one
-    while the seeding's planners and NSGA-II run here, in the representation the descent will most likely run
-    in: the scenario's subdivided along the limit's median path (`ahead_scenario`; the descent's own is
-    subdivided along the search front's median path, the same count on 10 of benchmarks/limit.py's 11 maps). In
-    a thread beside NSGA-II the same work made NSGA-II's many short kernel calls wait for the GIL, and the plan
-    took longer; a process has a GIL of its own."""
+class LimitAhead:
+    """The limit's work done in a process forked beside this one, which has a GIL of its own: for the descent,
+    the limit's members (_limit_representation, _limit_members), while the seeding's planners and NSGA-II run
+    here, then the fits of its seeds (stage.LimitFitter) that the seeding has not yet come to. The members are
+    made in the scenario's representation subdivided along the limit's median path (`ahead_scenario`), as the
+    refinement makes them (the descent's front is subdivided along the search front's median path: the same
+    count on 10 of benchmarks/limit.py's 11 maps, and both descend at the finer). In a thread beside NSGA-II
+    the same work made NSGA-II's many short kernel calls wait for the GIL, and the plan took longer.
 
-    control_points: int  # of the representation they are computed in
-    process: object  # the multiprocessing.Process computing them
-    results: object  # the end of the pipe it sends them through
+    The fits are shared out as they come: each side claims the next plan from a counter both see, so that
+    where the planners take long (maze-64-w4: 4 s) the process makes them all, and where they are quick the
+    seeding makes them itself while the members are made. Each fit depends on its plan alone: the same
+    wherever it is made."""
+
+    control_points: int | None  # of the representation the members are made in; None: they are not made
+    fitter: LimitFitter
+    next_fit: object  # the shared counter: the next plan to fit
+    process: object  # the multiprocessing.Process doing the work
+    results: object  # the end of the pipe it sends its results through, each (its name, it)
+    received: dict = field(default_factory=dict)  # what came through it, by name: "members", ("fit", k)
 
     @classmethod
-    def start(cls, scenario: Scenario, limit: LimitPlans, seconds: float) -> LimitMembersAhead:
+    def start(cls, scenario: Scenario, limit: LimitPlans, fit_rounds: int, members_seconds: float | None
+              ) -> LimitAhead:
+        """Make the limit's members within `members_seconds` (unless None), and fit its paths in `scenario`
+        (fit_rounds: stage.fit_limit's)."""
         import multiprocessing
 
-        fine = ahead_scenario(scenario, limit)
-        results, sent = multiprocessing.get_context("fork").Pipe(duplex=False)
-        process = start_beside(_members_to_pipe, (fine, limit, seconds, sent), "hybridplan-limit-members")
+        context = multiprocessing.get_context("fork")
+        fine = None if members_seconds is None else ahead_scenario(scenario, limit)
+        fitter = LimitFitter(scenario, limit, fit_rounds)
+        next_fit = context.Value("i", 0)
+        results, sent = context.Pipe(duplex=False)
+        process = start_beside(_limit_work_to_pipe, (fitter, next_fit, fine, limit, members_seconds, sent),
+                               "hybridplan-limit")
         sent.close()  # the child's end: when the child ends without sending, recv() raises EOFError
-        return cls(fine.control_points, process, results)
+        return cls(None if fine is None else fine.control_points, fitter, next_fit, process, results)
+
+    def take_fits(self) -> tuple[list, list, int]:
+        """(the limit's plans, their fits, how many were made beside) as stage.fit_limit makes them: the plans
+        the process has not claimed fitted here, and its own taken from it (made here too if it ended
+        without them: it failed, and its traceback is on stderr)."""
+        count = len(self.fitter.plans)
+        here = {}
+        while (k := _claim(self.next_fit)) < count:
+            here[k] = self.fitter.fit(k)
+        beside = [("fit", k) for k in range(count) if k not in here]
+        while not all(key in self.received for key in beside) and self._receive():
+            pass
+        for key in beside:
+            if key not in self.received:  # the process ended without it
+                here[key[1]] = self.fitter.fit(key[1])
+        fits = [here[k] if k in here else self.received.pop(("fit", k)) for k in range(count)]
+        return self.fitter.plans, fits, count - len(here)
 
     def take(self, fine: Scenario) -> tuple | None:
-        """(the finer count, its matrix or None, the widest fit's share kept, the members' genes, their seconds)
-        as _refine_by_descent computes them, if `fine` has the count they were computed at (the same scenario
-        then: both are _subdivided's); else, or if the process ended without them, None. The process is ended
+        """(the count of their representation, the widest fit's share kept, the members' genes, their seconds)
+        as _refine_by_descent makes them, if `fine` has the count they were made at (the same scenario then:
+        both are ahead_scenario's); else, or if the process ended without them, None. The process is ended
         either way."""
         made = None
-        if fine.control_points == self.control_points:
-            try:
-                made = self.results.recv()
-            except EOFError:  # it failed (its traceback is on stderr): computed here again, which raises the same
-                made = None
+        if self.control_points is not None and fine.control_points == self.control_points:
+            while "members" not in self.received and self._receive():
+                pass
+            made = self.received.get("members")
         self.close()
         return made
+
+    def _receive(self) -> bool:
+        """File the process's next result under its name; False if it ended without more."""
+        try:
+            name, result = self.results.recv()
+        except EOFError:
+            return False
+        self.received[name] = result
+        return True
 
     def close(self) -> None:
         if self.process.is_alive():
@@ -420,16 +472,26 @@ class LimitMembersAhead:
         self.results.close()
 
 
+def _claim(counter) -> int:
+    """The next plan to fit, from LimitAhead's shared counter, claimed by this process alone."""
+    with counter.get_lock():
+        k = counter.value
+        counter.value = k + 1
+    return k
+
+
 def ahead_scenario(scenario: Scenario, limit: LimitPlans) -> Scenario:
-    """The representation LimitMembersAhead computes the limit's members in: the scenario's subdivided along the
-    limit's median path, as _subdivided subdivides it along the search front's."""
+    """The representation LimitAhead makes the limit's members in: the scenario's subdivided along the limit's
+    median path, as _subdivided subdivides it along the search front's."""
     nothing = np.zeros((0, scenario.control_points + 2, 2))
     return _subdivided(scenario, nothing, float(np.median(limit.lengths)))[0]
 
 
-def _members_to_pipe(fine: Scenario, limit: LimitPlans, seconds: float, sent) -> None:
-    """In LimitMembersAhead's process: the limit's members of `fine` as _refine_by_descent makes them (within
-    `seconds` of now), sent through the pipe."""
+def _limit_work_to_pipe(fitter: LimitFitter, next_fit, fine: Scenario | None, limit: LimitPlans,
+                        members_seconds: float | None, sent) -> None:
+    """In LimitAhead's process: unless `fine` is None, the limit's members of `fine` as _refine_by_descent
+    makes them (within `members_seconds`), then the fits of the plans it claims from `next_fit`, each sent
+    through the pipe when made."""
     import os
     import signal
 
@@ -437,11 +499,14 @@ def _members_to_pipe(fine: Scenario, limit: LimitPlans, seconds: float, sent) ->
     # descent at another count) slowed them (random-32-32-20's command 1.21 x)
     os.nice(10)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the parent's to answer, which ends this one (close)
-    t0 = time.perf_counter()
     with threadpool_limits(limits=1, user_api="blas"):
-        finer, matrix, keeps, widest_fit = _limit_representation(fine, limit)
-        added = _limit_members(fine, limit, t0 + seconds, finer, matrix, widest_fit)
-    sent.send((finer.control_points, matrix, keeps, added, time.perf_counter() - t0))
+        if fine is not None:
+            t0 = time.perf_counter()
+            finer, matrix, keeps, widest_fit = _limit_representation(fine, limit)
+            added = _limit_members(fine, limit, t0 + members_seconds, finer, matrix, widest_fit)
+            sent.send(("members", (finer.control_points, keeps, added, time.perf_counter() - t0)))
+        while (k := _claim(next_fit)) < len(fitter.plans):
+            sent.send((("fit", k), fitter.fit(k)))
 
 
 def _limit_representation(fine: Scenario, limit: LimitPlans
@@ -540,6 +605,19 @@ def _subdivided(scenario: Scenario, ctrl: np.ndarray, route: float) -> tuple[Sce
     return replace(scenario, control_points=rep.n_free), ctrl
 
 
+def _subdivided_to(scenario: Scenario, ctrl: np.ndarray, count: int) -> np.ndarray:
+    """The control points of the B-spline curves `ctrl (K, N, 2)` of `scenario`'s representation, subdivided
+    (the same curves) until they have `count` free points: a count `_subdivided` reaches from it. One matrix,
+    built as _limit_representation builds its, takes them there."""
+    rep, matrix = scenario.representation(), None
+    while rep.n_free < count:
+        rep, once = rep.subdivided()
+        matrix = once if matrix is None else once @ matrix
+    if rep.n_free != count:
+        raise ValueError(f"{scenario.control_points} free points do not subdivide into {count}")
+    return ctrl if matrix is None else matrix[None] @ ctrl
+
+
 def _polish_clearance(scenario: Scenario, solutions: tuple[Solution, ...], classes: ClassRegistry,
                       limit: LimitPlans | None, deadline: float) -> tuple[tuple[Solution, ...], dict]:
     """The clearance front's epigraph NLPs (refine/epigraph.py): its safest member made as safe as it can at
@@ -565,8 +643,13 @@ def _polish_clearance(scenario: Scenario, solutions: tuple[Solution, ...], class
         member, mode, bound, programs = planned
         return nlp.solve(genes[member], mode, bound, deadline, programs) if time.perf_counter() <= deadline else None
 
+    # The shorter steps start first: on their finer samples they take the longest (maze-64-w4: 2.0 and 2.7 s
+    # against the safer step's 0.6), and on two threads the safer one then goes to whichever comes free first,
+    # not before one of them. The results are judged in the plan's order all the same.
+    order = sorted(range(len(plan)), key=lambda k: plan[k][1] != "shorter")
     with threadpool_limits(limits=1, user_api="blas"):
-        results = each(step, plan)
+        ran = each(step, [plan[k] for k in order])
+    results = [ran[order.index(k)] for k in range(len(plan))]
     for (member, mode, bound, _), result in zip(plan, results):
         if result is None:
             summary["stopped_by"] = "time guard"
@@ -620,14 +703,16 @@ def _refine_by_nlp(scenario: Scenario, solutions: tuple[Solution, ...], classes:
     return new, summary
 
 
-def _limit_members_ahead(scenario: Scenario, options: PipelineOptions, limit: LimitPlans | None,
-                         use_lattice: bool) -> LimitMembersAhead | None:
-    """The limit's members started in a process beside this one, where the refinement will take them (the
-    descent, with the clearance alone and the limit as a seed source) and a process may be forked."""
-    if not (options.refine and options.refinement.method == "descent" and use_lattice and limit is not None
-            and limit.polylines and scenario.measures == ("clearance",) and can_fork_beside()):
+def _limit_ahead(scenario: Scenario, options: PipelineOptions, limit: LimitPlans | None,
+                 use_lattice: bool) -> LimitAhead | None:
+    """The limit's work started in a process beside this one, where the seeding takes the limit's paths (as a
+    seed source beside the lattice's) and a process may be forked: their fits, and the members the refinement
+    will take (the descent, with the clearance alone)."""
+    if not (use_lattice and limit is not None and limit.polylines and can_fork_beside()):
         return None
-    return LimitMembersAhead.start(scenario, limit, options.refinement.seconds)
+    members = options.refine and options.refinement.method == "descent" and scenario.measures == ("clearance",)
+    return LimitAhead.start(scenario, limit, options.seeding.fit_rounds,
+                            options.refinement.seconds if members else None)
 
 
 def check_monotone_route(scenario: Scenario, lattice: LatticePlans) -> None:
@@ -762,10 +847,11 @@ def run_pipeline(scenario: Scenario, options: PipelineOptions) -> Front:
                 choice = scenario.representation_choice
                 Progress("sizing", 1, quiet=options.quiet).message(
                     f"representation: {scenario.control_points} free control points ({choice['reason']})")
-            # the limit's members for the refinement, made beside the planners and NSGA-II (from this scenario,
-            # the one the refinement starts from)
-            ahead = _limit_members_ahead(scenario, options, limit, use_lattice)
-            initial = initial_population(scenario, options, pop_size, rng, lattice, limit)
+            # the limit's seeds fitted beside the planners, and its members for the refinement made beside
+            # NSGA-II (from this scenario, the one the search and the refinement start from)
+            ahead = _limit_ahead(scenario, options, limit, use_lattice)
+            initial = initial_population(scenario, options, pop_size, rng, lattice, limit,
+                                         ahead.take_fits if ahead is not None else None)
         seconds["seeding"] = time.perf_counter() - t0
 
         reference = scenario.hv_reference()

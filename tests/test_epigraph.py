@@ -15,6 +15,7 @@ from helpers import movingai_scenario, scipy_curve, scipy_signed_curvature
 
 import hybridplan.refine.epigraph as epigraph
 from hybridplan.io.scenario_file import scenario_from_dict
+from hybridplan.model.curves.fitting import FIT_ROUNDS
 from hybridplan.pipeline import pipeline_options, run_pipeline, with_reference
 from hybridplan.refine.epigraph import ClearanceNLP
 from hybridplan.seeding.limit import limit_plans
@@ -403,36 +404,126 @@ def test_the_limits_widest_seeds_are_fitted_finer_where_the_refined_count_cuts_t
 
 
 def test_the_limits_members_made_ahead_are_the_ones_the_refinement_makes(monkeypatch):
-    """The limit's members made in a process beside the planners and NSGA-II (pipeline.LimitMembersAhead) are
-    those the refinement makes itself with no process beside (HYBRIDPLAN_THREADS=1): the same front, to the bit.
-    Where they were made at another count than the descent's, or their process ends without them, the
-    refinement makes them itself, the same."""
+    """The limit's members made in a process beside the planners and NSGA-II (pipeline.LimitAhead), with the
+    seeds' fits it shares with the seeding, are those the seeding and the refinement make with no process
+    beside (HYBRIDPLAN_THREADS=1): the same front, to the bit, also where they are made at another count than
+    the front's. Where the process ends without its results, they are made here: the same front."""
     import hybridplan.pipeline as pipeline
     from hybridplan.report.pipeline_report import _limit_lines
 
-    def front(threads: str):
+    def front(threads: str, control_points: int = 12):
         monkeypatch.setenv("HYBRIDPLAN_THREADS", threads)
-        return run_pipeline(_scenario(), pipeline_options(seed=1, quiet=True))
+        return run_pipeline(replace(_scenario(), control_points=control_points), pipeline_options(seed=1, quiet=True))
 
     def solutions(made) -> list:
         return [(s.objectives, s.control_points.tolist()) for s in made.solutions]
 
+    def members_ahead(made) -> bool:
+        return made.run["refinement"]["limit_members"]["ahead"]
+
     alone, beside = front("1"), front("2")
-    alone_members, beside_members = (f.run["refinement"]["limit_members"] for f in (alone, beside))
-    assert not alone_members["ahead"] and beside_members["ahead"]
+    assert not members_ahead(alone) and members_ahead(beside)
+    assert alone.run["seeding"]["limit"]["fitted_beside"] == 0
+    assert 0 <= beside.run["seeding"]["limit"]["fitted_beside"] <= len(beside.run["seeding"]["limit"]["levels"])
     assert solutions(beside) == solutions(alone)
+    beside_members = beside.run["refinement"]["limit_members"]
     assert beside_members["seconds"] < beside_members["seconds_computing"]  # made while the search ran
     said = f"beside the search, in {beside_members['seconds_computing']:.2f} s"
     assert said in _limit_lines(beside.run)[-1] and "beside" not in _limit_lines(alone.run)[-1]
+    three = {**beside.run, "seeding": {**beside.run["seeding"], "limit": {**beside.run["seeding"]["limit"],
+                                                                         "fitted_beside": 3}}}
+    assert "kept as seeds, 3 fitted beside the planners;" in _limit_lines(three)[0]
+    assert "fitted beside" not in _limit_lines(alone.run)[0]
 
-    with monkeypatch.context() as changed:  # made at a count the descent does not run at (12 -> 23 -> 45)
-        changed.setattr(pipeline, "ahead_scenario", lambda scenario, limit: replace(scenario, control_points=25))
-        other = front("2")
-    assert not other.run["refinement"]["limit_members"]["ahead"] and solutions(other) == solutions(alone)
+    # Members made at a coarser count than the front's (the search's own, 4, where the front's is 13) join it
+    # subdivided, the same curves: the same front with and without the process beside
+    with monkeypatch.context() as changed:
+        changed.setattr(pipeline, "ahead_scenario", lambda scenario, limit: scenario)
+        coarse_alone, coarse_beside = front("1", control_points=4), front("2", control_points=4)
+    assert members_ahead(coarse_beside) and solutions(coarse_beside) == solutions(coarse_alone)
+    assert coarse_alone.run["refinement"]["control_points"] == {"search": 4, "front": 13}
 
     def fails(*args):
-        raise RuntimeError("the members' process fails")
+        raise RuntimeError("the limit's process fails")
 
-    monkeypatch.setattr(pipeline, "_members_to_pipe", fails)
+    monkeypatch.setattr(pipeline, "_limit_work_to_pipe", fails)
     failed = front("2")
-    assert not failed.run["refinement"]["limit_members"]["ahead"] and solutions(failed) == solutions(alone)
+    assert not members_ahead(failed) and failed.run["seeding"]["limit"]["fitted_beside"] == 0
+    assert solutions(failed) == solutions(alone)
+
+
+def _limit_fit_task():
+    """A scenario, its limit and the limit's fits made here (stage.fit_limit, FIT_ROUNDS rounds)."""
+    from hybridplan.pipeline import scenario_limit
+    from hybridplan.seeding.stage import fit_limit
+
+    scenario = _scenario()
+    limit = scenario_limit(scenario)
+    return scenario, limit, fit_limit(scenario, limit, FIT_ROUNDS)
+
+
+def _same_fits(made, expected) -> bool:
+    return len(made) == len(expected) and all(
+        np.array_equal(a.genes, b.genes) and (a.feasible, a.same_class, a.signature) == (b.feasible, b.same_class,
+                                                                                      b.signature)
+        for a, b in zip(made, expected))
+
+
+def test_the_limits_fits_made_beside_are_the_ones_made_here():
+    """LimitAhead's process, left to claim every plan (no members to make first), fits each limit path as
+    stage.fit_limit does here, to the bit, and says it made them all."""
+    import time
+
+    from hybridplan.pipeline import LimitAhead
+
+    scenario, limit, (plans, expected) = _limit_fit_task()
+    ahead = LimitAhead.start(scenario, limit, FIT_ROUNDS, None)
+    try:
+        deadline = time.perf_counter() + 60
+        while ahead.next_fit.value < len(plans) and time.perf_counter() < deadline:  # until it claimed them all
+            time.sleep(0.01)
+        made_plans, fits, beside = ahead.take_fits()
+    finally:
+        ahead.close()
+    assert beside == len(plans) > 0
+    assert [p.signature for p in made_plans] == [p.signature for p in plans]
+    assert _same_fits(fits, expected)
+
+
+def test_the_limits_fits_claimed_by_a_process_that_ends_are_made_here(monkeypatch):
+    """A plan the process claimed but never sent (it ended: failed, killed) is fitted by the seeding itself:
+    the same fits, none said to be made beside."""
+    import hybridplan.pipeline as pipeline
+    from hybridplan.pipeline import LimitAhead, _claim
+
+    def claims_one_and_ends(fitter, next_fit, *args):
+        _claim(next_fit)
+
+    monkeypatch.setattr(pipeline, "_limit_work_to_pipe", claims_one_and_ends)
+    scenario, limit, (_, expected) = _limit_fit_task()
+    ahead = LimitAhead.start(scenario, limit, FIT_ROUNDS, None)
+    try:
+        ahead.process.join()
+        assert ahead.next_fit.value == 1
+        _, fits, beside = ahead.take_fits()
+    finally:
+        ahead.close()
+    assert beside == 0 and _same_fits(fits, expected)
+
+
+def test_subdivided_to_keeps_the_curves_and_refuses_a_count_it_cannot_reach():
+    """pipeline._subdivided_to: control points of 4 free points taken to 13 (two subdivisions) give the same
+    curves, point for point; 12 is not a count 4 subdivides into."""
+    from hybridplan.pipeline import _subdivided_to
+
+    scenario = replace(_scenario(), control_points=4)
+    rng = np.random.default_rng(5)
+    rep = scenario.representation()
+    ctrl = rep.control_points(rep.lower + rng.random((3, rep.n_var)) * (rep.upper - rep.lower))
+    finer = _subdivided_to(scenario, ctrl, 13)
+    assert finer.shape == (3, 15, 2)
+    u = np.linspace(0.0, 1.0, 301)
+    assert np.allclose(replace(scenario, control_points=13).representation().points(finer, u), rep.points(ctrl, u),
+                       atol=1e-12)
+    with pytest.raises(ValueError, match="do not subdivide into 12"):
+        _subdivided_to(scenario, ctrl, 12)

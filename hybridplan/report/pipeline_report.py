@@ -178,14 +178,16 @@ def _limit_lines(run: dict) -> list[str]:
             spent = limit["seconds"] + limit.get("seconds_fitting", 0.0)
             turning = (f", {limit['turned']} of them turning no tighter than {limit['turning_radius']:.4g} cells"
                        if limit.get("turning_radius") else "")
+            # fitted beside (pipeline.LimitAhead), those fits cost the run only the wait for them
+            beside = f", {limit['fitted_beside']} fitted beside the planners" if limit.get("fitted_beside") else ""
             lines.append(f"seeding (limit): the exact shortest paths keeping {len(limit['levels'])} clearance "
                          f"levels{turning}, the widest {limit['widest'][0]:.4g} cells (no path keeps more than "
-                         f"{limit['widest'][1]:.4g}); {limit['kept']} kept as seeds; {spent:.2f} s, "
+                         f"{limit['widest'][1]:.4g}); {limit['kept']} kept as seeds{beside}; {spent:.2f} s, "
                          f"{spent / total:.0%} of the run")
     if nlp or members:
         spent = float(nlp.get("seconds", 0.0)) + float(members.get("seconds", 0.0))
         accepted = nlp.get("accepted", 0)
-        # made beside the search (pipeline.LimitMembersAhead), the members cost the run only the wait for them
+        # made beside the search (pipeline.LimitAhead), the members cost the run only the wait for them
         beside = f" (beside the search, in {members['seconds_computing']:.2f} s)" if members.get("ahead") else ""
         lines.append(f"refinement (clearance epigraph NLP): {members.get('count', 0)} limit paths made safer in the "
                      f"refined representation{beside}, {len(nlp.get('steps', []))} front steps ({accepted} accepted); "

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -492,22 +493,35 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int, rounds: i
     return chosen, fits
 
 
+class LimitFitter:
+    """Fits the limit's paths into a scenario's representation, one at a time: fit(k) is the k-th plan's fit
+    as fit_limit makes it (fit_seed: it depends on its plan alone), wherever it is made."""
+
+    def __init__(self, scenario: Scenario, plans: LimitPlans, rounds: int = FIT_ROUNDS):
+        self.rep, self.model, self.grid = scenario.representation(), scenario.objective_model(), scenario.grid
+        self.centres = representative_points(scenario.grid)
+        self.plans = [ClassPath(signature(polyline, self.centres), polyline, float(length))
+                      for polyline, length in zip(plans.polylines, plans.lengths)]
+        self.rounds = rounds
+
+    def fit(self, k: int) -> Seed:
+        return fit_seed(self.rep, self.model, self.grid, self.plans[k], self.centres, rounds=self.rounds)
+
+
 def fit_limit(scenario: Scenario, plans: LimitPlans, rounds: int = FIT_ROUNDS) -> tuple[list[ClassPath], list[Seed]]:
     """Fit the limit's paths into the scenario's representation: (the plans, their fits)."""
-    rep = scenario.representation()
-    model = scenario.objective_model()
-    centres = representative_points(scenario.grid)
-    chosen = [ClassPath(signature(polyline, centres), polyline, float(length))
-              for polyline, length in zip(plans.polylines, plans.lengths)]
-    return chosen, [fit_seed(rep, model, scenario.grid, plan, centres, rounds=rounds) for plan in chosen]
+    fitter = LimitFitter(scenario, plans, rounds)
+    return fitter.plans, [fitter.fit(k) for k in range(len(fitter.plans))]
 
 
 def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rng: np.random.Generator, seed: int,
                       options: SeedOptions, quiet: bool = True, lattice: LatticePlans | None = None,
-                      limit: LimitPlans | None = None
+                      limit: LimitPlans | None = None, limit_fits: Callable[[], tuple] | None = None
                       ) -> tuple[np.ndarray, tuple[str, ...], SeedingReport, ClassRegistry]:
     """Initial genes (pop_size, 2n) and their sources: fitted seeds (OMPL `planner`'s classes, the
-    `lattice` front's members, the `limit`'s paths, any may be absent), perturbed copies, then random."""
+    `lattice` front's members, the `limit`'s paths, any may be absent), perturbed copies, then random.
+    `limit_fits`: what gives the limit's paths' fits as fit_limit makes them and how many of them were made
+    beside this process (pipeline.LimitAhead), or None, when fit_limit makes them here."""
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
@@ -549,13 +563,15 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
             Progress("seeding (limit)", 1, quiet=quiet).message(
                 f"seeding (limit): the shortest paths that keep {len(limit.levels)} clearance levels, up to "
                 f"{limit.widest[0]:.4g} cells; fitting them")
-        limit_fitted, fits = fit_limit(scenario, limit, options.fit_rounds)
+        limit_fitted, fits, beside = limit_fits() if limit_fits is not None else \
+            (*fit_limit(scenario, limit, options.fit_rounds), 0)
         kept = [s for s in fits if s.usable]
         seeds += [(s, "limit") for s in kept]
         plans_fitted += limit_fitted
         limit_report = {**limit.as_dict(), "feasible": sum(s.feasible for s in fits), "kept": len(kept),
                         "turns_too_tight": sum(s.turns_too_tight for s in kept),
-                        "seconds_fitting": round(time.perf_counter() - t3, 4)}
+                        # those made beside (pipeline.LimitAhead) cost the seeding only the wait for them
+                        "seconds_fitting": round(time.perf_counter() - t3, 4), "fitted_beside": beside}
     dubins_report = None
     if planner in DUBINS_PLANNERS and scenario.turning_radius and not any(s.feasible for s, _ in seeds):
         # No seed turns within the bound (a wide turning radius: the plane plans' corners are too sharp to
