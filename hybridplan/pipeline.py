@@ -297,10 +297,10 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
         # or here alike, so that they are the same where that is not the front's count (random-32-32-20: 29
         # free points against 57). Both counts are the search's B-spline subdivided: the front and the members
         # descend together at the finer, the other's curves subdivided into it, the same curves.
-        at = ahead_scenario(scenario, limit) if subdivide else fine
-        made = ahead.take(at) if ahead is not None and subdivide else None
+        made = ahead.take() if ahead is not None and subdivide else None
         beside = made is not None
         if not beside:
+            at = ahead_scenario(scenario, limit) if subdivide else fine
             finer, matrix, keeps, widest_fit = (_limit_representation(at, limit) if subdivide
                                                 else (at, None, None, None))
             added = _limit_members(at, limit, t0 + options.seconds, finer, matrix, widest_fit)
@@ -310,9 +310,9 @@ def _refine_by_descent(scenario: Scenario, solutions: tuple[Solution, ...], clas
             ctrl = _subdivided_to(fine, ctrl, count)
             fine = replace(fine, control_points=count)
         elif count < fine.control_points and len(added):
-            members = replace(fine, control_points=count).representation().control_points(added)
-            added = _subdivided_to(replace(fine, control_points=count), members, fine.control_points)[:, 1:-1]
-            added = added.reshape(len(added), -1)
+            coarser = replace(fine, control_points=count)
+            members = _subdivided_to(coarser, coarser.representation().control_points(added), fine.control_points)
+            added = members[:, 1:-1].reshape(len(added), -1)
         summary["limit_members"] = {"count": len(added), "control_points": fine.control_points,
                                     "widest_fit_keeps": keeps, "seconds": round(time.perf_counter() - t1, 4),
                                     "ahead": beside, "seconds_computing": round(computing, 4)}
@@ -402,7 +402,7 @@ class LimitAhead:
     seeding makes them itself while the members are made. Each fit depends on its plan alone: the same
     wherever it is made."""
 
-    control_points: int | None  # of the representation the members are made in; None: they are not made
+    makes_members: bool  # or the fits alone
     fitter: LimitFitter
     next_fit: object  # the shared counter: the next plan to fit
     process: object  # the multiprocessing.Process doing the work
@@ -424,7 +424,7 @@ class LimitAhead:
         process = start_beside(_limit_work_to_pipe, (fitter, next_fit, fine, limit, members_seconds, sent),
                                "hybridplan-limit")
         sent.close()  # the child's end: when the child ends without sending, recv() raises EOFError
-        return cls(None if fine is None else fine.control_points, fitter, next_fit, process, results)
+        return cls(fine is not None, fitter, next_fit, process, results)
 
     def take_fits(self) -> tuple[list, list, int]:
         """(the limit's plans, their fits, how many were made beside) as stage.fit_limit makes them: the plans
@@ -443,13 +443,12 @@ class LimitAhead:
         fits = [here[k] if k in here else self.received.pop(("fit", k)) for k in range(count)]
         return self.fitter.plans, fits, count - len(here)
 
-    def take(self, fine: Scenario) -> tuple | None:
+    def take(self) -> tuple | None:
         """(the count of their representation, the widest fit's share kept, the members' genes, their seconds)
-        as _refine_by_descent makes them, if `fine` has the count they were made at (the same scenario then:
-        both are ahead_scenario's); else, or if the process ended without them, None. The process is ended
-        either way."""
+        as _refine_by_descent makes them, or None if they are not made or the process ended without them. The
+        process is ended either way."""
         made = None
-        if self.control_points is not None and fine.control_points == self.control_points:
+        if self.makes_members:
             while "members" not in self.received and self._receive():
                 pass
             made = self.received.get("members")
