@@ -24,10 +24,11 @@ search's settings are in front.json's scenario and run. The repair, in order:
    (and, where the search's points lie more than COARSE_SEARCH_SPACING cells apart along the lattice paths,
    fits of some of them at the front's count, `fine_seeds`: NOTHING_KEPT_FINE_MEMBERS of the whole lattice
    front where nothing is kept, NEW_CLASS_FINE_MEMBERS of the classes no kept member has; for the paper's
-   potential, fits of the refined lattice's paths in corridors round the new lattice paths: `_with_fine_lattice`),
-   descend on the exact objectives as in the pipeline, with REPLAN_REFINE_SHARE of the full run's budget, and
-   may fill the front to the full run's size; a kept member was already refined on a map that, near it, has not
-   changed, and joins as it was.
+   potential, fits of the refined lattice's paths in corridors round the new lattice paths: `_with_fine_lattice`;
+   these depend on the new lattice paths alone, and a process beside makes them while the seeding's fits and
+   the search run: replan_ahead.py), descend on the exact objectives as in the pipeline, with
+   REPLAN_REFINE_SHARE of the full run's budget, and may fill the front to the full run's size; a kept member
+   was already refined on a map that, near it, has not changed, and joins as it was.
 The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
 full run's size (the previous front's, or after a chain of replans the front's the chain started from) by
 hypervolume contribution at the front's reference point: the previous one, moved beyond the new map's lattice
@@ -41,6 +42,7 @@ import math
 import time
 import tomllib
 from dataclasses import asdict, dataclass, replace
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -66,14 +68,9 @@ from hybridplan.model.objectives import ObjectiveModel, natural_worst
 from hybridplan.pipeline import PipelineOptions, final_front, initial_population, refine_front
 from hybridplan.progress import Progress
 from hybridplan.refine.options import RefineOptions
+from hybridplan.replan_ahead import FINE_SEEDS, FineWorkAhead
 from hybridplan.search.optimize import run_nsga2
-from hybridplan.seeding.fine_lattice import (
-    TOO_LARGE,
-    fine_lattice_members,
-    fine_lattice_plans,
-    largest_gains,
-    uses_fine_lattice,
-)
+from hybridplan.seeding.fine_lattice import TOO_LARGE, gains_order, undominated, uses_fine_lattice
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
 from hybridplan.seeding.stage import RefitSteps, SeedOptions, fit_lattice, polyline_length
@@ -344,67 +341,41 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         plans = gaps(plans, known, model.senses)
         if not plans.polylines:
             reasons.append("(the kept members dominate every lattice path: nothing to fit)")
-    seeds, seed_sources, seeding_report = (
-        _seeds(coarse, plans, pop_size, rng, options, reasons)
-        if plans is not None and plans.polylines else (np.zeros((0, coarse_rep.n_var)), [], None))
-    seconds["seeding"] = time.perf_counter() - t0
-    # the search's budget grows with what the kept members miss of the new front
-    shortfall = shortfall_share(known, plans, reference, model.senses)
-    generations = options.generations or max(MIN_GENERATIONS,
-                                             math.ceil((REPLAN_SHARE + SHORTFALL_SHARE * shortfall) * full))
-
-    # The initial population: the seeds and the broken members (with neither, the kept ones), perturbed
-    # copies of them.
-    population, start_sources = _population(coarse_rep, projected, kept, broken, seeds, seed_sources, pop_size, rng,
-                                            PERTURBATION * max(scenario.width, scenario.height))
-    result = run_nsga2(coarse_rep, coarse.objective_model(search=True), scenario.operators, len(population),
-                       generations, options.seed, reference, initial=population, quiet=options.quiet)
-    seconds["nsga2"] = result.seconds
-    origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
-    found = final_front(coarse, result.genes, [origin.get(row.tobytes(), "nsga2") for row in result.genes], classes)
-    # Seeds of a class the search's front lost (dominated from the first generation by another class's members)
-    # search again among themselves, and the two searches' members make the front together: on its own a lost
-    # class's seed is not dominated by another class's converged members (a room map whose every member a block
-    # broke: 1.02 of a fresh run's hypervolume with both, 0.95-0.98 with one; benchmarks/README.md, "Replanning
-    # on any map"). Their start: the seeds and perturbed copies of them (_population with no members).
-    lost = _lost_class_seeds(coarse_rep, centres, seeds, found)
-    lost_search = None
-    if len(lost):
-        second_start, second_sources = _population(
-            coarse_rep, seeds[lost], [], [], seeds[lost], [seed_sources[k] for k in lost],
-            max(pop_size // 2, len(lost)), rng, PERTURBATION * max(scenario.width, scenario.height))
-        lost_generations = max(MIN_GENERATIONS, generations // 2)
-        second = run_nsga2(coarse_rep, coarse.objective_model(search=True), scenario.operators, len(second_start),
-                           lost_generations, options.seed + 1, reference, initial=second_start, quiet=options.quiet)
-        seconds["nsga2_lost_classes"] = second.seconds
-        origin.update({row.tobytes(): src for row, src in zip(second_start, second_sources)})
-        candidates = np.vstack([result.genes, second.genes])
-        found = final_front(coarse, candidates, [origin.get(row.tobytes(), "nsga2") for row in candidates], classes)
-        lost_search = {"seeds": len(lost), "pop_size": len(second_start), "generations": lost_generations,
-                       "evaluations": second.evaluations}
-    t0 = time.perf_counter()
-    if found:  # the same curves at the front's count
-        fine_ctrl = subdivided_to(coarse_rep, np.array([s.control_points for s in found]), rep.n_free)
-        found = tuple(replace(s, control_points=c) for s, c in zip(found, fine_ctrl))
-    seconds["scoring"] = time.perf_counter() - t0
-    fine_fits = None
-    lattice_report = (seeding_report or {}).get("lattice") or {}
-    fitted = lattice_report.get("members_fitted", 0)
-    fine_plans = None
-    if found and fitted and rep.n_free > coarse_rep.n_free:
-        fine_plans = fine_fit_plans(plans, set(kept_signatures), coarse_rep.n_free, centres)
-        members, why = (NEW_CLASS_FINE_MEMBERS if kept else NOTHING_KEPT_FINE_MEMBERS), "the search's points are sparse"
-        if fine_plans is None and kept:
-            fine_plans, members, why = short_end_plan(plans, known), 1, "the kept members lost the short end"
-    if fine_plans is not None:
+    # the fine work (the fits at the front's count, the refined lattice's paths) starts now, beside the seeding's
+    # fits and the search (replan_ahead.py): it needs the new map's lattice paths alone
+    fine_job = _fine_fit_job(plans, kept, kept_signatures, known, coarse_rep.n_free, rep.n_free, centres)
+    refined_lattice = plans is not None and bool(plans.polylines) and uses_fine_lattice(scenario)
+    corridor_fits = REPLAN_FINE_LATTICE_PLANS if refined_lattice else 0
+    ahead = FineWorkAhead(scenario, plans, None if fine_job is None else partial(fine_seeds, scenario, *fine_job[:2]),
+                          corridor_fits, known, reference, FINE_REFITS)
+    try:
+        seeds, seed_sources, seeding_report = (
+            _seeds(coarse, plans, pop_size, rng, options, reasons)
+            if plans is not None and plans.polylines else (np.zeros((0, coarse_rep.n_var)), [], None))
+        seconds["seeding"] = time.perf_counter() - t0
+        # the search's budget grows with what the kept members miss of the new front
+        shortfall = shortfall_share(known, plans, reference, model.senses)
+        generations = options.generations or max(MIN_GENERATIONS,
+                                                 math.ceil((REPLAN_SHARE + SHORTFALL_SHARE * shortfall) * full))
+        result, found, lost_search = _searched(coarse, projected, kept, broken, seeds, seed_sources, generations,
+                                               centres, classes, reference, rng, options, seconds)
         t0 = time.perf_counter()
-        found, fine_fits = _with_fine_seeds(scenario, fine_plans, members, why, found, classes)
-        seconds["fine_fits"] = time.perf_counter() - t0
-    fine_lattice = None
-    if found and plans is not None and plans.polylines and uses_fine_lattice(scenario):
-        t0 = time.perf_counter()
-        found, fine_lattice = _with_fine_lattice(scenario, plans, known, found, classes, reference)
-        seconds["fine_lattice"] = time.perf_counter() - t0
+        if found:  # the same curves at the front's count
+            fine_ctrl = subdivided_to(coarse_rep, np.array([s.control_points for s in found]), rep.n_free)
+            found = tuple(replace(s, control_points=c) for s, c in zip(found, fine_ctrl))
+        seconds["scoring"] = time.perf_counter() - t0
+        fine_fits = fine_lattice = None
+        fitted = ((seeding_report or {}).get("lattice") or {}).get("members_fitted", 0)
+        if found and fitted and fine_job is not None:
+            t0 = time.perf_counter()
+            found, fine_fits = _with_fine_seeds(scenario, ahead, fine_job, found, classes)
+            seconds["fine_fits"] = time.perf_counter() - t0
+        if found and corridor_fits:
+            t0 = time.perf_counter()
+            found, fine_lattice = _with_fine_lattice(scenario, ahead, known, found, classes, reference)
+            seconds["fine_lattice"] = time.perf_counter() - t0
+    finally:
+        ahead.close()
 
     refinement = None
     if kept and found and all(s.feasible for s in found):
@@ -458,6 +429,46 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
                  result.history)
 
 
+def _searched(coarse: Scenario, projected: np.ndarray, kept: list[int], broken: list[int], seeds: np.ndarray,
+              seed_sources: list[str], generations: int, centres: np.ndarray, classes: ClassRegistry,
+              reference: tuple[float, ...], rng: np.random.Generator, options: ReplanOptions,
+              seconds: dict[str, float]) -> tuple:
+    """(NSGA-II's result, the front of its members and, where it ran, the lost classes' search's, that search's
+    report or None): the search at `coarse`'s count from the `seeds` and the `projected` previous members
+    (`kept`, `broken`: their rows), as the module's docstring says; its seconds go into `seconds`."""
+    coarse_rep, pop_size = coarse.representation(), coarse.pop_size
+    # The initial population: the seeds and the broken members (with neither, the kept ones), perturbed
+    # copies of them.
+    population, start_sources = _population(coarse_rep, projected, kept, broken, seeds, seed_sources, pop_size, rng,
+                                            PERTURBATION * max(coarse.width, coarse.height))
+    result = run_nsga2(coarse_rep, coarse.objective_model(search=True), coarse.operators, len(population),
+                       generations, options.seed, reference, initial=population, quiet=options.quiet)
+    seconds["nsga2"] = result.seconds
+    origin = {row.tobytes(): src for row, src in zip(population, start_sources)}
+    found = final_front(coarse, result.genes, [origin.get(row.tobytes(), "nsga2") for row in result.genes], classes)
+    # Seeds of a class the search's front lost (dominated from the first generation by another class's members)
+    # search again among themselves, and the two searches' members make the front together: on its own a lost
+    # class's seed is not dominated by another class's converged members (a room map whose every member a block
+    # broke: 1.02 of a fresh run's hypervolume with both, 0.95-0.98 with one; benchmarks/README.md, "Replanning
+    # on any map"). Their start: the seeds and perturbed copies of them (_population with no members).
+    lost = _lost_class_seeds(coarse_rep, centres, seeds, found)
+    lost_search = None
+    if len(lost):
+        second_start, second_sources = _population(
+            coarse_rep, seeds[lost], [], [], seeds[lost], [seed_sources[k] for k in lost],
+            max(pop_size // 2, len(lost)), rng, PERTURBATION * max(coarse.width, coarse.height))
+        lost_generations = max(MIN_GENERATIONS, generations // 2)
+        second = run_nsga2(coarse_rep, coarse.objective_model(search=True), coarse.operators, len(second_start),
+                           lost_generations, options.seed + 1, reference, initial=second_start, quiet=options.quiet)
+        seconds["nsga2_lost_classes"] = second.seconds
+        origin.update({row.tobytes(): src for row, src in zip(second_start, second_sources)})
+        candidates = np.vstack([result.genes, second.genes])
+        found = final_front(coarse, candidates, [origin.get(row.tobytes(), "nsga2") for row in candidates], classes)
+        lost_search = {"seeds": len(lost), "pop_size": len(second_start), "generations": lost_generations,
+                       "evaluations": second.evaluations}
+    return result, found, lost_search
+
+
 def fine_seeds(scenario: Scenario, plans: LatticePlans, members: int) -> np.ndarray:
     """Genes (K, 2n) at `scenario`'s own count of the feasible fits (tightened where only their turn was too
     tight) of `members` of the lattice `plans`, spread along their front."""
@@ -469,14 +480,32 @@ def fine_seeds(scenario: Scenario, plans: LatticePlans, members: int) -> np.ndar
     return np.array(genes).reshape(len(genes), scenario.representation().n_var)
 
 
-def _with_fine_seeds(scenario: Scenario, plans: LatticePlans, members: int, why: str, found: tuple[Solution, ...],
-                     classes: ClassRegistry) -> tuple[tuple[Solution, ...], dict]:
-    """The front of the search's members `found` (at `scenario`'s count) and `fine_seeds` of `members` of the
-    `plans` together, and what the fits did (run.replan.budget.fine_fits, with `why` they ran)."""
-    fine = fine_seeds(scenario, plans, members)
+def _fine_fit_job(plans: LatticePlans | None, kept: list[int], kept_signatures: list[tuple], known: np.ndarray | None,
+                  search_free: int, front_free: int, centres: np.ndarray) -> tuple[LatticePlans, int, str] | None:
+    """(the lattice plans to fit at the front's count as well, how many of them, why) or None: where the search
+    runs at a coarser count than the front's, `fine_fit_plans`, NOTHING_KEPT_FINE_MEMBERS of them where nothing
+    is kept (`kept`, their signatures and natural objectives `known`), NEW_CLASS_FINE_MEMBERS where members are;
+    where those are None and members are kept, the `short_end_plan`."""
+    if plans is None or not plans.polylines or front_free <= search_free:
+        return None
+    fine_plans = fine_fit_plans(plans, set(kept_signatures), search_free, centres)
+    if fine_plans is not None:
+        members = NEW_CLASS_FINE_MEMBERS if kept else NOTHING_KEPT_FINE_MEMBERS
+        return fine_plans, members, "the search's points are sparse"
+    short_end = short_end_plan(plans, known) if kept else None
+    return None if short_end is None else (short_end, 1, "the kept members lost the short end")
+
+
+def _with_fine_seeds(scenario: Scenario, ahead: FineWorkAhead, job: tuple[LatticePlans, int, str],
+                     found: tuple[Solution, ...], classes: ClassRegistry) -> tuple[tuple[Solution, ...], dict]:
+    """The front of the search's members `found` (at `scenario`'s count) and the `fine_seeds` of the `job`
+    (`_fine_fit_job`, made by `ahead`) together, and what the fits did (run.replan.budget.fine_fits)."""
+    plans, members, why = job
+    fine = ahead.fine_seeds()
     found = _joined(scenario, found, fine, "seed:lattice", classes)
     return found, {"fitted": min(members, len(plans.polylines)), "feasible": len(fine),
-                   "control_points": scenario.control_points, "refits": asdict(FINE_REFITS), "why": why}
+                   "control_points": scenario.control_points, "refits": asdict(FINE_REFITS), "why": why,
+                   "beside": FINE_SEEDS in ahead.beside}
 
 
 def _joined(scenario: Scenario, found: tuple[Solution, ...], genes: np.ndarray, source: str,
@@ -488,27 +517,28 @@ def _joined(scenario: Scenario, found: tuple[Solution, ...], genes: np.ndarray, 
     return final_front(scenario, rows, [s.source for s in found] + [source] * len(genes), classes)
 
 
-def _with_fine_lattice(scenario: Scenario, plans: LatticePlans, known: np.ndarray | None,
+def _with_fine_lattice(scenario: Scenario, ahead: FineWorkAhead, known: np.ndarray | None,
                        found: tuple[Solution, ...], classes: ClassRegistry, reference: tuple[float, ...]
                        ) -> tuple[tuple[Solution, ...], dict]:
     """The front of the search's members `found` and fits at `scenario`'s count of the refined lattice's
-    paths in corridors round the new map's lattice `plans` (fine_lattice.py, as a fresh run's refinement
-    adds them, without its supported points, which search the whole refined map), the
-    REPLAN_FINE_LATTICE_PLANS of them that add the most hypervolume to the `known` kept members and `found`;
-    and what it did (run.replan.budget.fine_lattice)."""
+    paths in corridors round the new map's lattice paths (fine_lattice.py, as a fresh run's refinement
+    adds them, without its supported points, which search the whole refined map; made by `ahead`): of those
+    the front would not dominate were they a little shorter, the REPLAN_FINE_LATTICE_PLANS that add the most
+    hypervolume to the `known` kept members and `found`; and what it did (run.replan.budget.fine_lattice)."""
     t0 = time.perf_counter()
     held = np.array([s.objectives for s in found])
     if known is not None:
         held = np.vstack([known, held])
-    fine = fine_lattice_plans(scenario, plans, held, supported=False)
-    if fine is None:
+    paths = ahead.corridor_paths()
+    if paths is None:
         return found, {"skipped": TOO_LARGE}
-    chosen = largest_gains(fine, held, np.asarray(reference), REPLAN_FINE_LATTICE_PLANS)
-    with threadpool_limits(limits=1, user_api="blas"):  # as fine_seeds: the banded steps on one thread
-        members = fine_lattice_members(scenario, chosen, FINE_REFITS)
+    open_paths = undominated(paths, held)
+    chosen = sorted(gains_order(paths.subset(open_paths), held, np.asarray(reference), REPLAN_FINE_LATTICE_PLANS))
+    members = ahead.members([open_paths[j] for j in chosen])
     found = _joined(scenario, found, members, "seed:fine_lattice", classes)
-    return found, {"paths": len(fine.polylines), "searches": fine.searches, "fitted": len(chosen.polylines),
-                   "feasible": len(members), "seconds": round(time.perf_counter() - t0, 4)}
+    return found, {"paths": len(open_paths), "searches": paths.searches, "fitted": len(chosen),
+                   "feasible": len(members), "fitted_beside": ahead.members_beside(),
+                   "seconds": round(time.perf_counter() - t0, 4)}
 
 
 def reference_over(scenario: Scenario, plans: LatticePlans) -> Scenario:

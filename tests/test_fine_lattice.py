@@ -20,6 +20,7 @@ from hybridplan.seeding.fine_lattice import (
     MARGIN,
     MAX_REFINED_CELLS,
     FinePlans,
+    MemberFitter,
     filleted,
     fine_lattice_members,
     fine_lattice_plans,
@@ -169,31 +170,42 @@ def test_the_largest_gains_are_chosen_one_by_one_as_worked_by_hand():
     assert abs(gained - 1.25) < 1e-12
 
 
-def test_a_replan_fits_the_refined_lattices_paths_round_the_new_routes(monkeypatch):
-    # the cluttered map, a 3 x 3 block on the middle of the front's shortest path: the replan fits at most
-    # REPLAN_FINE_LATTICE_PLANS of the refined lattice's corridor paths, its fits are feasible on the new
-    # map as written, and the replanned front keeps each weakly dominated
-    from hybridplan import replanning
-
+def _blocked_cluttered_map():
+    """The cluttered map's front (seed 1) and the map with a 3 x 3 block on the middle of its shortest path."""
     occ, scenario = _cluttered_map()
     base = pipeline.run_pipeline(scenario, pipeline.pipeline_options(seed=1, quiet=True))
     middle = base.solutions[0].path[len(base.solutions[0].path) // 2]
     changed = occ.copy()
     i, j = int(middle[0]), int(middle[1])
     changed[j - 1:j + 2, i - 1:i + 2] = True
+    return base, changed
+
+
+def test_a_replan_fits_the_refined_lattices_paths_round_the_new_routes(monkeypatch):
+    # the cluttered map, a 3 x 3 block on the middle of the front's shortest path: the replan fits at most
+    # REPLAN_FINE_LATTICE_PLANS of the refined lattice's corridor paths, its fits are feasible on the new
+    # map as written, and the replanned front keeps each weakly dominated (all made here, where they are
+    # recorded: no process beside)
+    from hybridplan import replan_ahead, replanning
+
+    base, changed = _blocked_cluttered_map()
     made = []
 
-    def recorded(fine, plans, refit_steps):
-        members = fine_lattice_members(fine, plans, refit_steps)
-        made.append((fine, plans, members))
-        return members
+    def recorded(fitter, polyline):
+        genes = real_fit(fitter, polyline)
+        made.append((fitter, genes))
+        return genes
 
-    monkeypatch.setattr(replanning, "fine_lattice_members", recorded)
+    real_fit = MemberFitter.fit
+    monkeypatch.setattr(replan_ahead, "can_fork_beside", lambda: False)
+    monkeypatch.setattr(MemberFitter, "fit", recorded)
     front = hybridplan.replan(base, changed, seed=1, quiet=True)
     report = front.run["replan"]["budget"]["fine_lattice"]
-    (fine, plans, members), = made
-    assert 1 <= report["feasible"] == len(members) <= report["fitted"] == len(plans.polylines)
+    members = np.array([genes for _, genes in made if genes is not None])
+    assert 1 <= report["feasible"] == len(members) <= report["fitted"] == len(made)
     assert report["fitted"] <= min(report["paths"], replanning.REPLAN_FINE_LATTICE_PLANS)
+    assert report["fitted_beside"] == 0
+    fine = made[0][0].scenario  # the new map, at the front's count
     model = fine.objective_model()
     metrics = model.measure_genes(fine.representation(), members)
     assert metrics.feasible.all()
@@ -201,6 +213,21 @@ def test_a_replan_fits_the_refined_lattices_paths_round_the_new_routes(monkeypat
         assert model.certify(fine.representation().polyline(genes))
     final = np.array([s.objectives for s in front.solutions if s.feasible])
     assert weakly_dominated(model.natural(metrics) * (1.0 + 2e-3), final).all()
+
+
+def test_a_replans_refined_lattice_paths_made_beside_its_search_give_the_front_made_here(monkeypatch):
+    # the same change replanned with the fine work in the process beside (replan_ahead.FineWorkAhead) and all of
+    # it here: the same front to the bit
+    from hybridplan import replan_ahead
+
+    base, changed = _blocked_cluttered_map()
+    beside = hybridplan.replan(base, changed, seed=1, quiet=True)
+    monkeypatch.setattr(replan_ahead, "can_fork_beside", lambda: False)
+    here = hybridplan.replan(base, changed, seed=1, quiet=True)
+    assert here.run["replan"]["budget"]["fine_lattice"]["fitted_beside"] == 0
+    assert len(beside.solutions) == len(here.solutions)
+    for a, b in zip(beside.solutions, here.solutions):
+        assert np.array_equal(a.control_points, b.control_points) and a.objectives == b.objectives
 
 
 def test_a_map_past_the_refined_lattices_size_is_not_refined():

@@ -282,3 +282,27 @@ def test_searches_sharing_a_workspace_find_what_searches_with_new_arrays_find(se
         np.testing.assert_array_equal(np.sort(reached), np.flatnonzero(np.isfinite(fresh_dist)))
         work.reset(reached)
         assert np.all(work.dist == np.inf) and np.all(work.came == -1) and not work.done.any()
+
+
+@pytest.mark.parametrize("max_searches", [64, 7])
+def test_the_supported_front_with_searches_run_ahead_is_the_one_searched_in_turn(monkeypatch, max_searches):
+    """supported_front searches the edge beneath the stack's top on a second thread while the top is searched:
+    the same points, the same paths, the same count of searches as on one thread, with the search cap reached
+    (7) or not (64)."""
+    from hybridplan.seeding import lattice as lattice_module
+
+    rng = np.random.default_rng(7)
+    occ = rng.random((40, 60)) < 0.25
+    occ[:2, :2] = occ[-2:, -2:] = False
+    grid = Grid(occ)
+    lattice = build_lattice(grid, grid.potential)
+    ends = (0.5, 0.5), (59.5, 39.5)
+    fronts = {}
+    for threads in (1, 2):
+        monkeypatch.setattr(lattice_module, "thread_count", lambda threads=threads: threads)
+        fronts[threads] = supported_front(lattice, *ends, max_searches)
+    one, two = fronts[1], fronts[2]
+    assert one.labels == 7 if max_searches == 7 else 8 < one.labels < 64  # the premise: the cap reached, or not
+    assert two.labels == one.labels
+    np.testing.assert_array_equal(two.values, one.values)
+    assert len(two.paths) == len(one.paths) and all(np.array_equal(a, b) for a, b in zip(two.paths, one.paths))

@@ -26,7 +26,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("hybridplan.report",),  # figures, front.html, the PDF reports
     ("hybridplan.front",),  # the result: Front, front.json and every file of a run
     ("hybridplan.pipeline",),  # seed -> search -> refine -> front
-    ("hybridplan.replanning", "hybridplan.pick", "hybridplan.planner"),  # what works from a front
+    ("hybridplan.replanning", "hybridplan.replan_ahead", "hybridplan.pick", "hybridplan.planner"),  # from a front
     ("hybridplan.study",),  # ablations of many pipelines, their store and statistics
     ("hybridplan.api",),
     ("hybridplan.warmup",),  # runs command lines through the entry point the command line hands it

@@ -70,6 +70,19 @@ class FinePlans:
     searches: int
     seconds: float
 
+    def subset(self, indices: list[int]) -> FinePlans:
+        """The plans at `indices` (in the order given), with the searches and seconds that found them all."""
+        return FinePlans(self.values[indices].reshape(-1, 2), tuple(self.polylines[k] for k in indices),
+                         self.searches, self.seconds)
+
+
+def undominated(plans: FinePlans, front: np.ndarray) -> list[int]:
+    """The indices of the `plans` that the paths `front (K, 2)` (length, potential) would not weakly dominate
+    were they FIT_SHORTER shorter (their fits cut the lattice's zigzags), in order."""
+    if not len(front):
+        return list(range(len(plans.polylines)))
+    return [int(k) for k in np.flatnonzero(~weakly_dominated(plans.values * [1.0 - FIT_SHORTER, 1.0], front))]
+
 
 def uses_fine_lattice(scenario: Scenario) -> bool:
     """Whether the refined lattice's paths join the refinement: the paper's potential the only safety, a
@@ -112,17 +125,20 @@ def fine_lattice_plans(scenario: Scenario, coarse: LatticePlans | None = None,
     keep = np.ones(len(found), dtype=bool)
     _, first = np.unique(values, axis=0, return_index=True)  # a corridor's path may be a supported one
     keep[np.setdiff1d(np.arange(len(found)), first)] = False
-    if front is not None and len(front):
-        keep &= ~weakly_dominated(values * [1.0 - FIT_SHORTER, 1.0], front)
     order = [k for k in np.argsort(values[:, 0], kind="stable") if keep[k]]
-    return FinePlans(values[order], tuple(found[k][1] / FACTOR for k in order), searches,
-                     time.perf_counter() - t0)
+    plans = FinePlans(values[order], tuple(found[k][1] / FACTOR for k in order), searches, time.perf_counter() - t0)
+    return plans if front is None else plans.subset(undominated(plans, front))
 
 
 def largest_gains(plans: FinePlans, front: np.ndarray, reference: np.ndarray, count: int) -> FinePlans:
     """At most `count` of the `plans`, chosen one by one, each the plan that adds the most hypervolume (at
     `reference`, both objectives minimised) to the `front (K, 2)` and the plans chosen before it; sorted by
     length. A plan that adds nothing is not chosen."""
+    return plans.subset(sorted(gains_order(plans, front, reference, count)))  # the plans are sorted by length
+
+
+def gains_order(plans: FinePlans, front: np.ndarray, reference: np.ndarray, count: int) -> list[int]:
+    """The indices `largest_gains` chooses, in the order it chooses them."""
     held = np.asarray(front, dtype=np.float64).reshape(-1, 2)
     chosen: list[int] = []
     for _ in range(min(count, len(plans.polylines))):
@@ -134,9 +150,7 @@ def largest_gains(plans: FinePlans, front: np.ndarray, reference: np.ndarray, co
             break
         chosen.append(best)
         held = np.vstack([held, plans.values[best]])
-    order = sorted(chosen)  # the plans are sorted by length
-    return FinePlans(plans.values[order].reshape(-1, 2), tuple(plans.polylines[k] for k in order), plans.searches,
-                     plans.seconds)
+    return chosen
 
 
 def _trade_off(values: np.ndarray, k: int) -> float | None:
@@ -173,19 +187,33 @@ def fine_lattice_members(scenario: Scenario, plans: FinePlans, refit_steps: Refi
     """(K, 2n) genes of `scenario`'s representation: the plans filleted to the turning bound and fitted
     (stage.fit_seed with this module's margins and `refit_steps`; a fit infeasible only by the bound is
     tightened), those the search's model holds feasible."""
-    rep, model = scenario.representation(), scenario.objective_model(search=True)
-    centres = representative_points(scenario.grid)
-    radius = 0.0 if model.max_curvature is None else FILLET_SCALE / model.max_curvature
-    rows = []
-    for polyline in plans.polylines:
-        plan = filleted(polyline, radius)
-        seed = fit_seed(rep, model, scenario.grid, ClassPath(signature(plan, centres), plan, polyline_length(plan)),
-                        centres, rounds=FIT_ROUNDS, tighten=True, refit_steps=refit_steps, margins=FIT_MARGINS)
+    fitter = MemberFitter(scenario, refit_steps)
+    rows = [genes for genes in map(fitter.fit, plans.polylines) if genes is not None]
+    return np.array(rows).reshape(len(rows), fitter.rep.n_var)
+
+
+class MemberFitter:
+    """fine_lattice_members' fit of one plan at a time: fit(polyline) depends on the plan alone, wherever it is
+    made (replan_ahead.py makes some in a process beside the replan's search)."""
+
+    def __init__(self, scenario: Scenario, refit_steps: RefitSteps | None = None):
+        self.scenario = scenario
+        self.rep, self.model = scenario.representation(), scenario.objective_model(search=True)
+        self.grid, self.refit_steps = scenario.grid, refit_steps
+        self.centres = representative_points(scenario.grid)
+        self.radius = 0.0 if self.model.max_curvature is None else FILLET_SCALE / self.model.max_curvature
+
+    def fit(self, polyline: np.ndarray) -> np.ndarray | None:
+        """The genes (2n,) of the plan filleted and fitted (tightened where only the bound fails), or None
+        where the search's model holds neither feasible."""
+        plan = filleted(polyline, self.radius)
+        seed = fit_seed(self.rep, self.model, self.grid,
+                        ClassPath(signature(plan, self.centres), plan, polyline_length(plan)), self.centres,
+                        rounds=FIT_ROUNDS, tighten=True, refit_steps=self.refit_steps, margins=FIT_MARGINS)
         for genes in (seed.genes, seed.tightened):
-            if genes is not None and model.measure_genes(rep, genes[None]).feasible[0]:
-                rows.append(genes)
-                break
-    return np.array(rows).reshape(len(rows), rep.n_var)
+            if genes is not None and self.model.measure_genes(self.rep, genes[None]).feasible[0]:
+                return genes
+        return None
 
 
 def filleted(polyline: np.ndarray, radius: float, spacing: float = 0.05) -> np.ndarray:

@@ -25,6 +25,7 @@ searched here, both in numba:
 from __future__ import annotations
 
 import heapq
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,7 @@ from numba import njit
 from hybridplan.model.cell_walk import integrate_field
 from hybridplan.model.clearance import SQRT2, segment_clearance
 from hybridplan.model.grid import Grid, ray_cells, ray_corners, read_only
+from hybridplan.model.threads import thread_count
 
 MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
          (1, 2), (2, 1), (-1, 2), (-2, 1), (-1, -2), (-2, -1), (1, -2), (2, -1))
@@ -385,7 +387,7 @@ def _free_length(di, dj):
     return (a - b) * _SQRT5 + (2 * b - a) * SQRT2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, heuristic, dist, came, done):
     """Dijkstra (or A* with `guided`: by `heuristic (N,)`, or the free lattice length to `target` where it
     is empty) from `source` over the allowed moves, each weighing length + weight x cost; weight = inf weighs
@@ -541,19 +543,29 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     """The supported (length, cost) points: the shortest and the cheapest paths, then, for each pair
     of neighbours on the hull found so far, the path minimising the weighted sum whose weight is that
     edge's normal; a new point strictly below the edge splits it (Aneja and Nair 1979). Each search is
-    an A* towards the goal, so on a large map it settles the cells near the route, not the whole map."""
+    an A* towards the goal, so on a large map it settles the cells near the route, not the whole map.
+
+    The edges wait on a stack; while the top one is searched, the search of the edge beneath it, which comes
+    next once the top's own splits are done, runs ahead on a second thread (the search kernel releases the
+    GIL) where there are two. A search depends on its edge alone and the edges are taken in the stack's order
+    either way: the same points and paths, about twice as soon (a 256 x 256 map of rooms: 56 searches)."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     searches, last_settled = 0, 0  # cells the latest search settled
     to_goal: np.ndarray | None = None  # the guide: None for the lattice length without obstacles
     work = _Workspace(lattice.width * lattice.height)
 
+    def search(weight: float, work: _Workspace) -> tuple[tuple[tuple[float, float], list[int]], int]:
+        """(the path minimising length + weight x cost, as ((length, cost), cells), no cells if none; the cells
+        the search settled), in `work`, left clean for the next."""
+        dist, came, settled, reached = _search(lattice, s, g, weight, lattice.allowed, True, to_goal, work)
+        found = _traced(lattice, came, s, g, end_len, end_cost) if np.isfinite(dist[g]) else ((np.inf, np.inf), [])
+        work.reset(reached)
+        return found, settled
+
     def solve(weight: float) -> tuple[tuple[float, float], list[int]]:
-        """The path minimising length + weight x cost, as ((length, cost), cells); no cells if none."""
         nonlocal searches, last_settled
         searches += 1
-        dist, came, last_settled, reached = _search(lattice, s, g, weight, lattice.allowed, True, to_goal, work)
-        found = _traced(lattice, came, s, g, end_len, end_cost) if np.isfinite(dist[g]) else ((np.inf, np.inf), [])
-        work.reset(reached)  # the path is traced: the next search starts clean
+        found, last_settled = search(weight, work)
         return found
 
     short = solve(1e-9)  # the shortest path, ties broken by cost
@@ -570,14 +582,33 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     cheap = solve(1e3 * total_length / max(float(positive.min(initial=1.0)), 1e-9))
     points = {short[0]: short[1], cheap[0]: cheap[1]}
     pending = [(short[0], cheap[0])] if cheap[0][1] < short[0][1] else []
-    while pending and searches < max_searches:
-        a, b = pending.pop()
-        weight = (b[0] - a[0]) / (a[1] - b[1])  # the normal of the edge a-b
-        value, cells = solve(weight)
-        # strictly below the edge: a new supported point between a and b
-        if value[0] + weight * value[1] < a[0] + weight * a[1] - 1e-9 * (1.0 + abs(a[0])):
-            points.setdefault(value, cells)
-            pending.extend([(a, value), (value, b)])
+
+    def normal(edge) -> float:
+        (a_length, a_cost), (b_length, b_cost) = edge
+        return (b_length - a_length) / (a_cost - b_cost)
+
+    ahead: dict = {}  # edge -> the Future of its search, run ahead on the second thread
+    spare = _Workspace(lattice.width * lattice.height) if thread_count() >= 2 and pending else None
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hybridplan-lattice") if spare is not None else None
+    try:
+        while pending and searches < max_searches:
+            a, b = pending.pop()
+            weight = normal((a, b))
+            spare_free = all(f.done() for f in ahead.values())
+            if pool is not None and spare_free and pending and pending[-1] not in ahead and searches + 1 < max_searches:
+                ahead[pending[-1]] = pool.submit(search, normal(pending[-1]), spare)
+            if (a, b) in ahead:
+                searches += 1
+                (value, cells), last_settled = ahead.pop((a, b)).result()
+            else:
+                value, cells = solve(weight)
+            # strictly below the edge: a new supported point between a and b
+            if value[0] + weight * value[1] < a[0] + weight * a[1] - 1e-9 * (1.0 + abs(a[0])):
+                points.setdefault(value, cells)
+                pending.extend([(a, value), (value, b)])
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)  # a search ahead still running writes in `spare`: let it end
     values = sorted(points)
     return LatticeFront(np.array(values, dtype=np.float64).reshape(-1, 2),
                         tuple(_polyline(lattice, points[v], start, goal) for v in values), "supported", searches)
