@@ -144,10 +144,11 @@ def random_population(scenario: Scenario, pop_size: int, rng: np.random.Generato
 
 def initial_population(scenario: Scenario, options: PipelineOptions, pop_size: int,
                        rng: np.random.Generator, lattice: LatticePlans | None = None,
-                       limit: LimitPlans | None = None, limit_fits: Callable[[], tuple] | None = None
-                       ) -> InitialPopulation:
+                       limit: LimitPlans | None = None, limit_fits: Callable[[], tuple] | None = None,
+                       lattice_fits: Callable | None = None) -> InitialPopulation:
     """Random genes, or seeds (seeded_population) from the sources `options.seed_with` names; the limit's
-    join the lattice's (`limit`: None where the scenario does not use them; `limit_fits`: seeded_population's)."""
+    join the lattice's (`limit`: None where the scenario does not use them; `limit_fits`, `lattice_fits`:
+    seeded_population's)."""
     planner, use_lattice = seed_sources(options.seed_with)
     if planner is None and not use_lattice:
         return random_population(scenario, pop_size, rng)
@@ -155,7 +156,7 @@ def initial_population(scenario: Scenario, options: PipelineOptions, pop_size: i
                                                         options.seeding, quiet=options.quiet,
                                                         lattice=lattice if use_lattice else None,
                                                         limit=limit if use_lattice else None,
-                                                        limit_fits=limit_fits)
+                                                        limit_fits=limit_fits, lattice_fits=lattice_fits)
     return InitialPopulation(genes, sources, classes, report.as_dict())
 
 

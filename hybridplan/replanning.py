@@ -25,8 +25,8 @@ search's settings are in front.json's scenario and run. The repair, in order:
    fits of some of them at the front's count, `fine_seeds`: NOTHING_KEPT_FINE_MEMBERS of the whole lattice
    front where nothing is kept, NEW_CLASS_FINE_MEMBERS of the classes no kept member has; for the paper's
    potential, fits of the refined lattice's paths in corridors round the new lattice paths: `_with_fine_lattice`;
-   these depend on the new lattice paths alone, and a process beside makes them while the seeding's fits and
-   the search run: replan_ahead.py), descend on the exact objectives as in the pipeline, with
+   these depend on the new lattice paths alone, and a process beside makes them, and the seeding's last fits,
+   while the seeding and the search run: replan_ahead.py), descend on the exact objectives as in the pipeline, with
    REPLAN_REFINE_SHARE of the full run's budget, and may fill the front to the full run's size; a kept member
    was already refined on a map that, near it, has not changed, and joins as it was.
 The final front is the non-dominated set of all of them, feasible on the new map as written, thinned to the
@@ -68,7 +68,7 @@ from hybridplan.model.objectives import ObjectiveModel, natural_worst
 from hybridplan.pipeline import PipelineOptions, final_front, initial_population, refine_front
 from hybridplan.progress import Progress
 from hybridplan.refine.options import RefineOptions
-from hybridplan.replan_ahead import FINE_SEEDS, FineWorkAhead
+from hybridplan.replan_ahead import FINE_SEEDS, SeedFits, WorkAhead
 from hybridplan.search.optimize import run_nsga2
 from hybridplan.seeding.fine_lattice import TOO_LARGE, gains_order, undominated, uses_fine_lattice
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
@@ -341,17 +341,20 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
         plans = gaps(plans, known, model.senses)
         if not plans.polylines:
             reasons.append("(the kept members dominate every lattice path: nothing to fit)")
-    # the fine work (the fits at the front's count, the refined lattice's paths) starts now, beside the seeding's
-    # fits and the search (replan_ahead.py): it needs the new map's lattice paths alone
+    # the fine work (the fits at the front's count, the refined lattice's paths) and the seeding's last fits start
+    # now, beside the seeding and the search (replan_ahead.py): they need the new map's lattice paths alone
     fine_job = _fine_fit_job(plans, kept, kept_signatures, known, coarse_rep.n_free, rep.n_free, centres)
     refined_lattice = plans is not None and bool(plans.polylines) and uses_fine_lattice(scenario)
     corridor_fits = REPLAN_FINE_LATTICE_PLANS if refined_lattice else 0
-    ahead = FineWorkAhead(scenario, plans, None if fine_job is None else partial(fine_seeds, scenario, *fine_job[:2]),
-                          corridor_fits, known, reference, FINE_REFITS)
+    seeding = plans is not None and bool(plans.polylines)
+    ahead = WorkAhead(scenario, plans,
+                      SeedFits(coarse, plans, REPLAN_LATTICE_MEMBERS, REPLAN_FIT_ROUNDS, True, REPLAN_REFITS)
+                      if seeding else None,
+                      None if fine_job is None else partial(fine_seeds, scenario, *fine_job[:2]),
+                      corridor_fits, known, reference, FINE_REFITS)
     try:
-        seeds, seed_sources, seeding_report = (
-            _seeds(coarse, plans, pop_size, rng, options, reasons)
-            if plans is not None and plans.polylines else (np.zeros((0, coarse_rep.n_var)), [], None))
+        seeds, seed_sources, seeding_report = (_seeds(coarse, plans, pop_size, rng, options, reasons, ahead)
+                                               if seeding else (np.zeros((0, coarse_rep.n_var)), [], None))
         seconds["seeding"] = time.perf_counter() - t0
         # the search's budget grows with what the kept members miss of the new front
         shortfall = shortfall_share(known, plans, reference, model.senses)
@@ -496,7 +499,7 @@ def _fine_fit_job(plans: LatticePlans | None, kept: list[int], kept_signatures: 
     return None if short_end is None else (short_end, 1, "the kept members lost the short end")
 
 
-def _with_fine_seeds(scenario: Scenario, ahead: FineWorkAhead, job: tuple[LatticePlans, int, str],
+def _with_fine_seeds(scenario: Scenario, ahead: WorkAhead, job: tuple[LatticePlans, int, str],
                      found: tuple[Solution, ...], classes: ClassRegistry) -> tuple[tuple[Solution, ...], dict]:
     """The front of the search's members `found` (at `scenario`'s count) and the `fine_seeds` of the `job`
     (`_fine_fit_job`, made by `ahead`) together, and what the fits did (run.replan.budget.fine_fits)."""
@@ -517,7 +520,7 @@ def _joined(scenario: Scenario, found: tuple[Solution, ...], genes: np.ndarray, 
     return final_front(scenario, rows, [s.source for s in found] + [source] * len(genes), classes)
 
 
-def _with_fine_lattice(scenario: Scenario, ahead: FineWorkAhead, known: np.ndarray | None,
+def _with_fine_lattice(scenario: Scenario, ahead: WorkAhead, known: np.ndarray | None,
                        found: tuple[Solution, ...], classes: ClassRegistry, reference: tuple[float, ...]
                        ) -> tuple[tuple[Solution, ...], dict]:
     """The front of the search's members `found` and fits at `scenario`'s count of the refined lattice's
@@ -537,7 +540,7 @@ def _with_fine_lattice(scenario: Scenario, ahead: FineWorkAhead, known: np.ndarr
     members = ahead.members([open_paths[j] for j in chosen])
     found = _joined(scenario, found, members, "seed:fine_lattice", classes)
     return found, {"paths": len(open_paths), "searches": paths.searches, "fitted": len(chosen),
-                   "feasible": len(members), "fitted_beside": ahead.members_beside(),
+                   "feasible": len(members), "fitted_beside": ahead.beside_count("member"),
                    "seconds": round(time.perf_counter() - t0, 4)}
 
 
@@ -699,19 +702,21 @@ def gaps(plans: LatticePlans, kept: np.ndarray, senses: tuple[str, ...]) -> Latt
 
 
 def _seeds(coarse: Scenario, plans: LatticePlans, pop_size: int, rng: np.random.Generator,
-           options: ReplanOptions, reasons: list[str]) -> tuple[np.ndarray, list[str], dict]:
+           options: ReplanOptions, reasons: list[str], ahead: WorkAhead) -> tuple[np.ndarray, list[str], dict]:
     """The seeding stage's seeds on the new map from the lattice `plans`, without its perturbed copies and
-    random fill, fitted at the search's count (`coarse`'s: fits cost with the points they fit)."""
+    random fill, fitted at the search's count (`coarse`'s: fits cost with the points they fit), the last of
+    them by the process beside (`ahead`) where it made them."""
     Progress("seeding", 1, quiet=options.quiet).message(f"seeding the new map ({'; '.join(reasons)})")
     with threadpool_limits(limits=1, user_api="blas"):
         seeding = PipelineOptions(seed_with="lattice", seed=options.seed, quiet=options.quiet,
                                   seeding=SeedOptions(lattice_members=REPLAN_LATTICE_MEMBERS,
                                                       fit_rounds=REPLAN_FIT_ROUNDS, tighten=True,
                                                       refit=REPLAN_REFITS))
-        initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, plans)
+        initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, plans, lattice_fits=ahead.seed_fit)
     chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
     if initial.report and initial.report.get("lattice"):
         initial.report["lattice"]["refits"] = asdict(REPLAN_REFITS)
+        initial.report["lattice"]["fitted_beside"] = ahead.beside_count("seed fit")
     return initial.genes[chosen], [initial.sources[k] for k in chosen], initial.report
 
 

@@ -24,7 +24,7 @@ from hybridplan.seeding.fine_lattice import (
     filleted,
     fine_lattice_members,
     fine_lattice_plans,
-    largest_gains,
+    gains_order,
     uses_fine_lattice,
 )
 from hybridplan.seeding.lattice_seeds import lattice_plans
@@ -162,11 +162,12 @@ def test_the_largest_gains_are_chosen_one_by_one_as_worked_by_hand():
     plans = FinePlans(np.array([[0.5, 1.5], [1.0, 1.0], [2.5, 2.5]]), tuple(np.full((2, 2), k) for k in range(3)),
                       0, 0.0)
     front, reference = np.array([[0.0, 2.0], [2.0, 0.0]]), np.array([3.0, 3.0])
-    one = largest_gains(plans, front, reference, 1)
-    assert np.array_equal(one.values, [[1.0, 1.0]]) and np.array_equal(one.polylines[0], plans.polylines[1])
-    every = largest_gains(plans, front, reference, 3)
-    assert np.array_equal(every.values, [[0.5, 1.5], [1.0, 1.0]])
-    gained = hypervolume(np.vstack([front, every.values]), reference) - hypervolume(front, reference)
+    assert gains_order(plans, front, reference, 1) == [1]
+    every = gains_order(plans, front, reference, 3)
+    assert every == [1, 0]  # (1, 1) first, then (0.5, 1.5); the dominated one never
+    chosen = plans.subset(every)
+    assert np.array_equal(chosen.polylines[0], plans.polylines[1])
+    gained = hypervolume(np.vstack([front, chosen.values]), reference) - hypervolume(front, reference)
     assert abs(gained - 1.25) < 1e-12
 
 

@@ -130,15 +130,10 @@ def fine_lattice_plans(scenario: Scenario, coarse: LatticePlans | None = None,
     return plans if front is None else plans.subset(undominated(plans, front))
 
 
-def largest_gains(plans: FinePlans, front: np.ndarray, reference: np.ndarray, count: int) -> FinePlans:
-    """At most `count` of the `plans`, chosen one by one, each the plan that adds the most hypervolume (at
-    `reference`, both objectives minimised) to the `front (K, 2)` and the plans chosen before it; sorted by
-    length. A plan that adds nothing is not chosen."""
-    return plans.subset(sorted(gains_order(plans, front, reference, count)))  # the plans are sorted by length
-
-
 def gains_order(plans: FinePlans, front: np.ndarray, reference: np.ndarray, count: int) -> list[int]:
-    """The indices `largest_gains` chooses, in the order it chooses them."""
+    """The indices of at most `count` of the `plans`, chosen one by one, each the plan that adds the most
+    hypervolume (at `reference`, both objectives minimised) to the `front (K, 2)` and the plans chosen before
+    it, in the order chosen. A plan that adds nothing is not chosen."""
     held = np.asarray(front, dtype=np.float64).reshape(-1, 2)
     chosen: list[int] = []
     for _ in range(min(count, len(plans.polylines))):

@@ -473,20 +473,28 @@ def lattice_members(n_free: int) -> int:
     return max(8, min(24, n_free))
 
 
+def lattice_choice(plans: LatticePlans, members: int, centres: np.ndarray) -> list[ClassPath]:
+    """The up to `members` lattice plans fit_lattice fits, spread along the front, with their classes."""
+    return [ClassPath(signature(plans.polylines[k], centres), plans.polylines[k], float(plans.values[k, 0]))
+            for k in plans.spread(members)]
+
+
 def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int, rounds: int = FIT_ROUNDS,
-                tighten: bool = False, refit_steps: RefitSteps | None = None) -> tuple[list[ClassPath], list[Seed]]:
+                tighten: bool = False, refit_steps: RefitSteps | None = None,
+                made_elsewhere: Callable[[int, int], Seed | None] | None = None) -> tuple[list[ClassPath], list[Seed]]:
     """Fit up to `members` lattice plans spread along the front: (the plans, their fits; `rounds`, `tighten`,
-    `refit_steps`: fit_seed's)."""
+    `refit_steps`: fit_seed's). `made_elsewhere(k, first_retry)`: the k-th plan's fit from `first_retry` made
+    elsewhere (a replan's process beside it), or None, when it is made here."""
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
-    chosen = [ClassPath(signature(plans.polylines[k], centres), plans.polylines[k], float(plans.values[k, 0]))
-              for k in plans.spread(members)]
+    chosen = lattice_choice(plans, members, centres)
     fits: list[Seed] = []
     first_retry = 1
-    for plan in chosen:
-        fits.append(fit_seed(rep, model, scenario.grid, plan, centres, first_retry, rounds, tighten,
-                             refit_steps))
+    for k, plan in enumerate(chosen):
+        made = made_elsewhere(k, first_retry) if made_elsewhere is not None else None
+        fits.append(made if made is not None else
+                    fit_seed(rep, model, scenario.grid, plan, centres, first_retry, rounds, tighten, refit_steps))
         if fits[-1].feasible and fits[-1].same_class:
             # Neighbours along the front are alike: the next starts at the margin this one needed.
             first_retry = max(1, fits[-1].retries)
@@ -516,12 +524,14 @@ def fit_limit(scenario: Scenario, plans: LimitPlans, rounds: int = FIT_ROUNDS) -
 
 def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rng: np.random.Generator, seed: int,
                       options: SeedOptions, quiet: bool = True, lattice: LatticePlans | None = None,
-                      limit: LimitPlans | None = None, limit_fits: Callable[[], tuple] | None = None
+                      limit: LimitPlans | None = None, limit_fits: Callable[[], tuple] | None = None,
+                      lattice_fits: Callable[[int, int], Seed | None] | None = None
                       ) -> tuple[np.ndarray, tuple[str, ...], SeedingReport, ClassRegistry]:
     """Initial genes (pop_size, 2n) and their sources: fitted seeds (OMPL `planner`'s classes, the
     `lattice` front's members, the `limit`'s paths, any may be absent), perturbed copies, then random.
     `limit_fits`: what gives the limit's paths' fits as fit_limit makes them and how many of them were made
-    beside this process (pipeline.LimitAhead), or None, when fit_limit makes them here."""
+    beside this process (pipeline.LimitAhead), or None, when fit_limit makes them here. `lattice_fits`:
+    fit_lattice's `made_elsewhere`."""
     rep = scenario.representation()
     model = scenario.objective_model()
     centres = representative_points(scenario.grid)
@@ -543,7 +553,7 @@ def seeded_population(scenario: Scenario, planner: str | None, pop_size: int, rn
             f"seeding (lattice): {len(lattice.polylines)} paths on the {lattice.method} lattice front; fitting "
             f"{min(members, len(lattice.polylines))} of them")
         plans_fitted, fits = fit_lattice(scenario, lattice, members, options.fit_rounds, options.tighten,
-                                         options.refit)
+                                         options.refit, lattice_fits)
         kept = [s for s in fits if s.usable]  # every lattice seed in its class, feasible but perhaps for a turn
         seeds += [(s, "lattice") for s in kept]
         seeds += [(replace(s, genes=s.tightened, feasible=True, over_bound=False, turns_too_tight=False,
