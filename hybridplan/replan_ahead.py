@@ -5,11 +5,12 @@ refined lattice's corridor paths and their fits (replanning._with_fine_lattice).
 None of it depends on what the search finds, only on the new map's lattice paths: the search's front decides
 only which of the corridor paths are fitted (those that add most to it). So a process forked once those paths
 are known (model/threads.start_beside: a GIL of its own) makes it while the seeding's fits and NSGA-II run
-here: the fine seeds, the seeding's fits from the last plan back while the seeding fits from the first (they
-meet in the middle; after fine seeds, the seeding has made them all), the corridor paths, and the corridor
-paths' fits, those that add most to the kept members first. Each piece is claimed by one side on a board both
-see (`Claims`): the replan makes a piece the process has not begun, and one the process claimed but never sent
-(it failed; its traceback is on stderr).
+here: the fine seeds, the seeding's fits from the last plan back (never the first) while the seeding fits
+from the first (they meet in the middle; after fine seeds, the seeding has made them all), the corridor paths,
+and the corridor paths' fits, those that add most to the kept members first. Each piece is claimed by one side
+on a board both see (`Claims`): the replan makes a piece the process has not begun, and one the process claimed
+but never sent (it failed; its traceback is on stderr). It is forked only where there is fine work (fine seeds,
+or two lattice paths or more for the corridors): while it lives, the pages either side writes are copied.
 The seeding's fits are a chain (each starts at the clearance margin the one before needed: fit_lattice's
 first_retry); the process makes its fits from the first margin, and the seeding takes one only where the chain
 starts it there too (on the held-out replan benchmark's maps, every one), else makes it itself. Each piece
@@ -114,8 +115,10 @@ class WorkAhead:
         # Only for the fine work: while the process lives, each page either side writes first is copied, which a
         # replan pays for. With the seeding's fits alone to make (the TurtleBot3 map: eight quick fits, one of
         # them made beside) a process that slept cost the replan 0.15 s (1.26 s against 1.11), one that
-        # worked 0.09 s.
-        if (fine_seeds is not None or corridor_fits) and can_fork_beside():
+        # worked 0.09 s. The corridors need two lattice paths or more (each is searched at the trade-off of its
+        # neighbours): den312d's opened door left one, and the process only slowed the replan (1.30 x).
+        corridor_work = corridor_fits > 0 and plans is not None and len(plans.polylines) >= 2
+        if (fine_seeds is not None or corridor_work) and can_fork_beside():
             import multiprocessing
 
             context = multiprocessing.get_context("fork")
@@ -202,8 +205,8 @@ class WorkAhead:
             # kept the replan waiting (1.07-1.11 x its time); the seeding then has made its fits itself.
             if self._make_fine_seeds is not None and self.claims.claim(FINE_SEEDS):
                 sent.send((FINE_SEEDS, self._make_fine_seeds()))
-            if self._seed_fits is not None:  # from the last back, until it meets the seeding
-                for k in reversed(range(self._seed_fits.count)):
+            if self._seed_fits is not None:  # from the last back, until it meets the seeding (which makes the first)
+                for k in reversed(range(1, self._seed_fits.count)):
                     if not self.claims.claim(("seed fit", k)):
                         break
                     sent.send((("seed fit", k), self._seed_fits.fit(k)))

@@ -106,8 +106,9 @@ def test_the_work_made_beside_is_the_work_made_here(task):
     finally:
         ahead.close()
     assert {FINE_SEEDS, CORRIDORS} <= ahead.beside
-    # it claimed them all before the seeding began: the seeding took those its chain starts at the first margin
-    assert ahead.beside_count("seed fit") == starts.count(1)
+    # it claimed all but the first (the seeding's own) before the seeding began, and the seeding took those its
+    # chain starts at the first margin
+    assert ahead.beside_count("seed fit") == starts[1:].count(1)
     assert 1 <= ahead.beside_count("member") <= 3
     assert _same_fits(fits, seed_fits) and _same(made, expected)
 
@@ -149,3 +150,21 @@ def test_work_the_process_claimed_but_never_sent_is_made_here(task, monkeypatch)
     finally:
         ahead.close()
     assert ahead.beside == set() and _same(made, expected)
+
+
+def test_no_process_is_forked_without_fine_work(task):
+    """The process beside costs a replan its copied pages: it is forked only for fine seeds or corridor paths, and
+    the corridors need two lattice paths or more (one is searched at the trade-off of its neighbours)."""
+    coarse, fine, plans, _, _ = task
+    one_path = plans.subset([0])
+    for ahead in (WorkAhead(fine, plans, _seed_fits(coarse, plans), None, 0, None, fine.hv_reference(), FINE_REFITS),
+                  WorkAhead(fine, one_path, _seed_fits(coarse, one_path), None, REPLAN_FINE_LATTICE_PLANS, None,
+                            fine.hv_reference(), FINE_REFITS)):
+        assert ahead.process is None and ahead.seed_fit(0, 1) is None  # the seeding makes its fits
+        ahead.close()
+    with_corridors = WorkAhead(fine, plans, None, None, REPLAN_FINE_LATTICE_PLANS, None, fine.hv_reference(),
+                               FINE_REFITS)
+    try:
+        assert with_corridors.process is not None
+    finally:
+        with_corridors.close()
