@@ -217,12 +217,13 @@ def test_a_replan_fits_the_refined_lattices_paths_round_the_new_routes(monkeypat
 
 
 def test_a_replans_refined_lattice_paths_made_beside_its_search_give_the_front_made_here(monkeypatch):
-    # the same change replanned with the fine work in the process beside (replan_ahead.FineWorkAhead) and all of
-    # it here: the same front to the bit
+    # the same change replanned with the fine work in the process beside (replan_ahead.WorkAhead) and all of it
+    # here: the same front to the bit
     from hybridplan import replan_ahead
 
     base, changed = _blocked_cluttered_map()
     beside = hybridplan.replan(base, changed, seed=1, quiet=True)
+    assert beside.run["replan"]["budget"]["fine_lattice"]["searches"] > 0  # the premise: corridor work, a process
     monkeypatch.setattr(replan_ahead, "can_fork_beside", lambda: False)
     here = hybridplan.replan(base, changed, seed=1, quiet=True)
     assert here.run["replan"]["budget"]["fine_lattice"]["fitted_beside"] == 0
