@@ -20,7 +20,7 @@ from hybridplan.io.shapes import certify
 from hybridplan.model.curves import Representation
 from hybridplan.model.metrics import REFERENCE_MARGIN, non_dominated, reference_beyond, to_minimised, weakly_dominated
 from hybridplan.model.objectives import CURVATURE_MARGIN, Metrics, ObjectiveModel, natural_worst
-from hybridplan.model.threads import can_fork_beside, each, start_beside
+from hybridplan.model.threads import can_fork_beside, each, end_beside, in_background, start_beside
 from hybridplan.progress import Progress
 from hybridplan.refine.descent import (
     FINE_SPACING,
@@ -466,10 +466,7 @@ class LimitAhead:
         return True
 
     def close(self) -> None:
-        if self.process.is_alive():
-            self.process.kill()
-        self.process.join()
-        self.results.close()
+        end_beside(self.process, self.results)
 
 
 def _claim(counter) -> int:
@@ -492,13 +489,7 @@ def _limit_work_to_pipe(fitter: LimitFitter, next_fit, fine: Scenario | None, li
     """In LimitAhead's process: unless `fine` is None, the limit's members of `fine` as _refine_by_descent
     makes them (within `members_seconds`), then the fits of the plans it claims from `next_fit`, each sent
     through the pipe when made."""
-    import os
-    import signal
-
-    # on what the planners and the search leave of the cores: at normal priority, its work where it went unused (the
-    # descent at another count) slowed them (random-32-32-20's command 1.21 x)
-    os.nice(10)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the parent's to answer, which ends this one (close)
+    in_background()  # on what the planners and the search leave of the cores
     with threadpool_limits(limits=1, user_api="blas"):
         if fine is not None:
             t0 = time.perf_counter()

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from hybridplan.model.threads import can_fork_beside, start_beside
+from hybridplan.model.threads import can_fork_beside, end_beside, in_background, start_beside
 from hybridplan.seeding.fine_lattice import (
     CORRIDOR_PLANS,
     FinePlans,
@@ -38,8 +38,7 @@ from hybridplan.seeding.fine_lattice import (
     gains_order,
     undominated,
 )
-from hybridplan.seeding.homotopy import representative_points
-from hybridplan.seeding.stage import Seed, fit_seed, lattice_choice
+from hybridplan.seeding.stage import LatticeFitter, Seed
 
 FINE_SEEDS, CORRIDORS = "fine seeds", "corridor paths"  # pieces; ("member", k) and ("seed fit", k) are the others
 
@@ -67,37 +66,17 @@ class Claims:
         return self._taken is not None and bool(self._taken[self._index[piece]])
 
 
-class SeedFits:
-    """What the seeding's lattice fits are (replanning._seeds: stage.fit_lattice of `members` of the `plans` in
-    `scenario`, the search's count, with fit_seed's `rounds`, `tighten` and `refit_steps`), for the process to
-    make the k-th of the `count` from the first margin as fit_lattice would."""
-
-    def __init__(self, scenario, plans, members: int, rounds: int, tighten: bool, refit_steps):
-        self.scenario, self.plans, self.members = scenario, plans, members
-        self.rounds, self.tighten, self.refit_steps = rounds, tighten, refit_steps
-        self.count = min(members, len(plans.polylines))  # as many as LatticePlans.spread gives
-        self._chosen = None  # the plans and the class centres, found in the process, where they are fitted
-
-    def fit(self, k: int) -> Seed:
-        scenario = self.scenario
-        if self._chosen is None:
-            centres = representative_points(scenario.grid)
-            self._chosen = lattice_choice(self.plans, self.members, centres), centres
-        chosen, centres = self._chosen
-        return fit_seed(scenario.representation(), scenario.objective_model(), scenario.grid, chosen[k], centres, 1,
-                        self.rounds, self.tighten, self.refit_steps)
-
-
 class WorkAhead:
     """A replan's work on `scenario` (the new map at the front's count) from the new map's lattice `plans`, each
-    piece taken from the process beside or made here: `seed_fit(k, first_retry)` (for the `seed_fits`, when given),
-    `fine_seeds()` (when `fine_seeds` is given: the function that makes them), `corridor_paths()` and
+    piece taken from the process beside or made here: `seed_fit(k, first_retry)` (for `seed_fits`, the seeding's
+    lattice fits, when given), `fine_seeds()` (when `fine_seeds` is given: the function that makes them),
+    `corridor_paths()` and
     `members(indices)` (when `corridor_fits`, the most the replan fits, is not 0). The process fits at most
     `corridor_fits` of the corridor paths, those that add the most hypervolume (at `reference`) to the `known`
     kept members (natural objectives, or None): the replan chooses among those the members it holds then do not
     dominate, and makes any other it chooses itself."""
 
-    def __init__(self, scenario, plans, seed_fits: SeedFits | None, fine_seeds: Callable[[], np.ndarray] | None,
+    def __init__(self, scenario, plans, seed_fits: LatticeFitter | None, fine_seeds: Callable[[], np.ndarray] | None,
                  corridor_fits: int, known: np.ndarray | None, reference, refit_steps):
         self._seed_fits, self._make_fine_seeds, self._corridor_fits = seed_fits, fine_seeds, corridor_fits
         self._scenario, self._plans = scenario, plans
@@ -159,10 +138,7 @@ class WorkAhead:
 
     def close(self) -> None:
         if self.process is not None:
-            if self.process.is_alive():
-                self.process.kill()
-            self.process.join()
-            self._results.close()
+            end_beside(self.process, self._results)
             self.process = None
 
     def _search_corridors(self) -> FinePlans | None:
@@ -194,11 +170,7 @@ class WorkAhead:
 
     def _work_to_pipe(self, sent) -> None:
         """In the process beside: each piece it claims, in the order the replan takes them, sent when made."""
-        import os
-        import signal
-
-        os.nice(10)  # on what the seeding and the search leave of the cores (as pipeline.LimitAhead's)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a Ctrl-C is the parent's to answer, which ends this one
+        in_background()  # on what the seeding and the search leave of the cores
         with threadpool_limits(limits=1, user_api="blas"):
             # The fine seeds first, where there are any: they take longer than the search they are made beside
             # (den312d, every member broken: 0.3-0.5 s against 0.3-0.4), and made after the seeding's fits they

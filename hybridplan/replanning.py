@@ -68,12 +68,12 @@ from hybridplan.model.objectives import ObjectiveModel, natural_worst
 from hybridplan.pipeline import PipelineOptions, final_front, initial_population, refine_front
 from hybridplan.progress import Progress
 from hybridplan.refine.options import RefineOptions
-from hybridplan.replan_ahead import FINE_SEEDS, SeedFits, WorkAhead
+from hybridplan.replan_ahead import FINE_SEEDS, WorkAhead
 from hybridplan.search.optimize import run_nsga2
 from hybridplan.seeding.fine_lattice import TOO_LARGE, gains_order, undominated, uses_fine_lattice
 from hybridplan.seeding.homotopy import ClassRegistry, representative_points, signature
 from hybridplan.seeding.lattice_seeds import LatticePlans, lattice_plans
-from hybridplan.seeding.stage import RefitSteps, SeedOptions, fit_lattice, polyline_length
+from hybridplan.seeding.stage import LatticeFitter, RefitSteps, SeedOptions, fit_lattice, polyline_length
 
 # The budget. From a front that is nearly right the exact-gradient descent gains more hypervolume per second
 # than more generations: over the replan benchmark's changes, 100 generations and the descent at the replan's
@@ -109,6 +109,9 @@ REPLAN_FIT_ROUNDS = 4
 # made the 64 x 64 maps' fits slower for no gain (benchmarks/README.md, session 26).
 REPLAN_REFITS = RefitSteps("banded")
 FINE_REFITS = RefitSteps("banded", step_cells=0.03)
+# the seeding's lattice fits (`_seeds`), which the process beside (replan_ahead.py) makes as the seeding does
+REPLAN_SEEDING = SeedOptions(lattice_members=REPLAN_LATTICE_MEMBERS, fit_rounds=REPLAN_FIT_ROUNDS, tighten=True,
+                             refit=REPLAN_REFITS)
 # Where the search's points lie more than COARSE_SEARCH_SPACING cells apart along the lattice paths, some of
 # them are fitted at the front's count too (fine_fit_plans) and the feasible ones join the search's front
 # before the descent: where nothing is kept, NOTHING_KEPT_FINE_MEMBERS spread along the whole lattice front
@@ -348,8 +351,8 @@ def replan(previous: Front, scenario: Scenario, options: ReplanOptions = ReplanO
     corridor_fits = REPLAN_FINE_LATTICE_PLANS if refined_lattice else 0
     seeding = plans is not None and bool(plans.polylines)
     ahead = WorkAhead(scenario, plans,
-                      SeedFits(coarse, plans, REPLAN_LATTICE_MEMBERS, REPLAN_FIT_ROUNDS, True, REPLAN_REFITS)
-                      if seeding else None,
+                      LatticeFitter(coarse, plans, REPLAN_SEEDING.lattice_members, REPLAN_SEEDING.fit_rounds,
+                                    REPLAN_SEEDING.tighten, REPLAN_SEEDING.refit) if seeding else None,
                       None if fine_job is None else partial(fine_seeds, scenario, *fine_job[:2]),
                       corridor_fits, known, reference, FINE_REFITS)
     try:
@@ -708,10 +711,7 @@ def _seeds(coarse: Scenario, plans: LatticePlans, pop_size: int, rng: np.random.
     them by the process beside (`ahead`) where it made them."""
     Progress("seeding", 1, quiet=options.quiet).message(f"seeding the new map ({'; '.join(reasons)})")
     with threadpool_limits(limits=1, user_api="blas"):
-        seeding = PipelineOptions(seed_with="lattice", seed=options.seed, quiet=options.quiet,
-                                  seeding=SeedOptions(lattice_members=REPLAN_LATTICE_MEMBERS,
-                                                      fit_rounds=REPLAN_FIT_ROUNDS, tighten=True,
-                                                      refit=REPLAN_REFITS))
+        seeding = PipelineOptions(seed_with="lattice", seed=options.seed, quiet=options.quiet, seeding=REPLAN_SEEDING)
         initial = initial_population(coarse, seeding, max(pop_size // 2, 1), rng, plans, lattice_fits=ahead.seed_fit)
     chosen = [k for k, src in enumerate(initial.sources) if src.startswith("seed:")]
     if initial.report and initial.report.get("lattice"):

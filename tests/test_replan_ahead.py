@@ -13,7 +13,7 @@ import pytest
 from helpers import movingai_scenario
 from threadpoolctl import threadpool_limits
 
-from hybridplan.replan_ahead import CORRIDORS, FINE_SEEDS, SeedFits, WorkAhead
+from hybridplan.replan_ahead import CORRIDORS, FINE_SEEDS, WorkAhead
 from hybridplan.replanning import (
     FINE_REFITS,
     NOTHING_KEPT_FINE_MEMBERS,
@@ -25,7 +25,7 @@ from hybridplan.replanning import (
 )
 from hybridplan.seeding.fine_lattice import MemberFitter, fine_lattice_plans
 from hybridplan.seeding.lattice_seeds import lattice_plans
-from hybridplan.seeding.stage import fit_lattice
+from hybridplan.seeding.stage import LatticeFitter, fit_lattice
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +45,8 @@ def task(test_data):
     return coarse, fine, plans, (seeds, paths, fits), seed_fits
 
 
-def _seed_fits(coarse, plans) -> SeedFits:
-    return SeedFits(coarse, plans, REPLAN_LATTICE_MEMBERS, REPLAN_FIT_ROUNDS, True, REPLAN_REFITS)
+def _seed_fits(coarse, plans) -> LatticeFitter:
+    return LatticeFitter(coarse, plans, REPLAN_LATTICE_MEMBERS, REPLAN_FIT_ROUNDS, True, REPLAN_REFITS)
 
 
 def _ahead(coarse, fine, plans, corridor_fits: int = REPLAN_FINE_LATTICE_PLANS) -> WorkAhead:

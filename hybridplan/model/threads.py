@@ -80,6 +80,26 @@ def start_beside(target: Callable[..., None], args: tuple, name: str):
     return child
 
 
+def in_background() -> None:
+    """Called first in a process start_beside started for work its parent will take (pipeline.LimitAhead,
+    replan_ahead.WorkAhead): it runs on what the parent leaves of the cores (at normal priority, its work where
+    it went unused slowed the parent: random-32-32-20's command 1.21 x), and a Ctrl-C is the parent's to answer,
+    which ends it (`end_beside`)."""
+    import signal
+
+    os.nice(10)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def end_beside(process, results) -> None:
+    """End a process start_beside started (killed if it still runs) and close the end of the pipe its results
+    came through."""
+    if process.is_alive():
+        process.kill()
+    process.join()
+    results.close()
+
+
 def over_rows(count: int, work: Callable[[int, int], None], min_rows: int = MIN_ROWS) -> None:
     """Call `work(lo, hi)` on contiguous ranges that cover rows 0 .. count - 1 once each, the last in this
     thread and the others in the pool's, and return when all are done (a range's exception is raised here).

@@ -473,10 +473,35 @@ def lattice_members(n_free: int) -> int:
     return max(8, min(24, n_free))
 
 
-def lattice_choice(plans: LatticePlans, members: int, centres: np.ndarray) -> list[ClassPath]:
-    """The up to `members` lattice plans fit_lattice fits, spread along the front, with their classes."""
-    return [ClassPath(signature(plans.polylines[k], centres), plans.polylines[k], float(plans.values[k, 0]))
-            for k in plans.spread(members)]
+class LatticeFitter:
+    """Fits `members` of the lattice `plans`, spread along the front, into a scenario's representation, one at a
+    time: fit(k, first_retry) is fit_lattice's k-th fit from that margin (fit_seed's `rounds`, `tighten`,
+    `refit_steps`), wherever it is made. The plans and their classes (`chosen`) are found at the first use: in
+    a replan's process beside it, where that process makes the fits, not before it starts."""
+
+    def __init__(self, scenario: Scenario, plans: LatticePlans, members: int, rounds: int = FIT_ROUNDS,
+                 tighten: bool = False, refit_steps: RefitSteps | None = None):
+        self.scenario, self.plans, self.members = scenario, plans, members
+        self.rounds, self.tighten, self.refit_steps = rounds, tighten, refit_steps
+        self.rep, self.model = scenario.representation(), scenario.objective_model()  # one for all the fits
+        self.count = len(plans.spread(members))
+        self._chosen: tuple[list[ClassPath], np.ndarray] | None = None
+
+    @property
+    def chosen(self) -> list[ClassPath]:
+        return self._plans_and_centres()[0]
+
+    def fit(self, k: int, first_retry: int = 1) -> Seed:
+        chosen, centres = self._plans_and_centres()
+        return fit_seed(self.rep, self.model, self.scenario.grid, chosen[k], centres, first_retry, self.rounds,
+                        self.tighten, self.refit_steps)
+
+    def _plans_and_centres(self) -> tuple[list[ClassPath], np.ndarray]:
+        if self._chosen is None:
+            centres = representative_points(self.scenario.grid)
+            self._chosen = [ClassPath(signature(self.plans.polylines[k], centres), self.plans.polylines[k],
+                                      float(self.plans.values[k, 0])) for k in self.plans.spread(self.members)], centres
+        return self._chosen
 
 
 def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int, rounds: int = FIT_ROUNDS,
@@ -485,20 +510,16 @@ def fit_lattice(scenario: Scenario, plans: LatticePlans, members: int, rounds: i
     """Fit up to `members` lattice plans spread along the front: (the plans, their fits; `rounds`, `tighten`,
     `refit_steps`: fit_seed's). `made_elsewhere(k, first_retry)`: the k-th plan's fit from `first_retry` made
     elsewhere (a replan's process beside it), or None, when it is made here."""
-    rep = scenario.representation()
-    model = scenario.objective_model()
-    centres = representative_points(scenario.grid)
-    chosen = lattice_choice(plans, members, centres)
+    fitter = LatticeFitter(scenario, plans, members, rounds, tighten, refit_steps)
     fits: list[Seed] = []
     first_retry = 1
-    for k, plan in enumerate(chosen):
+    for k in range(fitter.count):
         made = made_elsewhere(k, first_retry) if made_elsewhere is not None else None
-        fits.append(made if made is not None else
-                    fit_seed(rep, model, scenario.grid, plan, centres, first_retry, rounds, tighten, refit_steps))
+        fits.append(made if made is not None else fitter.fit(k, first_retry))
         if fits[-1].feasible and fits[-1].same_class:
             # Neighbours along the front are alike: the next starts at the margin this one needed.
             first_retry = max(1, fits[-1].retries)
-    return chosen, fits
+    return fitter.chosen, fits
 
 
 class LimitFitter:
