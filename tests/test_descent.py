@@ -43,6 +43,23 @@ def test_span_local_gradients_equal_whole_path_differences(kind, monotone):
     assert np.abs(grad[:, 1]).max() > 0  # potential varies on case_b: the check compares something
 
 
+def test_a_members_gradient_does_not_depend_on_its_batch():
+    """Each gene's span differences are summed in a fixed order: a member's gradient is the same to the bit
+    alone, in a batch, and at any place in it (the descent's steps then do not depend on what else it moves)."""
+    from dataclasses import replace
+
+    scen = replace(load_scenario("case_e"), control_points=40, monotone=False)
+    rep, model = scen.representation(), scen.objective_model()
+    genes = _random_genes(rep, 9, seed=3)
+    engine = FrontDescent(rep, model, route=90.0)
+    batch = engine.gradients(genes)
+    backwards = engine.gradients(genes[::-1])[::-1]
+    for b in range(len(genes)):
+        alone = engine.gradients(genes[b:b + 1])[0]
+        assert np.array_equal(alone, batch[b]) and np.array_equal(alone, backwards[b])
+    assert np.abs(batch).max() > 0
+
+
 @pytest.mark.parametrize("monotone", [False, True])
 def test_subdivision_keeps_the_curve(monotone):
     """The subdivided B-spline, built here with scipy from its own knots, is the same curve."""

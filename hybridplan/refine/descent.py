@@ -95,15 +95,18 @@ class FrontDescent:
             spans = rep.spans  # (S, 4, N)
             # the spans each free point shapes (four for a B-spline; all for a natural spline)
             touched = [np.flatnonzero(np.abs(spans[:, :, k]).max(axis=1) > 0.0) for k in range(1, rep.n_points - 1)]
-            # one perturbed span per (gene, span it shapes): the span, its coefficients' shift, and a
-            # matrix that sums each gene's span differences into its gradient
+            # one perturbed span per (gene, span it shapes): the span and its coefficients' shift
             pairs = [(2 * k + axis, int(sp)) for k, sps in enumerate(touched) for axis in (0, 1) for sp in sps]
             self.span_of = np.array([sp for _, sp in pairs])
             self.shift = np.zeros((len(pairs), 4, 2))
             for row, (gene, sp) in enumerate(pairs):
                 self.shift[row, :, gene % 2] = FD_STEP * spans[sp, :, gene // 2 + 1]
-            self.to_gene = np.zeros((len(pairs), rep.n_var))
-            self.to_gene[np.arange(len(pairs)), [gene for gene, _ in pairs]] = 1.0 / FD_STEP
+            # each gene's rows of `pairs` (consecutive: pairs run gene by gene), padded with the row past the
+            # last, which `gradients` holds at zero
+            counts = np.bincount([gene for gene, _ in pairs], minlength=rep.n_var)
+            column = np.arange(counts.max())
+            self.gene_rows = np.where(column < counts[:, None], (np.cumsum(counts) - counts)[:, None] + column,
+                                      len(pairs))  # (2n, W)
             self.gradient_cost = (len(pairs) / self.n_spans + 1) * SPAN_WALK_OVERHEAD * self.coarse_cost
         else:
             self.gradient_cost = (rep.n_var + 1) * self.coarse_cost
@@ -136,10 +139,18 @@ class FrontDescent:
         base = self._span_values(coefs.reshape(b * s, 4, 2)).reshape(b, s, -1)
         moved = coefs[:, self.span_of] + self.shift[None]  # (B, G, 4, 2)
         values = self._span_values(moved.reshape(-1, 4, 2)).reshape(b, len(self.span_of), -1)
-        diff = values - base[:, self.span_of]  # (B, G, M)
-        grad = diff.transpose(0, 2, 1) @ self.to_gene  # (B, M, 2n), in the decoded free points' order
+        # Each gene's few span differences (four for a B-spline) summed in a fixed order. A dense product with a
+        # 0/1 gene-summing matrix did the same sum in 45% of the gradient's time, and in whatever order the
+        # machine's BLAS kernel takes: this sum is the same on every machine and for any batch.
+        diff = np.zeros((b, len(self.span_of) + 1, values.shape[2]))  # the last row stays zero: the padding
+        np.subtract(values, base[:, self.span_of], out=diff[:, :-1])  # (B, G, M)
+        parts = diff[:, self.gene_rows]  # (B, 2n, W, M)
+        total = parts[:, :, 0].copy()
+        for k in range(1, parts.shape[2]):  # each gene's span differences summed in the rows' order
+            total += parts[:, :, k]
+        grad = total / FD_STEP  # (B, 2n, M), in the decoded free points' order
         # monotone decoding sorts the free points by x: back to the genes' order
-        return _to_genes(rep, genes, grad.transpose(0, 2, 1)).transpose(0, 2, 1) * self.graded[None, :, None]
+        return _to_genes(rep, genes, grad).transpose(0, 2, 1) * self.graded[None, :, None]
 
 
 def _to_genes(rep: Representation, genes: np.ndarray, grad_free: np.ndarray) -> np.ndarray:
