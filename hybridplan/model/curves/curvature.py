@@ -16,6 +16,8 @@ from numba import njit
 CUSP_SPEED = 1e-9  # |C'| at or below this (cells per unit parameter) is a cusp: the curvature is infinite
 _MAX_INTERVALS = 256  # subdivisions per polynomial before the remaining intervals' midpoints are taken as candidates
 _TOL = 1e-13  # bisection width in t
+_STACK = 64  # intervals a root search holds at once
+_POLYS = 11  # the polynomials a span's search builds
 
 
 @njit(cache=True, nogil=True)
@@ -38,17 +40,19 @@ def _sign_changes(b: np.ndarray, n: int) -> int:
 
 
 @njit(cache=True, nogil=True)
-def _roots_in_unit(p: np.ndarray, n: int, out: np.ndarray, count: int) -> int:
+def _roots_in_unit(p: np.ndarray, n: int, out: np.ndarray, count: int, work: np.ndarray) -> int:
     """Append to `out` (from index `count`) the roots in (0, 1) of the power-form polynomial p[0..n]; return
     the new count. Bernstein subdivision isolates them; an interval that still has several sign changes after
-    _MAX_INTERVALS subdivisions (a polynomial that is zero to rounding) gives its midpoint."""
+    _MAX_INTERVALS subdivisions (a polynomial that is zero to rounding) gives its midpoint. `work` is scratch
+    (_root_workspace): allocating it per call was most of the time of a span."""
     scale = 0.0
     for k in range(n + 1):
         scale = max(scale, abs(p[k]))
     if scale == 0.0:
         return count
+    stack_b, stack_lo, stack_hi = work[:_STACK], work[_STACK, :_STACK], work[_STACK + 1, :_STACK]
+    bb, left, right, mixed = work[_STACK + 2], work[_STACK + 3], work[_STACK + 4], work[_STACK + 5]
     # Bernstein coefficients on [0, 1]: b_i = sum_{j <= i} C(i, j) / C(n, j) p_j
-    b = np.zeros(n + 1)
     for i in range(n + 1):
         acc = 0.0
         for j in range(i + 1):
@@ -57,19 +61,14 @@ def _roots_in_unit(p: np.ndarray, n: int, out: np.ndarray, count: int) -> int:
                 cij *= (i - m) / (m + 1.0)
                 cnj *= (n - m) / (m + 1.0)
             acc += cij / cnj * p[j]
-        b[i] = acc / scale
-    stack_b = np.zeros((64, n + 1))
-    stack_lo = np.zeros(64)
-    stack_hi = np.zeros(64)
-    stack_b[0] = b
+        stack_b[0, i] = acc / scale
     stack_lo[0], stack_hi[0] = 0.0, 1.0
     top, visited = 1, 0
-    left = np.zeros(n + 1)
-    right = np.zeros(n + 1)
-    work = np.zeros(n + 1)
     while top > 0:
         top -= 1
-        bb, lo, hi = stack_b[top].copy(), stack_lo[top], stack_hi[top]
+        for k in range(n + 1):
+            bb[k] = stack_b[top, k]
+        lo, hi = stack_lo[top], stack_hi[top]
         changes = _sign_changes(bb, n)
         if changes == 0:
             continue
@@ -92,23 +91,25 @@ def _roots_in_unit(p: np.ndarray, n: int, out: np.ndarray, count: int) -> int:
             out[count] = 0.5 * (a + z)
             count += 1
             continue
-        if visited > _MAX_INTERVALS or top + 2 > 64 or hi - lo < 1e-12:
+        if visited > _MAX_INTERVALS or top + 2 > _STACK or hi - lo < 1e-12:
             out[count] = 0.5 * (lo + hi)
             count += 1
             continue
         # de Casteljau at the middle: the two halves' Bernstein coefficients
         for k in range(n + 1):
-            work[k] = bb[k]
+            mixed[k] = bb[k]
         for r in range(n + 1):
-            left[r] = work[0]
-            right[n - r] = work[n - r]
+            left[r] = mixed[0]
+            right[n - r] = mixed[n - r]
             for k in range(n - r):
-                work[k] = 0.5 * (work[k] + work[k + 1])
+                mixed[k] = 0.5 * (mixed[k] + mixed[k + 1])
         mid = 0.5 * (lo + hi)
-        stack_b[top] = right
+        for k in range(n + 1):
+            stack_b[top, k] = right[k]
         stack_lo[top], stack_hi[top] = mid, hi
         top += 1
-        stack_b[top] = left
+        for k in range(n + 1):
+            stack_b[top, k] = left[k]
         stack_lo[top], stack_hi[top] = lo, mid
         top += 1
     return count
@@ -124,27 +125,28 @@ def _polymul(a: np.ndarray, na: int, b: np.ndarray, nb: int, out: np.ndarray) ->
 
 
 @njit(cache=True, nogil=True)
-def _span_max(a1x, a2x, a3x, a1y, a2y, a3y, candidates) -> float:
-    """The largest |curvature| on t in [0, 1] of a span whose derivative is (a1 + 2 a2 t + 3 a3 t^2)."""
-    px = np.array([a1x, 2.0 * a2x, 3.0 * a3x])
-    py = np.array([a1y, 2.0 * a2y, 3.0 * a3y])
-    c = np.array([px[0] * py[1] - py[0] * px[1], 2.0 * (px[0] * py[2] - py[0] * px[2]),
-                  px[1] * py[2] - py[1] * px[2]])
-    sx = np.zeros(5)
-    sy = np.zeros(5)
+def _span_max(a1x, a2x, a3x, a1y, a2y, a3y, candidates, poly, work) -> float:
+    """The largest |curvature| on t in [0, 1] of a span whose derivative is (a1 + 2 a2 t + 3 a3 t^2). `poly`
+    (_POLYS, 6) and `work` (_root_workspace) are scratch."""
+    px, py, c, sx, sy, s = poly[0], poly[1], poly[2], poly[3], poly[4], poly[5]
+    ds, dc, first, second, q = poly[6], poly[7], poly[8], poly[9], poly[10]
+    px[0], px[1], px[2] = a1x, 2.0 * a2x, 3.0 * a3x
+    py[0], py[1], py[2] = a1y, 2.0 * a2y, 3.0 * a3y
+    c[0], c[1], c[2] = (px[0] * py[1] - py[0] * px[1], 2.0 * (px[0] * py[2] - py[0] * px[2]),
+                        px[1] * py[2] - py[1] * px[2])
     _polymul(px, 2, px, 2, sx)
     _polymul(py, 2, py, 2, sy)
-    s = sx + sy
-    ds = np.array([s[1], 2.0 * s[2], 3.0 * s[3], 4.0 * s[4]])
-    dc = np.array([c[1], 2.0 * c[2]])
-    first = np.zeros(6)
-    second = np.zeros(6)
+    for k in range(5):
+        s[k] = sx[k] + sy[k]
+    ds[0], ds[1], ds[2], ds[3] = s[1], 2.0 * s[2], 3.0 * s[3], 4.0 * s[4]
+    dc[0], dc[1] = c[1], 2.0 * c[2]
     _polymul(dc, 1, s, 4, first)
     _polymul(c, 2, ds, 3, second)
-    q = 2.0 * first - 3.0 * second
+    for k in range(6):
+        q[k] = 2.0 * first[k] - 3.0 * second[k]
     candidates[0], candidates[1] = 0.0, 1.0
-    count = _roots_in_unit(q, 5, candidates, 2)
-    count = _roots_in_unit(ds, 3, candidates, count)
+    count = _roots_in_unit(q, 5, candidates, 2, work)
+    count = _roots_in_unit(ds, 3, candidates, count, work)
     worst = 0.0
     for k in range(count):
         t = candidates[k]
@@ -160,11 +162,13 @@ def exact_max_curvature(coef: np.ndarray, out: np.ndarray) -> np.ndarray:
     """`out (B,)`: the largest |curvature| (1/cell) of each curve with span coefficients `coef (B, S, 4, 2)`
     (Representation.coefficients: a0 .. a3 per span); infinite at a cusp."""
     candidates = np.zeros(4 * _MAX_INTERVALS + 200)  # each root search adds at most 2 x _MAX_INTERVALS + 64
+    poly = np.zeros((_POLYS, 6))
+    work = np.zeros((_STACK + 6, max(_STACK, 6)))
     for b in range(coef.shape[0]):
         worst = 0.0
         for s in range(coef.shape[1]):
             k = _span_max(coef[b, s, 1, 0], coef[b, s, 2, 0], coef[b, s, 3, 0],
-                          coef[b, s, 1, 1], coef[b, s, 2, 1], coef[b, s, 3, 1], candidates)
+                          coef[b, s, 1, 1], coef[b, s, 2, 1], coef[b, s, 3, 1], candidates, poly, work)
             worst = max(worst, k)
             if worst == np.inf:
                 break
