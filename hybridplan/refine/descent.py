@@ -146,7 +146,7 @@ class FrontDescent:
         np.subtract(values, base[:, self.span_of], out=diff[:, :-1])  # (B, G, M)
         parts = diff[:, self.gene_rows]  # (B, 2n, W, M)
         total = parts[:, :, 0].copy()
-        for k in range(1, parts.shape[2]):  # each gene's span differences summed in the rows' order
+        for k in range(1, parts.shape[2]):
             total += parts[:, :, k]
         grad = total / FD_STEP  # (B, 2n, M), in the decoded free points' order
         # monotone decoding sorts the free points by x: back to the genes' order

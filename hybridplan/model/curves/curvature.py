@@ -43,8 +43,9 @@ def _sign_changes(b: np.ndarray, n: int) -> int:
 def _roots_in_unit(p: np.ndarray, n: int, out: np.ndarray, count: int, work: np.ndarray) -> int:
     """Append to `out` (from index `count`) the roots in (0, 1) of the power-form polynomial p[0..n]; return
     the new count. Bernstein subdivision isolates them; an interval that still has several sign changes after
-    _MAX_INTERVALS subdivisions (a polynomial that is zero to rounding) gives its midpoint. `work` is scratch
-    (_root_workspace): allocating it per call was most of the time of a span."""
+    _MAX_INTERVALS subdivisions (a polynomial that is zero to rounding) gives its midpoint. `work` (_STACK + 6
+    rows of at least _STACK) is scratch, allocated once a batch by exact_max_curvature: allocated here, a span's
+    two searches spent most of their time making their arrays."""
     scale = 0.0
     for k in range(n + 1):
         scale = max(scale, abs(p[k]))
@@ -127,7 +128,7 @@ def _polymul(a: np.ndarray, na: int, b: np.ndarray, nb: int, out: np.ndarray) ->
 @njit(cache=True, nogil=True)
 def _span_max(a1x, a2x, a3x, a1y, a2y, a3y, candidates, poly, work) -> float:
     """The largest |curvature| on t in [0, 1] of a span whose derivative is (a1 + 2 a2 t + 3 a3 t^2). `poly`
-    (_POLYS, 6) and `work` (_root_workspace) are scratch."""
+    (_POLYS, 6) and `work` (_roots_in_unit's) are scratch."""
     px, py, c, sx, sy, s = poly[0], poly[1], poly[2], poly[3], poly[4], poly[5]
     ds, dc, first, second, q = poly[6], poly[7], poly[8], poly[9], poly[10]
     px[0], px[1], px[2] = a1x, 2.0 * a2x, 3.0 * a3x
