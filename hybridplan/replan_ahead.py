@@ -70,11 +70,10 @@ class WorkAhead:
     """A replan's work on `scenario` (the new map at the front's count) from the new map's lattice `plans`, each
     piece taken from the process beside or made here: `seed_fit(k, first_retry)` (for `seed_fits`, the seeding's
     lattice fits, when given), `fine_seeds()` (when `fine_seeds` is given: the function that makes them),
-    `corridor_paths()` and
-    `members(indices)` (when `corridor_fits`, the most the replan fits, is not 0). The process fits at most
-    `corridor_fits` of the corridor paths, those that add the most hypervolume (at `reference`) to the `known`
-    kept members (natural objectives, or None): the replan chooses among those the members it holds then do not
-    dominate, and makes any other it chooses itself."""
+    `corridor_paths()` and `members(indices)` (when `corridor_fits`, the most the replan fits, is not 0). The
+    process fits at most `corridor_fits` of the corridor paths, those that add the most hypervolume (at
+    `reference`) to the `known` kept members (natural objectives, or None): the replan chooses among those the
+    members it holds then do not dominate, and makes any other it chooses itself."""
 
     def __init__(self, scenario, plans, seed_fits: LatticeFitter | None, fine_seeds: Callable[[], np.ndarray] | None,
                  corridor_fits: int, known: np.ndarray | None, reference, refit_steps):
