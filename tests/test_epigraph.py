@@ -287,6 +287,51 @@ def test_ipopt_and_osqp_take_the_same_step(monkeypatch):
     assert levels[0] == pytest.approx(levels[1], rel=0.02)
 
 
+def test_rows_held_as_the_solution_breaks_them_give_the_whole_programs_solution():
+    """solve_held_rows on a program known by hand: the point nearest p = (3, 0) inside a 72-gon round the
+    origin (rows -n_i . x >= -1, n_i at every 5 degrees) is (1, 0), where the row at 0 degrees binds with
+    multiplier 2 |p - x| = 4 (the objective |x - p|^2). From x0 = 0 every row has slack 1, so none is held at
+    first: the first solution is p, which breaks the rows within 70 degrees of p's heading; they join, and the
+    solution of those is the whole program's, which breaks no other row."""
+    import casadi
+    import scipy.sparse
+
+    angles = np.radians(np.arange(0, 360, 5))
+    normals = np.column_stack([np.cos(angles), np.sin(angles)])
+    # the 72 obstacle rows, then a row that is always held (x_1 <= 5: slack)
+    a = scipy.sparse.csr_matrix(np.vstack([-normals, [[0.0, 1.0]]]))
+    lba, uba = np.append(np.full(72, -1.0), -np.inf), np.append(np.full(72, np.inf), 5.0)
+    h = casadi.DM(scipy.sparse.identity(2).toarray() * 2.0)
+    g = -2.0 * np.array([3.0, 0.0])
+    x, status, lam = epigraph.solve_held_rows(h, g, a, lba, uba, np.full(2, -10.0), np.full(2, 10.0), np.zeros(2),
+                                              72, 0.1)
+    assert x == pytest.approx([1.0, 0.0], abs=1e-3)
+    assert (a[:72] @ x - lba[:72]).min() >= -1e-3  # every row kept, held or not
+    assert abs(lam[0]) == pytest.approx(4.0, rel=1e-2)
+    assert np.abs(lam[1:]).max() < 1e-2  # the other rows do not bind (those never held: 0)
+    everything, _, _ = epigraph.solve_held_rows(h, g, a, lba, uba, np.full(2, -10.0), np.full(2, 10.0), np.zeros(2),
+                                                72, np.inf)
+    assert x == pytest.approx(everything, abs=2e-3)  # OSQP's tolerance: each within 1e-3 of (1, 0)
+
+
+def test_a_shorter_step_with_rows_held_as_they_bind_is_the_step_with_every_row(monkeypatch):
+    """The shorter step solves its programs holding first only the rows near its level (HELD_FIRST, or none off
+    it): its curve is as long and as safe (measured independently) as with programs holding every row, to the
+    solver's tolerance over six programs, and keeps the level."""
+    scenario = _scenario()
+    genes = _close_above(scenario)
+    nlp = ClearanceNLP(scenario.grid, scenario.representation())
+    safer = nlp.solve(genes, "safer", 1.02 * _measured(scenario, genes)[0], programs=6).genes
+    results = []
+    for first in (epigraph.HELD_FIRST, 0.0, 1e9):
+        monkeypatch.setattr(epigraph, "HELD_FIRST", first)
+        results.append(_measured(scenario, nlp.solve(safer, "shorter", 0.05, programs=6).genes))
+    assert results[2][0] < _measured(scenario, safer)[0] - 0.05  # the premise: the step moves
+    for length, clearance in results:
+        assert length == pytest.approx(results[2][0], rel=1e-3)
+        assert clearance >= 0.05 - 2e-3 and clearance == pytest.approx(results[2][1], abs=2e-3)
+
+
 def test_the_clearance_reference_is_the_vehicles_radius_and_reaches_past_the_limit():
     for radius in (0.0, 0.3):
         scenario = _scenario()

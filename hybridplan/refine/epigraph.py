@@ -104,6 +104,14 @@ TURN_AIM_LEAST, TURN_AIM_MOST, TURN_AIM_STEP = 0.7, 0.97, 0.04
 # (benchmarks/README.md, "Turning rows where the curve turns"); 2 bend points either side lost 0.008 cell of
 # maze-32-32-2's widest seed
 TURN_HELD, TURN_REACH = 0.5, 6
+# A shorter step's program holds at first (solve_held_rows) the obstacle rows within this many trusts of its
+# level at no move, of all those a move of at most its trust could reach; a row the solution breaks by more than
+# ROW_TOLERANCE cells joins, and the program is solved again, at most ROW_ROUNDS times (never more than three on
+# benchmarks/limit.py's maps). The safer step holds them all: its level rises, and the rows held as they bound
+# moved its members by up to 0.01 cell either way (the programs' solutions are the same only to OSQP's tolerance)
+HELD_FIRST = 0.1
+ROW_ROUNDS = 4
+ROW_TOLERANCE = 1e-6
 QP_PLUGIN = "osqp"
 QP_OPTIONS = {"osqp": {"osqp": {"verbose": False}},
               "highs": {"highs": {"output_flag": False}},
@@ -465,19 +473,60 @@ class ClearanceNLP:
         hessian.sort_indices()
         h = casadi.DM(casadi.Sparsity(2 * n + 1, 2 * n + 1, hessian.indptr.tolist(), hessian.indices.tolist()),
                       hessian.data)  # compressed columns, as a DM holds its non-zeros
-        order = np.lexsort((a_rows, a_cols))
-        a = casadi.DM(casadi.Sparsity.triplet(n_rows + 1, 2 * n + 1, a_rows[order].tolist(), a_cols[order].tolist()),
-                      a_values[order])
-        solver = casadi.conic("epigraph", QP_PLUGIN, {"h": h.sparsity(), "a": a.sparsity()},
+        a = scipy.sparse.csr_matrix((a_values, (a_rows, a_cols)), shape=(n_rows + 1, 2 * n + 1))
+        x0 = np.append(np.zeros(2 * n), min(max(t_lo, level), t_hi))
+        # the shorter step's rows as they bind (its level is held: the rows near it at no move bind, and those its
+        # solution breaks); the safer step, whose level rises, holds them all
+        first = HELD_FIRST * trust if not safer else np.inf
+        value, status, lam_a = solve_held_rows(h, g, a, np.append(lower, -np.inf), uba, lbx, ubx, x0, len(k), first)
+        if value is None:
+            return None, status, multiplier
+        return np.column_stack([value[:n], value[n:2 * n]]), status, abs(float(lam_a[-1]))
+
+
+def solve_held_rows(h, g: np.ndarray, a: scipy.sparse.csr_matrix, lba: np.ndarray, uba: np.ndarray, lbx: np.ndarray,
+                    ubx: np.ndarray, x0: np.ndarray, obstacle: int, first: float) -> tuple:
+    """The convex program min x'hx/2 + g'x, lba <= a x <= uba, lbx <= x <= ubx (`h` a casadi DM, `a` sparse rows)
+    whose first `obstacle` rows are lower bounds most of which its solution leaves slack: (its solution, or None
+    when the solver gives none, the solver's status, the multipliers of a's rows, 0 on those not held). Held at
+    first: the obstacle rows within `first` of their bound at `x0` and every other row; the obstacle rows a
+    solution breaks by more than ROW_TOLERANCE join, and it is solved again from that solution, at most ROW_ROUNDS
+    times. Where the last solution breaks none it is the whole program's (convex: a solution of fewer of its
+    rows that keeps the rest is one of all). OSQP's time grows with the rows it holds: a warehouse map's shortest
+    path, pulled tight along aisles with racks within half a cell all the way, held 5,800-9,300 rows a program;
+    held as they bind, 40-1,900 (benchmarks/README.md, "Rows held as they bind")."""
+    import casadi
+
+    slack = a[:obstacle] @ x0 - lba[:obstacle]
+    held = np.concatenate([np.flatnonzero(slack <= first), np.arange(obstacle, a.shape[0])])
+    x, lam_x, lam_held = x0, np.zeros(len(x0)), np.zeros(len(held))
+    for _ in range(ROW_ROUNDS):
+        rows = a[held].tocsc()
+        rows.sort_indices()
+        a_held = casadi.DM(casadi.Sparsity(len(held), a.shape[1], rows.indptr.tolist(), rows.indices.tolist()),
+                           rows.data)  # compressed columns, as a DM holds its non-zeros
+        solver = casadi.conic("epigraph", QP_PLUGIN, {"h": h.sparsity(), "a": a_held.sparsity()},
                               {**QP_OPTIONS[QP_PLUGIN], "error_on_fail": False})
-        result = solver(h=h, g=g, a=a, lba=np.append(lower, -np.inf), uba=uba, lbx=lbx, ubx=ubx,
-                        x0=np.append(np.zeros(2 * n), min(max(t_lo, level), t_hi)))
+        # from the last solution and its multipliers (OSQP starts from both)
+        result = solver(h=h, g=g, a=a_held, lba=lba[held], uba=uba[held], lbx=lbx, ubx=ubx, x0=x, lam_a0=lam_held,
+                        lam_x0=lam_x)
         stats = solver.stats()
         status = str(stats.get("return_status", "?"))
         value = np.asarray(result["x"]).ravel()
         if not stats.get("success", False) or not np.all(np.isfinite(value)):
-            return None, status, multiplier
-        return np.column_stack([value[:n], value[n:2 * n]]), status, abs(float(np.asarray(result["lam_a"]).ravel()[-1]))
+            return None, status, None
+        x, lam_x, lam_held = value, np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_a"]).ravel()
+        broken = np.flatnonzero(a[:obstacle] @ x - lba[:obstacle] < -ROW_TOLERANCE)
+        broken = broken[~np.isin(broken, held)]
+        if not len(broken):
+            break
+        grown = np.union1d(held, broken)
+        lam_grown = np.zeros(len(grown))
+        lam_grown[np.searchsorted(grown, held)] = lam_held
+        held, lam_held = grown, lam_grown
+    lam_a = np.zeros(a.shape[0])
+    lam_a[held] = lam_held
+    return x, status, lam_a
 
 
 def _band_columns(used: np.ndarray) -> np.ndarray:
