@@ -107,7 +107,7 @@ TURN_HELD, TURN_REACH = 0.5, 6
 # A shorter step's program holds at first (solve_held_rows) the obstacle rows within this many trusts of its
 # level at no move, of all those a move of at most its trust could reach; a row the solution breaks by more than
 # ROW_TOLERANCE cells joins, and the program is solved again, at most ROW_ROUNDS times (never more than three on
-# benchmarks/limit.py's maps). The safer step holds them all: its level rises, and the rows held as they bound
+# benchmarks/limit.py's maps). The safer step holds them all: its level rises, and the rows held as they bind
 # moved its members by up to 0.01 cell either way (the programs' solutions are the same only to OSQP's tolerance)
 HELD_FIRST = 0.1
 ROW_ROUNDS = 4
