@@ -402,8 +402,6 @@ class ClearanceNLP:
         free points' move (n, 2), or None when the solver gives none, its status, the length row's
         multiplier). Variables: the move's x (n), its y (n), then t. Rows: one per (held point, obstacle
         line), then with a turning bound one per bend point (_turn_rows), then the length's first-order row."""
-        import casadi
-
         rep = self.rep
         n = rep.n_free
         safer = mode == "safer"
@@ -469,10 +467,7 @@ class ClearanceNLP:
                               np.maximum(-trust, rep.lower[1] - free[:, 1]), [t_lo]])
         ubx = np.concatenate([np.minimum(trust, rep.upper[0] - free[:, 0]),
                               np.minimum(trust, rep.upper[1] - free[:, 1]), [t_hi]])
-        hessian = hessian.tocsc()
-        hessian.sort_indices()
-        h = casadi.DM(casadi.Sparsity(2 * n + 1, 2 * n + 1, hessian.indptr.tolist(), hessian.indices.tolist()),
-                      hessian.data)  # compressed columns, as a DM holds its non-zeros
+        h = _casadi_matrix(hessian)
         a = scipy.sparse.csr_matrix((a_values, (a_rows, a_cols)), shape=(n_rows + 1, 2 * n + 1))
         x0 = np.append(np.zeros(2 * n), min(max(t_lo, level), t_hi))
         # the shorter step's rows as they bind (its level is held: the rows near it at no move bind, and those its
@@ -497,14 +492,12 @@ def solve_held_rows(h, g: np.ndarray, a: scipy.sparse.csr_matrix, lba: np.ndarra
     held as they bind, 40-1,900 (benchmarks/README.md, "Rows held as they bind")."""
     import casadi
 
-    slack = a[:obstacle] @ x0 - lba[:obstacle]
+    obstacle_rows, obstacle_lower = a[:obstacle], lba[:obstacle]
+    slack = obstacle_rows @ x0 - obstacle_lower
     held = np.concatenate([np.flatnonzero(slack <= first), np.arange(obstacle, a.shape[0])])
     x, lam_x, lam_held = x0, np.zeros(len(x0)), np.zeros(len(held))
     for _ in range(ROW_ROUNDS):
-        rows = a[held].tocsc()
-        rows.sort_indices()
-        a_held = casadi.DM(casadi.Sparsity(len(held), a.shape[1], rows.indptr.tolist(), rows.indices.tolist()),
-                           rows.data)  # compressed columns, as a DM holds its non-zeros
+        a_held = _casadi_matrix(a[held])
         solver = casadi.conic("epigraph", QP_PLUGIN, {"h": h.sparsity(), "a": a_held.sparsity()},
                               {**QP_OPTIONS[QP_PLUGIN], "error_on_fail": False})
         # from the last solution and its multipliers (OSQP starts from both)
@@ -516,7 +509,9 @@ def solve_held_rows(h, g: np.ndarray, a: scipy.sparse.csr_matrix, lba: np.ndarra
         if not stats.get("success", False) or not np.all(np.isfinite(value)):
             return None, status, None
         x, lam_x, lam_held = value, np.asarray(result["lam_x"]).ravel(), np.asarray(result["lam_a"]).ravel()
-        broken = np.flatnonzero(a[:obstacle] @ x - lba[:obstacle] < -ROW_TOLERANCE)
+        if len(held) == a.shape[0]:  # every row held (the safer step): the whole program's solution
+            break
+        broken = np.flatnonzero(obstacle_rows @ x - obstacle_lower < -ROW_TOLERANCE)
         broken = broken[~np.isin(broken, held)]
         if not len(broken):
             break
@@ -527,6 +522,16 @@ def solve_held_rows(h, g: np.ndarray, a: scipy.sparse.csr_matrix, lba: np.ndarra
     lam_a = np.zeros(a.shape[0])
     lam_a[held] = lam_held
     return x, status, lam_a
+
+
+def _casadi_matrix(matrix: scipy.sparse.spmatrix):
+    """A scipy sparse matrix as a casadi DM of the same non-zeros (compressed columns, as a DM holds them)."""
+    import casadi
+
+    columns = matrix.tocsc()
+    columns.sort_indices()
+    return casadi.DM(casadi.Sparsity(columns.shape[0], columns.shape[1], columns.indptr.tolist(),
+                                     columns.indices.tolist()), columns.data)
 
 
 def _band_columns(used: np.ndarray) -> np.ndarray:
