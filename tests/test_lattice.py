@@ -220,8 +220,8 @@ def test_the_lattices_moves_are_the_sampled_moves_and_the_objective_modules(seed
 @pytest.mark.parametrize("seed", range(3))
 def test_the_guided_weighted_searches_find_the_distances_dijkstra_finds(seed):
     """supported_front's A* is guided by the lattice length without obstacles or, on maps of detours, by each
-    cell's exact lattice length to the goal: both bounds no move breaks, so every weighted search must reach
-    the goal at Dijkstra's own distance."""
+    cell's exact lattice length and cost to the goal (length + weight x cost of them): both bounds no move
+    breaks, so every weighted search must reach the goal at Dijkstra's own distance."""
     from hybridplan.seeding.lattice import _search
 
     rng = np.random.default_rng(seed)
@@ -231,19 +231,24 @@ def test_the_guided_weighted_searches_find_the_distances_dijkstra_finds(seed):
     lattice = build_lattice(grid, grid.potential)
     s, g = lattice.cell((0.5, 0.5)), lattice.cell((39.5, 29.5))
     back = lattice.reversed_allowed
-    to_length = _search(lattice, g, -1, 0.0, back)[0]
+    to_length = _search(lattice, g, -1, 0.0, back)[0].copy()
+    to_cost = _search(lattice, g, -1, np.inf, back)[0].copy()
     assert np.isfinite(to_length[s])  # these seeds' maps join start and goal
     for weight in (1e-9, 0.3, 2.0, 40.0, 1e6):
         plain = _search(lattice, s, -1, weight, lattice.allowed)[0]
         by_line, _, settled_line, _ = _search(lattice, s, g, weight, lattice.allowed, True)
-        by_length, _, settled_length, _ = _search(lattice, s, g, weight, lattice.allowed, True, to_length)
+        by_to_go, _, settled_to_go, _ = _search(lattice, s, g, weight, lattice.allowed, True, (to_length, to_cost))
         assert by_line[g] == pytest.approx(plain[g], rel=1e-12)
-        assert by_length[g] == pytest.approx(plain[g], rel=1e-12)
-        assert settled_length <= settled_line  # the tighter guide settles no more cells
-        # the guide is a lower bound on every cell's own weighted distance to the goal
+        assert by_to_go[g] == pytest.approx(plain[g], rel=1e-12)
+        assert settled_to_go <= settled_line  # the tighter guide settles no more cells
+        # the guide is a lower bound on every cell's own weighted distance to the goal, and with nearly no
+        # weight on the cost nearly that distance (the length's alone)
         to_goal = _search(lattice, g, -1, weight, back)[0]
         reached = np.isfinite(to_goal)
-        assert np.all(to_length[reached] <= to_goal[reached] * (1 + 1e-12) + 1e-12)
+        guide = to_length[reached] + weight * to_cost[reached]
+        assert np.all(guide <= to_goal[reached] * (1 + 1e-12) + 1e-12)
+        if weight == 1e-9:
+            assert guide == pytest.approx(to_goal[reached], rel=1e-9)
 
 
 def test_the_free_lattice_length_is_the_shortest_lattice_path_on_an_empty_map():
@@ -306,3 +311,54 @@ def test_the_supported_front_with_searches_run_ahead_is_the_one_searched_in_turn
     assert two.labels == one.labels
     np.testing.assert_array_equal(two.values, one.values)
     assert len(two.paths) == len(one.paths) and all(np.array_equal(a, b) for a, b in zip(two.paths, one.paths))
+
+
+def _rooms(side: int, room: int, door: int) -> np.ndarray:
+    """(side, side) bool: walls one cell thick every `room` cells, a door of `door` cells in each wall of each
+    room, placed off its middle by a fixed pattern."""
+    occ = np.zeros((side, side), dtype=bool)
+    for k in range(room, side, room):
+        occ[k, :] = occ[:, k] = True
+    for a in range(0, side, room):
+        for b in range(room, side, room):
+            at = a + 1 + (3 * (a // room) + b // room) % max(room - door - 1, 1)
+            occ[b, at:at + door] = False  # a door in the horizontal wall at row b
+            occ[at:at + door, b] = False  # and in the vertical wall at column b
+    return occ
+
+
+def test_the_guide_by_length_and_cost_to_go_finds_the_unguided_points_settling_less(monkeypatch):
+    """On a map of rooms, where the searches spread through the doors, supported_front guides them by each cell's
+    exact length and cost to the goal: the same supported points as searches guided by the free lattice length
+    alone (GUIDE_SHARE beyond any share), in fewer settled cells, the guide's own two searches of the whole map
+    counted."""
+    from hybridplan.seeding import lattice as lattice_module
+
+    grid = Grid(_rooms(48, 8, 2))
+    lattice = build_lattice(grid, grid.potential)
+    ends = (1.5, 1.5), (46.5, 46.5)
+    settled, costs_to_go = [0], []
+    real_search, real_cost_to_go = lattice_module._search, lattice_module._cost_to_go
+
+    def counted(*args, **kwargs):
+        found = real_search(*args, **kwargs)
+        settled[0] += found[2]
+        return found
+
+    def recorded(*args):
+        costs_to_go.append(args)
+        return real_cost_to_go(*args)
+
+    monkeypatch.setattr(lattice_module, "_search", counted)
+    monkeypatch.setattr(lattice_module, "_cost_to_go", recorded)
+    fronts, work, default = {}, {}, lattice_module.GUIDE_SHARE
+    for share in (default, np.inf):
+        monkeypatch.setattr(lattice_module, "GUIDE_SHARE", share)
+        settled[0] = 0
+        fronts[share] = supported_front(lattice, *ends)
+        work[share] = settled[0]
+    assert len(costs_to_go) == 1  # the premise: the guided run built the cost to go
+    guided, unguided = fronts[default], fronts[np.inf]
+    assert len(guided.values) >= 10
+    np.testing.assert_allclose(guided.values, unguided.values, rtol=1e-12, atol=1e-9)
+    assert work[default] < 0.6 * work[np.inf]

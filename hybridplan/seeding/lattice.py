@@ -38,8 +38,8 @@ from hybridplan.model.threads import thread_count
 
 MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
          (1, 2), (2, 1), (-1, 2), (-2, 1), (-1, -2), (-2, -1), (1, -2), (2, -1))
-# supported_front guides its searches by each cell's exact length to the goal (one search of the whole map)
-# once its first search, guided by the lattice length without obstacles, has settled more than this share of the
+# supported_front guides its searches by each cell's exact length and cost to the goal (a search of the whole map
+# each) once a search guided by the lattice length without obstacles has settled more than this share of the
 # free cells.
 GUIDE_SHARE = 0.25
 # Costs within this of each other are equal: sums of the same moves in another order differ by
@@ -294,17 +294,18 @@ class _Workspace:
 
 
 def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: np.ndarray, guided: bool = False,
-            to_target: np.ndarray | None = None, work: _Workspace | None = None):
+            to_target: tuple[np.ndarray, np.ndarray] | None = None, work: _Workspace | None = None):
     """Shortest paths in length + weight x cost from `source`: (distance (N,), the cell each cell is
     reached from (N,), -1 for none, the number of cells settled, the cells reached); it stops once `target`
     is settled. A target of -1 settles every cell (Dijkstra). With `guided`, A* towards `target`, guided by
-    `to_target (N,)`, a lower bound on each cell's weighted cost to `target` that no move breaks, or without
-    it by the lattice length without obstacles (`_free_length`; costs are not negative). The distances and
-    predecessors are `work`'s arrays when it is given (reset them with `work.reset(reached)` before the next
-    search), new ones otherwise."""
-    heuristic = np.zeros(0) if to_target is None else np.ascontiguousarray(to_target, dtype=np.float64)
+    `to_target`, each cell's exact lattice length and cost to `target` ((N,) each): length + weight x cost of
+    them is a lower bound on its weighted cost to `target` that no move breaks (each is, and the sum of moves'
+    weighted costs is their weighted sum); without it, by the lattice length without obstacles (`_free_length`;
+    costs are not negative). The distances and predecessors are `work`'s arrays when it is given (reset them with
+    `work.reset(reached)` before the next search), new ones otherwise."""
+    length_to, cost_to = (np.zeros(0), np.zeros(0)) if to_target is None else to_target
     work = work or _Workspace(lattice.width * lattice.height)
-    settled, reached = _shortest(*lattice.grid_arrays(), allowed, weight, source, target, guided, heuristic,
+    settled, reached = _shortest(*lattice.grid_arrays(), allowed, weight, source, target, guided, length_to, cost_to,
                                  work.dist, work.came, work.done)
     return work.dist, work.came, settled, reached
 
@@ -388,14 +389,16 @@ def _free_length(di, dj):
 
 
 @njit(cache=True, nogil=True)
-def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, heuristic, dist, came, done):
-    """Dijkstra (or A* with `guided`: by `heuristic (N,)`, or the free lattice length to `target` where it
-    is empty) from `source` over the allowed moves, each weighing length + weight x cost; weight = inf weighs
-    cost alone. Fills `dist (N,)` (inf where not reached), `came (N,)` (each cell's predecessor, -1 for
-    none) and `done (N,)` (settled), which it is given clean; returns (cells settled, the cells reached)."""
+def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, length_to, cost_to, dist, came,
+              done):
+    """Dijkstra (or A* with `guided`: by length_to + weight x cost_to (N,) each, or the free lattice length to
+    `target` where they are empty) from `source` over the allowed moves, each weighing length + weight x cost;
+    weight = inf weighs cost alone (not guided). Fills `dist (N,)` (inf where not reached), `came (N,)` (each
+    cell's predecessor, -1 for none) and `done (N,)` (settled), which it is given clean; returns (cells settled,
+    the cells reached)."""
     w = occ.shape[1]
     cost_only = weight == np.inf
-    free_guide = len(heuristic) == 0  # guided by _free_length
+    free_guide = len(length_to) == 0  # guided by _free_length
     ti, tj = target % w, target // w
     dist[source] = 0.0
     reached = np.empty(1 << 12, np.int64)
@@ -429,7 +432,7 @@ def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guid
                 came[u] = v
                 key = nd
                 if guided:
-                    key += _free_length(u % w - ti, u // w - tj) if free_guide else heuristic[u]
+                    key += _free_length(u % w - ti, u // w - tj) if free_guide else length_to[u] + weight * cost_to[u]
                 heapq.heappush(heap, (key, u))
     return settled, reached[:count]
 
@@ -551,7 +554,7 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     either way: the same points and paths, about twice as soon (a 256 x 256 map of rooms: 56 searches)."""
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     searches, last_settled = 0, 0  # cells the latest search settled
-    to_goal: np.ndarray | None = None  # the guide: None for the lattice length without obstacles
+    to_goal: tuple[np.ndarray, np.ndarray] | None = None  # the guide: None for the lattice length without obstacles
     work = _Workspace(lattice.width * lattice.height)
 
     def search(weight: float, work: _Workspace) -> tuple[tuple[tuple[float, float], list[int]], int]:
@@ -568,18 +571,32 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
         found, last_settled = search(weight, work)
         return found
 
+    def guide_if_spread(with_cost: bool) -> None:
+        """Where the latest search settled more than GUIDE_SHARE of the free cells, guide the searches to come by
+        each cell's exact lattice length to the goal, and `with_cost` its exact cost to the goal too (a search of
+        the whole map each, over the reversed moves). Walls make the free length a poor guide (detours through
+        doors); the cost, which the searches with more weight on it follow round obstacles, the length alone does
+        not see. The cost is added only where the cheapest path's search spread, guided by the length: on a 1024 x
+        1024 map of rooms it settles little so (the cheapest path is one of no cost) and the cost's whole-map
+        search would be lost time; on a 256 x 256 map of rooms it settled most of the map, as the searches
+        between the two did (1.77 M cells in 43 searches; 0.46 M guided by both)."""
+        nonlocal to_goal
+        if last_settled <= GUIDE_SHARE * np.count_nonzero(~lattice.occupancy):
+            return
+        back = lattice.reversed_allowed
+        if to_goal is None:
+            to_goal = (_length_to_go(lattice, g, back), np.zeros(lattice.width * lattice.height))
+        if with_cost:
+            to_goal = (to_goal[0], _cost_to_go(lattice, g, back))
+
     short = solve(1e-9)  # the shortest path, ties broken by cost
     if not short[1]:  # the goal cannot be reached on this lattice
         return LatticeFront(np.zeros((0, 2)), (), "supported", searches)
-    if last_settled > GUIDE_SHARE * np.count_nonzero(~lattice.occupancy):
-        # Walls make the free lattice length a poor guide (detours through doors): the searches to come, with
-        # more weight on the cost, would each settle most of the map. One search of the whole map over
-        # the reversed moves gives every cell's exact lattice length to the goal, a lower bound on its
-        # length + weight x cost to go at every weight (costs are not negative) and the tighter guide.
-        to_goal = _length_to_go(lattice, g, lattice.reversed_allowed)
+    guide_if_spread(with_cost=False)
     positive = lattice.cost_field[lattice.cost_field > 0]
     total_length = float(_STENCILS["length"].max()) * lattice.width * lattice.height
     cheap = solve(1e3 * total_length / max(float(positive.min(initial=1.0)), 1e-9))
+    guide_if_spread(with_cost=True)  # fixed before the searches that may run ahead on a second thread
     points = {short[0]: short[1], cheap[0]: cheap[1]}
     pending = [(short[0], cheap[0])] if cheap[0][1] < short[0][1] else []
 
