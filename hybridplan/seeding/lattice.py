@@ -38,9 +38,9 @@ from hybridplan.model.threads import thread_count
 
 MOVES = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1), (-1, -1), (1, -1),
          (1, 2), (2, 1), (-1, 2), (-2, 1), (-1, -2), (-2, -1), (1, -2), (2, -1))
-# supported_front guides its searches by each cell's exact length and cost to the goal (a search of the whole map
-# each) once a search guided by the lattice length without obstacles has settled more than this share of the
-# free cells.
+# supported_front guides its searches by each cell's exact length to the goal (a search of the whole map) once its
+# first search, guided by the lattice length without obstacles, has settled more than this share of the free cells,
+# and by its exact cost to the goal too (one more) once the cheapest path's search has.
 GUIDE_SHARE = 0.25
 # Costs within this of each other are equal: sums of the same moves in another order differ by
 # rounding, and without it BOA* keeps thousands of tied labels (and tied front points) apart.
@@ -298,11 +298,11 @@ def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: 
     """Shortest paths in length + weight x cost from `source`: (distance (N,), the cell each cell is
     reached from (N,), -1 for none, the number of cells settled, the cells reached); it stops once `target`
     is settled. A target of -1 settles every cell (Dijkstra). With `guided`, A* towards `target`, guided by
-    `to_target`, each cell's exact lattice length and cost to `target` ((N,) each): length + weight x cost of
-    them is a lower bound on its weighted cost to `target` that no move breaks (each is, and the sum of moves'
-    weighted costs is their weighted sum); without it, by the lattice length without obstacles (`_free_length`;
-    costs are not negative). The distances and predecessors are `work`'s arrays when it is given (reset them with
-    `work.reset(reached)` before the next search), new ones otherwise."""
+    `to_target`, each cell's exact lattice length and cost to `target` ((N,) each; the cost may be all zero):
+    length + weight x cost of them is a lower bound on its weighted cost to `target` that no move breaks (each
+    is one for its own term of a move's length + weight x cost); without it, by the lattice length without
+    obstacles (`_free_length`; costs are not negative). The distances and predecessors are `work`'s arrays when
+    it is given (reset them with `work.reset(reached)` before the next search), new ones otherwise."""
     length_to, cost_to = (np.zeros(0), np.zeros(0)) if to_target is None else to_target
     work = work or _Workspace(lattice.width * lattice.height)
     settled, reached = _shortest(*lattice.grid_arrays(), allowed, weight, source, target, guided, length_to, cost_to,
@@ -579,7 +579,7 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
         not see. The cost is added only where the cheapest path's search spread, guided by the length: on a 1024 x
         1024 map of rooms it settles little so (the cheapest path is one of no cost) and the cost's whole-map
         search would be lost time; on a 256 x 256 map of rooms it settled most of the map, as the searches
-        between the two did (1.77 M cells in 43 searches; 0.46 M guided by both)."""
+        between the two did (1.77 M cells in 43 searches; 0.51 M guided by both, their own two searches counted)."""
         nonlocal to_goal
         if last_settled <= GUIDE_SHARE * np.count_nonzero(~lattice.occupancy):
             return
