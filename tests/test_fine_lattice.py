@@ -91,18 +91,18 @@ def test_the_fitted_members_are_feasible_and_cheaper_than_the_coarse_lattices_ch
     # (which of the plan's equal-cost zigzags the lattice's search took moves it by a few tenths of one)
     scenario = movingai_scenario(test_data, "random-64-64-20", 95)
     plans = fine_lattice_plans(scenario)
-    fitter = MemberFitter(scenario)
-    fitted = [(genes, cost) for genes, cost in zip(map(fitter.fit, plans.polylines), plans.values[:, 1])
-              if genes is not None]
+    fitter = MemberFitter(scenario)  # one plan at a time, as fine_lattice_members fits them: each fit beside its plan
+    plan_costs = np.array([cost for genes, cost in zip(map(fitter.fit, plans.polylines), plans.values[:, 1])
+                           if genes is not None])
     members = fine_lattice_members(scenario, plans)
-    assert len(members) == len(fitted) >= len(plans.polylines) // 2
+    assert len(members) == len(plan_costs) >= len(plans.polylines) // 2
     rep, model = scenario.representation(), scenario.objective_model()
     metrics = model.measure_genes(rep, members)
     assert metrics.feasible.all()
     values = model.natural(metrics)
     coarse = lattice_plans(scenario)
     assert values[:, 1].min() < coarse.values[:, 1].min()
-    over_plan = values[:, 1] / np.array([cost for _, cost in fitted])
+    over_plan = values[:, 1] / plan_costs
     assert np.median(over_plan) <= 1.01 and over_plan.max() <= 1.02
     assert values[:, 1].min() <= 1.015 * plans.values[:, 1].min()
 

@@ -231,8 +231,8 @@ def test_the_guided_weighted_searches_find_the_distances_dijkstra_finds(seed):
     lattice = build_lattice(grid, grid.potential)
     s, g = lattice.cell((0.5, 0.5)), lattice.cell((39.5, 29.5))
     back = lattice.reversed_allowed
-    to_length = _search(lattice, g, -1, 0.0, back)[0].copy()
-    to_cost = _search(lattice, g, -1, np.inf, back)[0].copy()
+    to_length = _search(lattice, g, -1, 0.0, back)[0]
+    to_cost = _search(lattice, g, -1, np.inf, back)[0]
     assert np.isfinite(to_length[s])  # these seeds' maps join start and goal
     for weight in (1e-9, 0.3, 2.0, 40.0, 1e6):
         plain = _search(lattice, s, -1, weight, lattice.allowed)[0]
