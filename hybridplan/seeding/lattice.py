@@ -298,7 +298,7 @@ def _search(lattice: Lattice, source: int, target: int, weight: float, allowed: 
     """Shortest paths in length + weight x cost from `source`: (distance (N,), the cell each cell is
     reached from (N,), -1 for none, the number of cells settled, the cells reached); it stops once `target`
     is settled. A target of -1 settles every cell (Dijkstra). With `guided`, A* towards `target`, guided by
-    `to_target`, each cell's exact lattice length and cost to `target` ((N,) each; the cost may be all zero):
+    `to_target`, each cell's exact lattice length and cost to `target` ((N,) each; the cost empty for none):
     length + weight x cost of them is a lower bound on its weighted cost to `target` that no move breaks (each
     is one for its own term of a move's length + weight x cost); without it, by the lattice length without
     obstacles (`_free_length`; costs are not negative). The distances and predecessors are `work`'s arrays when
@@ -391,14 +391,15 @@ def _free_length(di, dj):
 @njit(cache=True, nogil=True)
 def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guided, length_to, cost_to, dist, came,
               done):
-    """Dijkstra (or A* with `guided`: by length_to + weight x cost_to (N,) each, or the free lattice length to
-    `target` where they are empty) from `source` over the allowed moves, each weighing length + weight x cost;
-    weight = inf weighs cost alone (not guided). Fills `dist (N,)` (inf where not reached), `came (N,)` (each
-    cell's predecessor, -1 for none) and `done (N,)` (settled), which it is given clean; returns (cells settled,
-    the cells reached)."""
+    """Dijkstra (or A* with `guided`: by length_to + weight x cost_to (N,) each, the length alone where cost_to
+    is empty, or the free lattice length to `target` where both are) from `source` over the allowed moves, each
+    weighing length + weight x cost; weight = inf weighs cost alone (not guided). Fills `dist (N,)` (inf where not
+    reached), `came (N,)` (each cell's predecessor, -1 for none) and `done (N,)` (settled), which it is given
+    clean; returns (cells settled, the cells reached)."""
     w = occ.shape[1]
     cost_only = weight == np.inf
     free_guide = len(length_to) == 0  # guided by _free_length
+    by_cost = len(cost_to) > 0  # the guide has a cost term
     ti, tj = target % w, target // w
     dist[source] = 0.0
     reached = np.empty(1 << 12, np.int64)
@@ -432,7 +433,10 @@ def _shortest(occ, pinches, barred, field, allowed, weight, source, target, guid
                 came[u] = v
                 key = nd
                 if guided:
-                    key += _free_length(u % w - ti, u // w - tj) if free_guide else length_to[u] + weight * cost_to[u]
+                    if free_guide:
+                        key += _free_length(u % w - ti, u // w - tj)
+                    else:
+                        key += length_to[u] + weight * cost_to[u] if by_cost else length_to[u]
                 heapq.heappush(heap, (key, u))
     return settled, reached[:count]
 
@@ -555,6 +559,7 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
     s, g, end_len, end_cost = _ends(lattice, start, goal)
     searches, last_settled = 0, 0  # cells the latest search settled
     to_goal: tuple[np.ndarray, np.ndarray] | None = None  # the guide: None for the lattice length without obstacles
+    free_cells = np.count_nonzero(~lattice.occupancy)
     work = _Workspace(lattice.width * lattice.height)
 
     def search(weight: float, work: _Workspace) -> tuple[tuple[tuple[float, float], list[int]], int]:
@@ -581,11 +586,11 @@ def supported_front(lattice: Lattice, start, goal, max_searches: int = 64) -> La
         search would be lost time; on a 256 x 256 map of rooms it settled most of the map, as the searches
         between the two did (1.77 M cells in 43 searches; 0.51 M guided by both, their own two searches counted)."""
         nonlocal to_goal
-        if last_settled <= GUIDE_SHARE * np.count_nonzero(~lattice.occupancy):
+        if last_settled <= GUIDE_SHARE * free_cells:
             return
         back = lattice.reversed_allowed
         if to_goal is None:
-            to_goal = (_length_to_go(lattice, g, back), np.zeros(lattice.width * lattice.height))
+            to_goal = (_length_to_go(lattice, g, back), np.zeros(0))
         if with_cost:
             to_goal = (to_goal[0], _cost_to_go(lattice, g, back))
 
